@@ -1,0 +1,13 @@
+# Source me: the venv and the colcon install of ros2_ws (what `source install/setup.bash` gives on ROS).
+_ll_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+case $- in *u*) _ll_nounset=1 ;; *) _ll_nounset= ;; esac
+set +u   # colcon's and venv's scripts read unset variables
+# shellcheck disable=SC1091
+source "$_ll_repo/.venv/bin/activate"
+# shellcheck disable=SC1091
+COLCON_CURRENT_PREFIX="$_ll_repo/ros2_ws/install" . "$_ll_repo/ros2_ws/install/setup.sh"
+[ -n "$_ll_nounset" ] && set -u
+export PYTHONPATH="$_ll_repo/scripts${PYTHONPATH:+:$PYTHONPATH}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export MPLBACKEND=Agg
+unset _ll_repo _ll_nounset

@@ -1,0 +1,159 @@
+"""summary.json, the table beside the letter's figures, and the plots of the letter's Fig. 4-6,
+from a run's time series (offline records or the recordings of the node graph)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .experiment import lateral_line_metrics, position_metrics
+
+# The letter's results (Sec. IV-B): mean and RMS position error, and the lateral line's error.
+LETTER = {
+    "controllers": {
+        "rise_ll": {"mean_error_m": 0.003, "rms_error_m": 0.013},
+        "rise_baseline": {"mean_error_m": 0.044, "rms_error_m": 0.051},
+        "pd_ll": {"mean_error_m": 0.243, "rms_error_m": 0.281},
+    },
+    "lateral_line": {"max_abs_error_N": 0.78, "max_rel_error": 0.052},
+}
+TITLES = {"rise_ll": "(a) RISE + lateral line", "rise_baseline": "(b) baseline RISE", "pd_ll": "(c) PD + lateral line"}
+
+
+def summarize(records: dict[str, dict[str, np.ndarray]], meta: dict | None = None) -> dict:
+    """The summary of the three runs; the lateral line is judged on the rise_ll run (Fig. 5)."""
+    out: dict = {"controllers": {name: position_metrics(rec) for name, rec in records.items()}}
+    ll_run = "rise_ll" if "rise_ll" in records else next(iter(records))
+    out["lateral_line"] = {"run": ll_run, **lateral_line_metrics(records[ll_run])}
+    out["letter"] = LETTER
+    if meta:
+        out["meta"] = meta
+    return out
+
+
+def write_summary(summary: dict, out_dir: Path) -> Path:
+    path = Path(out_dir) / "summary.json"
+    path.write_text(json.dumps(summary, indent=2, sort_keys=True, default=float) + "\n")
+    return path
+
+
+def _ratio(ours: float, letter: float) -> str:
+    return f"{ours / letter:5.2f}x" if letter else "   -"
+
+
+def table(summary: dict) -> str:
+    """Markdown table: ours beside the letter's, with the ratio."""
+    rows = ["| quantity | letter | ours | ours / letter |", "|---|---|---|---|"]
+    for name in ("rise_ll", "rise_baseline", "pd_ll"):
+        c = summary["controllers"].get(name)
+        if c is None:
+            continue
+        L = LETTER["controllers"][name]
+        rows.append(f"| {name}: mean position error (cm) | {L['mean_error_m'] * 100:.1f} | "
+                    f"{c['mean_error_m'] * 100:.2f} | {_ratio(c['mean_error_m'], L['mean_error_m'])} |")
+        rows.append(f"| {name}: RMS position error (cm) | {L['rms_error_m'] * 100:.1f} | "
+                    f"{c['rms_error_m'] * 100:.2f} | {_ratio(c['rms_error_m'], L['rms_error_m'])} |")
+        rows.append(f"| {name}: signed mean x error (cm) | - | {c['signed_mean_x_error_m'] * 100:.2f} | - |")
+    ll = summary["lateral_line"]
+    L = LETTER["lateral_line"]
+    rows.append(f"| lateral line: max sway force error (N) | {L['max_abs_error_N']:.2f} | "
+                f"{ll['max_abs_error_N']:.3f} | {_ratio(ll['max_abs_error_N'], L['max_abs_error_N'])} |")
+    rows.append(f"| lateral line: max error / peak force (%) | {L['max_rel_error'] * 100:.1f} | "
+                f"{ll['max_rel_error'] * 100:.2f} | {_ratio(ll['max_rel_error'], L['max_rel_error'])} |")
+    rows.append(f"| lateral line: peak sway force (N) | ~15 (0.78 N / 5.2 %) | {ll['peak_force_N']:.1f} | - |")
+    return "\n".join(rows)
+
+
+def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    paths = []
+    # Fig. 4: the background flow at t = 0 and the desired trajectory.
+    if flow is not None:
+        x = np.linspace(-1.5, 1.5, 61)
+        y = np.linspace(-0.8, 0.8, 33)
+        X, Y = np.meshgrid(x, y)
+        f = flow.sample(X, Y, 0.0)
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        speed = np.hypot(f.u, f.v)
+        ax.streamplot(x, y, f.u, f.v, color=speed, cmap="viridis", density=1.2, linewidth=0.8)
+        ax.quiver(X[::3, ::3], Y[::3, ::3], f.u[::3, ::3], f.v[::3, ::3], speed[::3, ::3], cmap="viridis", scale=4)
+        ax.plot([-1, 1], [0, 0], "r--", lw=2, label="desired trajectory")
+        any_rec = next(iter(records.values()))
+        ax.plot(any_rec["eta"][:, 0], any_rec["eta"][:, 1], "b-", lw=0.8, alpha=0.6, label="vehicle (rise_ll)")
+        ax.add_patch(plt.Rectangle((-0.075, -0.4527), 0.15, 0.9054, fill=False, ec="k", lw=1.2, label="hull at x = 0"))
+        ax.set_xlabel("X (m)")
+        ax.set_ylabel("Y (m)")
+        ax.set_aspect("equal")
+        ax.set_title("Fig. 4: double-gyre background flow (eq. 18) at t = 0")
+        ax.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        paths.append(out_dir / "fig4_flow.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    # Fig. 5: true and measured sway force, error, relative error.
+    rec = records.get("rise_ll") or next(iter(records.values()))
+    t, F, Fh = rec["t"], rec["true_wrench"][:, 1], rec["ll_wrench"][:, 1]
+    err = F - Fh
+    peak = np.abs(F).max()
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axs[0].plot(t, F, "b-", label="$F_y$ (true)")
+    axs[0].plot(t, Fh, "r--", label=r"$\hat F_y$ (lateral line)")
+    axs[0].set_ylabel("force (N)")
+    axs[0].legend(fontsize=8)
+    axs[1].plot(t, err, "k-", lw=0.7)
+    axs[1].set_ylabel(r"$\tilde F_y$ (N)")
+    rel = np.where(np.abs(F) > 0.1 * peak, np.abs(err) / np.maximum(np.abs(F), 1e-12), np.nan)
+    axs[2].plot(t, 100 * np.abs(err) / peak, "k-", lw=0.7, label=r"$|\tilde F_y|$ / max$|F_y|$")
+    axs[2].plot(t, 100 * rel, "g-", lw=0.5, alpha=0.7, label=r"$|\tilde F_y| / |F_y|$ where $|F_y|$ > 10% of peak")
+    axs[2].set_ylabel("relative error (%)")
+    axs[2].set_xlabel("t (s)")
+    axs[2].legend(fontsize=8)
+    fig.suptitle("Fig. 5: hydrodynamic sway force and the lateral line's measurement")
+    fig.tight_layout()
+    paths.append(out_dir / "fig5_lateral_line.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    # Fig. 6: x trajectory, sway velocity, commanded force per controller.
+    names = [n for n in ("rise_ll", "rise_baseline", "pd_ll") if n in records]
+    fig, axs = plt.subplots(3, len(names), figsize=(4.2 * len(names), 7.5), sharex=True, squeeze=False)
+    for j, name in enumerate(names):
+        r = records[name]
+        axs[0, j].plot(r["t"], r["eta"][:, 0], "b-", label="actual")
+        axs[0, j].plot(r["t"], r["eta_d"][:, 0], "r--", label="desired")
+        axs[0, j].set_title(TITLES[name], fontsize=10)
+        axs[1, j].plot(r["t"], r["nu"][:, 1], "b-")
+        axs[1, j].plot(r["t"], r["nu_d"][:, 1], "r--")
+        axs[2, j].plot(r["t"], r["tau_request"][:, 1], "b-", lw=0.8, label="requested")
+        axs[2, j].plot(r["t"], r["tau_applied"][:, 1], "k-", lw=0.5, alpha=0.6, label="after allocation")
+        axs[2, j].set_xlabel("t (s)")
+    axs[0, 0].set_ylabel("X (m)")
+    axs[1, 0].set_ylabel("sway velocity v (m/s)")
+    axs[2, 0].set_ylabel("sway force $Y_c$ (N)")
+    axs[0, 0].legend(fontsize=8)
+    axs[2, 0].legend(fontsize=8)
+    fig.suptitle("Fig. 6: trajectory, sway velocity and commanded sway force")
+    fig.tight_layout()
+    paths.append(out_dir / "fig6_controllers.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def within_factor(summary: dict, factor: float = 2.0) -> dict[str, bool]:
+    """For each reported figure: is ours within `factor` of the letter's?"""
+    res = {}
+    for name, L in LETTER["controllers"].items():
+        if name in summary["controllers"]:
+            for k, v in L.items():
+                ours = summary["controllers"][name][k]
+                res[f"{name}.{k}"] = v / factor <= ours <= v * factor
+    for k, v in LETTER["lateral_line"].items():
+        ours = summary["lateral_line"][k]
+        res[f"lateral_line.{k}"] = v / factor <= ours <= v * factor
+    return res
+

@@ -1,0 +1,92 @@
+"""scripts/reproduce: the letter's experiment, its table and its plots.
+
+    scripts/reproduce --offline --out DIR    the cores in one Python loop (no ROS)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from . import paths  # noqa: F401
+from .experiment import Scenario, run_offline
+from .report import plots, summarize, table, within_factor, write_summary
+from .study import run_variant, study_table, variants
+from ll_control.core.controllers import CONTROLLERS
+from ll_sim.core.flow import make_flow
+
+
+def _progress(name: str):
+    def report(k: int, n: int) -> None:
+        print(f"  {name}: {100 * k / n:5.1f} % ({k}/{n} steps)", flush=True)
+    return report
+
+
+def _offline_job(args):
+    name, scenario = args
+    t0 = time.perf_counter()
+    rec = run_offline(name, scenario, progress=_progress(name))
+    return name, rec, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/reproduce", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results)")
+    ap.add_argument("--offline", action="store_true", help="run the cores in one Python loop instead of the node graph")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated subset of " + ", ".join(CONTROLLERS))
+    ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel runs (default: 2)")
+    args = ap.parse_args(argv)
+    names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in names if c not in CONTROLLERS]
+    if bad or not names:
+        ap.error(f"unknown controller(s) {bad}; choose from {', '.join(CONTROLLERS)}")
+    if not args.duration > 0:
+        ap.error("--duration must be > 0")
+    if not args.offline:
+        ap.error("the node-graph run is not built yet: use --offline")
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = Scenario(duration=args.duration)
+    print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, offline loop -> {out}/", flush=True)
+    records, wall = {}, {}
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+        for name, rec, dt in ex.map(_offline_job, [(n, scenario) for n in names]):
+            records[name], wall[name] = rec, dt
+            (out / name).mkdir(exist_ok=True)
+            np.savez_compressed(out / name / "offline.npz", **rec)
+            print(f"  {name}: done in {dt:.1f} s ({args.duration / dt:.0f}x real time)", flush=True)
+    summary = summarize({n: records[n] for n in names}, meta={"mode": "offline", "duration_s": args.duration,
+                                                              "wall_s": wall})
+    if not args.no_study:
+        vs = variants(scenario)
+        print(f"reproduce: assumption study, {len(vs)} runs", flush=True)
+        with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+            rows = []
+            for i, row in enumerate(ex.map(run_variant, vs), 1):
+                rows.append(row)
+                print(f"  study {i}/{len(vs)}: {row['label']} / {row['controller']}", flush=True)
+        summary["study"] = rows
+    summary["within_factor_2"] = within_factor(summary)
+    write_summary(summary, out)
+    figs = plots(records, out, flow=make_flow(scenario.flow, **scenario.flow_params))
+    text = table(summary)
+    if "study" in summary:
+        text += "\n\nAssumption study (each row changes one thing; default = the table above):\n\n" + \
+            study_table(summary["study"], summary)
+    (out / "table.md").write_text(text + "\n")
+    print("\n" + text + "\n")
+    print(f"reproduce: wrote {out / 'summary.json'}, {out / 'table.md'}, " + ", ".join(str(p) for p in figs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""Tracking controllers of the letter, in discrete time at a fixed control period dt.
+
+Notation (letter Sec. II-C): eta_tilde = eta_d - eta, s = eta_tilde_dot + alpha eta_tilde (the filtered
+error; the letter's "s = eta_hat + alpha eta_tilde" is a typo for eta_tilde_dot). Forces are body-frame
+[X, Y, N]; the lateral-line wrench tau_ll is the force *acting on* the hull (what ll_fusion
+publishes), so the letter's eq. 7, tau_c = tau_hyd_hat + tau_FB with tau_hyd on the left of eq. 6, is
+tau_c = tau_FB - tau_ll here.
+
+- RiseLateralLine (rise_ll):  eq. 7-9, Y theta for the rigid-body inertia and Coriolis only.
+- RiseBaseline (rise_baseline): the same law without the lateral line; Y theta also adapts added
+  mass and linear and quadratic damping (the model of eq. 3).
+- PdLateralLine (pd_ll): tau_c = J^T (K_p eta_tilde + K_d eta_tilde_dot) - tau_ll, as in [39].
+
+Y is the regression matrix evaluated on the desired trajectory (nu_d = J(psi_d)^T eta_d_dot and its
+derivative), as in RISE-based AUV control [12]: it needs no measured acceleration.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from ll_sensors.core.frames import J, wrap_angle
+from ll_sensors.core.vehicle import Vehicle
+
+from .trajectory import Reference
+
+CONTROLLERS = ("rise_ll", "rise_baseline", "pd_ll")
+
+
+def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+    """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
+    psi, r = float(ref.eta[2]), float(ref.eta_dot[2])
+    Jt = J(psi).T
+    c, s = math.cos(psi), math.sin(psi)
+    dJt = r * np.array([[-s, c, 0.0], [-c, -s, 0.0], [0.0, 0.0, 0.0]])
+    return Jt @ ref.eta_dot, Jt @ ref.eta_ddot + dJt @ ref.eta_dot
+
+
+def rigid_body_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
+    """Y with Y theta = M_RB nu_dot + C_RB(nu) nu, theta = [m, I_z]."""
+    u, v, r = nu
+    ud, vd, rd = nu_dot
+    return np.array([[ud - v * r, 0.0], [vd + u * r, 0.0], [0.0, rd]])
+
+
+BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr")
+
+
+def baseline_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
+    """Y with Y theta = (M_RB + M_A) nu_dot + (C_RB + C_A)(nu) nu + D_l nu + D_q |nu| nu (eq. 3),
+    theta = BASELINE_PARAMETERS; C_A with the letter's C(nu) and the vehicle's own velocity."""
+    u, v, r = nu
+    ud, vd, rd = nu_dot
+    return np.array([
+        [ud - v * r, 0.0, ud, -v * r, 0.0, u, 0.0, 0.0, abs(u) * u, 0.0, 0.0],
+        [vd + u * r, 0.0, u * r, vd, 0.0, 0.0, v, 0.0, 0.0, abs(v) * v, 0.0],
+        [0.0, rd, -u * v, u * v, rd, 0.0, 0.0, r, 0.0, 0.0, abs(r) * r],
+    ])
+
+
+class ControlOutput(NamedTuple):
+    tau: np.ndarray          # (3,) requested body wrench [X, Y, N]
+    eta_tilde: np.ndarray    # (3,) tracking error
+    s: np.ndarray            # (3,) filtered error (zeros for PD)
+
+
+def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    e = ref.eta - eta
+    e[2] = wrap_angle(float(e[2]))
+    return e, ref.eta_dot - J(float(eta[2])) @ nu
+
+
+@dataclass
+class RiseGains:
+    K_s: float = 25.0
+    alpha: float = 1.0
+    beta: float = 1.0
+    Gamma: float = 1.0
+
+    def validate(self) -> None:
+        for name in ("K_s", "alpha", "beta", "Gamma"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0.0):
+                raise ValueError(f"RISE gain {name} must be finite and >= 0, got {val}")
+        if self.K_s <= 0 or self.alpha <= 0:
+            raise ValueError("RISE gains K_s and alpha must be > 0")
+
+
+class RiseController:
+    """tau_FB = Y theta_hat + J^T [K_s s + int (K_s s + beta sgn(s)) dt]        (eq. 8)
+    theta_hat_dot = Gamma Y^T J^T s                                             (eq. 9)"""
+
+    uses_lateral_line = True
+
+    def __init__(self, dt: float, gains: RiseGains,
+                 regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray,
+                 uses_lateral_line: bool) -> None:
+        if not dt > 0:
+            raise ValueError(f"control period must be > 0 s, got {dt}")
+        gains.validate()
+        self.dt, self.gains, self.regressor = dt, gains, regressor
+        self.theta = np.array(theta0, dtype=float)
+        self.integral = np.zeros(3)
+        self.uses_lateral_line = uses_lateral_line
+
+    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
+               tau_ll: np.ndarray | None) -> ControlOutput:
+        g = self.gains
+        e, e_dot = tracking_error(ref, eta, nu)
+        s = e_dot + g.alpha * e
+        Jt = J(float(eta[2])).T
+        Y = self.regressor(*desired_body_velocity(ref))
+        tau = Y @ self.theta + Jt @ (g.K_s * s + self.integral)
+        if self.uses_lateral_line:
+            if tau_ll is None:
+                raise ValueError("rise_ll needs the lateral-line wrench")
+            tau = tau - tau_ll
+        # Advance the integral and the adaptation (forward Euler over this period).
+        self.integral = self.integral + self.dt * (g.K_s * s + g.beta * np.sign(s))
+        self.theta = self.theta + self.dt * g.Gamma * (Y.T @ (Jt @ s))
+        return ControlOutput(tau, e, s)
+
+
+@dataclass
+class PdGains:
+    """The gains of [39] are not known here. Default: critically damped at a closed-loop natural
+    frequency of 0.5 rad/s on the rigid body (K_p = M_RB w^2, K_d = 2 M_RB w), a station keeper's
+    bandwidth; see pd_gains_for_bandwidth and the README study of how the result moves with w."""
+    K_p: tuple[float, float, float] = (4.0, 4.0, 0.5675)
+    K_d: tuple[float, float, float] = (16.0, 16.0, 2.27)
+
+    def validate(self) -> None:
+        for name in ("K_p", "K_d"):
+            val = getattr(self, name)
+            if len(val) != 3 or not all(math.isfinite(x) and x >= 0 for x in val):
+                raise ValueError(f"PD gain {name} must be 3 finite values >= 0, got {val}")
+
+
+def pd_gains_for_bandwidth(vehicle: Vehicle, omega_n: float, zeta: float = 1.0) -> PdGains:
+    """K_p = M_RB omega_n^2, K_d = 2 zeta M_RB omega_n, per axis [x, y, psi]."""
+    if not (omega_n > 0 and zeta > 0):
+        raise ValueError("omega_n and zeta must be > 0")
+    m = (vehicle.mass, vehicle.mass, vehicle.inertia_z)
+    return PdGains(tuple(mi * omega_n**2 for mi in m), tuple(2 * zeta * mi * omega_n for mi in m))
+
+
+class PdController:
+    uses_lateral_line = True
+
+    def __init__(self, gains: PdGains) -> None:
+        gains.validate()
+        self.K_p, self.K_d = np.array(gains.K_p), np.array(gains.K_d)
+
+    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
+               tau_ll: np.ndarray | None) -> ControlOutput:
+        if tau_ll is None:
+            raise ValueError("pd_ll needs the lateral-line wrench")
+        e, e_dot = tracking_error(ref, eta, nu)
+        tau = J(float(eta[2])).T @ (self.K_p * e + self.K_d * e_dot) - tau_ll
+        return ControlOutput(tau, e, np.zeros(3))
+
+
+@dataclass
+class ControllerSettings:
+    rise: RiseGains = field(default_factory=RiseGains)
+    pd: PdGains = field(default_factory=PdGains)
+    nominal_speed: float = math.pi / 10   # m/s, where the baseline's a-priori drag is linearised (peak of eta_d)
+    baseline_nominal_damping: bool = True  # False: the baseline's damping estimates start at zero
+
+
+def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:
+    """A-priori quadratic damping [X_uu, Y_vv, N_rr] from the textbook models the sim also uses:
+    surge 1/2 rho C_x pi R^2; sway k 1/2 rho D L C_D(Re) (eq. 13) and yaw its strip integral
+    k 1/2 rho D C_D int |x|^3 dx = k 1/2 rho D C_D (L/2)^4 / 2, with C_D at Re = speed D / nu."""
+    v = vehicle
+    if not speed > 0:
+        raise ValueError(f"nominal_speed must be > 0 m/s, got {speed}")
+    cd = 1.0 + 10.0 * (speed * v.diameter / v.nu_water) ** (-2.0 / 3.0)
+    k = v.crossflow_drag_factor * 0.5 * v.rho * v.diameter * cd
+    return np.array([0.5 * v.rho * v.surge_drag_coefficient * math.pi * v.radius**2,
+                     k * v.length, k * (0.5 * v.length) ** 4 / 2.0])
+
+
+def make_controller(name: str, vehicle: Vehicle, dt: float,
+                    settings: ControllerSettings | None = None) -> RiseController | PdController:
+    st = settings or ControllerSettings()
+    if name == "rise_ll":
+        return RiseController(dt, st.rise, rigid_body_regressor,
+                              np.array([vehicle.mass, vehicle.inertia_z]), True)
+    if name == "rise_baseline":
+        # Initial estimates: the letter's inertia and added mass ([43]), no linear damping, and the
+        # quadratic damping of the textbook drag models: the best a-priori model short of a lateral line.
+        theta0 = np.concatenate([[vehicle.mass, vehicle.inertia_z, vehicle.X_udot, vehicle.Y_vdot, vehicle.N_rdot,
+                                  0.0, 0.0, 0.0], nominal_damping(vehicle, st.nominal_speed)])
+        if not st.baseline_nominal_damping:
+            theta0[8:] = 0.0
+        return RiseController(dt, st.rise, baseline_regressor, theta0, False)
+    if name == "pd_ll":
+        return PdController(st.pd)
+    raise ValueError(f"unknown controller '{name}' (expected one of {', '.join(CONTROLLERS)})")

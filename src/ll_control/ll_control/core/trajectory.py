@@ -1,0 +1,36 @@
+"""Reference trajectories eta_d(t) = [x_d, y_d, psi_d] in odom with two time derivatives."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Reference(NamedTuple):
+    eta: np.ndarray       # [x, y, psi]
+    eta_dot: np.ndarray
+    eta_ddot: np.ndarray
+
+
+@dataclass(frozen=True)
+class SineSway:
+    """The letter's eta_d = [A sin(pi t / T), 0, psi_d] with A = 1 m, T = 10 s, psi_d = pi/2 (Sec. IV-B):
+    heading north while moving east-west, so the motion is pure sway and so is the flow's push."""
+    amplitude: float = 1.0
+    half_period: float = 10.0
+    heading: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.amplitude) and math.isfinite(self.heading)):
+            raise ValueError("trajectory amplitude and heading must be finite")
+        if not self.half_period > 0:
+            raise ValueError(f"trajectory half_period must be > 0 s, got {self.half_period}")
+
+    def __call__(self, t: float) -> Reference:
+        w = math.pi / self.half_period
+        a = self.amplitude
+        return Reference(np.array([a * math.sin(w * t), 0.0, self.heading]),
+                         np.array([a * w * math.cos(w * t), 0.0, 0.0]),
+                         np.array([-a * w * w * math.sin(w * t), 0.0, 0.0]))

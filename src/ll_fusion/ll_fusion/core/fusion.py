@@ -1,0 +1,190 @@
+"""Lateral-line fusion: 18 differential pressures -> hydrodynamic wrench on the hull (letter Sec. III).
+
+1. Hydrostatic removal: a module reads p_port - p_ref, which holds rho g (z_ref - z_port) of water
+   column; that head is known from the geometry and attitude and is subtracted (letter Sec. II-B).
+   Left in, it would integrate to the buoyancy, -rho g pi R^2 L upwards, and be fed to the thrusters.
+2. First Fourier modes per station: at each axial station the valid ports are fitted with
+   p(alpha) = a0 + a1 cos(alpha) + b1 sin(alpha) + a2 cos(2 alpha) + ... (as many modes as ports;
+   six ports give modes 0..2 and cos 3 alpha exactly). A pair of ports at alpha = 0, pi gives a1 alone.
+3. Axial function: a1(x) is fitted through all stations that observe it (a polynomial, least squares
+   when it has fewer coefficients than stations), the letter's improvement over the linear
+   ring-to-ring interpolation of [39] ("linear", kept for comparison). b1(x) is seen by the rings only
+   and is interpolated linearly between them.
+4. Eq. 12, with the force on the hull (our sign; the letter's tau_hyd is the reaction, eq. 6/7):
+   F_y = -pi R int a1 dx, F_z = -pi R int b1 dx, M_y = pi R int x b1 dx, M_z = -pi R int x a1 dx.
+   (The letter's Pi(x) lists +x b1 for pitch in its z-down frame; with z up the sign is as here.)
+
+Every step is linear in the readings, so the whole estimate is wrench = W (p - p_hydrostatic), with W
+built once per set of valid modules; its covariance is W diag(var) W^T.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ll_sensors.core.sensor_model import check_readings
+from ll_sensors.core.vehicle import Vehicle
+
+AXIAL_FITS = {"linear": 1, "quadratic": 2, "cubic": 3, "quartic": 4}
+_STATION_TOL = 1e-6  # m: ports closer than this axially share a station
+_UNOBSERVED = math.inf
+
+
+class InsufficientModules(ValueError):
+    """Too few valid modules are left to fit the first Fourier mode along the hull."""
+
+
+@dataclass(frozen=True)
+class FusionResult:
+    wrench: np.ndarray      # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
+    covariance: np.ndarray  # (6, 6); inf on the diagonal where a component is not observed (Fx, Mx)
+    n_valid: int            # modules used
+    degree: int             # degree of the a1(x) fit actually used
+
+
+def _fourier_columns(alpha: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Fourier basis at the given azimuths, as many independent columns as there are ports."""
+    names = ["a0", "a1", "b1", "a2", "b2", "a3", "b3"]
+    funcs = [np.ones_like(alpha), np.cos(alpha), np.sin(alpha), np.cos(2 * alpha), np.sin(2 * alpha),
+             np.cos(3 * alpha), np.sin(3 * alpha)]
+    cols: list[np.ndarray] = []
+    keep: list[str] = []
+    for name, f in zip(names, funcs):
+        if len(cols) == alpha.size:
+            break
+        trial = np.column_stack(cols + [f])
+        if np.linalg.matrix_rank(trial, tol=1e-9) == len(cols) + 1:
+            cols.append(f)
+            keep.append(name)
+    return np.column_stack(cols), keep
+
+
+class LateralLineFusion:
+    def __init__(self, vehicle: Vehicle, axial_fit: str = "quadratic") -> None:
+        if axial_fit not in AXIAL_FITS:
+            raise ValueError(f"axial_fit must be one of {sorted(AXIAL_FITS)}, got '{axial_fit}'")
+        self.vehicle = vehicle
+        self.axial_fit = axial_fit
+        self.n = vehicle.n_modules
+        ports = vehicle.port_positions()
+        ref = vehicle.reference_position()
+        # Head of water between the reference and each port for a level vehicle (z up).
+        self.hydrostatic = vehicle.rho * vehicle.g * (ref[2] - ports[:, 2])
+        xs = vehicle.module_x
+        order = np.argsort(xs, kind="stable")
+        self._stations: list[np.ndarray] = []   # module indices per axial station, fore to aft sorted by x
+        for i in order:
+            if self._stations and abs(xs[self._stations[-1][0]] - xs[i]) < _STATION_TOL:
+                self._stations[-1] = np.append(self._stations[-1], i)
+            else:
+                self._stations.append(np.array([i]))
+        self._weights = lru_cache(maxsize=64)(self._build)
+
+    def hydrostatic_head(self, roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+        """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default)."""
+        if roll == 0.0 and pitch == 0.0:
+            return self.hydrostatic
+        v = self.vehicle
+        ports, ref = v.port_positions(), v.reference_position()
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        up = np.array([-sp, sr * cp, cr * cp])   # world z expressed in base_link (ZYX, yaw-free)
+        return v.rho * v.g * ((ref - ports) @ up)
+
+    def weights(self, valid: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules."""
+        mask = tuple(bool(b) for b in (np.ones(self.n, bool) if valid is None else valid))
+        return self._weights(mask)
+
+    def _build(self, mask: tuple[bool, ...]) -> tuple[np.ndarray, int]:
+        v = self.vehicle
+        alpha_all = v.module_azimuth
+        a1_rows, a1_x, b1_rows, b1_x = [], [], [], []
+        for idx in self._stations:
+            use = idx[np.array([mask[i] for i in idx])]
+            if use.size < 2:
+                continue
+            basis, names = _fourier_columns(alpha_all[use])
+            pinv = np.linalg.pinv(basis)
+            x = float(v.module_x[use[0]])
+            for name, rows, xs in (("a1", a1_rows, a1_x), ("b1", b1_rows, b1_x)):
+                if name in names:
+                    row = np.zeros(self.n)
+                    row[use] = pinv[names.index(name)]
+                    rows.append(row)
+                    xs.append(x)
+        if len(a1_x) < 2:
+            raise InsufficientModules(
+                f"only {len(a1_x)} axial station(s) observe the sway mode a1 with the valid modules "
+                f"{[int(v.module_ids[i]) for i in range(self.n) if mask[i]]}; at least 2 are needed")
+        half = 0.5 * v.length
+        if self.axial_fit == "linear":
+            # [39]: a straight line through the ring stations (the two best-observed stations).
+            ring = [j for j, x in enumerate(a1_x) if x in b1_x] or list(range(len(a1_x)))
+            if len(ring) < 2:
+                ring = [0, len(a1_x) - 1]
+            sel = [ring[0], ring[-1]]
+            A_rows, A_x, degree = [a1_rows[j] for j in sel], [a1_x[j] for j in sel], 1
+        else:
+            A_rows, A_x = a1_rows, a1_x
+            degree = min(AXIAL_FITS[self.axial_fit], len(a1_x) - 1)
+        int_a1, int_xa1 = self._axial_functionals(np.array(A_x), degree, half)
+        P = np.array(A_rows)
+        F_y = -math.pi * v.radius * (int_a1 @ P)
+        M_z = -math.pi * v.radius * (int_xa1 @ P)
+        W = np.zeros((6, self.n))
+        W[1], W[5] = F_y, M_z
+        if b1_x:
+            deg_b = min(1, len(b1_x) - 1)
+            int_b1, int_xb1 = self._axial_functionals(np.array(b1_x), deg_b, half)
+            Q = np.array(b1_rows)
+            W[2] = -math.pi * v.radius * (int_b1 @ Q)
+            W[4] = math.pi * v.radius * (int_xb1 @ Q)
+        return W, degree
+
+    @staticmethod
+    def _axial_functionals(xs: np.ndarray, degree: int, half: float) -> tuple[np.ndarray, np.ndarray]:
+        """Row vectors g, h with int a(x) dx = g @ a_s and int x a(x) dx = h @ a_s over [-L/2, L/2],
+        where a_s are the values at stations xs and a(x) is their least-squares polynomial."""
+        s = xs / half                                   # scaled station, in [-1, 1]
+        V = np.vander(s, degree + 1, increasing=True)   # a(x) = sum c_k s^k
+        fit = np.linalg.pinv(V)                         # c = fit @ a_s
+        k = np.arange(degree + 1)
+        mom0 = np.where(k % 2 == 0, 2.0 / (k + 1), 0.0)     # int_{-1}^{1} s^k ds
+        mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)     # int_{-1}^{1} s^(k+1) ds
+        return half * (mom0 @ fit), half * half * (mom1 @ fit)
+
+    def estimate(self, readings: np.ndarray, valid: np.ndarray | None = None,
+                 variance: np.ndarray | None = None, hydrostatic: np.ndarray | None = None) -> FusionResult:
+        """Wrench from one sample of all modules. Invalid modules (valid False) are left out; their
+        readings may be NaN. Raises ValueError naming what is wrong with the input."""
+        p = np.asarray(readings, dtype=float)
+        if p.ndim != 1 or p.size != self.n:
+            raise ValueError(f"readings: expected {self.n} modules, got shape {p.shape}")
+        if valid is None:
+            check_readings(p, self.n)
+            mask = None
+            used = self.n
+        else:
+            mask = np.asarray(valid, dtype=bool)
+            if mask.shape != (self.n,):
+                raise ValueError(f"valid: expected {self.n} flags, got shape {mask.shape}")
+            check_readings(p[mask], int(mask.sum()), "readings of valid modules")
+            p = np.where(mask, p, 0.0)
+            used = int(mask.sum())
+        W, degree = self.weights(mask)
+        head = self.hydrostatic if hydrostatic is None else hydrostatic
+        wrench = W @ (p - head)
+        if variance is None:
+            var = np.full(self.n, self.vehicle.sensor.noise_std ** 2)
+        else:
+            var = np.asarray(variance, dtype=float)
+            if var.shape != (self.n,):
+                raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
+            var = np.where(np.isfinite(var) if mask is None else mask & np.isfinite(var), var, 0.0)
+        cov = (W * var) @ W.T
+        for i in (0, 3):   # surge force and roll moment: not sensed by a cylinder's pressure
+            cov[i, i] = _UNOBSERVED
+        return FusionResult(wrench, cov, used, degree)

@@ -1,0 +1,42 @@
+"""The one place where the letter's Fossen notation meets REP-103.
+
+The letter writes eta = [x, y, psi] (inertial) and nu = [u, v, r] (body) with eta_dot = J(eta) nu
+(eq. 1b). We use odom (x east, y north, z up) for eta and base_link (x forward, y left, z up) for
+nu, with psi counter-clockwise from odom x. Both are right-handed in the plane with psi turning x
+towards y, so eq. 1-9 hold unchanged; only the out-of-plane axes (z up, not down) differ from
+Fossen's NED/FRD, which matters for heave and pitch (see ll_fusion.core.fusion).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def J(psi: float) -> np.ndarray:
+    """Velocity transformation body -> inertial for the planar case (letter eq. 1b)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_to_quaternion(psi: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation psi about z, as geometry_msgs/Quaternion orders them."""
+    return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
+
+
+def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Yaw of a quaternion (ZYX convention); exact inverse of yaw_to_quaternion up to rounding."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def through_message(eta: np.ndarray) -> np.ndarray:
+    """eta as a node receives it after a round trip through nav_msgs/Odometry (yaw as a quaternion).
+
+    The offline loop calls this so that it does the same arithmetic as the node graph."""
+    q = yaw_to_quaternion(float(eta[2]))
+    return np.array([float(eta[0]), float(eta[1]), quaternion_to_yaw(*q)])

@@ -1,0 +1,239 @@
+"""The vehicle description: one YAML file, loaded and validated here, read by every node and script.
+
+Everything is SI. See ``config/cephalobot.yaml`` for the frames and the meaning of each value.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+CONFIG_NAME = "cephalobot.yaml"
+
+
+class VehicleConfigError(ValueError):
+    """The vehicle YAML is missing a value, or a value is out of its range."""
+
+
+@dataclass(frozen=True)
+class Thruster:
+    name: str
+    position: tuple[float, float]   # point of action in base_link [m]
+    direction: tuple[float, float]  # unit force direction in base_link
+    min: float                      # [N]
+    max: float                      # [N]
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    full_scale: float   # [Pa]
+    resolution: float   # [Pa]
+    noise_std: float    # [Pa]
+    bias_std: float     # [Pa]
+    rate: float         # [Hz]
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    mass: float
+    inertia_z: float
+    X_udot: float
+    Y_vdot: float
+    N_rdot: float
+    diameter: float
+    length: float
+    depth: float
+    surge_drag_coefficient: float
+    crossflow_drag_factor: float
+    rho: float
+    nu_water: float
+    g: float
+    p_atm: float
+    module_ids: np.ndarray        # (18,) uint16
+    module_x: np.ndarray          # (18,) axial station [m]
+    module_azimuth: np.ndarray    # (18,) [rad]
+    reference_x: float
+    reference_azimuth: float      # [rad]
+    sensor: SensorSpec
+    thrusters: tuple[Thruster, ...]
+    source: str = field(default="", compare=False)
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * self.diameter
+
+    @property
+    def n_modules(self) -> int:
+        return int(self.module_x.size)
+
+    def port_positions(self) -> np.ndarray:
+        """(n, 3) port positions in base_link [m]: x, R cos(alpha), R sin(alpha)."""
+        r = self.radius
+        return np.column_stack([self.module_x, r * np.cos(self.module_azimuth),
+                                r * np.sin(self.module_azimuth)])
+
+    def reference_position(self) -> np.ndarray:
+        r = self.radius
+        return np.array([self.reference_x, r * math.cos(self.reference_azimuth),
+                         r * math.sin(self.reference_azimuth)])
+
+    @property
+    def thruster_names(self) -> list[str]:
+        return [t.name for t in self.thrusters]
+
+    def thruster_matrix(self) -> np.ndarray:
+        """B (3 x n_thrusters): body wrench [X, Y, N] = B @ thrust (N)."""
+        cols = []
+        for t in self.thrusters:
+            (px, py), (dx, dy) = t.position, t.direction
+            cols.append([dx, dy, px * dy - py * dx])
+        return np.array(cols, dtype=float).T
+
+    def thruster_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return (np.array([t.min for t in self.thrusters]), np.array([t.max for t in self.thrusters]))
+
+
+def default_config_path() -> Path:
+    """The installed share/ll_sensors/config file when a colcon install is on AMENT_PREFIX_PATH,
+    else the file in the source tree next to this package."""
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        candidate = Path(prefix) / "share" / "ll_sensors" / "config" / CONFIG_NAME
+        if candidate.is_file():
+            return candidate
+    return Path(__file__).resolve().parents[2] / "config" / CONFIG_NAME
+
+
+def _get(tree: Mapping[str, Any], dotted: str) -> Any:
+    node: Any = tree
+    for key in dotted.split("."):
+        if not isinstance(node, Mapping) or key not in node:
+            raise VehicleConfigError(f"vehicle config: missing value '{dotted}'")
+        node = node[key]
+    return node
+
+
+def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True,
+            nonnegative: bool = False) -> float:
+    raw = _get(tree, dotted)
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise VehicleConfigError(f"vehicle config: '{dotted}' must be a number, got {raw!r}")
+    value = float(raw)
+    if not math.isfinite(value):
+        raise VehicleConfigError(f"vehicle config: '{dotted}' must be finite, got {raw!r}")
+    if positive and not nonnegative and value <= 0.0:
+        raise VehicleConfigError(f"vehicle config: '{dotted}' must be > 0, got {value}")
+    if nonnegative and value < 0.0:
+        raise VehicleConfigError(f"vehicle config: '{dotted}' must be >= 0, got {value}")
+    return value
+
+
+def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicle:
+    """Build and validate a Vehicle from the parsed YAML tree; every error names the value."""
+    if not isinstance(tree, Mapping):
+        raise VehicleConfigError(f"vehicle config {source}: top level must be a mapping")
+    mass = _number(tree, "vehicle.mass")
+    diameter = _number(tree, "vehicle.hull_diameter")
+    rho = _number(tree, "water.density")
+    if "hull_length" in (tree.get("vehicle") or {}):
+        length = _number(tree, "vehicle.hull_length")
+    else:  # neutral buoyancy: rho * pi * R^2 * L = m (DESIGN.md)
+        length = mass / (rho * math.pi * (0.5 * diameter) ** 2)
+
+    modules = _get(tree, "lateral_line.modules")
+    if not isinstance(modules, Mapping) or not modules:
+        raise VehicleConfigError("vehicle config: 'lateral_line.modules' must map module_id -> [x, azimuth_deg]")
+    ids, xs, azs = [], [], []
+    for key in sorted(modules, key=lambda k: int(k)):
+        val = modules[key]
+        if (not isinstance(val, (list, tuple)) or len(val) != 2
+                or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in val)):
+            raise VehicleConfigError(f"vehicle config: module {key} must be [x_m, azimuth_deg], got {val!r}")
+        if abs(val[0]) > 0.5 * length:
+            raise VehicleConfigError(f"vehicle config: module {key} x={val[0]} lies off the hull (|x| > L/2 = {0.5 * length:.4f})")
+        ids.append(int(key))
+        xs.append(float(val[0]))
+        azs.append(math.radians(float(val[1])))
+    if len(set(ids)) != len(ids) or min(ids) < 0 or max(ids) > 65535:
+        raise VehicleConfigError("vehicle config: module ids must be distinct integers in 0..65535")
+
+    sensor = SensorSpec(
+        full_scale=_number(tree, "lateral_line.sensor.full_scale"),
+        resolution=_number(tree, "lateral_line.sensor.resolution", nonnegative=True),
+        noise_std=_number(tree, "lateral_line.sensor.noise_std", nonnegative=True),
+        bias_std=_number(tree, "lateral_line.sensor.bias_std", nonnegative=True),
+        rate=_number(tree, "lateral_line.sensor.rate"),
+    )
+
+    raw_thrusters = _get(tree, "thrusters")
+    if not isinstance(raw_thrusters, list) or not raw_thrusters:
+        raise VehicleConfigError("vehicle config: 'thrusters' must be a non-empty list")
+    thrusters = []
+    for i, t in enumerate(raw_thrusters):
+        if not isinstance(t, Mapping):
+            raise VehicleConfigError(f"vehicle config: thrusters[{i}] must be a mapping")
+        name = t.get("name")
+        if not isinstance(name, str) or not name:
+            raise VehicleConfigError(f"vehicle config: thrusters[{i}] needs a name")
+        sub = {"t": t}
+        pos = _get(sub, "t.position")
+        direction = _get(sub, "t.direction")
+        for label, vec in (("position", pos), ("direction", direction)):
+            if (not isinstance(vec, (list, tuple)) or len(vec) != 2
+                    or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vec)):
+                raise VehicleConfigError(f"vehicle config: thruster '{name}' {label} must be [x, y]")
+        norm = math.hypot(*direction)
+        if abs(norm - 1.0) > 1e-6:
+            raise VehicleConfigError(f"vehicle config: thruster '{name}' direction must be a unit vector, |d| = {norm}")
+        lo = _number(sub, "t.min", positive=False)
+        hi = _number(sub, "t.max")
+        if lo >= hi:
+            raise VehicleConfigError(f"vehicle config: thruster '{name}' needs min < max, got {lo} >= {hi}")
+        thrusters.append(Thruster(name, (float(pos[0]), float(pos[1])),
+                                  (float(direction[0]), float(direction[1])), lo, hi))
+    if len({t.name for t in thrusters}) != len(thrusters):
+        raise VehicleConfigError("vehicle config: thruster names must be distinct")
+
+    ref = _get(tree, "lateral_line.reference_port")
+    return Vehicle(
+        mass=mass,
+        inertia_z=_number(tree, "vehicle.inertia_z"),
+        X_udot=_number(tree, "vehicle.added_mass.X_udot", nonnegative=True),
+        Y_vdot=_number(tree, "vehicle.added_mass.Y_vdot", nonnegative=True),
+        N_rdot=_number(tree, "vehicle.added_mass.N_rdot", nonnegative=True),
+        diameter=diameter,
+        length=length,
+        depth=_number(tree, "vehicle.depth", nonnegative=True),
+        surge_drag_coefficient=_number(tree, "vehicle.surge_drag_coefficient", nonnegative=True),
+        crossflow_drag_factor=_number(tree, "vehicle.crossflow_drag_factor", nonnegative=True),
+        rho=rho,
+        nu_water=_number(tree, "water.kinematic_viscosity"),
+        g=_number(tree, "water.gravity"),
+        p_atm=_number(tree, "water.atmospheric_pressure", nonnegative=True),
+        module_ids=np.array(ids, dtype=np.uint16),
+        module_x=np.array(xs),
+        module_azimuth=np.array(azs),
+        reference_x=_number({"r": ref}, "r.x", positive=False),
+        reference_azimuth=math.radians(_number({"r": ref}, "r.azimuth_deg", positive=False)),
+        sensor=sensor,
+        thrusters=tuple(thrusters),
+        source=source,
+    )
+
+
+def load_vehicle(path: str | os.PathLike[str] | None = None) -> Vehicle:
+    """Load and validate the vehicle YAML (default: :func:`default_config_path`)."""
+    p = Path(path) if path else default_config_path()
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise VehicleConfigError(f"vehicle config: cannot read {p}: {exc.strerror}") from exc
+    try:
+        tree = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise VehicleConfigError(f"vehicle config {p}: not valid YAML: {exc}") from exc
+    return vehicle_from_dict(tree, source=str(p))

@@ -1,0 +1,153 @@
+"""3-DOF vehicle dynamics of eq. 6 with the hull pressure of eq. 17, integrated with RK4.
+
+    M_RB nu_dot + C_RB(nu) nu = tau_c + tau_hyd + tau_dist          (eq. 6, forces acting on the hull)
+
+tau_hyd is the integral of the eq. 17 pressure over the hull (sway, yaw) plus the axial model
+(surge, which the lateral line does not sense). Its added-mass part depends on the vehicle's own
+acceleration, -mu (v_dot + r_dot xi) per unit length, so it is moved to the left-hand side: the
+mass matrix becomes M = M_RB + M_A with M_A = diag(X_udot, Y_vdot, Y_vdot L^2 / 12) exactly
+(the strip integral of eq. 17), and nu_dot is solved for, not iterated. tau_dist holds the
+added-mass Coriolis terms of the letter's C(nu) (with relative velocities), which no pressure
+term of eq. 17 represents.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ll_sensors.core.vehicle import Vehicle
+
+from .flow import Flow
+from .hydro import gauss_sections, white_cd_v_abs_v
+
+STATE_SIZE = 6  # [x, y, psi, u, v, r]
+
+
+class Derivative(NamedTuple):
+    state_dot: np.ndarray   # (6,)
+    nu_dot: np.ndarray      # (3,) [u_dot, v_dot, r_dot]
+    tau_hyd: np.ndarray     # (3,) hydrodynamic [X, Y, N] acting on the hull, added mass included
+
+
+@dataclass
+class DynamicsOptions:
+    n_sections: int = 20      # Gauss points along the hull for the eq. 12/14 integrals
+    hydrodynamics: bool = True  # False: a rigid body in vacuum (eq. 1)
+
+
+class VehicleDynamics:
+    def __init__(self, vehicle: Vehicle, flow: Flow, options: DynamicsOptions | None = None) -> None:
+        self.vehicle = vehicle
+        self.flow = flow
+        self.options = options or DynamicsOptions()
+        v = vehicle
+        self.xi, self.w = gauss_sections(v.length, self.options.n_sections)
+        self.w_xi = self.w * self.xi
+        self._wq = np.column_stack((self.w, self.w_xi))
+        self._buf = np.empty((5, self.xi.size))
+        self.mu = v.Y_vdot / v.length          # sway added mass per unit length [kg/m]
+        # drag per length = k (1/2) rho D C_D V|V| (eq. 13/16; k = crossflow_drag_factor)
+        self.rhoR = v.crossflow_drag_factor * v.rho * v.radius
+        self.axial_drag = 0.5 * v.rho * v.surge_drag_coefficient * math.pi * v.radius**2
+        m = v.mass
+        if self.options.hydrodynamics:
+            s1 = float(self.mu * self.w_xi.sum())            # 0 for a symmetric hull
+            s2 = float(self.mu * np.dot(self.w_xi, self.xi))  # Y_vdot L^2 / 12
+            M = np.array([[m + v.X_udot, 0.0, 0.0], [0.0, m + self.mu * v.length, s1],
+                          [0.0, s1, v.inertia_z + s2]])
+        else:
+            M = np.diag([m, m, v.inertia_z])
+        self.M = M
+        self.M_A = M - np.diag([m, m, v.inertia_z])
+        self.M_inv = np.linalg.inv(M)
+
+    def section_flow(self, t: float, state: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Water velocity relative to the hull at stations xi, in base_link, and the rate of change
+        of the water's part as the section moves through the field:
+        (V, dWy, Wx, dWx): V = W_y - v - r xi; dV/dt = dWy - v_dot - r_dot xi."""
+        x, y, psi, u, v, r = state
+        c, s = math.cos(psi), math.sin(psi)
+        xd, yd = c * u - s * v, s * u + c * v
+        xic, xis = xi * c, xi * s
+        uf, vf, du, dv = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
+        Wx = c * uf + s * vf
+        Wy = c * vf - s * uf
+        dWx = c * du + s * dv + r * Wy
+        dWy = c * dv - s * du - r * Wx
+        return Wy - (v + r * xi), dWy, Wx, dWx
+
+    def state_forces(self, t: float, state: np.ndarray, extra_xi: np.ndarray | None = None):
+        """The right-hand side of M nu_dot = tau_c + rhs that depends on (t, state) only, and the
+        acceleration-free part of the hydrodynamic wrench [X, Y, N] (the hull integrals).
+        With extra_xi, also section_flow's (V, dWy) at those stations, from the same flow call."""
+        x, y, psi, u, v, r = state
+        veh = self.vehicle
+        m = veh.mass
+        if not self.options.hydrodynamics:
+            forces = np.array([m * v * r, -m * u * r, 0.0]), np.zeros(3)
+            if extra_xi is None:
+                return forces
+            return forces, (np.zeros_like(extra_xi), np.zeros_like(extra_xi))
+        c, s = math.cos(psi), math.sin(psi)
+        xd, yd = c * u - s * v, s * u + c * v
+        n = self.xi.size
+        xi = self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi))
+        xic, xis = xi * c, xi * s
+        uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
+        V_all = (c * vf_all - s * uf_all) - (v + r * xi)   # relative sway flow (as section_flow)
+        uf, vf, du, dv, V = uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], V_all[:n]
+        drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
+        # All hull integrals at once: rows . [w, w*xi] (Gauss quadrature over -L/2..L/2).
+        buf = self._buf
+        buf[0], buf[1], buf[2], buf[3], buf[4] = uf, vf, du, dv, drag
+        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = buf @ self._wq
+        Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
+        Wy_int = c * Iv - s * Iu
+        # Per length: rhoR C_D V|V| (eq. 14 with (1/2) rho D) + mu dWy/dt (added mass of the water's motion, eq. 17).
+        Y_s = self.rhoR * Id + self.mu * (c * Idv - s * Idu - r * Wx_int)
+        N_s = self.rhoR * Ixd + self.mu * (c * Ixdv - s * Ixdu - r * Wx_xint)
+        inv_L = 1.0 / veh.length
+        wx_mean = Wx_int * inv_L                       # mean axial water velocity
+        wy_mean = Wy_int * inv_L                       # mean sway water velocity
+        dWx_mean = (c * Idu + s * Idv + r * Wy_int) * inv_L
+        U_rel = wx_mean - u
+        X_s = self.axial_drag * U_rel * abs(U_rel) + veh.X_udot * dWx_mean
+        # tau_dist: added-mass Coriolis of the letter's C(nu), with Fossen's relative velocities.
+        u_r, v_r = u - wx_mean, v - wy_mean
+        rhs = np.array([X_s + m * v * r + veh.Y_vdot * v_r * r,
+                        Y_s - m * u * r - veh.X_udot * u_r * r,
+                        N_s - (veh.Y_vdot * v_r * u - veh.X_udot * u_r * v)])
+        forces = rhs, np.array([X_s, Y_s, N_s])
+        if extra_xi is None:
+            return forces
+        Wx_e = c * uf_all[n:] + s * vf_all[n:]
+        dWy_e = c * dv_all[n:] - s * du_all[n:] - r * Wx_e
+        return forces, (V_all[n:], dWy_e)
+
+    def derivative(self, t: float, state: np.ndarray, tau_c: np.ndarray,
+                   forces: tuple[np.ndarray, np.ndarray] | None = None) -> Derivative:
+        """State derivative; `forces` may pass state_forces(t, state) when already computed."""
+        rhs, hyd = forces if forces is not None else self.state_forces(t, state)
+        nu_dot = self.M_inv @ (rhs + tau_c)
+        c, s = math.cos(state[2]), math.sin(state[2])
+        u, v, r = state[3], state[4], state[5]
+        state_dot = np.array([c * u - s * v, s * u + c * v, r, nu_dot[0], nu_dot[1], nu_dot[2]])
+        return Derivative(state_dot, nu_dot, hyd - self.M_A @ nu_dot)
+
+    def rk4_step(self, t: float, state: np.ndarray, tau_c: np.ndarray, h: float,
+                 forces0: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """One classical Runge-Kutta step of length h with tau_c held (zero-order hold).
+        forces0: state_forces(t, state) if the caller has it (saves one evaluation)."""
+        f = self.derivative
+        k1 = f(t, state, tau_c, forces0).state_dot
+        k2 = f(t + 0.5 * h, state + (0.5 * h) * k1, tau_c).state_dot
+        k3 = f(t + 0.5 * h, state + (0.5 * h) * k2, tau_c).state_dot
+        k4 = f(t + h, state + h * k3, tau_c).state_dot
+        return state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def kinetic_energy(self, state: np.ndarray) -> float:
+        nu = state[3:]
+        return 0.5 * float(nu @ self.M @ nu)

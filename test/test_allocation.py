@@ -1,0 +1,62 @@
+"""Thruster allocation: never beyond the limits, exact on feasible wrenches, optimal otherwise."""
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from ll_control.core.allocation import ThrusterAllocator
+
+
+@pytest.fixture(scope="module")
+def alloc(vehicle):
+    return ThrusterAllocator(vehicle.thruster_matrix(), *vehicle.thruster_limits())
+
+
+def test_never_exceeds_the_limits(alloc, vehicle):
+    lo, hi = vehicle.thruster_limits()
+    rng = np.random.default_rng(0)
+    for scale in (1.0, 10.0, 1000.0):
+        for tau in rng.normal(0, scale, (300, 3)):
+            u = alloc.solve(tau).thrust
+            assert np.all(u >= lo - 1e-12) and np.all(u <= hi + 1e-12)
+            assert np.all(np.abs(u) <= 10.0 + 1e-12)
+
+
+def test_meets_every_feasible_wrench_exactly(alloc, vehicle):
+    lo, hi = vehicle.thruster_limits()
+    B = vehicle.thruster_matrix()
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        u_true = rng.uniform(lo, hi)          # any thrust vector within limits -> a feasible wrench
+        tau = B @ u_true
+        a = alloc.solve(tau)
+        np.testing.assert_allclose(a.achieved, tau, atol=1e-6)
+        assert not a.saturated
+
+
+def test_optimal_against_scipy_on_infeasible_wrenches(alloc, vehicle):
+    B = vehicle.thruster_matrix()
+    lo, hi = vehicle.thruster_limits()
+    lam = 1e-9
+    A = np.vstack([B, np.sqrt(lam) * np.eye(5)])
+    rng = np.random.default_rng(2)
+    for tau in rng.normal(0, 25, (200, 3)):
+        a = alloc.solve(tau)
+        ref = lsq_linear(A, np.concatenate([tau, np.zeros(5)]), bounds=(lo, hi), method="bvls", tol=1e-14)
+        cost = lambda u: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)
+        assert cost(a.thrust) <= cost(ref.x) + 1e-9
+
+
+def test_least_effort_vrt_pairs_do_not_fight(alloc):
+    a = alloc.solve(np.array([0.0, 6.0, 0.0]))
+    np.testing.assert_allclose(a.thrust, [0.0, 3.0, 0.0, 3.0, 0.0], atol=1e-6)
+    a = alloc.solve(np.array([2.0, 0.0, 1.5]))     # pure yaw: bow to port, stern to starboard
+    np.testing.assert_allclose(a.thrust, [2.0, 2.5, 0.0, 0.0, 2.5], atol=1e-6)
+
+
+def test_saturation_is_reported_and_bad_input_refused(alloc):
+    a = alloc.solve(np.array([0.0, 35.0, 0.0]))
+    assert a.saturated and a.achieved[1] == pytest.approx(20.0)
+    with pytest.raises(ValueError, match="finite"):
+        alloc.solve(np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="3 finite"):
+        alloc.solve(np.zeros(4))

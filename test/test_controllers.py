@@ -1,0 +1,92 @@
+"""Control laws: regressors, signs, and convergence with no background flow and no noise."""
+import math
+
+import numpy as np
+import pytest
+
+from lltools.experiment import Scenario, position_metrics, run_offline
+from ll_control.core.controllers import (BASELINE_PARAMETERS, PdGains, RiseGains, baseline_regressor,
+                                         desired_body_velocity, make_controller, rigid_body_regressor)
+from ll_control.core.trajectory import Reference, SineSway
+
+QUIET = dict(noise_std=0.0, bias_std=0.0, resolution=0.0)
+
+
+def test_regressors_reproduce_the_model():
+    rng = np.random.default_rng(0)
+    m, Iz, Xu, Yv, Nr = 16.0, 2.27, 0.52, 1.97, 0.0021
+    for _ in range(20):
+        nu, nud = rng.normal(size=3), rng.normal(size=3)
+        u, v, r = nu
+        M_rb, C_rb = np.diag([m, m, Iz]), np.array([[0, 0, -m * v], [0, 0, m * u], [m * v, -m * u, 0]])
+        np.testing.assert_allclose(rigid_body_regressor(nu, nud) @ [m, Iz], M_rb @ nud + C_rb @ nu, atol=1e-12)
+        theta = np.array([m, Iz, Xu, Yv, Nr, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+        C = np.array([[0, 0, -m * v - Yv * v], [0, 0, m * u + Xu * u], [m * v + Yv * v, -m * u - Xu * u, 0]])
+        expected = np.diag([m + Xu, m + Yv, Iz + Nr]) @ nud + C @ nu + [1 * u, 2 * v, 3 * r] \
+            + [4 * abs(u) * u, 5 * abs(v) * v, 6 * abs(r) * r]
+        np.testing.assert_allclose(baseline_regressor(nu, nud) @ theta, expected, atol=1e-12)
+    assert len(BASELINE_PARAMETERS) == 11
+
+
+def test_desired_body_velocity_matches_finite_difference():
+    traj = SineSway(heading=0.3)
+    ref = traj(2.0)
+    rot = Reference(ref.eta, ref.eta_dot + [0, 0, 0.4], ref.eta_ddot)
+    nu, nud = desired_body_velocity(rot)
+    h = 1e-6
+    shift = lambda dt: Reference(rot.eta + dt * rot.eta_dot, rot.eta_dot + dt * rot.eta_ddot, rot.eta_ddot)
+    num = (desired_body_velocity(shift(h))[0] - desired_body_velocity(shift(-h))[0]) / (2 * h)
+    np.testing.assert_allclose(nud, num, atol=1e-6)
+
+
+def test_feedback_pushes_towards_the_reference(vehicle):
+    ref = Reference(np.array([1.0, 0.0, math.pi / 2]), np.zeros(3), np.zeros(3))
+    eta, nu = np.array([0.0, 0.0, math.pi / 2]), np.zeros(3)
+    for name in ("rise_ll", "rise_baseline", "pd_ll"):
+        c = make_controller(name, vehicle, 0.01)
+        tau = c.update(ref, eta, nu, np.zeros(3)).tau
+        # the target is east; heading north, east is starboard (-y of base_link)
+        assert tau[1] < 0 and abs(tau[0]) < 1e-9
+
+
+def test_lateral_line_wrench_is_cancelled_and_baseline_ignores_it(vehicle):
+    ref = Reference(np.array([0.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+    ll = np.array([0.0, 5.0, 0.3])
+    for name, sign in (("rise_ll", -1.0), ("pd_ll", -1.0)):
+        c = make_controller(name, vehicle, 0.01)
+        np.testing.assert_allclose(c.update(ref, np.zeros(3), np.zeros(3), ll).tau, sign * ll)
+    c = make_controller("rise_baseline", vehicle, 0.01)
+    np.testing.assert_allclose(c.update(ref, np.zeros(3), np.zeros(3), None).tau, 0.0)
+    with pytest.raises(ValueError, match="needs the lateral-line"):
+        make_controller("rise_ll", vehicle, 0.01).update(ref, np.zeros(3), np.zeros(3), None)
+
+
+def test_invalid_settings_are_refused(vehicle):
+    with pytest.raises(ValueError, match="unknown controller 'mpc'"):
+        make_controller("mpc", vehicle, 0.01)
+    from ll_control.core.controllers import ControllerSettings
+    with pytest.raises(ValueError, match="K_s"):
+        make_controller("rise_ll", vehicle, 0.01, ControllerSettings(rise=RiseGains(K_s=-1.0)))
+    with pytest.raises(ValueError, match="K_p"):
+        make_controller("pd_ll", vehicle, 0.01, ControllerSettings(pd=PdGains(K_p=(1.0, float("nan"), 1.0))))
+    with pytest.raises(ValueError, match="half_period"):
+        SineSway(half_period=0.0)
+
+
+@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline", "pd_ll"])
+def test_all_three_converge_to_a_setpoint_without_flow_or_noise(name):
+    """Still water, perfect sensors, a setpoint 0.5 m away: every law regulates to it (the letter,
+    Sec. V: PD reaches a setpoint, though it only bounds a tracking error)."""
+    sc = Scenario(duration=40.0, flow="none", sensor_overrides=QUIET, trajectory=SineSway(amplitude=0.0),
+                  start="rest").with_()
+    sc = sc.with_(initial_override=(0.5, -0.3, math.pi / 2 + 0.2, 0.0, 0.0, 0.0))
+    rec = run_offline(name, sc)
+    final = np.abs(rec["eta_d"][-1] - rec["eta"][-1])
+    assert final.max() < 2e-3, final
+
+
+@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline"])
+def test_robust_laws_track_the_sine_without_flow(name):
+    rec = run_offline(name, Scenario(duration=40.0, flow="none", sensor_overrides=QUIET))
+    e = np.hypot(*(rec["eta_d"][-1000:, :2] - rec["eta"][-1000:, :2]).T)
+    assert e.max() < 5e-3

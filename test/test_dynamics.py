@@ -1,0 +1,92 @@
+"""Eq. 6 with RK4: energy, the exact added-mass solve, convergence, kinematics."""
+import math
+
+import numpy as np
+import pytest
+
+from ll_sim.core.dynamics import DynamicsOptions, VehicleDynamics
+from ll_sim.core.flow import DoubleGyre, UniformFlow
+from ll_sim.core.simulator import SimConfig, Simulator
+
+
+def integrate(dyn, state, tau, h, T):
+    t = 0.0
+    for _ in range(int(round(T / h))):
+        state = dyn.rk4_step(t, state, tau, h)
+        t += h
+    return state
+
+
+def test_energy_is_conserved_with_no_forces(vehicle):
+    """A rigid body in vacuum (eq. 1): C_RB is skew, so the kinetic energy stays put."""
+    dyn = VehicleDynamics(vehicle, UniformFlow(), DynamicsOptions(hydrodynamics=False))
+    s0 = np.array([0.0, 0.0, 0.3, 0.4, -0.2, 0.8])
+    s1 = integrate(dyn, s0, np.zeros(3), 0.01, 20.0)
+    assert dyn.kinetic_energy(s1) == pytest.approx(dyn.kinetic_energy(s0), rel=1e-9)
+
+
+def test_still_water_dissipates_and_added_mass_coriolis_does_no_work(vehicle):
+    dyn = VehicleDynamics(vehicle, UniformFlow())
+    s = np.array([0.0, 0.0, 0.3, 0.4, -0.2, 0.8])
+    energies = []
+    for k in range(500):
+        energies.append(dyn.kinetic_energy(s))
+        s = dyn.rk4_step(0.01 * k, s, np.zeros(3), 0.01)
+    assert np.all(np.diff(energies) < 0)
+
+
+def test_added_mass_is_in_the_mass_matrix(vehicle):
+    """From rest in still water a sway force F accelerates the hull at exactly F / (m + Y_vdot),
+    and the pressure the hull feels is the added-mass reaction -Y_vdot * v_dot."""
+    dyn = VehicleDynamics(vehicle, UniformFlow())
+    d = dyn.derivative(0.0, np.zeros(6), np.array([0.0, 5.0, 0.0]))
+    assert d.nu_dot[1] == pytest.approx(5.0 / (vehicle.mass + vehicle.Y_vdot), rel=1e-12)
+    assert d.tau_hyd[1] == pytest.approx(-vehicle.Y_vdot * d.nu_dot[1], rel=1e-12)
+    d = dyn.derivative(0.0, np.zeros(6), np.array([0.0, 0.0, 1.0]))
+    assert d.nu_dot[2] == pytest.approx(1.0 / (vehicle.inertia_z + vehicle.Y_vdot * vehicle.length**2 / 12), rel=1e-9)
+    d = dyn.derivative(0.0, np.zeros(6), np.array([3.0, 0.0, 0.0]))
+    assert d.nu_dot[0] == pytest.approx(3.0 / (vehicle.mass + vehicle.X_udot), rel=1e-12)
+
+
+def test_rk4_is_fourth_order(vehicle):
+    """On a smooth problem (a uniform current that never reverses relative to the hull, so no
+    |V| kink) halving the step cuts the error by about 2^4."""
+    dyn = VehicleDynamics(vehicle, UniformFlow(u0=0.4, v0=0.1))
+    s0 = np.array([0.3, 0.0, math.pi / 2, 0.0, 0.0, 0.3])
+    tau = np.array([1.0, 2.0, 0.5])
+    ref = integrate(dyn, s0, tau, 0.0025, 4.0)
+    e1 = np.abs(integrate(dyn, s0, tau, 0.1, 4.0) - ref).max()
+    e2 = np.abs(integrate(dyn, s0, tau, 0.05, 4.0) - ref).max()
+    assert 14 < e1 / e2 < 20
+
+
+def test_kinematics_eq_1b(vehicle):
+    """Heading north, a body sway velocity to port (+v) moves the vehicle west (-x in odom)."""
+    dyn = VehicleDynamics(vehicle, UniformFlow(), DynamicsOptions(hydrodynamics=False))
+    d = dyn.derivative(0.0, np.array([0, 0, math.pi / 2, 0.0, 0.5, 0.0]), np.zeros(3))
+    np.testing.assert_allclose(d.state_dot[:3], [-0.5, 0.0, 0.0], atol=1e-15)
+
+
+def test_simulator_clock_and_thrust_limits(vehicle):
+    sim = Simulator(vehicle, DoubleGyre(), SimConfig(control_period=0.01))
+    sim.set_thrust(np.array([50.0, 50.0, -5.0, 0.0, 0.0]))
+    np.testing.assert_allclose(sim.tau_c(), [10.0, 10.0, 3.0])  # clipped to +-10 N / [0, 10] N
+    for _ in range(3):
+        sim.step()
+    assert sim.t_ns == 30_000_000
+    with pytest.raises(ValueError, match="thrust"):
+        sim.set_thrust(np.array([np.nan, 0, 0, 0, 0]))
+    with pytest.raises(ValueError, match="initial_state"):
+        Simulator(vehicle, DoubleGyre(), SimConfig(initial_state=(0, 0, 0)))
+
+
+def test_substeps_converge(vehicle):
+    """The sample is the same to ~1e-9 whether a 10 ms period is one RK4 step or four."""
+    out = []
+    for n in (1, 4):
+        sim = Simulator(vehicle, DoubleGyre(), SimConfig(substeps=n, initial_state=(0, 0, math.pi / 2, 0, 0.3, 0)))
+        sim.set_thrust(np.array([0.0, 4.0, 0.0, 0.0, 2.0]))
+        for _ in range(200):
+            sim.step()
+        out.append(sim.sample().state)
+    np.testing.assert_allclose(out[0], out[1], atol=1e-9)

@@ -1,0 +1,68 @@
+"""The double gyre of eq. 18: divergence-free, consistent with its stream function, and the
+derivatives the hull model needs are the true ones."""
+import math
+
+import numpy as np
+import pytest
+
+from ll_sim.core.flow import DoubleGyre, UniformFlow, make_flow
+
+RNG = np.random.default_rng(7)
+X = RNG.uniform(-1.5, 1.5, 200)
+Y = RNG.uniform(-1.0, 1.0, 200)
+TIMES = [0.0, 0.7, 2.3, 11.1]
+
+
+@pytest.mark.parametrize("t", TIMES)
+def test_velocity_is_the_curl_of_the_stream_function(t):
+    g, h = DoubleGyre(), 1e-6
+    f = g.sample(X, Y, t)
+    dphi_dy = (g.stream_function(X, Y + h, t) - g.stream_function(X, Y - h, t)) / (2 * h)
+    dphi_dx = (g.stream_function(X + h, Y, t) - g.stream_function(X - h, Y, t)) / (2 * h)
+    np.testing.assert_allclose(f.u, -dphi_dy, atol=1e-8)
+    np.testing.assert_allclose(f.v, dphi_dx, atol=1e-8)
+
+
+@pytest.mark.parametrize("t", TIMES)
+def test_divergence_free(t):
+    f = DoubleGyre().sample(X, Y, t)
+    np.testing.assert_allclose(f.u_x + f.v_y, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("t", TIMES)
+def test_derivatives_match_finite_differences(t):
+    g, h = DoubleGyre(), 1e-6
+    f = g.sample(X, Y, t)
+    for name, (dx, dy, dt) in {"x": (h, 0, 0), "y": (0, h, 0), "t": (0, 0, h)}.items():
+        fp, fm = g.sample(X + dx, Y + dy, t + dt), g.sample(X - dx, Y - dy, t - dt)
+        np.testing.assert_allclose(getattr(f, f"u_{name}"), (fp.u - fm.u) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(getattr(f, f"v_{name}"), (fp.v - fm.v) / (2 * h), atol=1e-7)
+
+
+def test_rate_along_moving_points_is_the_material_rate():
+    g = DoubleGyre()
+    xd, yd = RNG.normal(0, 0.3, X.size), RNG.normal(0, 0.3, X.size)
+    for t in TIMES:
+        f = g.sample(X, Y, t)
+        u, v, du, dv = g.along(X, Y, xd, yd, t)
+        np.testing.assert_allclose(u, f.u, atol=1e-15)
+        np.testing.assert_allclose(v, f.v, atol=1e-15)
+        np.testing.assert_allclose(du, f.u_t + f.u_x * xd + f.u_y * yd, atol=1e-13)
+        np.testing.assert_allclose(dv, f.v_t + f.v_x * xd + f.v_y * yd, atol=1e-13)
+
+
+def test_letter_parameters_and_values():
+    g = DoubleGyre()
+    assert (g.A, g.epsilon, g.omega) == (0.1, 0.3, 1.0)
+    # At t = 0, f = x: on y = 0 the flow is u = -pi A sin(pi x), purely along x (Fig. 4).
+    f = g.sample(np.array([0.5, -0.5, 0.0]), np.zeros(3), 0.0)
+    np.testing.assert_allclose(f.u, [-math.pi * 0.1, math.pi * 0.1, 0.0], atol=1e-15)
+    np.testing.assert_allclose(f.v, 0.0, atol=1e-15)
+
+
+def test_uniform_and_factory():
+    f = UniformFlow(0.2, -0.1).sample(X, Y, 1.0)
+    assert np.all(f.u == 0.2) and np.all(f.v == -0.1) and not f.u_x.any()
+    assert isinstance(make_flow("none"), UniformFlow)
+    with pytest.raises(ValueError, match="unknown flow"):
+        make_flow("gyre")

@@ -1,0 +1,121 @@
+"""The one geometry YAML, its validation, and the differential-pressure sensor model."""
+import copy
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import REPO
+from ll_sensors.core.frames import J, quaternion_to_yaw, through_message, wrap_angle, yaw_to_quaternion
+from ll_sensors.core.sensor_model import STATUS_OK, STATUS_SATURATED, DifferentialPressureSensors, check_readings
+from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle, vehicle_from_dict
+
+YAML = REPO / "src" / "ll_sensors" / "config" / "cephalobot.yaml"
+
+
+def tree():
+    return yaml.safe_load(YAML.read_text())
+
+
+def test_layout_of_the_letter(vehicle):
+    assert vehicle.n_modules == 18
+    assert vehicle.length == pytest.approx(16.0 / (1000 * math.pi * 0.075**2))   # neutral buoyancy, ~0.905 m
+    stations = {}
+    for x, a in zip(vehicle.module_x, np.degrees(vehicle.module_azimuth)):
+        stations.setdefault(round(x, 6), []).append(round(a) % 360)
+    rings = [sorted(v) for v in stations.values() if len(v) == 6]
+    pairs = [sorted(v) for v in stations.values() if len(v) == 2]
+    assert rings == [[0, 60, 120, 180, 240, 300]] * 2 and pairs == [[0, 180]] * 3
+    ports = vehicle.port_positions()
+    np.testing.assert_allclose(np.hypot(ports[:, 1], ports[:, 2]), vehicle.radius)
+    assert vehicle.thruster_names == ["propeller", "vrt_bow_port", "vrt_bow_starboard", "vrt_stern_port",
+                                      "vrt_stern_starboard"]
+    lo, hi = vehicle.thruster_limits()
+    assert hi.max() == 10.0 and lo.min() == -10.0
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("vehicle", "mass"), None, "missing value 'vehicle.mass'"),
+    (("vehicle", "mass"), -16.0, "'vehicle.mass' must be > 0"),
+    (("vehicle", "hull_diameter"), "wide", "'vehicle.hull_diameter' must be a number"),
+    (("water", "density"), 0.0, "'water.density' must be > 0"),
+    (("lateral_line", "sensor", "noise_std"), -1.0, "'lateral_line.sensor.noise_std' must be >= 0"),
+    (("lateral_line", "sensor", "full_scale"), float("nan"), "must be finite"),
+    (("vehicle", "added_mass", "Y_vdot"), None, "missing value 'vehicle.added_mass.Y_vdot'"),
+])
+def test_bad_values_are_refused_by_name(path, value, message):
+    t = tree()
+    node = t
+    for key in path[:-1]:
+        node = node[key]
+    if value is None:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    with pytest.raises(VehicleConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        vehicle_from_dict(t)
+
+
+def test_bad_modules_and_thrusters_are_refused():
+    t = tree()
+    t["lateral_line"]["modules"][3] = [2.0, 0.0]
+    with pytest.raises(VehicleConfigError, match="module 3 .* off the hull"):
+        vehicle_from_dict(t)
+    t = tree()
+    t["thrusters"][1]["min"] = 20.0
+    with pytest.raises(VehicleConfigError, match="vrt_bow_port.*min < max"):
+        vehicle_from_dict(t)
+    t = tree()
+    t["thrusters"][0]["direction"] = [2.0, 0.0]
+    with pytest.raises(VehicleConfigError, match="unit vector"):
+        vehicle_from_dict(t)
+    with pytest.raises(VehicleConfigError, match="cannot read"):
+        load_vehicle("/nonexistent/cephalobot.yaml")
+
+
+def test_hull_length_can_be_given(tmp_path):
+    t = copy.deepcopy(tree())
+    t["vehicle"]["hull_length"] = 1.0
+    assert vehicle_from_dict(t).length == 1.0
+
+
+def test_sensor_model_is_seeded_and_realistic(vehicle):
+    spec = vehicle.sensor
+    a = DifferentialPressureSensors(spec, 18, seed=3)
+    b = DifferentialPressureSensors(spec, 18, seed=3)
+    true = np.linspace(-500, 500, 18)
+    ma, mb = a.measure(true), b.measure(true)
+    np.testing.assert_array_equal(ma.readings, mb.readings)
+    assert not np.array_equal(ma.readings, DifferentialPressureSensors(spec, 18, seed=4).measure(true).readings)
+    # quantized to the resolution
+    np.testing.assert_allclose(ma.readings / spec.resolution, np.round(ma.readings / spec.resolution), atol=1e-9)
+    # noise and bias statistics
+    many = np.array([a.measure(np.zeros(18)).readings for _ in range(4000)])
+    assert np.std(many, axis=0).mean() == pytest.approx(math.sqrt(spec.noise_std**2 + spec.resolution**2 / 12), rel=0.05)
+    np.testing.assert_allclose(many.mean(axis=0), a.bias, atol=0.1)
+    assert np.all(ma.status == STATUS_OK)
+
+
+def test_sensor_clips_at_full_scale(vehicle):
+    s = DifferentialPressureSensors(vehicle.sensor, 18, seed=0)
+    m = s.measure(np.full(18, 1e5))
+    assert np.all(m.readings == vehicle.sensor.full_scale) and np.all(m.status == STATUS_SATURATED)
+
+
+def test_bad_readings_name_the_problem():
+    with pytest.raises(ValueError, match="expected 18 modules, got shape \\(17,\\)"):
+        check_readings(np.zeros(17), 18)
+    x = np.zeros(18)
+    x[[4, 9]] = [np.nan, np.inf]
+    with pytest.raises(ValueError, match=r"non-finite value at module index \[4, 9\]"):
+        check_readings(x, 18)
+
+
+def test_frames():
+    for psi in (-3.0, -0.5, 0.0, 1.2, math.pi / 2, 3.1):
+        assert quaternion_to_yaw(*yaw_to_quaternion(psi)) == pytest.approx(psi, abs=1e-15)
+        assert through_message(np.array([1.0, 2.0, psi]))[2] == pytest.approx(psi, abs=1e-15)
+        np.testing.assert_allclose(J(psi) @ J(psi).T, np.eye(3), atol=1e-15)
+    assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
+    np.testing.assert_allclose(J(math.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)  # forward = north
