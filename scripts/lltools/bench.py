@@ -2,9 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -61,16 +64,112 @@ def bench_cores() -> None:
     print(f"allocation    per call (scipy lsq_linear):  median {statistics.median(t) * 1e6:6.1f} us", flush=True)
 
 
+def bench_graph(duration: float, tmp: Path) -> None:
+    """The 60 s scenario through the node graph in lockstep, against the offline loop in the same run."""
+    from .graph import run_graph
+    t0 = time.perf_counter()
+    run_offline("rise_ll", Scenario(duration=duration))
+    offline = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    run_graph("rise_ll", Scenario(duration=duration), tmp / "graph", domain_id=_domain())
+    graph = time.perf_counter() - t0
+    print(f"graph         rise_ll lockstep, {duration:.0f} s simulated in {graph:6.2f} s wall (start-up included): "
+          f"{duration / graph:5.1f} simulated s per wall s; {graph / offline:4.1f}x the offline loop's {offline:.2f} s",
+          flush=True)
+
+
+def _domain() -> int:
+    return 10 + os.getpid() % 90
+
+
+def bench_latency_and_recorder(tmp: Path) -> None:
+    """Pressure sample -> wrench latency through fusion_node (wall clock, one machine), and the
+    recorder's dropped messages at 1 kHz."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    from .graph import Graph
+    from ll_fusion.core.fusion import LateralLineFusion
+    from ll_sensors.bag import iter_raw
+    from ll_sensors.core import cloud
+    from ll_sensors.core.vehicle import load_vehicle
+    from ll_sensors.ros_util import DATA_QOS, ns_stamp
+
+    v = load_vehicle()
+    dom = _domain()
+    os.environ["ROS_DOMAIN_ID"] = str(dom)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init()
+    node = rclpy.create_node("bench")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    sent: dict[int, float] = {}
+    lat: list[float] = []
+    node.create_subscription(WrenchStamped, "/lateral_line/wrench",
+                             lambda m: lat.append(time.perf_counter() - sent.pop(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.nan)),
+                             DATA_QOS)
+    pub = node.create_publisher(PointCloud2, "/lateral_line/pressure", DATA_QOS)
+    pc = PointCloud2()
+    pc.header.frame_id = "base_link"
+    pc.height, pc.width = 1, v.n_modules
+    pc.fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
+    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * v.n_modules
+    pc.data = cloud.pack(v.port_positions(), LateralLineFusion(v).hydrostatic, np.ones(18), v.module_ids)
+    with Graph(dom, tmp / "latency") as g:
+        g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
+        g.start("ll_sensors", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]})
+        end = time.monotonic() + 30
+        while (pub.get_subscription_count() < 1 or node.count_subscribers("/bench") < 1) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        for k in range(1, 1001):          # 10 s of samples at 100 Hz
+            t_ns = k * 10_000_000
+            pc.header.stamp = ns_stamp(t_ns)
+            sent[t_ns] = time.perf_counter()
+            pub.publish(pc)
+            deadline = time.perf_counter() + 0.01
+            while time.perf_counter() < deadline:
+                ex.spin_once(timeout_sec=max(0.0, deadline - time.perf_counter()))
+        a = np.array([x for x in lat if np.isfinite(x)]) * 1e6
+        print(f"latency       pressure sample -> lateral_line/wrench (fusion_node, {a.size} samples): "
+              f"median {np.median(a):6.0f} us, p99 {np.percentile(a, 99):6.0f} us", flush=True)
+        bench_pub = node.create_publisher(PointCloud2, "/bench", DATA_QOS)
+        end = time.monotonic() + 10
+        while bench_pub.get_subscription_count() < 1 and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        n = 5000
+        t_next = time.perf_counter()
+        for k in range(n):                 # 5 s at 1 kHz
+            pc.header.stamp = ns_stamp((k + 1) * 1_000_000)
+            bench_pub.publish(pc)
+            t_next += 0.001
+            while time.perf_counter() < t_next:
+                pass
+        time.sleep(1.0)
+        g.stop("recorder")
+    got = sum(1 for topic, *_ in iter_raw(tmp / "rec") if topic == "/bench")
+    print(f"recorder      {n} PointCloud2 at 1 kHz: {got} recorded, {n - got} dropped", flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
-    ap.add_argument("--only", choices=["offline", "cores"], help="run one group only")
+    ap.add_argument("--only", choices=["offline", "cores", "graph", "latency"], help="run one group only")
     args = ap.parse_args(argv)
     print(f"bench: {time.strftime('%Y-%m-%d %H:%M')}, python {sys.version.split()[0]}, numpy {np.__version__}")
     if args.only in (None, "cores"):
         bench_cores()
     if args.only in (None, "offline"):
         bench_offline(args.duration)
+    with tempfile.TemporaryDirectory(prefix="ll_bench_") as tmp:
+        if args.only in (None, "graph"):
+            bench_graph(args.duration, Path(tmp))
+        if args.only in (None, "latency"):
+            bench_latency_and_recorder(Path(tmp))
     return 0
 
 

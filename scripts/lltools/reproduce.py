@@ -1,12 +1,15 @@
 """scripts/reproduce: the letter's experiment, its table and its plots.
 
+    scripts/reproduce --out DIR              the node graph (sim, fusion, controller, recorder as
+                                             separate processes, lockstep), each run recorded to
+                                             DIR/<controller>/bag/; the summary comes from the bags
     scripts/reproduce --offline --out DIR    the cores in one Python loop (no ROS)
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -15,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
+from .bagio import records_from_bag
 from .experiment import Scenario, run_offline
+from .graph import run_graph
 from .report import plots, summarize, table, within_factor, write_summary
 from .study import run_variant, study_table, variants
 from ll_control.core.controllers import CONTROLLERS
@@ -26,6 +31,10 @@ def _progress(name: str):
     def report(k: int, n: int) -> None:
         print(f"  {name}: {100 * k / n:5.1f} % ({k}/{n} steps)", flush=True)
     return report
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _offline_job(args):
@@ -43,7 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated subset of " + ", ".join(CONTROLLERS))
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
-    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel runs (default: 2)")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
+    ap.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "42") or 42),
+                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or 42); discovery stays on localhost")
     args = ap.parse_args(argv)
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLERS]
@@ -51,21 +62,34 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown controller(s) {bad}; choose from {', '.join(CONTROLLERS)}")
     if not args.duration > 0:
         ap.error("--duration must be > 0")
-    if not args.offline:
-        ap.error("the node-graph run is not built yet: use --offline")
+    if not 0 <= args.domain_id <= 101:
+        ap.error("--domain-id must be in 0..101")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     scenario = Scenario(duration=args.duration)
-    print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, offline loop -> {out}/", flush=True)
+    mode = "offline loop" if args.offline else f"node graph (lockstep, ROS_DOMAIN_ID {args.domain_id})"
+    print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, {mode} -> {out}/", flush=True)
     records, wall = {}, {}
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
-        for name, rec, dt in ex.map(_offline_job, [(n, scenario) for n in names]):
-            records[name], wall[name] = rec, dt
-            (out / name).mkdir(exist_ok=True)
-            np.savez_compressed(out / name / "offline.npz", **rec)
-            print(f"  {name}: done in {dt:.1f} s ({args.duration / dt:.0f}x real time)", flush=True)
-    summary = summarize({n: records[n] for n in names}, meta={"mode": "offline", "duration_s": args.duration,
-                                                              "wall_s": wall})
+    if args.offline:
+        with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+            for name, rec, dt in ex.map(_offline_job, [(n, scenario) for n in names]):
+                records[name], wall[name] = rec, dt
+                (out / name).mkdir(exist_ok=True)
+                np.savez_compressed(out / name / "offline.npz", **rec)
+                print(f"  {name}: done in {dt:.1f} s ({args.duration / dt:.0f}x real time)", flush=True)
+    else:
+        # SIGTERM (e.g. a CI timeout) unwinds like Ctrl-C, so every process started is stopped.
+        signal.signal(signal.SIGTERM, _interrupt)
+        for name in names:
+            t0 = time.perf_counter()
+            bag = run_graph(name, scenario, out / name, args.domain_id,
+                            progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True))
+            wall[name] = time.perf_counter() - t0
+            records[name] = records_from_bag(bag)
+            print(f"  {name}: recorded {bag} in {wall[name]:.1f} s ({args.duration / wall[name]:.1f}x real time)",
+                  flush=True)
+    summary = summarize({n: records[n] for n in names},
+                        meta={"mode": "offline" if args.offline else "graph", "duration_s": args.duration, "wall_s": wall})
     if not args.no_study:
         vs = variants(scenario)
         print(f"reproduce: assumption study, {len(vs)} runs", flush=True)

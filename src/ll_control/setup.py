@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_control"
-NODES: list[str] = []  # "name = ll_control.nodes.module:main"
+NODES = ["controller_node = ll_control.nodes.controller_node:main"]
 
 setup(
     name=PACKAGE,

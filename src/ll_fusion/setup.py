@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_fusion"
-NODES: list[str] = []  # "name = ll_fusion.nodes.module:main"
+NODES = ["fusion_node = ll_fusion.nodes.fusion_node:main"]
 
 setup(
     name=PACKAGE,

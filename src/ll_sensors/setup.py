@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_sensors"
-NODES: list[str] = []  # "name = ll_sensors.nodes.module:main"
+NODES = ["recorder = ll_sensors.nodes.recorder:main", "recover_bag = ll_sensors.nodes.recover_bag:main"]
 
 setup(
     name=PACKAGE,

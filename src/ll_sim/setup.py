@@ -3,7 +3,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_sim"
-NODES: list[str] = []  # "name = ll_sim.nodes.module:main"
+NODES = ["sim_node = ll_sim.nodes.sim_node:main"]
 
 setup(
     name=PACKAGE,

@@ -1,0 +1,89 @@
+"""A recorded run (rosbag2 directory) -> the same time series as the offline loop, so that the
+summary, table and plots are computed from the recording alone."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import paths  # noqa: F401
+from ll_sensors.core.cloud import match_modules, unpack
+from ll_sensors.core.frames import quaternion_to_yaw
+from ll_sensors.core.vehicle import Vehicle, load_vehicle
+
+
+def _stamp(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _wrench6(msg) -> np.ndarray:
+    f, m = msg.wrench.force, msg.wrench.torque
+    return np.array([f.x, f.y, f.z, m.x, m.y, m.z])
+
+
+def read_messages(bag: Path, topics: set[str]) -> dict[str, dict[int, object]]:
+    """{topic: {stamp_ns: deserialized message}} for stamped topics."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[str, dict[int, object]] = {t: {} for t in topics}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            out[conn.topic][_stamp(msg)] = msg
+    return out
+
+
+def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str = "") -> dict[str, np.ndarray]:
+    """The offline loop's record fields, one row per odom sample of the bag."""
+    v = vehicle or load_vehicle()
+    ns = namespace.rstrip("/")
+    names = {k: f"{ns}/{k}" for k in ("odom", "reference", "sim/true_wrench", "lateral_line/wrench",
+                                      "control/wrench", "thrusters/command", "lateral_line/pressure")}
+    m = read_messages(bag, set(names.values()))
+    odom = m[names["odom"]]
+    if not odom:
+        raise ValueError(f"{bag}: no messages on {names['odom']}")
+    B = v.thruster_matrix()
+    ports = v.port_positions()
+    nan3, nan6 = np.full(3, np.nan), np.full(6, np.nan)
+    rec: dict[str, list] = {k: [] for k in ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench",
+                                            "tau_request", "tau_applied", "thrust", "readings")}
+    for t in sorted(odom):
+        o = odom[t]
+        p, q, tw = o.pose.pose.position, o.pose.pose.orientation, o.twist.twist
+        rec["t"].append(t * 1e-9)
+        rec["eta"].append([p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
+        rec["nu"].append([tw.linear.x, tw.linear.y, tw.angular.z])
+        r = m[names["reference"]].get(t)
+        if r is None:
+            rec["eta_d"].append(nan3)
+            rec["nu_d"].append(nan3)
+        else:
+            rp, rq, rt = r.pose.pose.position, r.pose.pose.orientation, r.twist.twist
+            rec["eta_d"].append([rp.x, rp.y, quaternion_to_yaw(rq.x, rq.y, rq.z, rq.w)])
+            rec["nu_d"].append([rt.linear.x, rt.linear.y, rt.angular.z])
+        for key, topic in (("true_wrench", "sim/true_wrench"), ("ll_wrench", "lateral_line/wrench")):
+            w = m[names[topic]].get(t)
+            rec[key].append(nan6 if w is None else _wrench6(w))
+        cw = m[names["control/wrench"]].get(t)
+        rec["tau_request"].append(nan3 if cw is None else _wrench6(cw)[[0, 1, 5]])
+        cmd = m[names["thrusters/command"]].get(t)
+        u = np.full(B.shape[1], np.nan) if cmd is None else np.array(cmd.effort, dtype=float)
+        rec["thrust"].append(u)
+        rec["tau_applied"].append(B @ u)
+        pc = m[names["lateral_line/pressure"]].get(t)
+        if pc is None:
+            rec["readings"].append(np.full(v.n_modules, np.nan))
+        else:
+            c = unpack([(f.name, f.offset, f.datatype, f.count) for f in pc.fields], pc.point_step, pc.width,
+                       pc.height, pc.is_bigendian, pc.data.tobytes() if hasattr(pc.data, "tobytes") else bytes(pc.data))
+            rec["readings"].append(match_modules(c, v.module_ids, ports)[0])
+    return {k: np.asarray(val, dtype=float) for k, val in rec.items()}
+
+
+def topic_counts(bag: Path) -> dict[str, int]:
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(bag)]) as reader:
+        return {c.topic: c.msgcount for c in reader.connections}

@@ -1,0 +1,166 @@
+"""Start the node graph as separate processes, exactly as `ros2 run` would (the installed
+executables of ros2_ws/install), record it, and stop every process again, also on Ctrl-C."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .experiment import Scenario
+from .paths import REPO
+
+INSTALL = REPO / "ros2_ws" / "install"
+
+# Every topic of the graph, typed, so the recorder subscribes before the sim starts.
+TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/lateral_line/pressure": "sensor_msgs/msg/PointCloud2",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/sim/true_wrench": "geometry_msgs/msg/WrenchStamped",
+    "/lateral_line/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/thrusters/command": "sensor_msgs/msg/JointState",
+    "/control/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/reference": "nav_msgs/msg/Odometry",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def executable(pkg: str, node: str) -> Path:
+    path = INSTALL / pkg / "lib" / pkg / node
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: run scripts/setup (colcon build) first")
+    return path
+
+
+def share(pkg: str, rel: str) -> Path:
+    return INSTALL / pkg / "share" / pkg / rel
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    return env
+
+
+@dataclass
+class Graph:
+    """Processes of one run; a context manager that stops them all on exit."""
+    domain_id: int
+    log_dir: Path
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def start(self, pkg: str, node: str, params: dict | None = None, params_files: list[Path] = (),
+              name: str | None = None, extra: list[str] = ()) -> subprocess.Popen:
+        name = name or node
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        cmd = [str(executable(pkg, node)), "--ros-args"]
+        for f in params_files:
+            cmd += ["--params-file", str(f)]
+        if params:
+            pf = self.log_dir / f"{name}.params.yaml"
+            pf.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=False))
+            cmd += ["--params-file", str(pf)]
+        cmd += list(extra)
+        log = open(self.log_dir / f"{name}.log", "wb")
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=ros_env(self.domain_id),
+                                start_new_session=True)
+        log.close()
+        self.procs[name] = proc
+        return proc
+
+    def alive(self, name: str) -> bool:
+        return self.procs[name].poll() is None
+
+    def stop(self, name: str, timeout: float = 10.0) -> int | None:
+        p = self.procs.get(name)
+        if p is None or p.poll() is not None:
+            return None if p is None else p.returncode
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                return p.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        return p.poll()
+
+    def stop_all(self, order: list[str] | None = None) -> None:
+        for name in (order or []) + [n for n in self.procs if n not in (order or [])]:
+            self.stop(name)
+
+    def __enter__(self) -> "Graph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+
+
+def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
+    """The node parameters that give the offline loop's run of this scenario."""
+    if sc.sensor_overrides or sc.vehicle_overrides or sc.flow_params or sc.flow not in ("double_gyre", "none"):
+        raise ValueError("graph runs take the scenario's vehicle from the YAML: no sensor/vehicle/flow overrides")
+    g, pd, tr = sc.controller.rise, sc.controller.pd, sc.trajectory
+    common = {"vehicle_config": sc.vehicle_path or ""}
+    sim = dict(common, flow=sc.flow, control_period=sc.control_period, substeps=sc.substeps, seed=sc.seed,
+               duration=sc.duration, initial_state=[float(x) for x in sc.initial_state()],
+               n_sections=sc.n_sections, mode="lockstep")
+    ctrl = dict(common, controller=controller, control_period=sc.control_period, K_s=g.K_s, alpha=g.alpha,
+                beta=g.beta, Gamma=g.Gamma, pd_kp=[float(x) for x in pd.K_p], pd_kd=[float(x) for x in pd.K_d],
+                baseline_nominal_damping=sc.controller.baseline_nominal_damping,
+                nominal_speed=sc.controller.nominal_speed, trajectory_amplitude=tr.amplitude,
+                trajectory_half_period=tr.half_period, trajectory_heading=tr.heading, input_sync="exact",
+                use_sim_time=True)
+    fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
+    return {"sim": sim, "controller": ctrl, "fusion": fusion}
+
+
+def wait_for_list(controller: str) -> list[str]:
+    """Graph readiness the sim waits for: every subscriber of the run matched, so nothing is lost."""
+    ll = controller != "rise_baseline"
+    return ["thrusters/command:1:2", "lateral_line/pressure:1:2", f"lateral_line/wrench:1:{2 if ll else 1}",
+            "odom:1:2", "sim/true_wrench:1:1", "control/wrench:1:1", "reference:1:1", "/clock:1:3"]
+
+
+def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int,
+              timeout: float = 1800.0, progress=None) -> Path:
+    """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path."""
+    out_dir = Path(out_dir)
+    bag = out_dir / "bag"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists: choose another --out or remove it")
+    params = scenario_params(scenario, controller)
+    params["sim"]["wait_for"] = wait_for_list(controller)
+    with Graph(domain_id, out_dir / "logs") as g:
+        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                                           "use_sim_time": True})
+        g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_fusion", "config/fusion.yaml")])
+        g.start("ll_control", "controller_node", params["controller"],
+                [share("ll_control", f"config/{controller}.yaml")])
+        sim = g.start("ll_sim", "sim_node", params["sim"], [share("ll_sim", "config/letter.yaml")])
+        t0 = time.monotonic()
+        last = t0
+        while sim.poll() is None:
+            for name in ("recorder", "fusion_node", "controller_node"):
+                if not g.alive(name):
+                    raise RuntimeError(f"{name} exited early (code {g.procs[name].returncode}); "
+                                       f"see {out_dir / 'logs' / (name + '.log')}")
+            if time.monotonic() - t0 > timeout:
+                raise TimeoutError(f"graph run of {controller} exceeded {timeout} s")
+            if progress is not None and time.monotonic() - last > 5.0:
+                last = time.monotonic()
+                progress(time.monotonic() - t0)
+            time.sleep(0.05)
+        if sim.returncode != 0:
+            raise RuntimeError(f"sim_node failed (code {sim.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
+        time.sleep(0.3)   # the last command and diagnostics reach the recorder
+        g.stop_all(["controller_node", "fusion_node", "recorder"])
+    return bag

@@ -1,0 +1,101 @@
+"""fusion_node: lateral_line/pressure (18 modules) -> lateral_line/wrench, the estimated
+hydrodynamic wrench on the hull in base_link, stamped with the pressure sample it came from.
+
+A cloud that cannot be used (wrong fields, unknown or repeated modules, ports that disagree with
+the vehicle YAML, a stale stamp, too few valid modules) is dropped with a log line and a
+diagnostic; a module whose reading is NaN, missing or flagged invalid is left out of the fit.
+Nothing non-finite is ever published.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
+from ll_sensors.core.cloud import CloudError, match_modules, unpack
+from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for,
+                                 stamp_ns)
+
+PARAMS = [
+    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    Param("axial_fit", "quadratic", "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)",
+          choices=tuple(AXIAL_FITS)),
+    Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
+    Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
+    Param("base_frame", "base_link", "frame the clouds must be in, and of the wrench"),
+]
+
+
+class FusionNode(Node):
+    def __init__(self) -> None:
+        super().__init__("fusion_node")
+        self.diag = Diagnostics(self)
+        p = self.p = declare(self, PARAMS)
+        try:
+            self.vehicle = load_vehicle(p.vehicle_config or None)
+        except VehicleConfigError as exc:
+            raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+        self.fusion = LateralLineFusion(self.vehicle, p.axial_fit)
+        self.ports = self.vehicle.port_positions()
+        self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", DATA_QOS)
+        self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
+        self.last_ns: int | None = None
+        self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
+
+    def refuse(self, reason: str, counter: str, level: int = WARN) -> None:
+        self.diag.count(counter)
+        self.get_logger().warning(f"lateral_line/pressure dropped: {reason}", throttle_duration_sec=1.0)
+        self.diag.set(level, f"dropped sample: {reason}")
+
+    def on_cloud(self, msg: PointCloud2) -> None:
+        t_ns = stamp_ns(msg.header.stamp)
+        if msg.header.frame_id != self.p.base_frame:
+            return self.refuse(f"frame '{msg.header.frame_id}' is not '{self.p.base_frame}'", "wrong_frame")
+        if self.p.max_age > 0:
+            age = (self.get_clock().now().nanoseconds - t_ns) * 1e-9
+            if age > self.p.max_age:
+                return self.refuse(f"stale: {age:.3f} s old (max_age {self.p.max_age} s)", "stale")
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            return self.refuse(f"stamp {t_ns * 1e-9:.3f} s is not after the last one ({self.last_ns * 1e-9:.3f} s)",
+                               "out_of_order")
+        try:
+            c = unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step, msg.width,
+                       msg.height, msg.is_bigendian, msg.data)
+            readings, variance, valid = match_modules(c, self.vehicle.module_ids, self.ports, self.p.position_tolerance)
+        except CloudError as exc:
+            return self.refuse(str(exc), "invalid_clouds")
+        n_bad = int((~valid).sum())
+        try:
+            res = self.fusion.estimate(readings, valid=None if n_bad == 0 else valid,
+                                       variance=np.where(np.isfinite(variance), variance, self.vehicle.sensor.noise_std**2))
+        except InsufficientModules as exc:
+            return self.refuse(str(exc), "insufficient_modules", ERROR)
+        if not np.all(np.isfinite(res.wrench)):   # cannot happen with finite valid readings; never publish NaN
+            return self.refuse("non-finite estimate", "non_finite", ERROR)
+        self.last_ns = t_ns
+        w = WrenchStamped()
+        w.header.stamp, w.header.frame_id = msg.header.stamp, self.p.base_frame
+        f = res.wrench
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(f[0]), float(f[1]), float(f[2])
+        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(f[3]), float(f[4]), float(f[5])
+        self.pub.publish(w)
+        self.diag.count("samples")
+        if n_bad:
+            bad = [int(i) for i in self.vehicle.module_ids[~valid]]
+            self.diag.count("samples_with_invalid_modules")
+            self.diag.set(WARN, f"fitted without module(s) {bad}", stamp=msg.header.stamp)
+        else:
+            self.diag.set(OK, "ok", stamp=msg.header.stamp)
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("fusion_node", FusionNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

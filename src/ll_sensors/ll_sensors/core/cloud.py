@@ -1,0 +1,125 @@
+"""The layout of `lateral_line/pressure` (sensor_msgs/PointCloud2): one point per module.
+
+Fields (DESIGN.md): x, y, z (port position in base_link, m), differential_pressure (Pa, float64),
+variance (Pa^2), module_id (uint16), plus status (uint8: 0 ok, 1 saturated, 2 invalid) so a
+hardware driver can flag a module it knows is bad. Pure numpy: the nodes copy these bytes into
+and out of the message, and a cloud from any producer is read by field name, offset and type.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+# sensor_msgs/PointField datatypes
+INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
+_NUMPY = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4", FLOAT32: "f4", FLOAT64: "f8"}
+
+FIELDS: tuple[tuple[str, int, int], ...] = (   # (name, offset, datatype), count 1 each
+    ("x", 0, FLOAT64), ("y", 8, FLOAT64), ("z", 16, FLOAT64), ("differential_pressure", 24, FLOAT64),
+    ("variance", 32, FLOAT64), ("module_id", 40, UINT16), ("status", 42, UINT8),
+)
+POINT_STEP = 48
+DTYPE = np.dtype({"names": [f[0] for f in FIELDS], "formats": [_NUMPY[f[2]] for f in FIELDS],
+                  "offsets": [f[1] for f in FIELDS], "itemsize": POINT_STEP})
+REQUIRED = ("x", "y", "z", "differential_pressure", "module_id")
+
+
+class CloudError(ValueError):
+    """A pressure cloud that cannot be read: the message says what is wrong."""
+
+
+class PressureCloud(NamedTuple):
+    positions: np.ndarray              # (n, 3) m
+    differential_pressure: np.ndarray  # (n,) Pa
+    variance: np.ndarray               # (n,) Pa^2 (NaN where the producer gave none)
+    module_id: np.ndarray              # (n,) uint16
+    status: np.ndarray                 # (n,) uint8
+
+
+def pack(positions: np.ndarray, differential_pressure: np.ndarray, variance: np.ndarray,
+         module_id: np.ndarray, status: np.ndarray | None = None) -> bytes:
+    n = len(differential_pressure)
+    arr = np.zeros(n, dtype=DTYPE)
+    pos = np.asarray(positions, dtype=float).reshape(n, 3)
+    arr["x"], arr["y"], arr["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
+    arr["differential_pressure"] = differential_pressure
+    arr["variance"] = variance
+    arr["module_id"] = module_id
+    arr["status"] = 0 if status is None else status
+    return arr.tobytes()
+
+
+def unpack(fields: Sequence[tuple[str, int, int, int]], point_step: int, width: int, height: int,
+           is_bigendian: bool, data: bytes | bytearray | memoryview) -> PressureCloud:
+    """Read a cloud given its PointField list as (name, offset, datatype, count) tuples."""
+    n = int(width) * int(height)
+    by_name = {}
+    for name, offset, datatype, count in fields:
+        if datatype not in _NUMPY:
+            raise CloudError(f"pressure cloud: field '{name}' has unknown datatype {datatype}")
+        if count != 1:
+            raise CloudError(f"pressure cloud: field '{name}' has count {count}, expected 1")
+        size = np.dtype(_NUMPY[datatype]).itemsize
+        if offset < 0 or offset + size > point_step:
+            raise CloudError(f"pressure cloud: field '{name}' at offset {offset} does not fit point_step {point_step}")
+        by_name[name] = (offset, datatype)
+    missing = [f for f in REQUIRED if f not in by_name]
+    if missing:
+        raise CloudError(f"pressure cloud: missing field(s) {missing}")
+    if len(data) != n * point_step:
+        raise CloudError(f"pressure cloud: {len(data)} data bytes for {n} points of {point_step} bytes")
+    for name in ("x", "y", "z", "differential_pressure", "variance"):
+        if name in by_name and by_name[name][1] not in (FLOAT32, FLOAT64):
+            raise CloudError(f"pressure cloud: field '{name}' must be float32 or float64")
+    if by_name["module_id"][1] not in (UINT8, UINT16, UINT32, INT32):
+        raise CloudError("pressure cloud: field 'module_id' must be an unsigned integer")
+    end = ">" if is_bigendian else "<"
+    dt = np.dtype({"names": list(by_name), "formats": [end + _NUMPY[d] for _, d in by_name.values()],
+                   "offsets": [o for o, _ in by_name.values()], "itemsize": point_step})
+    arr = np.frombuffer(bytes(data), dtype=dt, count=n)
+    col = lambda name: arr[name].astype(float) if name in by_name else np.full(n, np.nan)
+    pos = np.column_stack([col("x"), col("y"), col("z")])
+    status = arr["status"].astype(np.uint8) if "status" in by_name else np.zeros(n, np.uint8)
+    return PressureCloud(pos, col("differential_pressure"), col("variance"), arr["module_id"].astype(np.uint16), status)
+
+
+def match_modules(cloud: PressureCloud, module_ids: np.ndarray, port_positions: np.ndarray,
+                  tolerance: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Readings, variances and a validity mask in the order of the vehicle's modules.
+
+    Raises CloudError when the cloud's modules are not the vehicle's (not one point per module,
+    unknown or repeated ids, a port position that disagrees with the geometry YAML by more than
+    `tolerance` m). A module whose reading is non-finite or flagged invalid is returned as not
+    valid: a producer reports a dead module that way, it does not leave the point out."""
+    n = len(module_ids)
+    if len(cloud.module_id) != n:
+        raise CloudError(f"pressure cloud: expected {n} points (one per module), got {len(cloud.module_id)}")
+    ids = np.asarray(cloud.module_id, dtype=np.int64)
+    vehicle_ids = np.asarray(module_ids, dtype=np.int64)
+    if np.array_equal(ids, vehicle_ids):          # the usual case: the vehicle's own order
+        order = np.arange(n)
+    else:
+        sorter = np.argsort(vehicle_ids)
+        pos_in_sorted = np.searchsorted(vehicle_ids, ids, sorter=sorter)
+        pos_in_sorted = np.clip(pos_in_sorted, 0, n - 1)
+        order = sorter[pos_in_sorted]             # vehicle index of each point
+        unknown = vehicle_ids[order] != ids
+        if unknown.any():
+            raise CloudError(f"pressure cloud: unknown module_id {int(ids[np.flatnonzero(unknown)[0]])}")
+        counts = np.bincount(order, minlength=n)
+        if counts.max() > 1:
+            raise CloudError(f"pressure cloud: module_id {int(vehicle_ids[int(np.argmax(counts))])} appears twice")
+    off = np.abs(cloud.positions - port_positions[order]).max(axis=1) > tolerance
+    if off.any():
+        j = int(np.flatnonzero(off)[0])
+        raise CloudError(f"pressure cloud: module {int(ids[j])} at {cloud.positions[j].round(4).tolist()} m, "
+                         f"the vehicle YAML has it at {port_positions[order[j]].round(4).tolist()} m")
+    readings = np.empty(n)
+    variance = np.empty(n)
+    status = np.empty(n, np.uint8)
+    readings[order] = cloud.differential_pressure
+    variance[order] = cloud.variance
+    status[order] = cloud.status
+    valid = np.isfinite(readings) & (status != 2)
+    return readings, variance, valid

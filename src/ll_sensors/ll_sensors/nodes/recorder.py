@@ -1,0 +1,125 @@
+"""recorder: every topic of the run (or a given list) to a rosbag2 directory (metadata.yaml + one
+chunked, zstd-compressed .mcap) that `ros2 bag info`, rosbags' AnyReader, Foxglove and the mcap
+library's ROS 2 decoder read. Messages are kept serialized (no decode); the log time of a message
+that starts with a stamp (Header or Clock) is that stamp, so a sim-time run is recorded on its own
+timeline; other messages get the node's clock. Killed, the bag keeps every written chunk
+(`recover_bag` mends it); stopped with Ctrl-C it is closed properly.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from ll_sensors.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
+from ll_sensors.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for
+
+PARAMS = [
+    Param("output", "", "bag directory to create (must not exist or be empty)"),
+    Param("topics", [""], "topics to record as 'name' or 'name:pkg/msg/Type' (typed ones are subscribed at once); "
+          "empty: every topic discovered"),
+    Param("exclude", ["/rosout", "/parameter_events"], "topics never recorded"),
+    Param("discovery_period", 0.2, "how often to look for new topics [s, wall]", lo=0.01, hi=60.0),
+    Param("chunk_size", 262144, "MCAP chunk size [bytes]: what a killed recorder can lose at most", lo=1024, hi=2**30),
+    Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
+    Param("depth", 1000, "subscription queue depth per topic", lo=1, hi=100000),
+    Param("metadata_period", 2.0, "rewrite metadata.yaml this often while recording [s, wall]", lo=0.1, hi=3600.0),
+]
+
+
+def message_class(msgtype: str):
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def qos_dict(q) -> dict:
+    def dur(d):
+        ns = d.nanoseconds
+        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    return {"history": q.history.name.lower(), "depth": q.depth, "reliability": q.reliability.name.lower(),
+            "durability": q.durability.name.lower(), "deadline": dur(q.deadline), "lifespan": dur(q.lifespan),
+            "liveliness": q.liveliness.name.lower(), "liveliness_lease_duration": dur(q.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions}
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.diag = Diagnostics(self)
+        p = self.p = declare(self, PARAMS)
+        if not p.output:
+            raise ParameterError("parameter 'output': give the bag directory to write")
+        self.wanted: dict[str, str | None] = {}
+        for item in (t for t in p.topics if t):
+            name, _, msgtype = item.partition(":")
+            self.wanted[name] = msgtype or None
+        try:
+            self.bag = BagWriter(p.output, chunk_size=p.chunk_size, compression=p.compression)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"parameter 'output': {exc}") from None
+        self.subs = {}
+        self.received: dict[str, int] = {}
+        for name, msgtype in self.wanted.items():
+            if msgtype:
+                self.subscribe(name, msgtype, None)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p.discovery_period, self.discover, clock=wall)
+        self.create_timer(p.metadata_period, self.flush_metadata, clock=wall)
+        self.discover()
+        self.get_logger().info(f"recording to {p.output}")
+
+    def discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            if name in self.subs or name in self.p.exclude or not types:
+                continue
+            if self.wanted and name not in self.wanted:
+                continue
+            infos = self.get_publishers_info_by_topic(name)
+            if not infos:
+                continue
+            self.subscribe(name, types[0], [i.qos_profile for i in infos])
+
+    def subscribe(self, name: str, msgtype: str, offered) -> None:
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            self.diag.count("unknown_types")
+            self.diag.set(WARN, f"cannot record {name}: type {msgtype} is not installed")
+            self.subs[name] = None
+            return
+        reliable = not offered or all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        qos = QoSProfile(depth=self.p.depth,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        self.bag.add_topic(name, msgtype, [qos_dict(q) for q in offered] if offered else None)
+        stamped = msgtype in STAMPED_FIRST
+        clock = self.get_clock()
+
+        def on_message(data: bytes, name=name, stamped=stamped) -> None:
+            t = leading_stamp_ns(data) if stamped else None
+            self.bag.write(name, data, t if t is not None else clock.now().nanoseconds)
+            self.received[name] = self.received.get(name, 0) + 1
+
+        self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+
+    def flush_metadata(self) -> None:
+        self.bag.write_metadata()
+        self.diag.counters.update({"messages": self.bag.message_count, "topics": len(self.bag.topics)})
+        self.diag.set(OK, f"recording: {self.bag.message_count} messages on {len(self.bag.topics)} topics")
+
+    def close(self) -> None:
+        self.bag.close()
+        self.get_logger().info(f"closed {self.p.output}: {self.bag.message_count} messages")
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("recorder", Recorder, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

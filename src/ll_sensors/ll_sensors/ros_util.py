@@ -1,0 +1,206 @@
+"""What the thin rclpy nodes of every package share: declared and validated parameters, time
+conversions, QoS, /diagnostics and the main() wrapper (clean exit on Ctrl-C and on bad parameters).
+Not a core: this module imports rclpy."""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Callable, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
+
+# Data topics: reliable, so that a lockstep run or a replay loses nothing; deep enough for 1 kHz bursts.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class ParameterError(ValueError):
+    """A parameter value the node refuses; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None          # inclusive bounds for numbers (each element of an array)
+    hi: float | None = None
+    choices: Sequence[str] | None = None
+    length: int | None = None        # exact length of an array
+    read_only: bool = True
+
+    def constraint(self) -> str:
+        parts = []
+        if self.choices:
+            parts.append("one of: " + ", ".join(self.choices))
+        if self.lo is not None or self.hi is not None:
+            parts.append(f"range [{self.lo if self.lo is not None else '-inf'}, {self.hi if self.hi is not None else 'inf'}]")
+        if self.length is not None:
+            parts.append(f"{self.length} values")
+        return "; ".join(parts)
+
+    def check(self, value: Any) -> None:
+        where = f"parameter '{self.name}'"
+        if self.choices is not None and value not in self.choices:
+            raise ParameterError(f"{where}: '{value}' is not one of {', '.join(self.choices)}")
+        values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else [value]
+        if self.length is not None and len(values) != self.length:
+            raise ParameterError(f"{where}: expected {self.length} values, got {len(values)}")
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParameterError(f"{where}: {v} is not finite")
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                if self.lo is not None and v < self.lo:
+                    raise ParameterError(f"{where}: {v} is below {self.lo}")
+                if self.hi is not None and v > self.hi:
+                    raise ParameterError(f"{where}: {v} is above {self.hi}")
+
+
+def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
+    """Declare every parameter with its description (and range, for `ros2 param describe`), read
+    the values (launch/params-file overrides included) and validate them."""
+    out = {}
+    for p in specs:
+        c = p.constraint()
+        d = ParameterDescriptor(description=p.description + (f" ({c})" if c else ""), read_only=p.read_only,
+                                additional_constraints=c)
+        if isinstance(p.default, float) and (p.lo is not None or p.hi is not None):
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo if p.lo is not None else -1e308),
+                                                         to_value=float(p.hi if p.hi is not None else 1e308), step=0.0)]
+        elif isinstance(p.default, int) and not isinstance(p.default, bool) and (p.lo is not None or p.hi is not None):
+            d.integer_range = [IntegerRange(from_value=int(p.lo if p.lo is not None else -(2**62)),
+                                            to_value=int(p.hi if p.hi is not None else 2**62), step=1)]
+        try:
+            value = node.declare_parameter(p.name, p.default, d).value
+        except Exception as exc:  # rclpy raises several exception types for a bad override
+            raise ParameterError(f"parameter '{p.name}': {exc}") from None
+        if hasattr(value, "tolist"):
+            value = value.tolist()
+        p.check(value)
+        out[p.name] = value
+    return SimpleNamespace(**out)
+
+
+def stamp_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+class Diagnostics:
+    """One DiagnosticStatus per node on /diagnostics: level, message and counters, published on
+    every change of level or message and otherwise at most once per `period` of wall time."""
+
+    def __init__(self, node: Node, hardware_id: str = "cephalobot", period: float = 1.0) -> None:
+        self.node = node
+        self.pub = node.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)
+        self.name = f"{node.get_name()}"
+        self.hardware_id = hardware_id
+        self.period = period
+        self.counters: dict[str, Any] = {}
+        self.level, self.message = OK, "starting"
+        self._last_pub = 0.0
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    def set(self, level: int, message: str, stamp: Time | None = None, force: bool = False) -> None:
+        changed = (level, message) != (self.level, self.message)
+        self.level, self.message = level, message
+        if changed or force or time.monotonic() - self._last_pub >= self.period:
+            self.publish(stamp)
+
+    def publish(self, stamp: Time | None = None) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp if stamp is not None else self.node.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=self.level, name=self.name, message=self.message, hardware_id=self.hardware_id)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        msg.status = [st]
+        self.pub.publish(msg)
+        self._last_pub = time.monotonic()
+
+
+def make_executor():
+    """The single-threaded executor. LL_EXECUTOR=events tries rclpy's experimental EventsExecutor,
+    which is faster per hop but here spun without delivering callbacks (README, "Known issues")."""
+    import os
+    if os.environ.get("LL_EXECUTOR", "single") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except Exception:  # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
+def report_parameter_error(node: Node | None, name: str, exc: ParameterError) -> None:
+    """A clear log line, and an ERROR on /diagnostics for whoever watches it, before exiting."""
+    text = f"{name}: invalid parameters: {exc}"
+    if node is None:
+        print(f"[ERROR] {text}", file=sys.stderr, flush=True)
+        return
+    node.get_logger().error(text)
+    try:
+        diag = Diagnostics(node)
+        deadline = time.monotonic() + 1.0
+        while diag.pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        diag.set(ERROR, text, force=True)
+        time.sleep(0.2)
+    except Exception:  # pragma: no cover - diagnostics are best effort here
+        pass
+
+
+def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C or
+    the end of its job, and shut down cleanly. Exit code 2 for invalid parameters."""
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:   # e.g. an unreadable --params-file: rcl refuses to start
+        print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
+        return 2
+    node = None
+    rc = 0
+    try:
+        try:
+            node = factory()
+        except ParameterError as exc:
+            probe = rclpy.create_node(name + "_parameter_error")
+            report_parameter_error(probe, name, exc)
+            probe.destroy_node()
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        run = getattr(node, "run", None)
+        if run is not None:
+            rc = int(run(executor) or 0)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc

@@ -1,0 +1,243 @@
+"""sim_node: the simulated CephaloBot. Publishes /clock, the 18 differential pressures, the vehicle
+state and the true hydrodynamic wrench; applies thrusters/command.
+
+lockstep (default): sample k is published, then the sim waits (command_timeout, wall time) for the
+thrusters/command stamped with sample k before it advances one control period; a miss is counted,
+reported and the last thrust held, so the run's numbers never depend on machine load.
+realtime: a wall-clock timer advances the sim every control period; a command that has not arrived
+by then is a deadline miss (counted; the last thrust is held).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+
+from ll_sensors.core import cloud
+from ll_sensors.core.frames import yaw_to_quaternion
+from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
+from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare,
+                                 main_for, ns_stamp, stamp_ns)
+from ll_sim.core.dynamics import DynamicsOptions
+from ll_sim.core.flow import make_flow
+from ll_sim.core.simulator import SimConfig, Simulator
+
+PARAMS = [
+    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    Param("flow", "double_gyre", "background flow", choices=("double_gyre", "uniform", "none")),
+    Param("flow_A", 0.1, "double gyre amplitude A [m/s] (eq. 18)", lo=0.0, hi=10.0),
+    Param("flow_epsilon", 0.3, "double gyre epsilon (eq. 18)", lo=0.0, hi=10.0),
+    Param("flow_omega", 1.0, "double gyre omega [rad/s] (eq. 18)", lo=0.0, hi=100.0),
+    Param("current", [0.0, 0.0], "uniform current [east, north] in odom [m/s] (flow: uniform)", lo=-10.0, hi=10.0, length=2),
+    Param("control_period", 0.01, "one sim step = one control period [s]", lo=1e-4, hi=1.0),
+    Param("substeps", 1, "RK4 steps per control period", lo=1, hi=1000),
+    Param("n_sections", 20, "Gauss points along the hull for the force integrals", lo=2, hi=400),
+    Param("seed", 1, "sensor bias and noise seed", lo=0, hi=2**31 - 1),
+    Param("duration", 60.0, "simulated seconds, then the node exits; 0: run until stopped", lo=0.0, hi=1e7),
+    Param("initial_state", [0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0], "[x, y, psi, u, v, r] at t = 0 (odom pose, base_link twist)",
+          lo=-1e6, hi=1e6, length=6),
+    Param("mode", "lockstep", "lockstep: wait for each command; realtime: pace to the wall clock",
+          choices=("lockstep", "realtime")),
+    Param("command_timeout", 5.0, "lockstep: wall seconds to wait for the command of a period before holding the last", lo=1e-3, hi=3600.0),
+    Param("startup_timeout", 60.0, "wall seconds to wait for the graph in wait_for before giving up", lo=0.0, hi=3600.0),
+    Param("wait_for", ["thrusters/command:1:0"],
+          "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness)"),
+    Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
+    Param("odom_frame", "odom", "frame of the pose"),
+    Param("base_frame", "base_link", "frame of the twist, the pressure ports and the wrench"),
+]
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        self.diag = Diagnostics(self)
+        p = self.p = declare(self, PARAMS)
+        if self.get_parameter("use_sim_time").value:
+            raise ParameterError("parameter 'use_sim_time': the sim is the clock; run it with use_sim_time false")
+        try:
+            self.vehicle = load_vehicle(p.vehicle_config or None)
+        except VehicleConfigError as exc:
+            raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+        self.wait_for = []
+        for item in p.wait_for:
+            parts = item.split(":")
+            if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
+                raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
+            self.wait_for.append((parts[0], int(parts[1]), int(parts[2])))
+        if p.flow == "double_gyre":
+            flow = make_flow("double_gyre", A=p.flow_A, epsilon=p.flow_epsilon, omega=p.flow_omega)
+        else:
+            flow = make_flow("uniform", u0=p.current[0], v0=p.current[1]) if p.flow == "uniform" else make_flow("none")
+        self.sim = Simulator(self.vehicle, flow, SimConfig(
+            control_period=p.control_period, substeps=p.substeps, seed=p.seed, initial_state=tuple(p.initial_state),
+            dynamics=DynamicsOptions(n_sections=p.n_sections)))
+        self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
+        self.names = self.vehicle.thruster_names
+        self.ports = self.vehicle.port_positions()
+        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_cloud = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
+        self.pub_odom = self.create_publisher(Odometry, "odom", DATA_QOS)
+        self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
+        self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
+        self._fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
+        self._cmd_ns: int | None = None
+        self._cmd: np.ndarray | None = None
+        self.k = 0
+        self.misses = 0
+        self.done = False
+
+    # --- commands -------------------------------------------------------------------------
+    def on_command(self, msg: JointState) -> None:
+        try:
+            if list(msg.name) != self.names:
+                raise ValueError(f"thruster names {list(msg.name)} are not {self.names}")
+            effort = np.asarray(msg.effort, dtype=float)
+            if effort.shape != (len(self.names),) or not np.all(np.isfinite(effort)):
+                raise ValueError(f"effort must be {len(self.names)} finite values, got {list(msg.effort)}")
+        except ValueError as exc:
+            self.diag.count("invalid_commands")
+            self.get_logger().warning(f"thrusters/command refused: {exc}", throttle_duration_sec=1.0)
+            self.diag.set(WARN, f"invalid thrusters/command: {exc}")
+            return
+        self._cmd_ns, self._cmd = stamp_ns(msg.header.stamp), effort
+
+    # --- publishing -----------------------------------------------------------------------
+    def publish_sample(self) -> int:
+        smp = self.sim.sample()
+        stamp = ns_stamp(smp.t_ns)
+        self.pub_clock.publish(Clock(clock=stamp))
+        p = self.p
+        m = smp.measurement
+        pc = PointCloud2()
+        pc.header.stamp, pc.header.frame_id = stamp, p.base_frame
+        pc.height, pc.width = 1, self.vehicle.n_modules
+        pc.fields = self._fields
+        pc.is_bigendian = False
+        pc.point_step = cloud.POINT_STEP
+        pc.row_step = cloud.POINT_STEP * self.vehicle.n_modules
+        pc.data = cloud.pack(self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status)
+        pc.is_dense = True
+        self.pub_cloud.publish(pc)
+        x, y, psi, u, v, r = smp.state
+        od = Odometry()
+        od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, p.odom_frame, p.base_frame
+        od.pose.pose.position.x, od.pose.pose.position.y, od.pose.pose.position.z = float(x), float(y), -self.vehicle.depth
+        q = yaw_to_quaternion(float(psi))
+        o = od.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        od.twist.twist.linear.x, od.twist.twist.linear.y, od.twist.twist.angular.z = float(u), float(v), float(r)
+        self.pub_odom.publish(od)
+        w = WrenchStamped()
+        w.header.stamp, w.header.frame_id = stamp, p.base_frame
+        tw = smp.true_wrench
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(tw[0]), float(tw[1]), float(tw[2])
+        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(tw[3]), float(tw[4]), float(tw[5])
+        self.pub_true.publish(w)
+        return smp.t_ns
+
+    def apply_command(self, t_ns: int) -> bool:
+        """Take the command for sample t_ns if it arrived; else hold the last thrust."""
+        if self._cmd_ns == t_ns and self._cmd is not None:
+            self.sim.set_thrust(self._cmd)
+            return True
+        self.misses += 1
+        self.diag.count("missed_commands")
+        self.diag.set(WARN, f"{self.misses} control period(s) without a command; thrust held")
+        return False
+
+    # --- run loops ------------------------------------------------------------------------
+    def wait_for_graph(self, executor) -> bool:
+        deadline = time.monotonic() + self.p.startup_timeout
+        while True:
+            missing = [f"{t} ({self.count_publishers(t)}/{np_} publishers, {self.count_subscribers(t)}/{ns} subscribers)"
+                       for t, np_, ns in self.wait_for
+                       if self.count_publishers(t) < np_ or self.count_subscribers(t) < ns]
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                msg = "graph not ready: " + "; ".join(missing)
+                self.get_logger().error(msg)
+                self.diag.set(ERROR, msg, force=True)
+                return False
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + self.p.settle_time
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def run(self, executor) -> int:
+        if not self.wait_for_graph(executor):
+            return 1
+        self.diag.set(OK, f"running ({self.p.mode})", force=True)
+        if self.p.mode == "lockstep":
+            return self.run_lockstep(executor)
+        return self.run_realtime(executor)
+
+    def _finished(self) -> bool:
+        return self.n_steps is not None and self.k > self.n_steps
+
+    def run_lockstep(self, executor) -> int:
+        timeout = self.p.command_timeout
+        while not self._finished():
+            t_ns = self.publish_sample()
+            deadline = time.monotonic() + timeout
+            while self._cmd_ns != t_ns:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                executor.spin_once(timeout_sec=min(left, 0.1))
+            got = self.apply_command(t_ns)
+            if not got:
+                self.get_logger().warning(f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s",
+                                          throttle_duration_sec=1.0)
+            if self.n_steps is None or self.k < self.n_steps:
+                self.sim.step()
+            self.k += 1
+            if self.k % 100 == 0:
+                self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
+                self.diag.set(self.diag.level, self.diag.message, stamp=ns_stamp(self.sim.t_ns))
+        return self.finish()
+
+    def run_realtime(self, executor) -> int:
+        period = self.p.control_period
+        next_tick = time.monotonic()
+        t_ns = self.publish_sample()
+        while True:
+            next_tick += period
+            while time.monotonic() < next_tick:
+                executor.spin_once(timeout_sec=max(0.0, next_tick - time.monotonic()))
+            if time.monotonic() - next_tick > period:
+                self.diag.count("overruns")
+            self.apply_command(t_ns)
+            if self.n_steps is not None and self.k >= self.n_steps:
+                self.k += 1
+                break
+            self.sim.step()
+            self.k += 1
+            t_ns = self.publish_sample()
+        return self.finish()
+
+    def finish(self) -> int:
+        self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
+        self.diag.counters["steps"] = self.k
+        level = OK if self.misses == 0 else WARN
+        self.diag.set(level, f"finished: {self.k} samples, {self.misses} missed command(s)", force=True)
+        self.get_logger().info(f"finished: {self.k} samples, {self.misses} missed command(s)")
+        time.sleep(0.1)
+        return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("sim_node", SimNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

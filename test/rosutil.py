@@ -1,0 +1,91 @@
+"""Helpers for the tests that start real node processes: a listener node in the test process,
+on its own ROS_DOMAIN_ID with localhost-only discovery, and process management via lltools.graph."""
+from __future__ import annotations
+
+import itertools
+import os
+import threading
+import time
+from collections import defaultdict
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from ll_sensors.ros_util import DATA_QOS  # noqa: E402
+
+_ids = itertools.count()
+
+
+def new_domain_id() -> int:
+    """A domain id of this test process's own (pid-based), different for every call."""
+    return 10 + (os.getpid() * 7 + next(_ids)) % 90
+
+
+class Listener:
+    """A node in the test process: subscribes to topics, publishes test input, queries the graph."""
+
+    def __init__(self, domain_id: int, topics: dict[str, type] | None = None, name: str = "test_listener") -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.msgs: dict[str, list] = defaultdict(list)
+        self.lock = threading.Lock()
+        for topic, msg_type in (topics or {}).items():
+            self.subscribe(topic, msg_type)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._stop = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def subscribe(self, topic: str, msg_type: type) -> None:
+        def cb(msg, topic=topic):
+            with self.lock:
+                self.msgs[topic].append(msg)
+        self.node.create_subscription(msg_type, topic, cb, DATA_QOS)
+
+    def _spin(self) -> None:
+        while not self._stop and self.ctx.ok():
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def publisher(self, msg_type: type, topic: str):
+        return self.node.create_publisher(msg_type, topic, DATA_QOS)
+
+    def got(self, topic: str) -> list:
+        with self.lock:
+            return list(self.msgs[topic])
+
+    def wait_until(self, predicate, timeout: float = 20.0, period: float = 0.05) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            time.sleep(period)
+        return predicate()
+
+    def wait_for_subscriber(self, pub, timeout: float = 20.0) -> bool:
+        return self.wait_until(lambda: pub.get_subscription_count() > 0, timeout)
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(5.0)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def diagnostics_text(listener: Listener) -> list[tuple[int, str, str]]:
+    out = []
+    for arr in listener.got("/diagnostics"):
+        for st in arr.status:
+            out.append((int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                        st.name, st.message))
+    return out

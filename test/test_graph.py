@@ -1,0 +1,135 @@
+"""The node graph: real processes (the installed executables), localhost DDS on a domain id of the
+test's own, checked from outside the nodes and from the recording."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from lltools.bagio import records_from_bag, topic_counts
+from lltools.experiment import Scenario, position_metrics, run_offline
+from lltools.graph import TOPICS, run_graph
+from lltools.report import summarize
+from rosutil import new_domain_id
+
+pytestmark = pytest.mark.ros
+DURATION = 3.0
+N = int(round(DURATION / 0.01)) + 1
+PER_STEP = [t for t in TOPICS if t != "/diagnostics"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = {}
+    for c in ("rise_ll", "rise_baseline", "pd_ll"):
+        d = tmp_path_factory.mktemp(c)
+        out[c] = run_graph(c, Scenario(duration=DURATION), d, new_domain_id(), timeout=300)
+    return out
+
+
+@pytest.mark.parametrize("controller", ["rise_ll", "rise_baseline", "pd_ll"])
+def test_graph_equals_offline_loop(runs, controller):
+    graph = records_from_bag(runs[controller])
+    offline = run_offline(controller, Scenario(duration=DURATION))
+    assert graph["t"].shape == offline["t"].shape == (N,)
+    np.testing.assert_allclose(graph["eta"][:, :2], offline["eta"][:, :2], atol=1e-9, rtol=0)
+    for key in ("nu", "true_wrench", "ll_wrench", "tau_request", "thrust", "readings"):
+        np.testing.assert_allclose(graph[key], offline[key], atol=1e-9, rtol=0, err_msg=key)
+    sg, so = summarize({controller: graph}), summarize({controller: offline})
+    for k, v in so["controllers"][controller].items():
+        assert sg["controllers"][controller][k] == pytest.approx(v, abs=1e-9), k
+
+
+def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
+    bag = runs["rise_ll"]
+    counts = topic_counts(bag)
+    for topic in PER_STEP:
+        assert counts[topic] == N, (topic, counts[topic])
+    assert counts["/diagnostics"] > 0
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["message_count"] == sum(counts.values())
+    recorded_types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in meta["topics_with_message_count"]}
+    assert recorded_types == TOPICS
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary.statistics.chunk_count >= 1
+        assert all(c.compression == "zstd" for c in summary.chunk_indexes)
+        n = sum(1 for _ in reader.iter_decoded_messages())
+    assert n == sum(counts.values())
+
+
+def test_topics_frames_stamps_and_units(runs, vehicle):
+    from rosbags.highlevel import AnyReader
+    from ll_sensors.core.cloud import unpack
+    bag = runs["pd_ll"]
+    stamps = {t: [] for t in PER_STEP}
+    frames = {}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/diagnostics":
+                continue
+            st = msg.clock if conn.topic == "/clock" else msg.header.stamp
+            stamps[conn.topic].append(st.sec * 10**9 + st.nanosec)
+            if conn.topic != "/clock":
+                frames[conn.topic] = (msg.header.frame_id, getattr(msg, "child_frame_id", None))
+            if conn.topic == "/lateral_line/pressure":
+                c = unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step,
+                           msg.width, msg.height, msg.is_bigendian, msg.data.tobytes())
+                np.testing.assert_allclose(c.positions, vehicle.port_positions(), atol=1e-12)   # metres
+                assert list(c.module_id) == list(vehicle.module_ids)
+                assert np.abs(c.differential_pressure).max() < vehicle.sensor.full_scale    # Pa, not kPa
+                assert np.abs(c.differential_pressure).max() > 500.0                         # holds the head
+            if conn.topic == "/thrusters/command":
+                assert list(msg.name) == vehicle.thruster_names
+                assert np.abs(msg.effort).max() <= 10.0 + 1e-9
+            if conn.topic == "/odom":
+                assert msg.pose.pose.position.z == pytest.approx(-vehicle.depth)
+    expected = [k * 10_000_000 for k in range(N)]
+    for topic in PER_STEP:
+        assert stamps[topic] == expected, topic
+    assert frames["/odom"] == ("odom", "base_link") and frames["/reference"] == ("odom", "base_link")
+    for topic in ("/lateral_line/pressure", "/sim/true_wrench", "/lateral_line/wrench", "/control/wrench",
+                  "/thrusters/command"):
+        assert frames[topic][0] == "base_link", topic
+
+
+def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
+    from lltools.graph import Graph
+    from rosutil import Listener
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d) as lis:
+        g.start("ll_control", "controller_node", {"controller": "rise_baseline"})
+        g.start("ll_control", "controller_node", {"controller": "rise_ll"}, name="ll_controller",
+                extra=["-r", "__node:=ll_controller"])
+        assert lis.wait_until(lambda: len(lis.node.get_node_names()) >= 3, 20)
+        lis.wait_until(lambda: lis.node.count_subscribers("/lateral_line/wrench") >= 1, 20)
+        time.sleep(0.5)
+        subs = dict(lis.node.get_subscriber_names_and_types_by_node("controller_node", "/"))
+        assert "/odom" in subs and "/lateral_line/wrench" not in subs
+        subs_ll = dict(lis.node.get_subscriber_names_and_types_by_node("ll_controller", "/"))
+        assert "/lateral_line/wrench" in subs_ll
+
+
+def test_graph_agrees_with_offline_on_a_loaded_machine(tmp_path):
+    """Two busy loops hog both cores; lockstep keeps the numbers identical."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        bag = run_graph("rise_ll", Scenario(duration=1.5), tmp_path, new_domain_id(), timeout=300)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    graph = records_from_bag(bag)
+    offline = run_offline("rise_ll", Scenario(duration=1.5))
+    np.testing.assert_allclose(graph["eta"][:, :2], offline["eta"][:, :2], atol=1e-9, rtol=0)
+    assert position_metrics(graph)["rms_error_m"] == pytest.approx(position_metrics(offline)["rms_error_m"], abs=1e-12)

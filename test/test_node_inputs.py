@@ -1,0 +1,158 @@
+"""Bad input to running nodes: a clear log line and a diagnostic, never a crash, never NaN out."""
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+
+from lltools.graph import Graph
+from ll_sensors.core import cloud
+from ll_sensors.ros_util import ns_stamp
+from rosutil import Listener, diagnostics_text, new_domain_id
+
+pytestmark = pytest.mark.ros
+
+
+def make_cloud(vehicle, t_ns, readings, n=None):
+    n = vehicle.n_modules if n is None else n
+    pc = PointCloud2()
+    pc.header.stamp, pc.header.frame_id = ns_stamp(t_ns), "base_link"
+    pc.height, pc.width = 1, n
+    pc.fields = [PointField(name=a, offset=o, datatype=d, count=1) for a, o, d in cloud.FIELDS]
+    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
+    pc.data = cloud.pack(vehicle.port_positions()[:n], readings[:n], np.ones(n), vehicle.module_ids[:n])
+    return pc
+
+
+@pytest.fixture
+def fusion(tmp_path, vehicle):
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d, {"/lateral_line/wrench": WrenchStamped,
+                                              "/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_fusion", "fusion_node", {"max_age": 0.5})   # wall clock: no use_sim_time
+        pub = lis.publisher(PointCloud2, "/lateral_line/pressure")
+        assert lis.wait_for_subscriber(pub)
+        yield g, lis, pub
+
+
+def now_ns(lis):
+    return lis.node.get_clock().now().nanoseconds
+
+
+def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
+    g, lis, pub = fusion
+    from ll_fusion.core.fusion import LateralLineFusion
+    head = LateralLineFusion(vehicle).hydrostatic
+    good = head + 20.0 * np.cos(vehicle.module_azimuth)
+    pub.publish(make_cloud(vehicle, now_ns(lis), good))
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 1)
+    # a NaN module: fitted without it, says so, publishes a finite wrench
+    bad = good.copy()
+    bad[4] = np.nan
+    pub.publish(make_cloud(vehicle, now_ns(lis), bad))
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 2)
+    assert lis.wait_until(lambda: any("without module(s) [4]" in m for _, _, m in diagnostics_text(lis)))
+    # wrong number of points, stale stamp, all NaN: dropped, each with its reason
+    pub.publish(make_cloud(vehicle, now_ns(lis), good, n=12))
+    assert lis.wait_until(lambda: any("expected 18 points (one per module), got 12" in m for _, _, m in diagnostics_text(lis)))
+    pub.publish(make_cloud(vehicle, now_ns(lis) - 5_000_000_000, good))
+    assert lis.wait_until(lambda: any("stale" in m for _, _, m in diagnostics_text(lis)))
+    pub.publish(make_cloud(vehicle, now_ns(lis), np.full(18, np.nan)))
+    assert lis.wait_until(lambda: any("at least 2" in m for _, _, m in diagnostics_text(lis)))
+    time.sleep(0.5)
+    wrenches = lis.got("/lateral_line/wrench")
+    assert len(wrenches) == 2
+    for w in wrenches:
+        vals = [w.wrench.force.x, w.wrench.force.y, w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y,
+                w.wrench.torque.z]
+        assert all(math.isfinite(v) for v in vals)
+    assert g.alive("fusion_node")
+    log = (g.log_dir / "fusion_node.log").read_text()
+    assert "dropped" in log and "Traceback" not in log
+
+
+def test_fusion_refuses_a_cloud_that_is_not_this_vehicle(fusion, vehicle):
+    g, lis, pub = fusion
+    pc = make_cloud(vehicle, now_ns(lis), np.zeros(18))
+    arr = np.frombuffer(bytes(pc.data), dtype=cloud.DTYPE).copy()
+    arr["x"][3] += 0.05
+    pc.data = arr.tobytes()
+    pub.publish(pc)
+    assert lis.wait_until(lambda: any("vehicle YAML has it" in m for _, _, m in diagnostics_text(lis)))
+    assert lis.got("/lateral_line/wrench") == [] and g.alive("fusion_node")
+
+
+def test_unknown_controller_name_is_a_clear_error(tmp_path):
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        p = g.start("ll_control", "controller_node", {"controller": "mpc"})
+        assert p.wait(30) == 2
+        log = (g.log_dir / "controller_node.log").read_text()
+        assert "parameter 'controller': 'mpc' is not one of rise_ll, rise_baseline, pd_ll" in log
+        assert "Traceback" not in log
+        assert lis.wait_until(lambda: any(lv == 2 and "mpc" in m for lv, _, m in diagnostics_text(lis)), 5)
+
+
+@pytest.mark.parametrize("node, pkg, params, text", [
+    ("sim_node", "ll_sim", {"control_period": -0.01}, "control_period"),
+    ("sim_node", "ll_sim", {"initial_state": [0.0, 1.0]}, "expected 6 values"),
+    ("fusion_node", "ll_fusion", {"axial_fit": "spline"}, "'spline' is not one of"),
+    ("controller_node", "ll_control", {"K_s": float("nan")}, "K_s"),
+])
+def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, text):
+    with Graph(new_domain_id(), tmp_path) as g:
+        p = g.start(pkg, node, params)
+        assert p.wait(30) == 2
+        log = (g.log_dir / f"{node}.log").read_text()
+        assert text in log and "Traceback" not in log
+
+
+def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, vehicle):
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d, {"/thrusters/command": JointState,
+                                              "/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_control", "controller_node", {"controller": "pd_ll"})
+        odom_pub = lis.publisher(Odometry, "/odom")
+        wrench_pub = lis.publisher(WrenchStamped, "/lateral_line/wrench")
+        assert lis.wait_for_subscriber(odom_pub) and lis.wait_for_subscriber(wrench_pub)
+        for k, x in enumerate([0.1, float("nan"), 0.2]):
+            o = Odometry()
+            o.header.stamp, o.header.frame_id = ns_stamp((k + 1) * 10_000_000), "odom"
+            o.pose.pose.position.x, o.pose.pose.orientation.w = x, 1.0
+            w = WrenchStamped()
+            w.header.stamp, w.header.frame_id = o.header.stamp, "base_link"
+            wrench_pub.publish(w)
+            odom_pub.publish(o)
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 2)
+        assert lis.wait_until(lambda: any("non-finite" in m for _, _, m in diagnostics_text(lis)))
+        time.sleep(0.3)
+        for cmd in lis.got("/thrusters/command"):
+            assert all(math.isfinite(e) for e in cmd.effort) and list(cmd.name) == vehicle.thruster_names
+        assert g.alive("controller_node")
+        # Ctrl-C: a clean exit
+        import os
+        os.killpg(g.procs["controller_node"].pid, signal.SIGINT)
+        assert g.procs["controller_node"].wait(10) == 0
+        assert "Traceback" not in (g.log_dir / "controller_node.log").read_text()
+
+
+def test_sim_holds_thrust_on_a_bad_command_and_exits_cleanly(tmp_path):
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d, {"/odom": Odometry, "/diagnostics": DiagnosticArray}) as lis:
+        cmd_pub = lis.publisher(JointState, "/thrusters/command")
+        g.start("ll_sim", "sim_node", {"duration": 0.05, "command_timeout": 0.3, "wait_for": ["thrusters/command:1:1"]})
+        assert lis.wait_until(lambda: len(lis.got("/odom")) >= 1, 30)
+        bad = JointState(name=["a", "b"], effort=[1.0, 2.0])
+        bad.header.stamp = lis.got("/odom")[0].header.stamp
+        cmd_pub.publish(bad)
+        assert g.procs["sim_node"].wait(30) == 0
+        log = (g.log_dir / "sim_node.log").read_text()
+        assert "thrusters/command refused" in log and "Traceback" not in log
+        assert lis.wait_until(lambda: any("finished: 6 samples, 6 missed" in m for _, _, m in diagnostics_text(lis)))
