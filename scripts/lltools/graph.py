@@ -141,6 +141,8 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
     params["sim"]["wait_for"] = wait_for_list(controller)
     with Graph(domain_id, out_dir / "logs") as g:
         g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                                           "custom_data": [f"controller={controller}",
+                                                           f"duration={scenario.duration}"],
                                            "use_sim_time": True})
         g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_fusion", "config/fusion.yaml")])
         g.start("ll_control", "controller_node", params["controller"],

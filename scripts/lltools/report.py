@@ -119,13 +119,13 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     # Fig. 6: x trajectory, sway velocity, commanded force per controller.
-    names = [n for n in ("rise_ll", "rise_baseline", "pd_ll") if n in records]
+    names = [n for n in ("rise_ll", "rise_baseline", "pd_ll") if n in records] + [n for n in records if n not in TITLES]
     fig, axs = plt.subplots(3, len(names), figsize=(4.2 * len(names), 7.5), sharex=True, squeeze=False)
     for j, name in enumerate(names):
         r = records[name]
         axs[0, j].plot(r["t"], r["eta"][:, 0], "b-", label="actual")
         axs[0, j].plot(r["t"], r["eta_d"][:, 0], "r--", label="desired")
-        axs[0, j].set_title(TITLES[name], fontsize=10)
+        axs[0, j].set_title(TITLES.get(name, name), fontsize=10)
         axs[1, j].plot(r["t"], r["nu"][:, 1], "b-")
         axs[1, j].plot(r["t"], r["nu_d"][:, 1], "r--")
         axs[2, j].plot(r["t"], r["tau_request"][:, 1], "b-", lw=0.8, label="requested")

@@ -3,7 +3,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_sensors"
-NODES = ["recorder = ll_sensors.nodes.recorder:main", "recover_bag = ll_sensors.nodes.recover_bag:main"]
+NODES = ["recorder = ll_sensors.nodes.recorder:main", "recover_bag = ll_sensors.nodes.recover_bag:main",
+         "replay = ll_sensors.nodes.replay:main"]
 
 setup(
     name=PACKAGE,

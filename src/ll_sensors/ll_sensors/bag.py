@@ -77,6 +77,7 @@ class BagWriter:
     directory: Path
     chunk_size: int = 256 * 1024
     compression: str = "zstd"
+    custom_data: dict[str, str] = field(default_factory=dict)
     topics: dict[str, _Topic] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -133,7 +134,7 @@ class BagWriter:
     def write_metadata(self) -> None:
         write_metadata(self.directory, self.mcap_path.name,
                        [(t.name, t.msgtype, t.qos, t.type_hash, t.count) for t in self.topics.values()],
-                       self.t_min or 0, (self.t_max or 0) - (self.t_min or 0))
+                       self.t_min or 0, (self.t_max or 0) - (self.t_min or 0), self.custom_data)
 
     def close(self) -> None:
         if self.closed:
@@ -145,7 +146,7 @@ class BagWriter:
 
 
 def write_metadata(directory: Path, mcap_name: str, topics: list[tuple[str, str, list, str, int]],
-                   start_ns: int, duration_ns: int) -> None:
+                   start_ns: int, duration_ns: int, custom_data: dict[str, str] | None = None) -> None:
     count = sum(t[4] for t in topics)
     info = {
         "version": ROSBAG2_VERSION,
@@ -162,12 +163,18 @@ def write_metadata(directory: Path, mcap_name: str, topics: list[tuple[str, str,
         "relative_file_paths": [mcap_name],
         "files": [{"path": mcap_name, "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
                    "duration": {"nanoseconds": int(duration_ns)}, "message_count": int(count)}],
-        "custom_data": {},
+        "custom_data": dict(custom_data or {}),
         "ros_distro": "jazzy",
     }
     tmp = Path(directory) / "metadata.yaml.tmp"
     tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
     os.replace(tmp, Path(directory) / "metadata.yaml")
+
+
+def custom_data(bag: Path) -> dict[str, str]:
+    """The custom_data of a bag's metadata.yaml (e.g. which controller the run used)."""
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
+    return dict(meta["rosbag2_bagfile_information"].get("custom_data") or {})
 
 
 def mcap_file(bag: Path) -> Path:
@@ -212,12 +219,19 @@ def recover(bag: Path) -> dict[str, int]:
                 msgs.append((channel.topic, message.log_time, message.publish_time, message.data))
         except Exception:
             pass
+    old_meta = bag / "metadata.yaml"
+    custom = {}
+    if old_meta.is_file():
+        try:
+            custom = yaml.safe_load(old_meta.read_text())["rosbag2_bagfile_information"].get("custom_data") or {}
+        except Exception:
+            custom = {}
     tmp_dir = bag.parent / (bag.name + ".recovering")
     if tmp_dir.exists():
         for p in tmp_dir.iterdir():
             p.unlink()
         tmp_dir.rmdir()
-    w = BagWriter(tmp_dir)
+    w = BagWriter(tmp_dir, custom_data=custom)
     for topic, ty in types.items():
         w.add_topic(topic, ty, qos[topic])
     for topic, lt, pt, data in msgs:

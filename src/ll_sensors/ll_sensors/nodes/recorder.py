@@ -27,6 +27,7 @@ PARAMS = [
     Param("chunk_size", 262144, "MCAP chunk size [bytes]: what a killed recorder can lose at most", lo=1024, hi=2**30),
     Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
     Param("depth", 1000, "subscription queue depth per topic", lo=1, hi=100000),
+    Param("custom_data", [""], "'key=value' pairs stored in metadata.yaml (e.g. controller=rise_ll)"),
     Param("metadata_period", 2.0, "rewrite metadata.yaml this often while recording [s, wall]", lo=0.1, hi=3600.0),
 ]
 
@@ -57,8 +58,14 @@ class Recorder(Node):
         for item in (t for t in p.topics if t):
             name, _, msgtype = item.partition(":")
             self.wanted[name] = msgtype or None
+        custom = {}
+        for item in (c for c in p.custom_data if c):
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise ParameterError(f"parameter 'custom_data': '{item}' is not 'key=value'")
+            custom[key] = value
         try:
-            self.bag = BagWriter(p.output, chunk_size=p.chunk_size, compression=p.compression)
+            self.bag = BagWriter(p.output, chunk_size=p.chunk_size, compression=p.compression, custom_data=custom)
         except (OSError, ValueError) as exc:
             raise ParameterError(f"parameter 'output': {exc}") from None
         self.subs = {}

@@ -1,0 +1,75 @@
+"""scripts/report: the summary.json, table and plots of recorded runs, from the bags alone.
+
+    scripts/report BAG [BAG ...] --out DIR      one run per bag (controller from the bag's metadata)
+    scripts/report BAG --compare BAG2 --out DIR the wrench of BAG against BAG2 (e.g. a replayed
+                                                fusion variant), sample by sample
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import paths  # noqa: F401
+from .bagio import read_messages, records_from_bag
+from .report import plots, summarize, table, within_factor, write_summary
+from ll_sensors.bag import custom_data
+
+
+def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:
+    """Sample-by-sample difference of a WrenchStamped topic in two bags (matched by stamp)."""
+    a = read_messages(bag_a, {topic})[topic]
+    b = read_messages(bag_b, {topic})[topic]
+    common = sorted(set(a) & set(b))
+    if not common:
+        raise ValueError(f"no common stamps on {topic} in {bag_a} and {bag_b}")
+
+    def w(m):
+        f, t = m.wrench.force, m.wrench.torque
+        return [f.x, f.y, f.z, t.x, t.y, t.z]
+
+    d = np.array([w(a[s]) for s in common]) - np.array([w(b[s]) for s in common])
+    return {"topic": topic, "samples_a": len(a), "samples_b": len(b), "common": len(common),
+            "max_abs_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.abs(d).max(axis=0))},
+            "rms_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.sqrt((d**2).mean(axis=0)))},
+            "identical": bool(np.all(d == 0.0) and len(a) == len(b) == len(common))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", type=Path, help="rosbag2 directories")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--compare", type=Path, help="a second bag to compare the first with")
+    ap.add_argument("--topic", default="/lateral_line/wrench", help="topic for --compare")
+    ap.add_argument("--controller", help="name of the run when the bag does not say")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for b in args.bags + ([args.compare] if args.compare else []):
+        if not (b / "metadata.yaml").is_file():
+            ap.error(f"{b} is not a rosbag2 directory (no metadata.yaml); a killed recording: run recover_bag first")
+    if args.compare:
+        res = compare(args.bags[0], args.compare, args.topic)
+        (args.out / "compare.json").write_text(json.dumps(res, indent=2) + "\n")
+        print(json.dumps(res, indent=2))
+        return 0
+    records = {}
+    for b in args.bags:
+        name = args.controller or custom_data(b).get("controller") or b.parent.name
+        records[name] = records_from_bag(b)
+    summary = summarize(records, meta={"mode": "report", "bags": [str(b) for b in args.bags]})
+    summary["within_factor_2"] = within_factor(summary) if set(records) >= {"rise_ll"} else {}
+    write_summary(summary, args.out)
+    text = table(summary)
+    (args.out / "table.md").write_text(text + "\n")
+    figs = plots(records, args.out)
+    print(text)
+    print(f"report: wrote {args.out / 'summary.json'}, {args.out / 'table.md'}, " + ", ".join(map(str, figs)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

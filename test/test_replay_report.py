@@ -1,0 +1,65 @@
+"""Replay a recorded run into a fresh node; reports from bags alone."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lltools.bagio import records_from_bag
+from lltools.experiment import Scenario, run_offline
+from lltools.graph import Graph, run_graph
+from lltools.report import summarize
+from lltools.report_cli import compare, main as report_main
+from rosutil import new_domain_id
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    d = tmp_path_factory.mktemp("recorded")
+    return run_graph("rise_ll", Scenario(duration=2.0), d, new_domain_id(), timeout=300)
+
+
+def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wrench(recorded, tmp_path):
+    dom = new_domain_id()
+    out = tmp_path / "replayed"
+    with Graph(dom, tmp_path / "logs") as g:
+        g.start("ll_sensors", "recorder", {"output": str(out), "topics": ["/lateral_line/wrench:geometry_msgs/msg/WrenchStamped"],
+                                           "use_sim_time": True})
+        g.start("ll_fusion", "fusion_node", {"use_sim_time": True})
+        rp = g.start("ll_sensors", "replay", {"bag": str(recorded), "topics": ["/lateral_line/pressure"],
+                                             "wait_topic": "/lateral_line/wrench"})
+        assert rp.wait(120) == 0
+        g.stop("fusion_node")
+        g.stop("recorder")
+    res = compare(recorded, out, "/lateral_line/wrench")
+    assert res["common"] == 201 and res["identical"], res
+
+
+def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+    from rosutil import Listener
+    dom = new_domain_id()
+    with Graph(dom, tmp_path) as g, Listener(dom, {"/odom_replayed": __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry,
+                                                "/clock": Clock}) as lis:
+        rp = g.start("ll_sensors", "replay", {"bag": str(recorded), "topics": ["/odom"], "rate": 4.0,
+                                             "start_offset": 1.0, "remap": ["/odom:=/odom_replayed"]})
+        assert rp.wait(60) == 0
+        lis.wait_until(lambda: len(lis.got("/odom_replayed")) >= 101, 5)
+        odom = lis.got("/odom_replayed")
+        clock = lis.got("/clock")
+    stamps = [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in odom]
+    assert stamps == [1_000_000_000 + k * 10_000_000 for k in range(101)]
+    assert clock and clock[0].clock.sec == 1
+
+
+def test_report_from_a_bag_gives_the_summary_of_the_run(recorded, tmp_path):
+    assert report_main([str(recorded), "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    offline = summarize({"rise_ll": run_offline("rise_ll", Scenario(duration=2.0))})
+    for k, v in offline["controllers"]["rise_ll"].items():
+        assert s["controllers"]["rise_ll"][k] == pytest.approx(v, abs=1e-12), k
+    assert s["lateral_line"]["max_abs_error_N"] == pytest.approx(offline["lateral_line"]["max_abs_error_N"], abs=1e-12)
+    assert (tmp_path / "fig6_controllers.png").stat().st_size > 10_000
