@@ -143,7 +143,7 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
         g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
                                            "custom_data": [f"controller={controller}",
                                                            f"duration={scenario.duration}"],
-                                           "use_sim_time": True})
+                                           "metadata_period": 0.2, "use_sim_time": True})
         g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_fusion", "config/fusion.yaml")])
         g.start("ll_control", "controller_node", params["controller"],
                 [share("ll_control", f"config/{controller}.yaml")])
@@ -163,6 +163,28 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
             time.sleep(0.05)
         if sim.returncode != 0:
             raise RuntimeError(f"sim_node failed (code {sim.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
-        time.sleep(0.3)   # the last command and diagnostics reach the recorder
+        # Stop only when the recorder holds every sample of every topic (its metadata.yaml is
+        # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
+        expected = int(round(scenario.duration / scenario.control_period)) + 1
+        wait_recorded(bag, {t: expected for t in TOPICS if t != "/diagnostics"}, timeout=30.0)
+        time.sleep(0.3)
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag
+
+
+def recorded_counts(bag: Path) -> dict[str, int]:
+    try:
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return {}
+    return {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+
+
+def wait_recorded(bag: Path, expected: dict[str, int], timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        counts = recorded_counts(bag)
+        if all(counts.get(t, 0) >= n for t, n in expected.items()):
+            return True
+        time.sleep(0.1)
+    return False
