@@ -57,10 +57,11 @@ class Graph:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def start(self, pkg: str, node: str, params: dict | None = None, params_files: list[Path] = (),
-              name: str | None = None, extra: list[str] = ()) -> subprocess.Popen:
+              name: str | None = None, extra: list[str] = (), ros: bool = True) -> subprocess.Popen:
+        """Start an installed executable; ros=False for a plain program (no --ros-args)."""
         name = name or node
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        cmd = [str(executable(pkg, node)), "--ros-args"]
+        cmd = [str(executable(pkg, node))] + (["--ros-args"] if ros else [])
         for f in params_files:
             cmd += ["--params-file", str(f)]
         if params:

@@ -4,7 +4,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = "ll_sensors"
 NODES = ["recorder = ll_sensors.nodes.recorder:main", "recover_bag = ll_sensors.nodes.recover_bag:main",
-         "replay = ll_sensors.nodes.replay:main"]
+         "replay = ll_sensors.nodes.replay:main", "module_driver = ll_sensors.nodes.module_driver:main"]
 
 setup(
     name=PACKAGE,

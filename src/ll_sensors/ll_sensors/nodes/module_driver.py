@@ -1,0 +1,164 @@
+"""module_driver: the real lateral-line modules -> lateral_line/pressure, exactly as the sim
+publishes it (so sim_node can be swapped for it).
+
+Reads the modules' byte stream from a serial port (pyserial), decodes the frames of the documented
+wire format (ll_sensors.core.wire: sync word, sequence number, timestamp, 18 raw readings, status
+bits, CRC), applies the per-module calibration (config/modules_calibration.yaml: channel ->
+module, offset, gain, checked port position) and publishes one cloud per frame. Frames with a bad
+CRC, truncated, duplicated or out of order, and line noise are counted and dropped; the decoder
+resynchronises on the next sync word. A module flagged invalid is published with a NaN reading and
+status 2. If the port vanishes the driver reports it and reopens it every reconnect_period.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2, PointField
+
+from ll_sensors.core import cloud
+from ll_sensors.core.calibration import load_calibration
+from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
+from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
+from ll_sensors.core.wire import FrameDecoder
+from ll_sensors.ros_util import DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, ns_stamp
+
+PARAMS = [
+    Param("port", "", "serial device of the module bus (e.g. /dev/ttyUSB0, or module_emulator's --link)"),
+    Param("baud", 921600, "baud rate", lo=1200, hi=12_000_000),
+    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    Param("calibration", "", "calibration YAML; empty: the installed share/ll_sensors/config/modules_calibration.yaml"),
+    Param("stamp", "bus_offset", "receive: the node clock when a frame is read; bus_offset: the bus timestamp "
+          "shifted so the first frame after (re)connecting is stamped at its receipt; bus: the bus timestamp as is "
+          "(modules synchronised to ROS time, or the emulator)", choices=("receive", "bus_offset", "bus")),
+    Param("read_period", 0.002, "how often the port is read [s, wall]", lo=1e-4, hi=1.0),
+    Param("reconnect_period", 0.5, "how often a lost port is reopened [s, wall]", lo=0.01, hi=60.0),
+    Param("base_frame", "base_link", "frame of the cloud"),
+]
+
+
+class ModuleDriver(Node):
+    def __init__(self) -> None:
+        super().__init__("module_driver")
+        self.diag = Diagnostics(self, hardware_id="lateral_line_bus")
+        p = self.p = declare(self, PARAMS)
+        if not p.port:
+            raise ParameterError("parameter 'port': give the serial device of the module bus")
+        try:
+            self.vehicle = load_vehicle(p.vehicle_config or None)
+            self.cal = load_calibration(p.calibration or None, self.vehicle)
+        except VehicleConfigError as exc:
+            raise ParameterError(f"parameters 'vehicle_config'/'calibration': {exc}") from None
+        v = self.vehicle
+        self.decoder = FrameDecoder(v.n_modules)
+        self.ports = v.port_positions()
+        q = self.cal.resolution[np.argsort(self.cal.module_index)]
+        self.variance = v.sensor.noise_std**2 + q * q / 12.0 + v.sensor.bias_std**2
+        self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
+        self._fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
+        self.serial = None
+        self.offset_ns: int | None = None
+        self.last_open_try = 0.0
+        self.connected_once = False
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p.read_period, self.poll, clock=wall)
+        self.create_timer(1.0, self.report, clock=wall)
+
+    def open_port(self) -> None:
+        import serial
+        now = time.monotonic()
+        if now - self.last_open_try < self.p.reconnect_period:
+            return
+        self.last_open_try = now
+        try:
+            self.serial = serial.Serial(self.p.port, self.p.baud, timeout=0)
+        except (serial.SerialException, OSError) as exc:
+            self.serial = None
+            self.diag.set(ERROR, f"cannot open {self.p.port}: {exc}")
+            return
+        self.decoder.reset_sequence()
+        self.offset_ns = None
+        if self.connected_once:
+            self.diag.count("reconnects")
+            self.get_logger().info(f"{self.p.port} is back")
+        self.connected_once = True
+        self.diag.set(OK, f"reading {self.p.port}")
+
+    def poll(self) -> None:
+        import serial
+        if self.serial is None:
+            self.open_port()
+            if self.serial is None:
+                return
+        try:
+            data = self.serial.read(65536)
+        except (serial.SerialException, OSError) as exc:
+            self.get_logger().warning(f"{self.p.port} lost: {exc}")
+            self.diag.count("port_lost")
+            self.diag.set(ERROR, f"{self.p.port} lost: {exc}")
+            try:
+                self.serial.close()
+            except Exception:
+                pass
+            self.serial = None
+            return
+        if not data:
+            return
+        for frame in self.decoder.feed(data):
+            self.publish(frame)
+
+    def publish(self, frame) -> None:
+        v = self.vehicle
+        now = self.get_clock().now().nanoseconds
+        if self.p.stamp == "receive":
+            t_ns = now
+        else:
+            bus_ns = frame.t_us * 1000
+            if self.p.stamp == "bus":
+                t_ns = bus_ns
+            else:
+                if self.offset_ns is None:
+                    self.offset_ns = now - bus_ns
+                t_ns = bus_ns + self.offset_ns
+        readings = self.cal.to_pascal(frame.raw)
+        invalid = np.empty(v.n_modules, bool)
+        invalid[self.cal.module_index] = frame.invalid
+        status = np.where(invalid, STATUS_INVALID,
+                          np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK)).astype(np.uint8)
+        readings = np.where(invalid, np.nan, readings)
+        pc = PointCloud2()
+        pc.header.stamp, pc.header.frame_id = ns_stamp(t_ns), self.p.base_frame
+        pc.height, pc.width = 1, v.n_modules
+        pc.fields = self._fields
+        pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * v.n_modules
+        pc.data = cloud.pack(self.ports, readings, self.variance, v.module_ids, status)
+        pc.is_dense = not invalid.any()
+        self.pub.publish(pc)
+        if invalid.any():
+            self.diag.count("frames_with_invalid_modules")
+
+    def report(self) -> None:
+        s = self.decoder.stats.as_dict()
+        self.diag.counters.update(s)
+        dropped = s["bad_crc"] + s["bad_header"] + s["duplicates"] + s["out_of_order"]
+        if self.serial is not None:
+            level = WARN if dropped or s["lost"] else OK
+            self.diag.set(level, f"{s['frames']} frames, {dropped} dropped, {s['lost']} lost, "
+                                 f"{s['noise_bytes']} noise bytes", force=True)
+        else:
+            self.diag.publish()
+
+    def close(self) -> None:
+        if self.serial is not None:
+            self.serial.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("module_driver", ModuleDriver, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

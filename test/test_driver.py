@@ -1,0 +1,89 @@
+"""module_driver on the emulated module bus: the same wrench as the sim path, faults survived."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import PointCloud2
+
+from lltools.bagio import read_messages
+from lltools.experiment import Scenario
+from lltools.graph import Graph, run_graph
+from ll_fusion.core.fusion import LateralLineFusion
+from ll_sensors.core.calibration import load_calibration
+from rosutil import Listener, diagnostics_text, new_domain_id
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    return run_graph("rise_ll", Scenario(duration=2.0), tmp_path_factory.mktemp("rec"), new_domain_id(), timeout=300)
+
+
+def stamp(m):
+    return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+
+
+def test_driver_path_gives_the_sim_paths_wrench_within_quantization(recorded, tmp_path, vehicle):
+    dom = new_domain_id()
+    link = tmp_path / "ttyLL0"
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/wrench": WrenchStamped}) as lis:
+        g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
+        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--bag", str(recorded),
+                                                              "--rate", "200", "--start-delay", "3"])
+        g.start("ll_sensors", "module_driver", {"port": str(link), "stamp": "bus"})
+        assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) >= 201, 60)
+    got = {stamp(m): m for m in lis.got("/lateral_line/wrench")}
+    rec = read_messages(recorded, {"/lateral_line/wrench"})["/lateral_line/wrench"]
+    assert set(got) == set(rec)
+    W, _ = LateralLineFusion(vehicle).weights()
+    cal = load_calibration(None, vehicle)
+    bound_y = float(np.abs(W[1]).sum() * cal.resolution.max() / 2)     # each reading re-quantized by <= q/2
+    bound_n = float(np.abs(W[5]).sum() * cal.resolution.max() / 2)
+    dy = max(abs(got[t].wrench.force.y - rec[t].wrench.force.y) for t in rec)
+    dn = max(abs(got[t].wrench.torque.z - rec[t].wrench.torque.z) for t in rec)
+    assert dy <= bound_y and dn <= bound_n, (dy, bound_y, dn, bound_n)
+    assert dy > 0   # it really went through the counts
+
+
+def test_faults_and_a_vanishing_port(tmp_path):
+    dom = new_domain_id()
+    link = tmp_path / "ttyLL0"
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/pressure": PointCloud2,
+                                                            "/diagnostics": DiagnosticArray}) as lis:
+        emu = g.start("ll_sim", "module_emulator", ros=False, extra=[
+            "--link", str(link), "--seconds", "4", "--start-delay", "2", "--bad-crc", "7", "--truncate", "11",
+            "--duplicate", "5", "--reorder", "13", "--noise", "3", "--vanish-at", "1.5", "--vanish-for", "1.0"])
+        g.start("ll_sensors", "module_driver", {"port": str(link), "reconnect_period": 0.1})
+        assert emu.wait(60) == 0
+        time.sleep(1.5)
+        clouds = lis.got("/lateral_line/pressure")
+        diags = diagnostics_text(lis)
+        assert g.alive("module_driver")
+        log = (g.log_dir / "module_driver.log").read_text()
+    stamps = [stamp(c) for c in clouds]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert 150 < len(clouds) < 400
+    gaps = np.diff(stamps) * 1e-9
+    assert gaps.max() > 0.8                      # the port was gone for about a second ...
+    assert (np.array(stamps) > stamps[0] + 2.4e9).any()   # ... and the driver read it again after
+    assert "lost" in log and "is back" in log and "Traceback" not in log
+    text = " ".join(m for _, _, m in diags)
+    assert "dropped" in text and "noise bytes" in text
+
+
+def test_dead_modules_are_fitted_around(tmp_path):
+    dom = new_domain_id()
+    link = tmp_path / "ttyLL0"
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/wrench": WrenchStamped,
+                                                            "/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
+        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
+                                                              "--start-delay", "2", "--dead", "2,14"])
+        g.start("ll_sensors", "module_driver", {"port": str(link)})
+        assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) >= 100, 60)
+        assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)

@@ -1,0 +1,77 @@
+"""The module bus wire format and its decoder: faults are counted, dropped, and survived."""
+import numpy as np
+import pytest
+
+from ll_sensors.core.calibration import load_calibration
+from ll_sensors.core.vehicle import VehicleConfigError
+from ll_sensors.core.wire import FrameDecoder, crc16, crc16_ccitt, encode, frame_size
+from ll_sim.module_bus import BusEmulator, Faults
+
+RNG = np.random.default_rng(3)
+
+
+def frames(n=200):
+    return [(k * 10_000, RNG.integers(1638, 14746, 18), np.zeros(18, bool)) for k in range(n)]
+
+
+def test_crc_and_layout():
+    assert crc16_ccitt(b"123456789") == 0x29B1 == crc16(b"123456789")   # CRC-16/CCITT-FALSE check value
+    f = encode(7, 123456, np.arange(18), np.eye(18, dtype=bool)[3])
+    assert len(f) == frame_size(18) == 58 and f[:2] == b"\xa5\x5a"
+    (out,) = FrameDecoder(18).feed(f)
+    assert out.seq == 7 and out.t_us == 123456 and list(out.raw) == list(range(18))
+    assert list(np.flatnonzero(out.invalid)) == [3]
+
+
+@pytest.mark.parametrize("split", [1, 3, 57, 1000])
+def test_any_read_boundaries(split):
+    data = b"".join(encode(k + 1, t, r, i) for k, (t, r, i) in enumerate(frames(50)))
+    dec = FrameDecoder(18)
+    got = []
+    for i in range(0, len(data), split):
+        got += dec.feed(data[i:i + split])
+    assert [f.seq for f in got] == list(range(1, 51)) and dec.stats.noise_bytes == 0
+
+
+def test_faults_are_counted_dropped_and_survived(tmp_path):
+    emu = BusEmulator(tmp_path / "tty", Faults(bad_crc=7, truncate=11, duplicate=5, reorder=13, noise=3))
+    try:
+        data = b"".join(emu.frames(frames(300)))
+    finally:
+        emu.close()
+    dec = FrameDecoder(18)
+    got = dec.feed(data)
+    seqs = [f.seq for f in got]
+    assert seqs == sorted(set(seqs))                       # in order, no duplicates delivered
+    s = dec.stats
+    broken = {k for k in range(1, 301) if k % 7 == 0 or k % 11 == 0}
+    reordered = {k for k in range(1, 301) if k % 13 == 0}
+    duplicated = {k for k in range(1, 301) if k % 5 == 0} - broken - reordered
+    assert s.bad_crc >= len(broken) and s.duplicates == len(duplicated) and s.noise_bytes > 0
+    # a held-back frame comes after its successor: out of order, unless that successor was broken
+    assert s.out_of_order == len({k for k in reordered - broken if k + 1 not in broken})
+    expected = set(range(1, 301)) - broken
+    # a held-back (reordered) frame arrives after its successor and is dropped as out of order
+    assert expected - reordered <= set(seqs) <= expected
+    assert s.lost == len(set(range(1, max(seqs) + 1)) - set(seqs))
+
+
+def test_garbage_only_yields_nothing():
+    dec = FrameDecoder(18)
+    assert dec.feed(RNG.integers(0, 256, 5000, dtype=np.uint8).tobytes()) == []
+    assert dec.stats.frames == 0
+
+
+def test_calibration(vehicle, tmp_path):
+    cal = load_calibration(None, vehicle)
+    p = np.linspace(-2000, 2000, 18)
+    back = cal.to_pascal(cal.to_counts(p))
+    assert np.abs(back - p).max() <= cal.resolution.max() / 2 + 1e-9
+    bad = tmp_path / "cal.yaml"
+    text = (vehicle_yaml := __import__("pathlib").Path(vehicle.source).parent / "modules_calibration.yaml").read_text()
+    bad.write_text(text.replace("{module_id: 5, port: [0.35, 300.0]}", "{module_id: 5, port: [0.30, 300.0]}"))
+    with pytest.raises(VehicleConfigError, match="module 5 port"):
+        load_calibration(bad, vehicle)
+    bad.write_text(text.replace("{module_id: 17, port: [-0.175, 180.0]}", "{module_id: 16, port: [-0.175, 0.0]}"))
+    with pytest.raises(VehicleConfigError, match="exactly one channel"):
+        load_calibration(bad, vehicle)
