@@ -76,14 +76,22 @@ def test_faults_and_a_vanishing_port(tmp_path):
     assert "dropped" in text and "noise bytes" in text
 
 
-def test_dead_modules_are_fitted_around(tmp_path):
+def test_dead_modules_are_fitted_around(tmp_path, vehicle):
     dom = new_domain_id()
     link = tmp_path / "ttyLL0"
+    from geometry_msgs.msg import AccelWithCovarianceStamped
     with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/wrench": WrenchStamped,
+                                                            "/lateral_line/wrench_with_covariance": AccelWithCovarianceStamped,
                                                             "/diagnostics": DiagnosticArray}) as lis:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
         g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
                                                               "--start-delay", "2", "--dead", "2,14"])
         g.start("ll_sensors", "module_driver", {"port": str(link)})
-        assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) >= 100, 60)
+        assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench_with_covariance")) >= 100, 60)
         assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)
+    # the published covariance says the estimate is less certain than with all 18 modules
+    var = vehicle.sensor.noise_std**2 + load_calibration(None, vehicle).resolution**2 / 12 + vehicle.sensor.bias_std**2
+    full = LateralLineFusion(vehicle).estimate(np.zeros(18), variance=var).covariance
+    cov = np.array(lis.got("/lateral_line/wrench_with_covariance")[-1].accel.covariance).reshape(6, 6)
+    assert cov[1, 1] > 1.05 * full[1, 1] and cov[5, 5] > full[5, 5]
+    assert cov[0, 0] == 1e6   # surge: not sensed

@@ -133,3 +133,83 @@ def test_graph_agrees_with_offline_on_a_loaded_machine(tmp_path):
     offline = run_offline("rise_ll", Scenario(duration=1.5))
     np.testing.assert_allclose(graph["eta"][:, :2], offline["eta"][:, :2], atol=1e-9, rtol=0)
     assert position_metrics(graph)["rms_error_m"] == pytest.approx(position_metrics(offline)["rms_error_m"], abs=1e-12)
+
+
+def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resumes(tmp_path):
+    """SIGKILL the fusion node 1 s into a lockstep run, start a new one 2 s later: the controller
+    answers every sample (baseline law while the lateral line is gone), reports it, and goes back
+    to the lateral-line law; the recording holds every command."""
+    import os
+    import signal as sg
+    import threading
+    from lltools.graph import Graph, share, scenario_params, wait_for_list, TOPICS, wait_recorded
+    from rosutil import Listener
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosutil import diagnostics_text
+    dom = new_domain_id()
+    sc = Scenario(duration=15.0)
+    params = scenario_params(sc, "rise_ll")
+    params["sim"]["wait_for"] = wait_for_list("rise_ll")
+    params["controller"]["pair_timeout"] = 0.3
+    bag = tmp_path / "bag"
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                                           "metadata_period": 0.2, "use_sim_time": True})
+        g.start("ll_fusion", "fusion_node", params["fusion"])
+        g.start("ll_control", "controller_node", params["controller"])
+        sim = g.start("ll_sim", "sim_node", params["sim"])
+        # kill the fusion once the run is 1 s of sim time in, restart it 2 s of wall time later
+        assert lis.wait_until(lambda: any("sim_time_s" in m or "running" in m for _, _, m in diagnostics_text(lis)), 60)
+        time.sleep(1.0)
+        os.killpg(g.procs["fusion_node"].pid, sg.SIGKILL)
+        g.procs["fusion_node"].wait(10)
+        time.sleep(1.0)
+        g.start("ll_fusion", "fusion_node", params["fusion"], name="fusion_node_2")
+        assert sim.wait(300) == 0
+        wait_recorded(bag, {"/thrusters/command": 1501}, 30)
+        g.stop_all(["controller_node", "fusion_node_2", "recorder"])
+        diags = diagnostics_text(lis)
+    counts = topic_counts(bag)
+    assert counts["/thrusters/command"] == 1501 and counts["/odom"] == 1501
+    assert 100 < counts["/lateral_line/wrench"] < 1501 - 100    # the gap while the fusion was dead
+    log = (tmp_path / "logs" / "controller_node.log").read_text()
+    assert "baseline RISE law" in log and "fresh again" in log
+    assert any("fallback" in m for _, _, m in diags)
+    assert "missed" not in (tmp_path / "logs" / "sim_node.log").read_text() or \
+        "0 missed" in (tmp_path / "logs" / "sim_node.log").read_text()
+    rec = records_from_bag(bag)
+    assert np.isfinite(rec["thrust"]).all()
+    assert position_metrics(rec)["max_error_m"] < 0.2     # the fallback law kept tracking
+
+
+def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
+    import os
+    import signal as sg
+    from lltools.graph import Graph, TOPICS, executable, ros_env
+    from ll_sensors.bag import iter_raw
+    dom = new_domain_id()
+    sc = Scenario(duration=8.0)
+    from lltools.graph import scenario_params, wait_for_list
+    params = scenario_params(sc, "pd_ll")
+    params["sim"]["wait_for"] = wait_for_list("pd_ll")
+    bag = tmp_path / "bag"
+    with Graph(dom, tmp_path / "logs") as g:
+        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                                           "chunk_size": 16384, "use_sim_time": True})
+        g.start("ll_fusion", "fusion_node", params["fusion"])
+        g.start("ll_control", "controller_node", params["controller"])
+        g.start("ll_sim", "sim_node", params["sim"])
+        end = time.monotonic() + 120
+        while time.monotonic() < end and (not (bag / "bag_0.mcap").exists() or (bag / "bag_0.mcap").stat().st_size < 150_000):
+            time.sleep(0.1)
+        os.killpg(g.procs["recorder"].pid, sg.SIGKILL)
+        g.procs["recorder"].wait(10)
+    msgs = list(iter_raw(bag))
+    assert len(msgs) > 1000
+    odom = [t for topic, _, t, _ in msgs if topic == "/odom"]
+    assert odom == [k * 10_000_000 for k in range(len(odom))]   # every sample up to the cut, none missing
+    rc = subprocess.run([str(executable("ll_sensors", "recover_bag")), str(bag)], capture_output=True, text=True,
+                        env=ros_env(dom), timeout=60)
+    assert rc.returncode == 0, rc.stderr
+    counts = topic_counts(bag)                                   # rosbags reads the mended bag
+    assert counts["/odom"] == len(odom)

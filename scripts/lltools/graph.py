@@ -23,6 +23,7 @@ TOPICS = {
     "/odom": "nav_msgs/msg/Odometry",
     "/sim/true_wrench": "geometry_msgs/msg/WrenchStamped",
     "/lateral_line/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/lateral_line/wrench_with_covariance": "geometry_msgs/msg/AccelWithCovarianceStamped",
     "/thrusters/command": "sensor_msgs/msg/JointState",
     "/control/wrench": "geometry_msgs/msg/WrenchStamped",
     "/reference": "nav_msgs/msg/Odometry",
@@ -119,7 +120,7 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
                 baseline_nominal_damping=sc.controller.baseline_nominal_damping,
                 nominal_speed=sc.controller.nominal_speed, trajectory_amplitude=tr.amplitude,
                 trajectory_half_period=tr.half_period, trajectory_heading=tr.heading, input_sync="exact",
-                use_sim_time=True)
+                pair_timeout=2.0, use_sim_time=True)
     fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
     return {"sim": sim, "controller": ctrl, "fusion": fusion}
 
@@ -128,6 +129,7 @@ def wait_for_list(controller: str) -> list[str]:
     """Graph readiness the sim waits for: every subscriber of the run matched, so nothing is lost."""
     ll = controller != "rise_baseline"
     return ["thrusters/command:1:2", "lateral_line/pressure:1:2", f"lateral_line/wrench:1:{2 if ll else 1}",
+            "lateral_line/wrench_with_covariance:1:1",
             "odom:1:2", "sim/true_wrench:1:1", "control/wrench:1:1", "reference:1:1", "/clock:1:3"]
 
 
@@ -140,6 +142,7 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
         raise FileExistsError(f"{bag} exists: choose another --out or remove it")
     params = scenario_params(scenario, controller)
     params["sim"]["wait_for"] = wait_for_list(controller)
+    params["sim"]["settle_time"] = 1.5   # graph discovery done; let DDS finish matching the endpoints
     with Graph(domain_id, out_dir / "logs") as g:
         g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
                                            "custom_data": [f"controller={controller}",

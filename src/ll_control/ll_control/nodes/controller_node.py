@@ -4,11 +4,18 @@ The controller is chosen by the parameter `controller` (rise_ll, rise_baseline, 
 baseline does not subscribe to the lateral line at all. Inputs are paired by stamp
 (input_sync: exact, for the lockstep sim and replays: each odom waits for the wrench of the same
 sample) or take the newest wrench no older than wrench_timeout (input_sync: latest, on the vehicle).
+
+Fallback: when the lateral line goes stale (no wrench for the odom sample within pair_timeout of
+wall time, or the newest wrench is more than wrench_timeout older than the odom sample) or
+invalid, a lateral-line law hands over to the baseline RISE law (no lateral line), says so on
+/diagnostics, and takes the lateral-line law back with the first fresh wrench. The two RISE laws
+hand their integral term over at each switch, so the command does not jump.
 """
 from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -42,7 +49,10 @@ PARAMS = [
     Param("trajectory_heading", math.pi / 2, "heading psi_d [rad]", lo=-math.pi, hi=math.pi),
     Param("input_sync", "exact", "exact: pair odom and wrench by stamp; latest: newest wrench within wrench_timeout",
           choices=("exact", "latest")),
-    Param("wrench_timeout", 0.1, "latest: a wrench older than this is stale [s]", lo=0.0, hi=60.0),
+    Param("wrench_timeout", 0.1, "a wrench older than this (odom stamp minus wrench stamp) is stale [s]", lo=0.0, hi=60.0),
+    Param("pair_timeout", 0.5, "exact: wall seconds an odom sample waits for its wrench before the fallback law runs",
+          lo=0.0, hi=60.0),
+    Param("fallback", True, "a lateral-line law falls back to the baseline RISE law on stale lateral-line data"),
     Param("max_pending", 100, "exact: samples kept while waiting for their partner", lo=1, hi=100000),
     Param("odom_frame", "odom", "frame of the reference pose"),
     Param("base_frame", "base_link", "frame of the wrenches"),
@@ -73,8 +83,16 @@ class ControllerNode(Node):
         self.pub_ref = self.create_publisher(Odometry, "reference", DATA_QOS)
         self.create_subscription(Odometry, "odom", self.on_odom, DATA_QOS)
         self.uses_ll = self.ctrl.uses_lateral_line
+        self.backup = None
         if self.uses_ll:
             self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
+            if p.fallback:
+                self.backup = make_controller("rise_baseline", self.vehicle, p.control_period, settings)
+                from rclpy.clock import Clock, ClockType
+                self.create_timer(0.02, self.check_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.in_fallback = False
+        self.outage_from = -1               # stamp of the last wrench before the outage
+        self.pending_since: dict[int, float] = {}
         self.odom: dict[int, Odometry] = {}
         self.wrench: dict[int, np.ndarray] = {}
         self.latest_wrench: tuple[int, np.ndarray] | None = None
@@ -107,18 +125,38 @@ class ControllerNode(Node):
             return
         if not self.uses_ll:
             return self.compute(t, msg, None)
+        lw = self.latest_wrench
+        stale = lw is None or (t - lw[0]) * 1e-9 > self.p.wrench_timeout
+        if self.in_fallback and (lw is None or lw[0] <= self.outage_from):
+            stale = True    # nothing new since the outage began: do not wait for a pair again
         if self.p.input_sync == "latest":
-            lw = self.latest_wrench
-            if lw is None or (t - lw[0]) * 1e-9 > self.p.wrench_timeout:
-                self.diag.count("stale_wrench")
-                self.diag.set(WARN, "no fresh lateral_line/wrench: no command")
-                return
-            return self.compute(t, msg, lw[1])
+            if not stale:
+                return self.compute(t, msg, lw[1])
+            return self.stale(t, msg)
         if t in self.wrench:
             self.compute(t, msg, self.wrench.pop(t))
+        elif stale and self.in_fallback:
+            self.stale(t, msg)          # already on the fallback law: do not wait again
         else:
             self.odom[t] = msg
+            self.pending_since[t] = time.monotonic()
         self._trim()
+
+    def check_pending(self) -> None:
+        """exact: an odom sample whose wrench has not come within pair_timeout (wall) runs the fallback."""
+        now = time.monotonic()
+        for t in sorted(self.odom):
+            if now - self.pending_since.get(t, now) >= self.p.pair_timeout:
+                self.stale(t, self.odom.pop(t))
+        for t in [t for t in self.pending_since if t not in self.odom]:
+            self.pending_since.pop(t)
+
+    def stale(self, t: int, msg: Odometry) -> None:
+        self.diag.count("stale_wrench")
+        if self.backup is None:
+            self.diag.set(WARN, "no fresh lateral_line/wrench: no command")
+            return
+        self.compute(t, msg, None)
 
     def _trim(self) -> None:
         for buf in (self.odom, self.wrench):
@@ -140,7 +178,22 @@ class ControllerNode(Node):
             self.diag.set(WARN, "odom with non-finite values: no command")
             return
         ref = self.traj(t_ns * 1e-9)
-        out = self.ctrl.update(ref, eta, nu, tau_ll)
+        law = self.ctrl
+        if self.uses_ll and tau_ll is None:          # stale lateral line: the baseline law
+            law = self.backup
+            if not self.in_fallback:
+                self.in_fallback = True
+                self.outage_from = self.latest_wrench[0] if self.latest_wrench else -1
+                if hasattr(self.ctrl, "integral"):
+                    self.backup.integral = self.ctrl.integral.copy()
+                self.diag.count("fallbacks")
+                self.get_logger().warning(f"lateral line stale at t = {t_ns * 1e-9:.3f} s: baseline RISE law")
+        elif self.in_fallback:
+            self.in_fallback = False
+            if hasattr(self.ctrl, "integral"):
+                self.ctrl.integral = self.backup.integral.copy()
+            self.get_logger().info(f"lateral line fresh again at t = {t_ns * 1e-9:.3f} s: {self.p.controller} law")
+        out = law.update(ref, eta, nu, tau_ll)
         if not np.all(np.isfinite(out.tau)):
             self.diag.count("non_finite_control")
             self.diag.set(ERROR, "non-finite control output: no command")
@@ -169,7 +222,10 @@ class ControllerNode(Node):
         self.diag.count("commands")
         if a.saturated:
             self.diag.count("saturated")
-        self.diag.set(OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated", stamp=stamp)
+        if self.in_fallback:
+            self.diag.set(WARN, "lateral line stale: baseline RISE law (fallback)", stamp=stamp)
+        else:
+            self.diag.set(OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated", stamp=stamp)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import AccelWithCovarianceStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
@@ -28,6 +28,8 @@ PARAMS = [
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds must be in, and of the wrench"),
+    Param("unobserved_variance", 1e6, "variance published for components the lateral line does not sense (surge, roll)",
+          lo=0.0, hi=1e300),
 ]
 
 
@@ -43,6 +45,9 @@ class FusionNode(Node):
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit)
         self.ports = self.vehicle.port_positions()
         self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", DATA_QOS)
+        # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
+        # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
+        self.pub_cov = self.create_publisher(AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", DATA_QOS)
         self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
         self.last_ns: int | None = None
         self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
@@ -84,6 +89,16 @@ class FusionNode(Node):
         w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(f[0]), float(f[1]), float(f[2])
         w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(f[3]), float(f[4]), float(f[5])
         self.pub.publish(w)
+        c = AccelWithCovarianceStamped()
+        c.header = w.header
+        c.accel.accel.linear.x, c.accel.accel.linear.y, c.accel.accel.linear.z = w.wrench.force.x, w.wrench.force.y, w.wrench.force.z
+        c.accel.accel.angular.x, c.accel.accel.angular.y, c.accel.accel.angular.z = (w.wrench.torque.x, w.wrench.torque.y,
+                                                                                     w.wrench.torque.z)
+        cov = np.where(np.isfinite(res.covariance), res.covariance, 0.0)
+        cov[np.diag_indices(6)] = np.where(np.isfinite(np.diag(res.covariance)), np.diag(res.covariance),
+                                           self.p.unobserved_variance)
+        c.accel.covariance = [float(x) for x in cov.ravel()]
+        self.pub_cov.publish(c)
         self.diag.count("samples")
         if n_bad:
             bad = [int(i) for i in self.vehicle.module_ids[~valid]]
