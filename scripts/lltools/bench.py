@@ -152,13 +152,61 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     got = sum(1 for topic, *_ in iter_raw(tmp / "rec") if topic == "/bench")
     print(f"recorder      {n} PointCloud2 at 1 kHz: {got} recorded, {n - got} dropped", flush=True)
     node.destroy_node()
-    rclpy.shutdown()
+
+
+def bench_driver(tmp: Path) -> None:
+    """module_driver on the emulated bus: decoder throughput, and frame -> cloud latency."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import PointCloud2
+
+    from .graph import Graph
+    from ll_sensors.core.wire import FrameDecoder, encode
+    from ll_sensors.ros_util import DATA_QOS
+
+    rng = np.random.default_rng(0)
+    data = b"".join(encode(k, k * 10_000, rng.integers(1638, 14746, 18)) for k in range(20000))
+    dec = FrameDecoder(18)
+    t0 = time.perf_counter()
+    for i in range(0, len(data), 4096):
+        dec.feed(data[i:i + 4096])
+    dt = time.perf_counter() - t0
+    print(f"driver        decoder: {dec.stats.frames / dt:8.0f} frames/s ({dt / dec.stats.frames * 1e6:.1f} us per frame)",
+          flush=True)
+    dom = _domain()
+    os.environ["ROS_DOMAIN_ID"] = str(dom)
+    if not rclpy.ok():
+        rclpy.init()
+    node = rclpy.create_node("bench_driver")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    arrivals: list[tuple[int, float]] = []
+    node.create_subscription(PointCloud2, "/lateral_line/pressure",
+                             lambda m: arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                                        time.time())), DATA_QOS)
+    link = tmp / "ttyLL0"
+    with Graph(dom, tmp / "driver") as g:
+        # bus timestamps on the wall clock's epoch: stamp = bus time, so latency = arrival - stamp
+        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "10",
+                                                              "--start-delay", "2", "--wall-clock"])
+        g.start("ll_sensors", "module_driver", {"port": str(link), "stamp": "bus"})
+        end = time.monotonic() + 40
+        while time.monotonic() < end and g.alive("module_emulator"):
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.05)
+    if arrivals:
+        lat = np.array([a - t * 1e-9 for t, a in arrivals]) * 1e6
+        span = (arrivals[-1][1] - arrivals[0][1]) or 1.0
+        print(f"driver        {len(arrivals)} clouds, {len(arrivals) / span:5.0f} per s; frame written -> cloud received: "
+              f"median {np.median(lat):6.0f} us, p99 {np.percentile(lat, 99):6.0f} us", flush=True)
+    node.destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
-    ap.add_argument("--only", choices=["offline", "cores", "graph", "latency"], help="run one group only")
+    ap.add_argument("--only", choices=["offline", "cores", "graph", "latency", "driver"], help="run one group only")
     args = ap.parse_args(argv)
     print(f"bench: {time.strftime('%Y-%m-%d %H:%M')}, python {sys.version.split()[0]}, numpy {np.__version__}")
     if args.only in (None, "cores"):
@@ -170,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_graph(args.duration, Path(tmp))
         if args.only in (None, "latency"):
             bench_latency_and_recorder(Path(tmp))
+        if args.only in (None, "driver"):
+            bench_driver(Path(tmp))
     return 0
 
 

@@ -4,6 +4,7 @@ on request. The driver opens `link` (a symlink to the current pty), so a vanishi
 return can be emulated too. Not a ROS node: it needs no graph."""
 from __future__ import annotations
 
+import itertools
 import os
 import time
 import tty
@@ -31,8 +32,9 @@ class Faults:
 
 
 class BusEmulator:
-    def __init__(self, link: Path, faults: Faults | None = None, seed: int = 0) -> None:
+    def __init__(self, link: Path, faults: Faults | None = None, seed: int = 0, wall_clock: bool = False) -> None:
         self.link = Path(link)
+        self.wall_clock = wall_clock   # stamp frames with time.time() at writing instead of the source's time
         self.faults = faults or Faults()
         self.rng = np.random.default_rng(seed)
         self.master = self.slave = -1
@@ -74,7 +76,7 @@ class BusEmulator:
             inv = np.array(invalid, bool)
             if f.dead:
                 inv[list(f.dead)] = True
-            frame = encode(k, t_us, raw, inv)
+            frame = encode(k, int(time.time() * 1e6) if self.wall_clock else t_us, raw, inv)
             chunk = b""
             if f.noise and k % f.noise == 0:
                 chunk += self.rng.integers(0, 256, int(self.rng.integers(1, 40)), dtype=np.uint8).tobytes()
@@ -102,10 +104,14 @@ class BusEmulator:
         t0 = time.monotonic()
         period = 1.0 / rate
         vanished = False
-        for i, chunk in enumerate(self.frames(samples)):
+        gen = self.frames(samples)
+        for i in itertools.count():
             due = t0 + i * period
             while time.monotonic() < due:
                 time.sleep(min(0.001, max(0.0, due - time.monotonic())))
+            chunk = next(gen, None)       # made now, so a wall-clock stamp is the writing time
+            if chunk is None:
+                break
             now = time.monotonic() - t0
             if f.vanish_at >= 0 and f.vanish_at <= now < f.vanish_at + f.vanish_for:
                 if not vanished:

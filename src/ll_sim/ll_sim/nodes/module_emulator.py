@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vanish-at", type=float, default=-1.0)
     ap.add_argument("--vanish-for", type=float, default=0.0)
     ap.add_argument("--start-delay", type=float, default=1.0, help="seconds between creating the port and streaming")
+    ap.add_argument("--wall-clock", action="store_true",
+                    help="stamp each frame with the wall clock when it is written (for latency measurements)")
     args = ap.parse_args(argv)
     if args.rate <= 0:
         ap.error("--rate must be > 0")
@@ -81,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         times, rows = readings_from_sim(vehicle, args.seconds, args.rate)
     faults = Faults(args.bad_crc, args.truncate, args.duplicate, args.reorder, args.noise,
                     tuple(int(c) for c in args.dead.split(",") if c.strip()), args.vanish_at, args.vanish_for)
-    emu = BusEmulator(args.link, faults)
+    emu = BusEmulator(args.link, faults, wall_clock=args.wall_clock)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     print(f"module_emulator: {args.link} -> {emu.link.resolve()}, {len(times)} frames at {args.rate} Hz", flush=True)
     try:
