@@ -85,7 +85,7 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
                                                             "/diagnostics": DiagnosticArray}) as lis:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
         g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
-                                                              "--start-delay", "2", "--dead", "2,14"])
+                                                              "--start-delay", "4", "--dead", "2,14"])
         g.start("ll_sensors", "module_driver", {"port": str(link)})
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench_with_covariance")) >= 100, 60)
         assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)

@@ -118,7 +118,7 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
     d = new_domain_id()
     with Graph(d, tmp_path) as g, Listener(d, {"/thrusters/command": JointState,
                                               "/diagnostics": DiagnosticArray}) as lis:
-        g.start("ll_control", "controller_node", {"controller": "pd_ll"})
+        g.start("ll_control", "controller_node", {"controller": "pd_ll", "pair_timeout": 10.0})
         odom_pub = lis.publisher(Odometry, "/odom")
         wrench_pub = lis.publisher(WrenchStamped, "/lateral_line/wrench")
         assert lis.wait_for_subscriber(odom_pub) and lis.wait_for_subscriber(wrench_pub)

@@ -122,6 +122,10 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
                 trajectory_half_period=tr.half_period, trajectory_heading=tr.heading, input_sync="exact",
                 pair_timeout=2.0, use_sim_time=True)
     fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
+    if controller == "rise_baseline":
+        # The fusion is only an observer here: the lockstep sim does not wait for it, so on a busy
+        # machine it may fall behind the sim clock; it must not drop those samples as stale.
+        fusion["max_age"] = 0.0
     return {"sim": sim, "controller": ctrl, "fusion": fusion}
 
 

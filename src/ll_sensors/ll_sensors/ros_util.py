@@ -96,6 +96,18 @@ def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
     return SimpleNamespace(**out)
 
 
+VEHICLE_CONFIG = Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml")
+
+
+def vehicle_from_param(path: str):
+    """The vehicle of the `vehicle_config` parameter, or a ParameterError naming the problem."""
+    from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
+    try:
+        return load_vehicle(path or None)
+    except VehicleConfigError as exc:
+        raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+
+
 def stamp_ns(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

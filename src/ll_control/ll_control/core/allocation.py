@@ -5,7 +5,7 @@ exactly with a primal active-set method (a strictly convex QP with box constrain
 iterations for five thrusters). lam is tiny: it only picks the least-effort solution among the exact
 ones (e.g. never both VRTs of a pair pushing against each other) and leaves a feasible wrench met to
 about 1e-8 N. scipy.optimize.lsq_linear solves the same problem; it is the test oracle, not the
-runtime solver, because it costs ~100x more per call (scripts/bench prints both).
+runtime solver, because it costs ~35x more per call (scripts/bench prints both).
 """
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ class ThrusterAllocator:
         tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.B.shape[0],) or not np.all(np.isfinite(tau)):
             raise ValueError(f"allocation: wrench must be {self.B.shape[0]} finite values, got {tau!r}")
-        H, lo, hi = self.H, self.lower, self.upper
+        lo, hi = self.lower, self.upper
         g = -self.WB.T @ (self.w * tau)
         # Warm start: the active set of the last call is usually still the right one.
         at = self._active.copy()

@@ -28,12 +28,11 @@ from ll_control.core.controllers import (CONTROLLERS, ControllerSettings, PdGain
                                          make_controller)
 from ll_control.core.trajectory import SineSway
 from ll_sensors.core.frames import quaternion_to_yaw, yaw_to_quaternion
-from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for,
-                                 stamp_ns)
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, ParameterError,
+                                 declare, main_for, stamp_ns, vehicle_from_param)
 
 PARAMS = [
-    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    VEHICLE_CONFIG,
     Param("controller", "rise_ll", "control law", choices=CONTROLLERS),
     Param("control_period", 0.01, "period of the discrete control law [s] (= the sim's)", lo=1e-4, hi=1.0),
     Param("K_s", 25.0, "RISE gain K_s (eq. 8)", lo=1e-6, hi=1e6),
@@ -64,10 +63,7 @@ class ControllerNode(Node):
         super().__init__("controller_node")
         self.diag = Diagnostics(self)
         p = self.p = declare(self, PARAMS)
-        try:
-            self.vehicle = load_vehicle(p.vehicle_config or None)
-        except VehicleConfigError as exc:
-            raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+        self.vehicle = vehicle_from_param(p.vehicle_config)
         settings = ControllerSettings(rise=RiseGains(p.K_s, p.alpha, p.beta, p.Gamma),
                                       pd=PdGains(tuple(p.pd_kp), tuple(p.pd_kd)),
                                       nominal_speed=p.nominal_speed, baseline_nominal_damping=p.baseline_nominal_damping)

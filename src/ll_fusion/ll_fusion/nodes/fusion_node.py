@@ -17,12 +17,11 @@ from sensor_msgs.msg import PointCloud2
 
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import CloudError, match_modules, unpack
-from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for,
-                                 stamp_ns)
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, declare, main_for,
+                                 stamp_ns, vehicle_from_param)
 
 PARAMS = [
-    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    VEHICLE_CONFIG,
     Param("axial_fit", "quadratic", "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)",
           choices=tuple(AXIAL_FITS)),
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
@@ -38,10 +37,7 @@ class FusionNode(Node):
         super().__init__("fusion_node")
         self.diag = Diagnostics(self)
         p = self.p = declare(self, PARAMS)
-        try:
-            self.vehicle = load_vehicle(p.vehicle_config or None)
-        except VehicleConfigError as exc:
-            raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+        self.vehicle = vehicle_from_param(p.vehicle_config)
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit)
         self.ports = self.vehicle.port_positions()
         self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", DATA_QOS)

@@ -21,15 +21,16 @@ from sensor_msgs.msg import PointCloud2, PointField
 
 from ll_sensors.core import cloud
 from ll_sensors.core.calibration import load_calibration
+from ll_sensors.core.vehicle import VehicleConfigError
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
-from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
 from ll_sensors.core.wire import FrameDecoder
-from ll_sensors.ros_util import DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, ns_stamp
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, ParameterError,
+                                 declare, main_for, ns_stamp, vehicle_from_param)
 
 PARAMS = [
     Param("port", "", "serial device of the module bus (e.g. /dev/ttyUSB0, or module_emulator's --link)"),
     Param("baud", 921600, "baud rate", lo=1200, hi=12_000_000),
-    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    VEHICLE_CONFIG,
     Param("calibration", "", "calibration YAML; empty: the installed share/ll_sensors/config/modules_calibration.yaml"),
     Param("stamp", "bus_offset", "receive: the node clock when a frame is read; bus_offset: the bus timestamp "
           "shifted so the first frame after (re)connecting is stamped at its receipt; bus: the bus timestamp as is "
@@ -47,11 +48,11 @@ class ModuleDriver(Node):
         p = self.p = declare(self, PARAMS)
         if not p.port:
             raise ParameterError("parameter 'port': give the serial device of the module bus")
+        self.vehicle = vehicle_from_param(p.vehicle_config)
         try:
-            self.vehicle = load_vehicle(p.vehicle_config or None)
             self.cal = load_calibration(p.calibration or None, self.vehicle)
         except VehicleConfigError as exc:
-            raise ParameterError(f"parameters 'vehicle_config'/'calibration': {exc}") from None
+            raise ParameterError(f"parameter 'calibration': {exc}") from None
         v = self.vehicle
         self.decoder = FrameDecoder(v.n_modules)
         self.ports = v.port_positions()

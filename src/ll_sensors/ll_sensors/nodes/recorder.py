@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib
 import sys
-import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node

@@ -26,7 +26,7 @@ from ll_sim.module_bus import BusEmulator, Faults, samples_from_readings
 
 def readings_from_bag(bag: Path, vehicle):
     from ll_sensors.bag import iter_raw
-    from ll_sensors.core.cloud import FIELDS, POINT_STEP, match_modules, unpack
+    from ll_sensors.core.cloud import match_modules, unpack
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
     times, rows = [], []

@@ -22,15 +22,14 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 
 from ll_sensors.core import cloud
 from ll_sensors.core.frames import yaw_to_quaternion
-from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
-from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, WARN, Diagnostics, Param, ParameterError, declare,
-                                 main_for, ns_stamp, stamp_ns)
+from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param,
+                                 ParameterError, declare, main_for, ns_stamp, stamp_ns, vehicle_from_param)
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import SimConfig, Simulator
 
 PARAMS = [
-    Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml"),
+    VEHICLE_CONFIG,
     Param("flow", "double_gyre", "background flow", choices=("double_gyre", "uniform", "none")),
     Param("flow_A", 0.1, "double gyre amplitude A [m/s] (eq. 18)", lo=0.0, hi=10.0),
     Param("flow_epsilon", 0.3, "double gyre epsilon (eq. 18)", lo=0.0, hi=10.0),
@@ -62,10 +61,7 @@ class SimNode(Node):
         p = self.p = declare(self, PARAMS)
         if self.get_parameter("use_sim_time").value:
             raise ParameterError("parameter 'use_sim_time': the sim is the clock; run it with use_sim_time false")
-        try:
-            self.vehicle = load_vehicle(p.vehicle_config or None)
-        except VehicleConfigError as exc:
-            raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+        self.vehicle = vehicle_from_param(p.vehicle_config)
         self.wait_for = []
         for item in p.wait_for:
             parts = item.split(":")
