@@ -156,3 +156,20 @@ def test_sim_holds_thrust_on_a_bad_command_and_exits_cleanly(tmp_path):
         log = (g.log_dir / "sim_node.log").read_text()
         assert "thrusters/command refused" in log and "Traceback" not in log
         assert lis.wait_until(lambda: any("finished: 6 samples, 6 missed" in m for _, _, m in diagnostics_text(lis)))
+
+
+def test_realtime_mode_paces_the_sim_to_the_wall_clock(tmp_path):
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g:
+        g.start("ll_control", "controller_node", {"controller": "rise_baseline", "use_sim_time": True})
+        sim = g.start("ll_sim", "sim_node", {"mode": "realtime", "duration": 2.0, "settle_time": 0.0,
+                                             "wait_for": ["thrusters/command:1:0", "odom:1:1"]})
+        t0 = time.monotonic()
+        assert sim.wait(60) == 0
+        wall = time.monotonic() - t0
+        log = (g.log_dir / "sim_node.log").read_text()
+    assert wall >= 2.0                     # paced: 2 s of sim time take at least 2 s of wall time
+    import re
+    m = re.search(r"finished: (\d+) samples, (\d+) missed command\(s\)", log)
+    assert m and int(m.group(1)) == 201
+    assert int(m.group(2)) < 100          # deadline misses are counted (a busy 2-core machine misses some)
