@@ -59,6 +59,30 @@ class BusEmulator:
         if self.link.is_symlink():
             self.link.unlink()
 
+    def reader_attached(self) -> bool:
+        """Whether another process has the pty open (Linux /proc): pyserial flushes the input on
+        open, so frames written before the driver opened the port would be lost."""
+        target = os.ttyname(self.slave)
+        me = str(os.getpid())
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit() or pid == me:
+                continue
+            try:
+                for fd in os.listdir(f"/proc/{pid}/fd"):
+                    if os.readlink(f"/proc/{pid}/fd/{fd}") == target:
+                        return True
+            except OSError:
+                continue
+        return False
+
+    def wait_for_reader(self, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.reader_attached():
+                return True
+            time.sleep(0.05)
+        return False
+
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
         while view:

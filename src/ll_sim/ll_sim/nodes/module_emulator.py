@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vanish-at", type=float, default=-1.0)
     ap.add_argument("--vanish-for", type=float, default=0.0)
     ap.add_argument("--start-delay", type=float, default=1.0, help="seconds between creating the port and streaming")
+    ap.add_argument("--wait-reader", type=float, default=60.0, metavar="S",
+                    help="wait up to S seconds for a reader to open the port before streaming (0: do not wait)")
     ap.add_argument("--wall-clock", action="store_true",
                     help="stamp each frame with the wall clock when it is written (for latency measurements)")
     args = ap.parse_args(argv)
@@ -88,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"module_emulator: {args.link} -> {emu.link.resolve()}, {len(times)} frames at {args.rate} Hz", flush=True)
     try:
         import time
+        if args.wait_reader > 0 and not emu.wait_for_reader(args.wait_reader):
+            print(f"module_emulator: no reader opened {args.link} within {args.wait_reader} s; streaming anyway",
+                  flush=True)
         time.sleep(args.start_delay)
         sent = emu.stream(samples_from_readings(times, rows, cal), args.rate)
         print(f"module_emulator: sent {sent} frames", flush=True)
