@@ -24,6 +24,15 @@ def recorded(tmp_path_factory):
     return run_graph("rise_ll", Scenario(duration=2.0), tmp_path_factory.mktemp("rec"), new_domain_id(), timeout=300)
 
 
+def graph_ready(lis) -> None:
+    """Driver -> fusion -> this listener all matched before the bus starts streaming."""
+    n = lis.node
+    assert lis.wait_until(lambda: n.count_publishers("/lateral_line/pressure") >= 1
+                          and n.count_subscribers("/lateral_line/pressure") >= 1
+                          and n.count_publishers("/lateral_line/wrench") >= 1, 60)
+    time.sleep(1.0)
+
+
 def stamp(m):
     return m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
 
@@ -33,9 +42,10 @@ def test_driver_path_gives_the_sim_paths_wrench_within_quantization(recorded, tm
     link = tmp_path / "ttyLL0"
     with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/wrench": WrenchStamped}) as lis:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
-        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--bag", str(recorded),
-                                                              "--rate", "200", "--start-delay", "3"])
         g.start("ll_sensors", "module_driver", {"port": str(link), "stamp": "bus"})
+        graph_ready(lis)
+        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--bag", str(recorded),
+                                                              "--rate", "200", "--start-delay", "1"])
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) >= 201, 60)
     got = {stamp(m): m for m in lis.got("/lateral_line/wrench")}
     rec = read_messages(recorded, {"/lateral_line/wrench"})["/lateral_line/wrench"]
@@ -84,9 +94,10 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
                                                             "/lateral_line/wrench_with_covariance": AccelWithCovarianceStamped,
                                                             "/diagnostics": DiagnosticArray}) as lis:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
-        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
-                                                              "--start-delay", "4", "--dead", "2,14"])
         g.start("ll_sensors", "module_driver", {"port": str(link)})
+        graph_ready(lis)
+        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
+                                                              "--start-delay", "1", "--dead", "2,14"])
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench_with_covariance")) >= 100, 60)
         assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)
     # the published covariance says the estimate is less certain than with all 18 modules

@@ -88,7 +88,6 @@ class SimNode(Node):
         self._cmd: np.ndarray | None = None
         self.k = 0
         self.misses = 0
-        self.done = False
 
     # --- commands -------------------------------------------------------------------------
     def on_command(self, msg: JointState) -> None:
