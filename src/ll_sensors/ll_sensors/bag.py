@@ -56,7 +56,7 @@ def message_definition(msgtype: str) -> tuple[str, str]:
 
 def default_qos() -> list[dict]:
     inf = {"sec": 9223372036, "nsec": 854775807}
-    return [{"history": "keep_last", "depth": 100, "reliability": "reliable", "durability": "volatile",
+    return [{"history": "keep_last", "depth": 1000, "reliability": "reliable", "durability": "volatile",
              "deadline": dict(inf), "lifespan": dict(inf), "liveliness": "automatic",
              "liveliness_lease_duration": dict(inf), "avoid_ros_namespace_conventions": False}]
 

@@ -20,8 +20,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
 
-# Data topics: reliable, so that a lockstep run or a replay loses nothing; deep enough for 1 kHz bursts.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# Data topics: reliable, so that a lockstep run or a replay loses nothing. Deep: a reliable writer
+# keeps only `depth` samples for a slow reader, and an observer that the lockstep does not wait for
+# (the fusion in a baseline run, the recorder) can fall a few seconds behind on a busy machine.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
