@@ -145,7 +145,6 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     from lltools.graph import Graph, share, scenario_params, wait_for_list, TOPICS, wait_recorded
     from rosutil import Listener
     from diagnostic_msgs.msg import DiagnosticArray
-    from rosutil import diagnostics_text
     dom = new_domain_id()
     sc = Scenario(duration=20.0)
     n = 2001
@@ -168,13 +167,19 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
         assert sim.wait(300) == 0
         wait_recorded(bag, {"/thrusters/command": n}, 30)
         g.stop_all(["controller_node", "fusion_node_2", "recorder"])
-        diags = diagnostics_text(lis)
     counts = topic_counts(bag)
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
     assert 10 < counts["/lateral_line/wrench"] < n - 10      # the gap while no fusion ran
     log = (tmp_path / "logs" / "controller_node.log").read_text()
     assert "baseline RISE law" in log and "fresh again" in log
-    assert any("fallback" in m for _, _, m in diags)
+    # the fallback and the return are on /diagnostics (read from the recording of the run)
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as r:
+        conns = [c for c in r.connections if c.topic == "/diagnostics"]
+        ctrl = [st.message for c, _, raw in r.messages(connections=conns)
+                for st in r.deserialize(raw, c.msgtype).status if st.name == "controller_node"]
+    first = next(i for i, m in enumerate(ctrl) if "fallback" in m)
+    assert any(m == "ok" for m in ctrl[first:])
     rec = records_from_bag(bag)
     assert np.isfinite(rec["thrust"]).all()
     assert position_metrics(rec)["max_error_m"] < 0.2     # the fallback law kept tracking
