@@ -4,8 +4,6 @@ from __future__ import annotations
 import os
 import signal
 import struct
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from lltools.experiment import Scenario, position_metrics, run_offline
+from lltools.experiment import Scenario, run_offline
 from ll_control.core.controllers import (BASELINE_PARAMETERS, PdGains, RiseGains, baseline_regressor,
                                          desired_body_velocity, make_controller, rigid_body_regressor)
 from ll_control.core.trajectory import Reference, SineSway

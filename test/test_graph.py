@@ -2,7 +2,6 @@
 test's own, checked from outside the nodes and from the recording."""
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 import time
@@ -141,8 +140,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     to the lateral-line law; the recording holds every command."""
     import os
     import signal as sg
-    import threading
-    from lltools.graph import Graph, share, scenario_params, wait_for_list, TOPICS, wait_recorded
+    from lltools.graph import Graph, scenario_params, wait_for_list, TOPICS, wait_recorded
     from rosutil import Listener
     from diagnostic_msgs.msg import DiagnosticArray
     dom = new_domain_id()

@@ -5,7 +5,6 @@ import json
 
 import pytest
 
-from lltools.bagio import records_from_bag
 from lltools.experiment import Scenario, run_offline
 from lltools.graph import Graph, run_graph
 from lltools.report import summarize
@@ -39,7 +38,6 @@ def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wren
 
 def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
     from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import PointCloud2
     from rosutil import Listener
     dom = new_domain_id()
     with Graph(dom, tmp_path) as g, Listener(dom, {"/odom_replayed": __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry,

@@ -68,7 +68,7 @@ def test_calibration(vehicle, tmp_path):
     back = cal.to_pascal(cal.to_counts(p))
     assert np.abs(back - p).max() <= cal.resolution.max() / 2 + 1e-9
     bad = tmp_path / "cal.yaml"
-    text = (vehicle_yaml := __import__("pathlib").Path(vehicle.source).parent / "modules_calibration.yaml").read_text()
+    text = (__import__("pathlib").Path(vehicle.source).parent / "modules_calibration.yaml").read_text()
     bad.write_text(text.replace("{module_id: 5, port: [0.35, 300.0]}", "{module_id: 5, port: [0.30, 300.0]}"))
     with pytest.raises(VehicleConfigError, match="module 5 port"):
         load_calibration(bad, vehicle)
