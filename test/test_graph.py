@@ -68,7 +68,7 @@ def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
 
 def test_topics_frames_stamps_and_units(runs, vehicle):
     from rosbags.highlevel import AnyReader
-    from ll_sensors.core.cloud import unpack
+    from ll_sensors.core.cloud import unpack_msg
     bag = runs["pd_ll"]
     stamps = {t: [] for t in PER_STEP}
     frames = {}
@@ -82,8 +82,7 @@ def test_topics_frames_stamps_and_units(runs, vehicle):
             if conn.topic != "/clock":
                 frames[conn.topic] = (msg.header.frame_id, getattr(msg, "child_frame_id", None))
             if conn.topic == "/lateral_line/pressure":
-                c = unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step,
-                           msg.width, msg.height, msg.is_bigendian, msg.data.tobytes())
+                c = unpack_msg(msg)
                 np.testing.assert_allclose(c.positions, vehicle.port_positions(), atol=1e-12)   # metres
                 assert list(c.module_id) == list(vehicle.module_ids)
                 assert np.abs(c.differential_pressure).max() < vehicle.sensor.full_scale    # Pa, not kPa

@@ -10,11 +10,11 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState, PointCloud2, PointField
+from sensor_msgs.msg import JointState, PointCloud2
 
 from lltools.graph import Graph
 from ll_sensors.core import cloud
-from ll_sensors.ros_util import ns_stamp
+from ll_sensors.ros_util import ns_stamp, pressure_cloud_msg
 from rosutil import Listener, diagnostics_text, new_domain_id
 
 pytestmark = pytest.mark.ros
@@ -22,13 +22,8 @@ pytestmark = pytest.mark.ros
 
 def make_cloud(vehicle, t_ns, readings, n=None):
     n = vehicle.n_modules if n is None else n
-    pc = PointCloud2()
-    pc.header.stamp, pc.header.frame_id = ns_stamp(t_ns), "base_link"
-    pc.height, pc.width = 1, n
-    pc.fields = [PointField(name=a, offset=o, datatype=d, count=1) for a, o, d in cloud.FIELDS]
-    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
-    pc.data = cloud.pack(vehicle.port_positions()[:n], readings[:n], np.ones(n), vehicle.module_ids[:n])
-    return pc
+    return pressure_cloud_msg(ns_stamp(t_ns), "base_link", vehicle.port_positions()[:n], readings[:n], np.ones(n),
+                              vehicle.module_ids[:n], None)
 
 
 @pytest.fixture

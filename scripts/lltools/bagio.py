@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
-from ll_sensors.core.cloud import match_modules, unpack
+from ll_sensors.core.cloud import match_modules, unpack_msg
 from ll_sensors.core.frames import quaternion_to_yaw
 from ll_sensors.core.vehicle import Vehicle, load_vehicle
 
@@ -16,7 +16,7 @@ def _stamp(msg) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def _wrench6(msg) -> np.ndarray:
+def wrench6(msg) -> np.ndarray:
     f, m = msg.wrench.force, msg.wrench.torque
     return np.array([f.x, f.y, f.z, m.x, m.y, m.z])
 
@@ -66,9 +66,9 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
             rec["nu_d"].append([rt.linear.x, rt.linear.y, rt.angular.z])
         for key, topic in (("true_wrench", "sim/true_wrench"), ("ll_wrench", "lateral_line/wrench")):
             w = m[names[topic]].get(t)
-            rec[key].append(nan6 if w is None else _wrench6(w))
+            rec[key].append(nan6 if w is None else wrench6(w))
         cw = m[names["control/wrench"]].get(t)
-        rec["tau_request"].append(nan3 if cw is None else _wrench6(cw)[[0, 1, 5]])
+        rec["tau_request"].append(nan3 if cw is None else wrench6(cw)[[0, 1, 5]])
         cmd = m[names["thrusters/command"]].get(t)
         u = np.full(B.shape[1], np.nan) if cmd is None else np.array(cmd.effort, dtype=float)
         rec["thrust"].append(u)
@@ -77,9 +77,7 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
         if pc is None:
             rec["readings"].append(np.full(v.n_modules, np.nan))
         else:
-            c = unpack([(f.name, f.offset, f.datatype, f.count) for f in pc.fields], pc.point_step, pc.width,
-                       pc.height, pc.is_bigendian, pc.data.tobytes() if hasattr(pc.data, "tobytes") else bytes(pc.data))
-            rec["readings"].append(match_modules(c, v.module_ids, ports)[0])
+            rec["readings"].append(match_modules(unpack_msg(pc), v.module_ids, ports)[0])
     return {k: np.asarray(val, dtype=float) for k, val in rec.items()}
 
 

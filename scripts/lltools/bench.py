@@ -88,14 +88,13 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import PointCloud2, PointField
+    from sensor_msgs.msg import PointCloud2
 
     from .graph import Graph
     from ll_fusion.core.fusion import LateralLineFusion
     from ll_sensors.bag import iter_raw
-    from ll_sensors.core import cloud
     from ll_sensors.core.vehicle import load_vehicle
-    from ll_sensors.ros_util import DATA_QOS, ns_stamp
+    from ll_sensors.ros_util import DATA_QOS, ns_stamp, pressure_cloud_msg
 
     v = load_vehicle()
     dom = _domain()
@@ -111,12 +110,8 @@ def bench_latency_and_recorder(tmp: Path) -> None:
                              lambda m: lat.append(time.perf_counter() - sent.pop(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.nan)),
                              DATA_QOS)
     pub = node.create_publisher(PointCloud2, "/lateral_line/pressure", DATA_QOS)
-    pc = PointCloud2()
-    pc.header.frame_id = "base_link"
-    pc.height, pc.width = 1, v.n_modules
-    pc.fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
-    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * v.n_modules
-    pc.data = cloud.pack(v.port_positions(), LateralLineFusion(v).hydrostatic, np.ones(18), v.module_ids)
+    pc = pressure_cloud_msg(ns_stamp(0), "base_link", v.port_positions(), LateralLineFusion(v).hydrostatic,
+                            np.ones(v.n_modules), v.module_ids, None)
     with Graph(dom, tmp / "latency") as g:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
         g.start("ll_sensors", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]})

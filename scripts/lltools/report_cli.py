@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
-from .bagio import read_messages, records_from_bag
+from .bagio import read_messages, records_from_bag, wrench6
 from .report import plots, summarize, table, within_factor, write_summary
 from ll_sensors.bag import custom_data
 
@@ -26,12 +26,7 @@ def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:
     common = sorted(set(a) & set(b))
     if not common:
         raise ValueError(f"no common stamps on {topic} in {bag_a} and {bag_b}")
-
-    def w(m):
-        f, t = m.wrench.force, m.wrench.torque
-        return [f.x, f.y, f.z, t.x, t.y, t.z]
-
-    d = np.array([w(a[s]) for s in common]) - np.array([w(b[s]) for s in common])
+    d = np.array([wrench6(a[s]) for s in common]) - np.array([wrench6(b[s]) for s in common])
     return {"topic": topic, "samples_a": len(a), "samples_b": len(b), "common": len(common),
             "max_abs_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.abs(d).max(axis=0))},
             "rms_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.sqrt((d**2).mean(axis=0)))},

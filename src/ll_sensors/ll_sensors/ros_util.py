@@ -10,13 +10,20 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Callable, Sequence
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2, PointField
+
+from ll_sensors.core import cloud
+from ll_sensors.core.frames import yaw_to_quaternion
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
 
@@ -108,6 +115,44 @@ def vehicle_from_param(path: str):
         return load_vehicle(path or None)
     except VehicleConfigError as exc:
         raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
+
+
+_CLOUD_FIELDS = [PointField(name=name, offset=o, datatype=d, count=1) for name, o, d in cloud.FIELDS]
+
+
+def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance, module_ids, status):
+    """lateral_line/pressure as the sim and the driver publish it (layout: ll_sensors.core.cloud)."""
+    n = len(readings)
+    pc = PointCloud2()
+    pc.header.stamp, pc.header.frame_id = stamp, frame_id
+    pc.height, pc.width = 1, n
+    pc.fields = _CLOUD_FIELDS
+    pc.is_bigendian = False
+    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
+    pc.data = cloud.pack(positions, readings, variance, module_ids, status)
+    pc.is_dense = bool(np.all(np.isfinite(readings)))
+    return pc
+
+
+def wrench_msg(stamp: Time, frame_id: str, w6):
+    """geometry_msgs/WrenchStamped from [Fx, Fy, Fz, Mx, My, Mz]."""
+    w = WrenchStamped()
+    w.header.stamp, w.header.frame_id = stamp, frame_id
+    w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(w6[0]), float(w6[1]), float(w6[2])
+    w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(w6[3]), float(w6[4]), float(w6[5])
+    return w
+
+
+def odometry_msg(stamp: Time, odom_frame: str, base_frame: str, eta, nu, z: float):
+    """nav_msgs/Odometry of a planar state: pose [x, y, psi] in odom (at height z), twist [u, v, r] in base_link."""
+    od = Odometry()
+    od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, odom_frame, base_frame
+    pos, o = od.pose.pose.position, od.pose.pose.orientation
+    pos.x, pos.y, pos.z = float(eta[0]), float(eta[1]), float(z)
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(float(eta[2]))
+    tw = od.twist.twist
+    tw.linear.x, tw.linear.y, tw.angular.z = float(nu[0]), float(nu[1]), float(nu[2])
+    return od
 
 
 def stamp_ns(stamp: Time) -> int:

@@ -27,9 +27,9 @@ from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (CONTROLLERS, ControllerSettings, PdGains, RiseGains, desired_body_velocity,
                                          make_controller)
 from ll_control.core.trajectory import SineSway
-from ll_sensors.core.frames import quaternion_to_yaw, yaw_to_quaternion
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, ParameterError,
-                                 declare, main_for, stamp_ns, vehicle_from_param)
+from ll_sensors.core.frames import quaternion_to_yaw
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for,
+                                 odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -202,19 +202,10 @@ class ControllerNode(Node):
         cmd.name = self.names
         cmd.effort = [float(x) for x in a.thrust]
         self.pub_cmd.publish(cmd)
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = stamp, self.p.base_frame
-        w.wrench.force.x, w.wrench.force.y, w.wrench.torque.z = (float(x) for x in out.tau)
-        self.pub_wrench.publish(w)
-        r = Odometry()
-        r.header.stamp, r.header.frame_id, r.child_frame_id = stamp, self.p.odom_frame, self.p.base_frame
-        r.pose.pose.position.x, r.pose.pose.position.y = float(ref.eta[0]), float(ref.eta[1])
-        r.pose.pose.position.z = pose.position.z
-        qx, qy, qz, qw = yaw_to_quaternion(float(ref.eta[2]))
-        r.pose.pose.orientation.x, r.pose.pose.orientation.y, r.pose.pose.orientation.z, r.pose.pose.orientation.w = qx, qy, qz, qw
-        nu_d = desired_body_velocity(ref)[0]
-        r.twist.twist.linear.x, r.twist.twist.linear.y, r.twist.twist.angular.z = (float(x) for x in nu_d)
-        self.pub_ref.publish(r)
+        X, Y, N = out.tau
+        self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N)))
+        self.pub_ref.publish(odometry_msg(stamp, self.p.odom_frame, self.p.base_frame, ref.eta,
+                                          desired_body_velocity(ref)[0], pose.position.z))
         self.diag.count("commands")
         if a.saturated:
             self.diag.count("saturated")

@@ -16,9 +16,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
-from ll_sensors.core.cloud import CloudError, match_modules, unpack
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, declare, main_for,
-                                 stamp_ns, vehicle_from_param)
+from ll_sensors.core.cloud import CloudError, match_modules, unpack_msg
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, Param,
+                                 stamp_ns, vehicle_from_param, wrench_msg)
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -65,8 +65,7 @@ class FusionNode(Node):
             return self.refuse(f"stamp {t_ns * 1e-9:.3f} s is not after the last one ({self.last_ns * 1e-9:.3f} s)",
                                "out_of_order")
         try:
-            c = unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step, msg.width,
-                       msg.height, msg.is_bigendian, msg.data)
+            c = unpack_msg(msg)
             readings, variance, valid = match_modules(c, self.vehicle.module_ids, self.ports, self.p.position_tolerance)
         except CloudError as exc:
             return self.refuse(str(exc), "invalid_clouds")
@@ -79,11 +78,7 @@ class FusionNode(Node):
         if not np.all(np.isfinite(res.wrench)):   # cannot happen with finite valid readings; never publish NaN
             return self.refuse("non-finite estimate", "non_finite", ERROR)
         self.last_ns = t_ns
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = msg.header.stamp, self.p.base_frame
-        f = res.wrench
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(f[0]), float(f[1]), float(f[2])
-        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(f[3]), float(f[4]), float(f[5])
+        w = wrench_msg(msg.header.stamp, self.p.base_frame, res.wrench)
         self.pub.publish(w)
         c = AccelWithCovarianceStamped()
         c.header = w.header

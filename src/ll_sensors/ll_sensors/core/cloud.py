@@ -84,6 +84,12 @@ def unpack(fields: Sequence[tuple[str, int, int, int]], point_step: int, width: 
     return PressureCloud(pos, col("differential_pressure"), col("variance"), arr["module_id"].astype(np.uint16), status)
 
 
+def unpack_msg(msg) -> PressureCloud:
+    """unpack() for a sensor_msgs/PointCloud2 object of any library (rclpy's, rosbags') by its fields."""
+    return unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step, msg.width,
+                  msg.height, msg.is_bigendian, msg.data)
+
+
 def match_modules(cloud: PressureCloud, module_ids: np.ndarray, port_positions: np.ndarray,
                   tolerance: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Readings, variances and a validity mask in the order of the vehicle's modules.

@@ -17,15 +17,14 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import PointCloud2
 
-from ll_sensors.core import cloud
 from ll_sensors.core.calibration import load_calibration
 from ll_sensors.core.vehicle import VehicleConfigError
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
 from ll_sensors.core.wire import FrameDecoder
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param, ParameterError,
-                                 declare, main_for, ns_stamp, vehicle_from_param)
+from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, ns_stamp,
+                                 Param, ParameterError, pressure_cloud_msg, vehicle_from_param)
 
 PARAMS = [
     Param("port", "", "serial device of the module bus (e.g. /dev/ttyUSB0, or module_emulator's --link)"),
@@ -59,7 +58,6 @@ class ModuleDriver(Node):
         q = self.cal.resolution[np.argsort(self.cal.module_index)]
         self.variance = v.sensor.noise_std**2 + q * q / 12.0 + v.sensor.bias_std**2
         self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
-        self._fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
         self.serial = None
         self.offset_ns: int | None = None
         self.last_open_try = 0.0
@@ -130,14 +128,8 @@ class ModuleDriver(Node):
         status = np.where(invalid, STATUS_INVALID,
                           np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK)).astype(np.uint8)
         readings = np.where(invalid, np.nan, readings)
-        pc = PointCloud2()
-        pc.header.stamp, pc.header.frame_id = ns_stamp(t_ns), self.p.base_frame
-        pc.height, pc.width = 1, v.n_modules
-        pc.fields = self._fields
-        pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * v.n_modules
-        pc.data = cloud.pack(self.ports, readings, self.variance, v.module_ids, status)
-        pc.is_dense = not invalid.any()
-        self.pub.publish(pc)
+        self.pub.publish(pressure_cloud_msg(ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance,
+                                            v.module_ids, status))
         if invalid.any():
             self.diag.count("frames_with_invalid_modules")
 

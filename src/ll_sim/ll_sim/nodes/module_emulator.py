@@ -26,7 +26,7 @@ from ll_sim.module_bus import BusEmulator, Faults, samples_from_readings
 
 def readings_from_bag(bag: Path, vehicle):
     from ll_sensors.bag import iter_raw
-    from ll_sensors.core.cloud import match_modules, unpack
+    from ll_sensors.core.cloud import match_modules, unpack_msg
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
     times, rows = [], []
@@ -34,8 +34,7 @@ def readings_from_bag(bag: Path, vehicle):
         if not topic.endswith("lateral_line/pressure"):
             continue
         m = ts.deserialize_cdr(data, ty)
-        c = unpack([(f.name, f.offset, f.datatype, f.count) for f in m.fields], m.point_step, m.width, m.height,
-                   m.is_bigendian, m.data.tobytes())
+        c = unpack_msg(m)
         r, _, valid = match_modules(c, vehicle.module_ids, vehicle.port_positions())
         times.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
         rows.append(np.where(valid, r, np.nan))

@@ -18,12 +18,11 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, PointCloud2, PointField
+from sensor_msgs.msg import JointState, PointCloud2
 
-from ll_sensors.core import cloud
-from ll_sensors.core.frames import yaw_to_quaternion
-from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, WARN, VEHICLE_CONFIG, Diagnostics, Param,
-                                 ParameterError, declare, main_for, ns_stamp, stamp_ns, vehicle_from_param)
+from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics,
+                                 main_for, ns_stamp, odometry_msg, Param, ParameterError, pressure_cloud_msg,
+                                 stamp_ns, vehicle_from_param, wrench_msg)
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import SimConfig, Simulator
@@ -83,7 +82,6 @@ class SimNode(Node):
         self.pub_odom = self.create_publisher(Odometry, "odom", DATA_QOS)
         self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
         self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
-        self._fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.FIELDS]
         self._cmd_ns: int | None = None
         self._cmd: np.ndarray | None = None
         self.k = 0
@@ -111,31 +109,11 @@ class SimNode(Node):
         self.pub_clock.publish(Clock(clock=stamp))
         p = self.p
         m = smp.measurement
-        pc = PointCloud2()
-        pc.header.stamp, pc.header.frame_id = stamp, p.base_frame
-        pc.height, pc.width = 1, self.vehicle.n_modules
-        pc.fields = self._fields
-        pc.is_bigendian = False
-        pc.point_step = cloud.POINT_STEP
-        pc.row_step = cloud.POINT_STEP * self.vehicle.n_modules
-        pc.data = cloud.pack(self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status)
-        pc.is_dense = True
-        self.pub_cloud.publish(pc)
-        x, y, psi, u, v, r = smp.state
-        od = Odometry()
-        od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, p.odom_frame, p.base_frame
-        od.pose.pose.position.x, od.pose.pose.position.y, od.pose.pose.position.z = float(x), float(y), -self.vehicle.depth
-        q = yaw_to_quaternion(float(psi))
-        o = od.pose.pose.orientation
-        o.x, o.y, o.z, o.w = q
-        od.twist.twist.linear.x, od.twist.twist.linear.y, od.twist.twist.angular.z = float(u), float(v), float(r)
-        self.pub_odom.publish(od)
-        w = WrenchStamped()
-        w.header.stamp, w.header.frame_id = stamp, p.base_frame
-        tw = smp.true_wrench
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(tw[0]), float(tw[1]), float(tw[2])
-        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(tw[3]), float(tw[4]), float(tw[5])
-        self.pub_true.publish(w)
+        self.pub_cloud.publish(pressure_cloud_msg(stamp, p.base_frame, self.ports, m.readings, m.variance,
+                                                  self.vehicle.module_ids, m.status))
+        self.pub_odom.publish(odometry_msg(stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:],
+                                           -self.vehicle.depth))
+        self.pub_true.publish(wrench_msg(stamp, p.base_frame, smp.true_wrench))
         return smp.t_ns
 
     def apply_command(self, t_ns: int) -> bool:
