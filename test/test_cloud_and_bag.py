@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from ll_sensors.bag import BagWriter, iter_raw, leading_stamp_ns, recover
+from ll_recording.bag import BagWriter, iter_raw, leading_stamp_ns, recover
 from ll_sensors.core import cloud
 
 

@@ -1,17 +1,19 @@
-"""The pure cores must not import ROS (DESIGN.md): checked on the source and at import time."""
+"""The pure cores must not import ROS (DESIGN.md): checked on the source and at import time. The vehicle
+description lives in ll_description only, and nothing imports it from elsewhere."""
 import ast
 import subprocess
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import PACKAGES, REPO
+
 ROS_MODULES = {"rclpy", "rosidl_runtime_py", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
                "nav_msgs", "diagnostic_msgs", "rosgraph_msgs", "rcl_interfaces"}
 CORE_FILES = sorted(REPO.glob("src/*/*/core/*.py"))
 
 
 def test_there_are_cores():
-    assert {p.parts[-4] for p in CORE_FILES} == {"ll_sensors", "ll_sim", "ll_fusion", "ll_control"}
+    assert {p.parts[-4] for p in CORE_FILES} == {"ll_description", "ll_sensors", "ll_sim", "ll_fusion", "ll_control"}
 
 
 def test_no_ros_import_in_core_source():
@@ -33,5 +35,26 @@ def test_importing_every_core_loads_no_ros():
     code = ("import sys\n" + "".join(f"import {m}\n" for m in mods) +
             f"bad = sorted(m for m in sys.modules if m.split('.')[0] in {sorted(ROS_MODULES)!r})\n"
             "assert not bad, bad\n")
-    paths = ":".join(str(REPO / "src" / p) for p in ("ll_sensors", "ll_sim", "ll_fusion", "ll_control"))
+    paths = ":".join(str(REPO / "src" / p) for p in PACKAGES)
     subprocess.run([sys.executable, "-c", code], check=True, env={"PYTHONPATH": paths, "PATH": "/usr/bin:/bin"})
+
+
+def _imported_modules(path: Path) -> list[str]:
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            out.append(node.module)
+    return out
+
+
+def test_the_vehicle_description_is_imported_from_ll_description_only():
+    files = sorted(REPO.glob("src/**/*.py")) + sorted(REPO.glob("scripts/lltools/*.py")) + sorted(REPO.glob("test/*.py"))
+    offenders = [f"{p.relative_to(REPO)}: {m}" for p in files for m in _imported_modules(p)
+                 if m.startswith(("ll_sensors.core.vehicle", "ll_sensors.core.frames", "ll_sensors.ros_util",
+                                  "ll_sensors.bag"))]
+    assert not offenders, offenders
+    assert not list(REPO.glob("src/*/*/core/vehicle.py"))[1:], "one vehicle loader"
+    assert [p.relative_to(REPO).as_posix() for p in REPO.glob("src/*/config/cephalobot.yaml")] == [
+        "src/ll_description/config/cephalobot.yaml"]

@@ -151,7 +151,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     bag = tmp_path / "bag"
     from rosgraph_msgs.msg import Clock
     with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray, "/clock": Clock}) as lis:
-        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
                                            "metadata_period": 0.2, "use_sim_time": True})
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
@@ -186,7 +186,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     import os
     import signal as sg
     from lltools.graph import Graph, TOPICS, executable, ros_env
-    from ll_sensors.bag import iter_raw
+    from ll_recording.bag import iter_raw
     dom = new_domain_id()
     sc = Scenario(duration=8.0)
     from lltools.graph import scenario_params, wait_for_list
@@ -194,7 +194,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     params["sim"]["wait_for"] = wait_for_list("pd_ll")
     bag = tmp_path / "bag"
     with Graph(dom, tmp_path / "logs") as g:
-        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
                                            "chunk_size": 16384, "use_sim_time": True})
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
@@ -208,7 +208,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     assert len(msgs) > 1000
     odom = [t for topic, _, t, _ in msgs if topic == "/odom"]
     assert odom == [k * 10_000_000 for k in range(len(odom))]   # every sample up to the cut, none missing
-    rc = subprocess.run([str(executable("ll_sensors", "recover_bag")), str(bag)], capture_output=True, text=True,
+    rc = subprocess.run([str(executable("ll_recording", "recover_bag")), str(bag)], capture_output=True, text=True,
                         env=ros_env(dom), timeout=60)
     assert rc.returncode == 0, rc.stderr
     counts = topic_counts(bag)                                   # rosbags reads the mended bag

@@ -14,7 +14,8 @@ from sensor_msgs.msg import JointState, PointCloud2
 
 from lltools.graph import Graph
 from ll_sensors.core import cloud
-from ll_sensors.ros_util import ns_stamp, pressure_cloud_msg
+from ll_sensors.cloud_msg import pressure_cloud_msg
+from ll_common.ros_util import ns_stamp
 from rosutil import Listener, diagnostics_text, new_domain_id
 
 pytestmark = pytest.mark.ros

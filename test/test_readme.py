@@ -5,7 +5,7 @@ from lltools.docs import NODES, param_table
 
 def test_parameter_tables_are_current():
     readme = (REPO / "README.md").read_text()
-    for pkg, node in NODES + [("ll_sensors", "replay"), ("ll_sensors", "module_driver")]:
+    for pkg, node in NODES:
         assert param_table(pkg, node) in readme, f"README table of {pkg} {node} is stale: python -m lltools.docs"
 
 

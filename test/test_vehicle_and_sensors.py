@@ -7,11 +7,11 @@ import pytest
 import yaml
 
 from conftest import REPO
-from ll_sensors.core.frames import J, quaternion_to_yaw, through_message, wrap_angle, yaw_to_quaternion
+from ll_description.core.frames import J, quaternion_to_yaw, through_message, wrap_angle, yaw_to_quaternion
 from ll_sensors.core.sensor_model import STATUS_OK, STATUS_SATURATED, DifferentialPressureSensors, check_readings
-from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle, vehicle_from_dict
+from ll_description.core.vehicle import VehicleConfigError, load_vehicle, vehicle_from_dict
 
-YAML = REPO / "src" / "ll_sensors" / "config" / "cephalobot.yaml"
+YAML = REPO / "src" / "ll_description" / "config" / "cephalobot.yaml"
 
 
 def tree():

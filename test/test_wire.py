@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ll_sensors.core.calibration import load_calibration
-from ll_sensors.core.vehicle import VehicleConfigError
+from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.core.wire import FrameDecoder, crc16, crc16_ccitt, encode, frame_size
 from ll_sim.module_bus import BusEmulator, Faults
 
@@ -68,7 +68,7 @@ def test_calibration(vehicle, tmp_path):
     back = cal.to_pascal(cal.to_counts(p))
     assert np.abs(back - p).max() <= cal.resolution.max() / 2 + 1e-9
     bad = tmp_path / "cal.yaml"
-    text = (__import__("pathlib").Path(vehicle.source).parent / "modules_calibration.yaml").read_text()
+    text = (__import__("pathlib").Path(__file__).parents[1] / "src" / "ll_sensors" / "config" / "modules_calibration.yaml").read_text()
     bad.write_text(text.replace("{module_id: 5, port: [0.35, 300.0]}", "{module_id: 5, port: [0.30, 300.0]}"))
     with pytest.raises(VehicleConfigError, match="module 5 port"):
         load_calibration(bad, vehicle)

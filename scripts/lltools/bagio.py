@@ -8,8 +8,8 @@ import numpy as np
 
 from . import paths  # noqa: F401
 from ll_sensors.core.cloud import match_modules, unpack_msg
-from ll_sensors.core.frames import quaternion_to_yaw
-from ll_sensors.core.vehicle import Vehicle, load_vehicle
+from ll_description.core.frames import quaternion_to_yaw
+from ll_description.core.vehicle import Vehicle, load_vehicle
 
 
 def _stamp(msg) -> int:

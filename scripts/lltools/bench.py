@@ -39,7 +39,7 @@ def bench_offline(duration: float) -> dict:
 def bench_cores() -> None:
     from ll_control.core.allocation import ThrusterAllocator
     from ll_fusion.core.fusion import LateralLineFusion
-    from ll_sensors.core.vehicle import load_vehicle
+    from ll_description.core.vehicle import load_vehicle
     v = load_vehicle()
     fusion = LateralLineFusion(v)
     rng = np.random.default_rng(0)
@@ -92,9 +92,10 @@ def bench_latency_and_recorder(tmp: Path) -> None:
 
     from .graph import Graph
     from ll_fusion.core.fusion import LateralLineFusion
-    from ll_sensors.bag import iter_raw
-    from ll_sensors.core.vehicle import load_vehicle
-    from ll_sensors.ros_util import DATA_QOS, ns_stamp, pressure_cloud_msg
+    from ll_recording.bag import iter_raw
+    from ll_description.core.vehicle import load_vehicle
+    from ll_sensors.cloud_msg import pressure_cloud_msg
+    from ll_common.ros_util import DATA_QOS, ns_stamp
 
     v = load_vehicle()
     dom = _domain()
@@ -114,7 +115,7 @@ def bench_latency_and_recorder(tmp: Path) -> None:
                             np.ones(v.n_modules), v.module_ids, None)
     with Graph(dom, tmp / "latency") as g:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
-        g.start("ll_sensors", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]})
+        g.start("ll_recording", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]})
         end = time.monotonic() + 30
         while (pub.get_subscription_count() < 1 or node.count_subscribers("/bench") < 1) and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
@@ -157,7 +158,7 @@ def bench_driver(tmp: Path) -> None:
 
     from .graph import Graph
     from ll_sensors.core.wire import FrameDecoder, encode
-    from ll_sensors.ros_util import DATA_QOS
+    from ll_common.ros_util import DATA_QOS
 
     rng = np.random.default_rng(0)
     data = b"".join(encode(k, k * 10_000, rng.integers(1638, 14746, 18)) for k in range(20000))

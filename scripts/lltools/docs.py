@@ -4,7 +4,7 @@ from __future__ import annotations
 import importlib
 
 NODES = [("ll_sim", "sim_node"), ("ll_fusion", "fusion_node"), ("ll_control", "controller_node"),
-         ("ll_sensors", "recorder")]
+         ("ll_recording", "recorder")]
 
 
 def param_table(pkg: str, node: str) -> str:

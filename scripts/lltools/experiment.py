@@ -13,8 +13,8 @@ from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import CONTROLLERS, ControllerSettings, desired_body_velocity, make_controller
 from ll_control.core.trajectory import SineSway
 from ll_fusion.core.fusion import LateralLineFusion
-from ll_sensors.core.frames import through_message
-from ll_sensors.core.vehicle import Vehicle, load_vehicle
+from ll_description.core.frames import through_message
+from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import SimConfig, Simulator

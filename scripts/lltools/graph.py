@@ -148,14 +148,13 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
     params["sim"]["wait_for"] = wait_for_list(controller)
     params["sim"]["settle_time"] = 1.5   # graph discovery done; let DDS finish matching the endpoints
     with Graph(domain_id, out_dir / "logs") as g:
-        g.start("ll_sensors", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
                                            "custom_data": [f"controller={controller}",
                                                            f"duration={scenario.duration}"],
                                            "metadata_period": 0.2, "use_sim_time": True})
-        g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_fusion", "config/fusion.yaml")])
-        g.start("ll_control", "controller_node", params["controller"],
-                [share("ll_control", f"config/{controller}.yaml")])
-        sim = g.start("ll_sim", "sim_node", params["sim"], [share("ll_sim", "config/letter.yaml")])
+        g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_bringup", "config/letter.yaml")])
+        g.start("ll_control", "controller_node", params["controller"], [share("ll_bringup", "config/letter.yaml")])
+        sim = g.start("ll_sim", "sim_node", params["sim"], [share("ll_bringup", "config/letter.yaml")])
         t0 = time.monotonic()
         last = t0
         while sim.poll() is None:

@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-PACKAGES = ("ll_sensors", "ll_sim", "ll_fusion", "ll_control")
+PACKAGES = ("ll_description", "ll_common", "ll_sensors", "ll_sim", "ll_fusion", "ll_control", "ll_recording", "ll_bringup")
 
 
 def add_source_paths() -> None:

@@ -85,7 +85,7 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
         ax.plot([-1, 1], [0, 0], "r--", lw=2, label="desired trajectory")
         any_rec = next(iter(records.values()))
         ax.plot(any_rec["eta"][:, 0], any_rec["eta"][:, 1], "b-", lw=0.8, alpha=0.6, label="vehicle (rise_ll)")
-        from ll_sensors.core.vehicle import load_vehicle
+        from ll_description.core.vehicle import load_vehicle
         hull = load_vehicle()     # heading north: the hull lies along y
         ax.add_patch(plt.Rectangle((-hull.radius, -0.5 * hull.length), hull.diameter, hull.length, fill=False, ec="k",
                                    lw=1.2, label="hull at x = 0"))

@@ -16,7 +16,7 @@ import numpy as np
 from . import paths  # noqa: F401
 from .bagio import read_messages, records_from_bag, wrench6
 from .report import plots, summarize, table, within_factor, write_summary
-from ll_sensors.bag import custom_data
+from ll_recording.bag import custom_data
 
 
 def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:

@@ -2,22 +2,18 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>ll_control</name>
-  <version>0.1.0</version>
-  <description>Trajectory tracking for CephaloBot: RISE with lateral-line feedforward, baseline RISE, PD, thruster allocation</description>
+  <version>0.2.0</version>
+  <description>Trajectory tracking for CephaloBot: RISE with lateral-line feedforward, baseline RISE, PD with and without the lateral line, supervision and fallback, thruster allocation</description>
   <maintainer email="cephalobot@example.com">CephaloBot developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>ll_sensors</exec_depend>
+  <exec_depend>ll_description</exec_depend>
+  <exec_depend>ll_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -22,8 +22,8 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from ll_sensors.core.frames import J, wrap_angle
-from ll_sensors.core.vehicle import Vehicle
+from ll_description.core.frames import J, wrap_angle
+from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
 

@@ -27,8 +27,8 @@ from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (CONTROLLERS, ControllerSettings, PdGains, RiseGains, desired_body_velocity,
                                          make_controller)
 from ll_control.core.trajectory import SineSway
-from ll_sensors.core.frames import quaternion_to_yaw
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for,
+from ll_description.core.frames import quaternion_to_yaw
+from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for,
                                  odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
 
 PARAMS = [

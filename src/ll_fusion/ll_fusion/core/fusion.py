@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 
 from ll_sensors.core.sensor_model import check_readings
-from ll_sensors.core.vehicle import Vehicle
+from ll_description.core.vehicle import Vehicle
 
 AXIAL_FITS = {"linear": 1, "quadratic": 2, "cubic": 3, "quartic": 4}
 _STATION_TOL = 1e-6  # m: ports closer than this axially share a station

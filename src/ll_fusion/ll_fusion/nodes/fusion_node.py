@@ -17,7 +17,7 @@ from sensor_msgs.msg import PointCloud2
 
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import CloudError, match_modules, unpack_msg
-from ll_sensors.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, Param,
+from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, Param,
                                  stamp_ns, vehicle_from_param, wrench_msg)
 
 PARAMS = [

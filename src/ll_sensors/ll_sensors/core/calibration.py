@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .vehicle import Vehicle, VehicleConfigError
+from ll_description.core.share import share_file
+from ll_description.core.vehicle import Vehicle, VehicleConfigError
 
 
 @dataclass(frozen=True)
@@ -33,8 +34,7 @@ class Calibration:
 
 
 def default_calibration_path() -> Path:
-    from .vehicle import default_config_path
-    return default_config_path().parent / "modules_calibration.yaml"
+    return share_file("ll_sensors", "config/modules_calibration.yaml")
 
 
 def load_calibration(path: str | Path | None, vehicle: Vehicle) -> Calibration:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vehicle import SensorSpec
+from ll_description.core.vehicle import SensorSpec
 
 STATUS_OK = 0
 STATUS_SATURATED = 1   # reading clipped at +-full_scale

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ll_sensors.core.vehicle import Vehicle
+from ll_description.core.vehicle import Vehicle
 
 from .flow import Flow
 from .hydro import gauss_sections, white_cd_v_abs_v

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
-from ll_sensors.core.vehicle import Vehicle
+from ll_description.core.vehicle import Vehicle
 
 from .dynamics import DynamicsOptions, VehicleDynamics
 from .flow import Flow

@@ -20,9 +20,9 @@ from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 
-from ll_sensors.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics,
-                                 main_for, ns_stamp, odometry_msg, Param, ParameterError, pressure_cloud_msg,
-                                 stamp_ns, vehicle_from_param, wrench_msg)
+from ll_sensors.cloud_msg import pressure_cloud_msg
+from ll_common.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics,
+                                 main_for, ns_stamp, odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import SimConfig, Simulator

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ll_sensors.bag import recover
+from ll_recording.bag import recover
 
 
 def main(args: list[str] | None = None) -> int:

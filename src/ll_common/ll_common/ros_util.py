@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Callable, Sequence
 
-import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -20,10 +19,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import PointCloud2, PointField
 
-from ll_sensors.core import cloud
-from ll_sensors.core.frames import yaw_to_quaternion
+from ll_description.core.frames import yaw_to_quaternion
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
 
@@ -105,33 +102,16 @@ def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
     return SimpleNamespace(**out)
 
 
-VEHICLE_CONFIG = Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_sensors/config/cephalobot.yaml")
+VEHICLE_CONFIG = Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_description/config/cephalobot.yaml")
 
 
 def vehicle_from_param(path: str):
     """The vehicle of the `vehicle_config` parameter, or a ParameterError naming the problem."""
-    from ll_sensors.core.vehicle import VehicleConfigError, load_vehicle
+    from ll_description.core.vehicle import VehicleConfigError, load_vehicle
     try:
         return load_vehicle(path or None)
     except VehicleConfigError as exc:
         raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
-
-
-_CLOUD_FIELDS = [PointField(name=name, offset=o, datatype=d, count=1) for name, o, d in cloud.FIELDS]
-
-
-def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance, module_ids, status):
-    """lateral_line/pressure as the sim and the driver publish it (layout: ll_sensors.core.cloud)."""
-    n = len(readings)
-    pc = PointCloud2()
-    pc.header.stamp, pc.header.frame_id = stamp, frame_id
-    pc.height, pc.width = 1, n
-    pc.fields = _CLOUD_FIELDS
-    pc.is_bigendian = False
-    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
-    pc.data = cloud.pack(positions, readings, variance, module_ids, status)
-    pc.is_dense = bool(np.all(np.isfinite(readings)))
-    return pc
 
 
 def wrench_msg(stamp: Time, frame_id: str, w6):

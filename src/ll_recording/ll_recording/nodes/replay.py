@@ -17,9 +17,9 @@ from pathlib import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from ll_sensors.bag import iter_raw
-from ll_sensors.nodes.recorder import message_class
-from ll_sensors.ros_util import CLOCK_QOS, DATA_QOS, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, ns_stamp
+from ll_recording.bag import iter_raw
+from ll_recording.nodes.recorder import message_class
+from ll_common.ros_util import CLOCK_QOS, DATA_QOS, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, ns_stamp
 
 PARAMS = [
     Param("bag", "", "rosbag2 directory (or .mcap) to replay"),

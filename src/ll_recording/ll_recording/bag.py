@@ -93,7 +93,7 @@ class BagWriter:
         # only the chunk still being filled.
         self._file = open(self.mcap_path, "xb")
         self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp[self.compression])
-        self._writer.start(profile="ros2", library="cephalobot ll_sensors.bag")
+        self._writer.start(profile="ros2", library="cephalobot ll_recording.bag")
         self._file.flush()
         self._pos = self._file.tell()
         self._schemas: dict[str, int] = {}

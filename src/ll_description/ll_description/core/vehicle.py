@@ -13,6 +13,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from .share import share_file
+
 CONFIG_NAME = "cephalobot.yaml"
 
 
@@ -99,13 +101,9 @@ class Vehicle:
 
 
 def default_config_path() -> Path:
-    """The installed share/ll_sensors/config file when a colcon install is on AMENT_PREFIX_PATH,
+    """The installed share/ll_description/config file when a colcon install is on AMENT_PREFIX_PATH,
     else the file in the source tree next to this package."""
-    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
-        candidate = Path(prefix) / "share" / "ll_sensors" / "config" / CONFIG_NAME
-        if candidate.is_file():
-            return candidate
-    return Path(__file__).resolve().parents[2] / "config" / CONFIG_NAME
+    return share_file("ll_description", f"config/{CONFIG_NAME}")
 
 
 def _get(tree: Mapping[str, Any], dotted: str) -> Any:

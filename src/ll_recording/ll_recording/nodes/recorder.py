@@ -14,8 +14,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ll_sensors.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
-from ll_sensors.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for
+from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
+from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ll_common</name>
+  <version>0.2.0</version>
+  <description>Shared rclpy helpers of the CephaloBot nodes: declared and validated parameters, QoS, message builders, /diagnostics, a main() with clean exits on SIGINT and SIGTERM</description>
+  <maintainer email="cephalobot@example.com">CephaloBot developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ll_description</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

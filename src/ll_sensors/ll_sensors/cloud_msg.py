@@ -1,0 +1,25 @@
+"""lateral_line/pressure as a sensor_msgs/PointCloud2 (the layout of ll_sensors.core.cloud), for
+the sim node, the module driver and the tools. Not a core: imports ROS messages."""
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import PointCloud2, PointField
+
+from ll_sensors.core import cloud
+
+_CLOUD_FIELDS = [PointField(name=name, offset=o, datatype=d, count=1) for name, o, d in cloud.FIELDS]
+
+
+def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance, module_ids, status):
+    """lateral_line/pressure as the sim and the driver publish it (layout: ll_sensors.core.cloud)."""
+    n = len(readings)
+    pc = PointCloud2()
+    pc.header.stamp, pc.header.frame_id = stamp, frame_id
+    pc.height, pc.width = 1, n
+    pc.fields = _CLOUD_FIELDS
+    pc.is_bigendian = False
+    pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
+    pc.data = cloud.pack(positions, readings, variance, module_ids, status)
+    pc.is_dense = bool(np.all(np.isfinite(readings)))
+    return pc
