@@ -58,3 +58,16 @@ def test_the_vehicle_description_is_imported_from_ll_description_only():
     assert not list(REPO.glob("src/*/*/core/vehicle.py"))[1:], "one vehicle loader"
     assert [p.relative_to(REPO).as_posix() for p in REPO.glob("src/*/config/cephalobot.yaml")] == [
         "src/ll_description/config/cephalobot.yaml"]
+
+
+def test_each_shared_physical_formula_is_written_once():
+    """White's drag law, the hull drag constants and the reading variance live in
+    ll_description/core/physics.py; any other source that spells them out is a second copy."""
+    signatures = {"White's law": "(-2.0 / 3.0)", "White's law, V|V| form": "(2.0 / 3.0)",
+                  "quantization variance": "/ 12.0", "axial drag": "surge_drag_coefficient *",
+                  "cross-flow drag": "crossflow_drag_factor *"}
+    home = REPO / "src" / "ll_description" / "ll_description" / "core" / "physics.py"
+    for what, text in signatures.items():
+        where = [p.relative_to(REPO).as_posix() for p in sorted(REPO.glob("src/**/*.py")) + sorted(REPO.glob("scripts/**/*.py"))
+                 if text in p.read_text()]
+        assert where == [home.relative_to(REPO).as_posix()], (what, where)

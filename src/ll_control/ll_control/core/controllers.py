@@ -23,6 +23,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ll_description.core.frames import J, wrap_angle
+from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_drag_coefficient
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
@@ -178,10 +179,8 @@ def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:
     v = vehicle
     if not speed > 0:
         raise ValueError(f"nominal_speed must be > 0 m/s, got {speed}")
-    cd = 1.0 + 10.0 * (speed * v.diameter / v.nu_water) ** (-2.0 / 3.0)
-    k = v.crossflow_drag_factor * 0.5 * v.rho * v.diameter * cd
-    return np.array([0.5 * v.rho * v.surge_drag_coefficient * math.pi * v.radius**2,
-                     k * v.length, k * (0.5 * v.length) ** 4 / 2.0])
+    k = crossflow_drag_per_length(v) * float(white_drag_coefficient(speed * v.diameter / v.nu_water))
+    return np.array([axial_drag_constant(v), k * v.length, k * (0.5 * v.length) ** 4 / 2.0])
 
 
 def make_controller(name: str, vehicle: Vehicle, dt: float,

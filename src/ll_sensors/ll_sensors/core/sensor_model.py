@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import SensorSpec
 
 STATUS_OK = 0
@@ -44,8 +45,7 @@ class DifferentialPressureSensors:
         # Two independent streams: the biases do not change when the noise sequence length does.
         bias_rng, self._noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
         self.bias = bias_rng.normal(0.0, spec.bias_std, n) if spec.bias_std > 0 else np.zeros(n)
-        q = spec.resolution
-        self._variance = np.full(n, spec.noise_std**2 + q * q / 12.0 + spec.bias_std**2)
+        self._variance = np.full(n, sensor_variance(spec))
 
     def measure(self, true_differential: np.ndarray) -> Measurement:
         """Readings for the true port-minus-reference pressures (Pa)."""

@@ -19,6 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
+from ll_description.core.physics import sensor_variance
 from ll_sensors.core.calibration import load_calibration
 from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
@@ -57,7 +58,7 @@ class ModuleDriver(Node):
         self.decoder = FrameDecoder(v.n_modules)
         self.ports = v.port_positions()
         q = self.cal.resolution[np.argsort(self.cal.module_index)]
-        self.variance = v.sensor.noise_std**2 + q * q / 12.0 + v.sensor.bias_std**2
+        self.variance = sensor_variance(v.sensor, q)
         self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
         self.serial = None
         self.offset_ns: int | None = None

@@ -18,10 +18,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v
 from ll_description.core.vehicle import Vehicle
 
 from .flow import Flow
-from .hydro import gauss_sections, white_cd_v_abs_v
+from .hydro import gauss_sections
 
 STATE_SIZE = 6  # [x, y, psi, u, v, r]
 
@@ -50,8 +51,8 @@ class VehicleDynamics:
         self._buf = np.empty((5, self.xi.size))
         self.mu = v.Y_vdot / v.length          # sway added mass per unit length [kg/m]
         # drag per length = k (1/2) rho D C_D V|V| (eq. 13/16; k = crossflow_drag_factor)
-        self.rhoR = v.crossflow_drag_factor * v.rho * v.radius
-        self.axial_drag = 0.5 * v.rho * v.surge_drag_coefficient * math.pi * v.radius**2
+        self.rhoR = crossflow_drag_per_length(v)
+        self.axial_drag = axial_drag_constant(v)
         m = v.mass
         if self.options.hydrodynamics:
             s1 = float(self.mu * self.w_xi.sum())            # 0 for a symmetric hull

@@ -17,24 +17,7 @@ import math
 
 import numpy as np
 
-
-def white_cd_v_abs_v(V: np.ndarray, diameter: float, nu_water: float) -> np.ndarray:
-    """C_D(Re) * V * |V| with C_D = 1 + 10 Re^(-2/3), Re = |V| D / nu (White; DESIGN.md).
-
-    Written as V|V| + 10 (nu/D)^(2/3) V |V|^(1/3), which is finite (and zero) at V = 0."""
-    k = 10.0 * (nu_water / diameter) ** (2.0 / 3.0)
-    a = np.abs(V)
-    return V * (a + k * np.cbrt(a))
-
-
-def white_cd_v2(V: np.ndarray, diameter: float, nu_water: float) -> np.ndarray:
-    """C_D(Re) * V^2 (the unsigned magnitude of white_cd_v_abs_v)."""
-    return np.abs(white_cd_v_abs_v(V, diameter, nu_water))
-
-
-def drag_coefficient(Re: np.ndarray) -> np.ndarray:
-    """White's correlation C_D = 1 + 10 Re^(-2/3) (for 1 < Re < 2e5)."""
-    return 1.0 + 10.0 * np.asarray(Re, dtype=float) ** (-2.0 / 3.0)
+from ll_description.core.physics import white_cd_v2, white_cd_v_abs_v
 
 
 def pressure_modes(V: np.ndarray, dVdt: np.ndarray, rho: float, diameter: float, nu_water: float,
