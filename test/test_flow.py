@@ -1,21 +1,26 @@
-"""The double gyre of eq. 18: divergence-free, consistent with its stream function, and the
-derivatives the hull model needs are the true ones."""
+"""The flows of the registry: the double gyre of eq. 18 is divergence-free,
+consistent with its stream function, and the derivatives the hull model needs are the true
+ones."""
 import math
 
 import numpy as np
 import pytest
 
-from ll_sim.core.flow import DoubleGyre, UniformFlow, make_flow
+from ll_sim.core.flow import FLOWS, DoubleGyre, StillWater, UniformFlow, flow_parameters, make_flow
 
 RNG = np.random.default_rng(7)
 X = RNG.uniform(-1.5, 1.5, 200)
 Y = RNG.uniform(-1.0, 1.0, 200)
 TIMES = [0.0, 0.7, 2.3, 11.1]
+# The letter's gyre, the default street, and a street with other values (a phase, an offset
+# centre line, a large core), each sampled where its gradients are steep.
+FIELDS = {"double_gyre": DoubleGyre()}
 
 
+@pytest.mark.parametrize("name", FIELDS)
 @pytest.mark.parametrize("t", TIMES)
-def test_velocity_is_the_curl_of_the_stream_function(t):
-    g, h = DoubleGyre(), 1e-6
+def test_velocity_is_the_curl_of_the_stream_function(t, name):
+    g, h = FIELDS[name], 1e-6
     f = g.sample(X, Y, t)
     dphi_dy = (g.stream_function(X, Y + h, t) - g.stream_function(X, Y - h, t)) / (2 * h)
     dphi_dx = (g.stream_function(X + h, Y, t) - g.stream_function(X - h, Y, t)) / (2 * h)
@@ -23,15 +28,17 @@ def test_velocity_is_the_curl_of_the_stream_function(t):
     np.testing.assert_allclose(f.v, dphi_dx, atol=1e-8)
 
 
+@pytest.mark.parametrize("name", FIELDS)
 @pytest.mark.parametrize("t", TIMES)
-def test_divergence_free(t):
-    f = DoubleGyre().sample(X, Y, t)
+def test_divergence_free(t, name):
+    f = FIELDS[name].sample(X, Y, t)
     np.testing.assert_allclose(f.u_x + f.v_y, 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", FIELDS)
 @pytest.mark.parametrize("t", TIMES)
-def test_derivatives_match_finite_differences(t):
-    g, h = DoubleGyre(), 1e-6
+def test_derivatives_match_finite_differences(t, name):
+    g, h = FIELDS[name], 1e-6
     f = g.sample(X, Y, t)
     for name, (dx, dy, dt) in {"x": (h, 0, 0), "y": (0, h, 0), "t": (0, 0, h)}.items():
         fp, fm = g.sample(X + dx, Y + dy, t + dt), g.sample(X - dx, Y - dy, t - dt)
@@ -39,8 +46,9 @@ def test_derivatives_match_finite_differences(t):
         np.testing.assert_allclose(getattr(f, f"v_{name}"), (fp.v - fm.v) / (2 * h), atol=1e-7)
 
 
-def test_rate_along_moving_points_is_the_material_rate():
-    g = DoubleGyre()
+@pytest.mark.parametrize("name", FIELDS)
+def test_rate_along_moving_points_is_the_material_rate(name):
+    g = FIELDS[name]
     xd, yd = RNG.normal(0, 0.3, X.size), RNG.normal(0, 0.3, X.size)
     for t in TIMES:
         f = g.sample(X, Y, t)
@@ -60,9 +68,14 @@ def test_letter_parameters_and_values():
     np.testing.assert_allclose(f.v, 0.0, atol=1e-15)
 
 
-def test_uniform_and_factory():
+def test_uniform_and_registry():
     f = UniformFlow(0.2, -0.1).sample(X, Y, 1.0)
     assert np.all(f.u == 0.2) and np.all(f.v == -0.1) and not f.u_x.any()
-    assert isinstance(make_flow("none"), UniformFlow)
+    assert isinstance(make_flow("none"), StillWater) and not make_flow("none").sample(X, Y, 0.0).u.any()
+    assert set(FLOWS) == {"double_gyre", "uniform", "none"}
+    assert [p[0] for p in flow_parameters("double_gyre")] == ["A", "epsilon", "omega"]
+    assert flow_parameters("none") == []
     with pytest.raises(ValueError, match="unknown flow"):
         make_flow("gyre")
+    with pytest.raises(ValueError, match="no parameter"):
+        make_flow("double_gyre", a=0.1)

@@ -108,13 +108,15 @@ class Graph:
 
 def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
     """The node parameters that give the offline loop's run of this scenario."""
-    if sc.sensor_overrides or sc.vehicle_overrides or sc.flow_params or sc.flow not in ("double_gyre", "none"):
-        raise ValueError("graph runs take the scenario's vehicle from the YAML: no sensor/vehicle/flow overrides")
+    if sc.sensor_overrides or sc.vehicle_overrides:
+        raise ValueError("graph runs take the scenario's vehicle from the YAML: no sensor/vehicle overrides")
     g, pd, tr = sc.controller.rise, sc.controller.pd, sc.trajectory
     common = {"vehicle_config": sc.vehicle_path or ""}
     sim = dict(common, flow=sc.flow, control_period=sc.control_period, substeps=sc.substeps, seed=sc.seed,
                duration=sc.duration, initial_state=[float(x) for x in sc.initial_state()],
                n_sections=sc.n_sections, mode="lockstep")
+    if sc.flow_params:
+        sim[sc.flow] = {k: float(v) for k, v in sc.flow_params.items()}
     ctrl = dict(common, controller=controller, control_period=sc.control_period, K_s=g.K_s, alpha=g.alpha,
                 beta=g.beta, Gamma=g.Gamma, pd_kp=[float(x) for x in pd.K_p], pd_kd=[float(x) for x in pd.K_d],
                 baseline_nominal_damping=sc.controller.baseline_nominal_damping,

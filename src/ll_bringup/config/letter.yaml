@@ -8,9 +8,7 @@
 /**/sim_node:
   ros__parameters:
     flow: double_gyre
-    flow_A: 0.1
-    flow_epsilon: 0.3
-    flow_omega: 1.0
+    double_gyre: {A: 0.1, epsilon: 0.3, omega: 1.0}
     control_period: 0.01
     substeps: 1
     seed: 1

@@ -1,11 +1,15 @@
-"""Background flows in the odom frame: the letter's time-dependent double gyre (eq. 18) and a
-uniform current for tests. Each returns the velocity and its first derivatives, which the hull
-model needs for the rate of change of the relative flow seen by a moving section (eq. 17)."""
+"""Background flows in the odom frame, in a registry (FLOWS): the letter's time-dependent double
+gyre (eq. 18), a uniform current and still water. Each returns the velocity
+and its first derivatives, which the hull model needs for the rate of change of the relative flow
+seen by a moving section (eq. 17).
+
+A flow is one frozen dataclass plus one FLOWS entry: its fields (with `flow_field` metadata: a
+description and a range) are its parameters, and the sim node declares `<flow>.<field>` from them."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 
@@ -20,6 +24,11 @@ class FlowSample(NamedTuple):
     v_x: np.ndarray
     v_y: np.ndarray
     v_t: np.ndarray
+
+
+def flow_field(default: float, doc: str, lo: float | None = None, hi: float | None = None) -> Any:
+    """A flow parameter: its default, what it means (with its unit) and its inclusive range."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi})
 
 
 class Flow(Protocol):
@@ -37,9 +46,9 @@ class DoubleGyre:
     """phi(x, y, t) = A sin(pi f(x, t)) sin(pi y), f = a(t) x^2 + b(t) x,
     a = eps sin(omega t), b = 1 - 2 eps sin(omega t)   (eq. 18; A = 0.1 m/s, eps = 0.3, omega = 1 rad/s).
     u_bg = -d phi / dy, v_bg = d phi / dx (letter, Sec. IV-A-3)."""
-    A: float = 0.1
-    epsilon: float = 0.3
-    omega: float = 1.0
+    A: float = flow_field(0.1, "amplitude A [m/s] (eq. 18)", 0.0, 10.0)
+    epsilon: float = flow_field(0.3, "epsilon, the oscillation of the gyres' boundary (eq. 18)", 0.0, 10.0)
+    omega: float = flow_field(1.0, "omega [rad/s] (eq. 18)", 0.0, 100.0)
 
     def stream_function(self, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
         a = self.epsilon * math.sin(self.omega * t)
@@ -95,9 +104,9 @@ class DoubleGyre:
 
 @dataclass(frozen=True)
 class UniformFlow:
-    """A steady uniform current [m/s] in odom (zero for still water)."""
-    u0: float = 0.0
-    v0: float = 0.0
+    """A steady uniform current [m/s] in odom."""
+    u0: float = flow_field(0.0, "current towards odom x (east) [m/s]", -10.0, 10.0)
+    v0: float = flow_field(0.0, "current towards odom y (north) [m/s]", -10.0, 10.0)
 
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
         z = np.zeros_like(np.asarray(x, dtype=float))
@@ -108,9 +117,29 @@ class UniformFlow:
         return z + self.u0, z + self.v0, z, z
 
 
-def make_flow(name: str, **kw: float) -> Flow:
-    if name == "double_gyre":
-        return DoubleGyre(**kw)
-    if name in ("uniform", "none"):
-        return UniformFlow(**kw)
-    raise ValueError(f"unknown flow '{name}' (expected 'double_gyre', 'uniform' or 'none')")
+@dataclass(frozen=True)
+class StillWater(UniformFlow):
+    """No background flow (a uniform current of zero, with no parameters of its own)."""
+    u0: ClassVar[float] = 0.0
+    v0: ClassVar[float] = 0.0
+
+
+# The registry: a flow is one class above plus one entry here.
+FLOWS: dict[str, type] = {"double_gyre": DoubleGyre, "uniform": UniformFlow,
+                          "none": StillWater}
+
+
+def flow_parameters(name: str) -> list[tuple[str, float, str, float | None, float | None]]:
+    """(field, default, description, lo, hi) of each parameter of a registered flow."""
+    return [(f.name, f.default, f.metadata.get("doc", f.name), f.metadata.get("lo"), f.metadata.get("hi"))
+            for f in fields(FLOWS[name])]
+
+
+def make_flow(name: str, **params: float) -> Flow:
+    if name not in FLOWS:
+        raise ValueError(f"unknown flow '{name}' (expected one of {', '.join(FLOWS)})")
+    known = {f[0] for f in flow_parameters(name)}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise ValueError(f"flow '{name}' has no parameter(s) {unknown} (it has {sorted(known)})")
+    return FLOWS[name](**params)

@@ -24,16 +24,15 @@ from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics,
                                  main_for, ns_stamp, odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
 from ll_sim.core.dynamics import DynamicsOptions
-from ll_sim.core.flow import make_flow
+from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from ll_sim.core.simulator import SimConfig, Simulator
 
 PARAMS = [
     VEHICLE_CONFIG,
-    Param("flow", "double_gyre", "background flow", choices=("double_gyre", "uniform", "none")),
-    Param("flow_A", 0.1, "double gyre amplitude A [m/s] (eq. 18)", lo=0.0, hi=10.0),
-    Param("flow_epsilon", 0.3, "double gyre epsilon (eq. 18)", lo=0.0, hi=10.0),
-    Param("flow_omega", 1.0, "double gyre omega [rad/s] (eq. 18)", lo=0.0, hi=100.0),
-    Param("current", [0.0, 0.0], "uniform current [east, north] in odom [m/s] (flow: uniform)", lo=-10.0, hi=10.0, length=2),
+    Param("flow", "double_gyre", "background flow (ll_sim.core.flow.FLOWS)", choices=tuple(FLOWS)),
+    # Each registered flow's own fields, as '<flow>.<field>' (only the selected flow's are used).
+    *[Param(f"{name}.{field}", float(default), f"{name}: {doc}", lo=lo, hi=hi)
+      for name in FLOWS for field, default, doc, lo, hi in flow_parameters(name)],
     Param("control_period", 0.01, "one sim step = one control period [s]", lo=1e-4, hi=1.0),
     Param("substeps", 1, "RK4 steps per control period", lo=1, hi=1000),
     Param("n_sections", 20, "Gauss points along the hull for the force integrals", lo=2, hi=400),
@@ -67,10 +66,7 @@ class SimNode(Node):
             if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
                 raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
             self.wait_for.append((parts[0], int(parts[1]), int(parts[2])))
-        if p.flow == "double_gyre":
-            flow = make_flow("double_gyre", A=p.flow_A, epsilon=p.flow_epsilon, omega=p.flow_omega)
-        else:
-            flow = make_flow("uniform", u0=p.current[0], v0=p.current[1]) if p.flow == "uniform" else make_flow("none")
+        flow = make_flow(p.flow, **{f: vars(p)[f"{p.flow}.{f}"] for f, *_ in flow_parameters(p.flow)})
         self.sim = Simulator(self.vehicle, flow, SimConfig(
             control_period=p.control_period, substeps=p.substeps, seed=p.seed, initial_state=tuple(p.initial_state),
             dynamics=DynamicsOptions(n_sections=p.n_sections)))
