@@ -1,5 +1,5 @@
 """Background flows in the odom frame, in a registry (FLOWS): the letter's time-dependent double
-gyre (eq. 18), a uniform current and still water. Each returns the velocity
+gyre (eq. 18), a Karman vortex street, a uniform current and still water. Each returns the velocity
 and its first derivatives, which the hull model needs for the rate of change of the relative flow
 seen by a moving section (eq. 17).
 
@@ -102,6 +102,126 @@ class DoubleGyre:
         return u, v, du, dv
 
 
+def _along(f: FlowSample, xd, yd):
+    """(u, v, du/dt, dv/dt) along a path with velocity (xd, yd), from a flow's derivatives."""
+    return f.u, f.v, f.u_t + f.u_x * xd + f.u_y * yd, f.v_t + f.v_x * xd + f.v_y * yd
+
+
+@dataclass(frozen=True)
+class KarmanStreet:
+    """A Karman vortex street: two staggered rows of Lamb-Oseen vortices (circulation -Gamma in the
+    row at y_c + h/2, +Gamma at y_c - h/2, spacing a, the lower row shifted by a/2), convected with
+    the mean flow U along odom x; the wake a fish's lateral line exists for.
+
+    Stream function (u = -d phi/dy, v = d phi/dx, as eq. 18), with z = x + i y and z_j a vortex of row j:
+        phi = -U y + sum_j (Gamma_j / 2 pi) ln|sin(pi (z - z_j) / a)| + sum_jk (Gamma_j / 4 pi) E1(r_jk^2 / r_c^2)
+    The first sum is the rows of point vortices in closed form; the E1 terms turn each into a
+    Lamb-Oseen vortex, u_theta = Gamma / (2 pi r) (1 - exp(-r^2 / r_c^2)). They fall off as
+    exp(-r^2 / r_c^2), so the five vortices nearest a point per row carry them exactly (the next is
+    1.5 a away). Velocity and derivatives are analytic; the field is frozen in a frame moving with U,
+    so d/dt = -U d/dx."""
+    U: float = flow_field(0.1, "mean flow along odom x, which also convects the vortices [m/s]", -10.0, 10.0)
+    Gamma: float = flow_field(0.25, "circulation of each vortex [m^2/s] (upper row clockwise)", -100.0, 100.0)
+    spacing: float = flow_field(1.2, "distance a between vortices of one row [m]", 1e-3, 1e3)
+    row_gap: float = flow_field(0.34, "distance h between the two rows [m] (h/a = 0.281: von Karman's stable street)", 0.0, 1e3)
+    core_radius: float = flow_field(0.08, "Lamb-Oseen core radius r_c [m]", 1e-4, 1e2)
+    y_center: float = flow_field(0.0, "odom y of the street's centre line [m]", -1e4, 1e4)
+    x_phase: float = flow_field(0.0, "odom x of an upper-row vortex at t = 0 [m]", -1e4, 1e4)
+
+    NEAR: ClassVar[int] = 2   # vortices each side of the nearest one that carry the core term
+
+    def _rows(self, t: float):
+        a = self.spacing
+        x0 = self.x_phase + self.U * t
+        return ((self.y_center + 0.5 * self.row_gap, -self.Gamma, x0),
+                (self.y_center - 0.5 * self.row_gap, self.Gamma, x0 + 0.5 * a))
+
+    def _offsets(self, x, y, x0, y_row):
+        """Offset from the nearest vortex of a row (dx in [-a/2, a/2]) and that vortex's index."""
+        a = self.spacing
+        dx = np.asarray(x, dtype=float) - x0
+        k0 = np.round(dx / a)
+        return dx - k0 * a, np.asarray(y, dtype=float) - y_row
+
+    def stream_function(self, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
+        from scipy.special import exp1   # E1 only here (tests, plots); the velocity needs none
+        a, c = self.spacing, self.core_radius**2
+        phi = -self.U * np.asarray(y, dtype=float)
+        for y_row, G, x0 in self._rows(t):
+            dxn, dy = self._offsets(x, y, x0, y_row)
+            wr, wi = math.pi * dxn / a, math.pi * dy / a
+            with np.errstate(over="ignore"):
+                ln_sin = np.where(np.abs(wi) > 20.0, np.abs(wi) - math.log(2.0),
+                                  0.5 * np.log(np.sin(wr) ** 2 + np.sinh(np.minimum(np.abs(wi), 20.0)) ** 2))
+            phi = phi + G / (2.0 * math.pi) * ln_sin
+            for k in range(-self.NEAR, self.NEAR + 1):
+                r2 = (dxn - k * a) ** 2 + dy**2
+                phi = phi + G / (4.0 * math.pi) * exp1(np.maximum(r2 / c, 1e-300))
+        return phi
+
+    def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
+        a, c, n = self.spacing, self.core_radius**2, self.NEAR
+        shape = np.broadcast(np.asarray(x, dtype=float), np.asarray(y, dtype=float)).shape
+        u = np.full(shape, float(self.U))
+        v, u_x, u_y, v_x, v_y = (np.zeros(shape) for _ in range(5))
+        poles = math.pi * np.arange(-n, n + 1)
+        for y_row, G, x0 in self._rows(t):
+            dxn, dy = self._offsets(x, y, x0, y_row)
+            # Far field: the row of point vortices, (u - i v) = -(i G / 2a) cot(w), w = pi (z - z_j) / a,
+            # less its 2n+1 nearest vortices (carried below as Lamb-Oseen vortices).
+            w = (math.pi / a) * (dxn + 1j * dy)
+            S, dS = _cot_less_poles(w, poles)
+            coef = -1j * G / (2.0 * a)
+            g, dg = coef * S, coef * dS * (math.pi / a)      # u - i v and its z-derivative
+            u, v = u + g.real, v - g.imag
+            u_x, v_x, u_y, v_y = u_x + dg.real, v_x - dg.imag, u_y - dg.imag, v_y - dg.real
+            K = G / (2.0 * math.pi)
+            for k in range(-n, n + 1):
+                ex = dxn - k * a
+                F, Fp = _lamb_oseen(ex * ex + dy * dy, c)
+                u, v = u - K * dy * F, v + K * ex * F
+                u_x = u_x - 2.0 * K * dy * ex * Fp
+                u_y = u_y - K * (F + 2.0 * dy * dy * Fp)
+                v_x = v_x + K * (F + 2.0 * ex * ex * Fp)
+                v_y = v_y + 2.0 * K * ex * dy * Fp
+        return FlowSample(u, v, u_x, u_y, -self.U * u_x, v_x, v_y, -self.U * v_x)
+
+    def along(self, x, y, xd, yd, t):
+        return _along(self.sample(x, y, t), xd, yd)
+
+
+def _cot_less_poles(w: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """S = cot(w) - sum_p 1/(w - p) over the poles p = k pi (|k| <= n) and dS/dw, without the
+    cancellation at w -> 0 (series of cot(w) - 1/w) or the overflow far from the row."""
+    others = poles[poles != 0.0]
+    rest = sum(1.0 / (w - p) for p in others)
+    drest = sum(1.0 / (w - p) ** 2 for p in others)
+    small = np.abs(w) < 1e-3
+    far = np.abs(w.imag) > 20.0
+    ws = np.where(small | far, 0.5, w)     # placeholder where the closed form is not used
+    with np.errstate(all="ignore"):
+        cot = np.cos(ws) / np.sin(ws)
+        csc2 = 1.0 / np.sin(ws) ** 2
+    w2 = w * w
+    cot_less = np.where(small, -w / 3.0 - w * w2 / 45.0 - 2.0 * w * w2 * w2 / 945.0, cot - 1.0 / np.where(small, 1.0, w))
+    dcot_less = np.where(small, -(1.0 / 3.0 + w2 / 15.0 + 2.0 * w2 * w2 / 189.0), -csc2 + 1.0 / np.where(small, 1.0, w2))
+    far_cot = -1j * np.sign(w.imag)
+    cot_less = np.where(far, far_cot - 1.0 / np.where(small, 1.0, w), cot_less)
+    dcot_less = np.where(far, 1.0 / np.where(small, 1.0, w2), dcot_less)
+    return cot_less - rest, dcot_less + drest
+
+
+def _lamb_oseen(r2: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """F = (1 - exp(-r^2/c)) / r^2 and dF/d(r^2), so that u_theta = Gamma r F / (2 pi); series near r = 0."""
+    s = r2 / c
+    small = s < 1e-3
+    r2s = np.where(small, 1.0, r2)
+    ss = np.where(small, 1.0, s)
+    F = np.where(small, (1.0 - s / 2.0 + s * s / 6.0) / c, -np.expm1(-ss) / r2s)
+    Fp = np.where(small, (-0.5 + s / 3.0 - s * s / 8.0) / (c * c), (ss * np.exp(-ss) + np.expm1(-ss)) / (r2s * r2s))
+    return F, Fp
+
+
 @dataclass(frozen=True)
 class UniformFlow:
     """A steady uniform current [m/s] in odom."""
@@ -125,7 +245,7 @@ class StillWater(UniformFlow):
 
 
 # The registry: a flow is one class above plus one entry here.
-FLOWS: dict[str, type] = {"double_gyre": DoubleGyre, "uniform": UniformFlow,
+FLOWS: dict[str, type] = {"double_gyre": DoubleGyre, "karman_street": KarmanStreet, "uniform": UniformFlow,
                           "none": StillWater}
 
 
