@@ -25,8 +25,9 @@ def _time_per_call(fn, n: int) -> list[float]:
 
 
 def bench_offline(duration: float) -> dict:
+    from ll_control.core.controllers import CONTROLLERS
     res = {}
-    for name in ("rise_ll", "rise_baseline", "pd_ll"):
+    for name in CONTROLLERS:
         t0 = time.perf_counter()
         run_offline(name, Scenario(duration=duration))
         wall = time.perf_counter() - t0

@@ -12,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from .experiment import Scenario
+from ll_control.core.controllers import CONTROLLERS
 from .paths import REPO
 
 INSTALL = REPO / "ros2_ws" / "install"
@@ -124,7 +125,7 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
                 trajectory_half_period=tr.half_period, trajectory_heading=tr.heading, input_sync="exact",
                 pair_timeout=2.0, use_sim_time=True)
     fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
-    if controller == "rise_baseline":
+    if not CONTROLLERS[controller].uses_lateral_line:
         # The fusion is only an observer here: the lockstep sim does not wait for it, so on a busy
         # machine it may fall behind the sim clock; it must not drop those samples as stale.
         fusion["max_age"] = 0.0
@@ -133,7 +134,7 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
 
 def wait_for_list(controller: str) -> list[str]:
     """Graph readiness the sim waits for: every subscriber of the run matched, so nothing is lost."""
-    ll = controller != "rise_baseline"
+    ll = CONTROLLERS[controller].uses_lateral_line
     return ["thrusters/command:1:2", "lateral_line/pressure:1:2", f"lateral_line/wrench:1:{2 if ll else 1}",
             "lateral_line/wrench_with_covariance:1:1",
             "odom:1:2", "sim/true_wrench:1:1", "control/wrench:1:1", "reference:1:1", "/clock:1:3"]

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .experiment import lateral_line_metrics, position_metrics
+from ll_control.core.controllers import CONTROLLERS
 
 # The letter's results (Sec. IV-B): mean and RMS position error, and the lateral line's error.
 LETTER = {
@@ -18,7 +19,6 @@ LETTER = {
     },
     "lateral_line": {"max_abs_error_N": 0.78, "max_rel_error": 0.052},
 }
-TITLES = {"rise_ll": "(a) RISE + lateral line", "rise_baseline": "(b) baseline RISE", "pd_ll": "(c) PD + lateral line"}
 
 
 def summarize(records: dict[str, dict[str, np.ndarray]], meta: dict | None = None) -> dict:
@@ -45,15 +45,13 @@ def _ratio(ours: float, letter: float) -> str:
 def table(summary: dict) -> str:
     """Markdown table: ours beside the letter's, with the ratio."""
     rows = ["| quantity | letter | ours | ours / letter |", "|---|---|---|---|"]
-    for name in ("rise_ll", "rise_baseline", "pd_ll"):
-        c = summary["controllers"].get(name)
-        if c is None:
-            continue
-        L = LETTER["controllers"][name]
-        rows.append(f"| {name}: mean position error (cm) | {L['mean_error_m'] * 100:.1f} | "
-                    f"{c['mean_error_m'] * 100:.2f} | {_ratio(c['mean_error_m'], L['mean_error_m'])} |")
-        rows.append(f"| {name}: RMS position error (cm) | {L['rms_error_m'] * 100:.1f} | "
-                    f"{c['rms_error_m'] * 100:.2f} | {_ratio(c['rms_error_m'], L['rms_error_m'])} |")
+    for name in [n for n in CONTROLLERS if n in summary["controllers"]]:
+        c = summary["controllers"][name]
+        L = LETTER["controllers"].get(name)   # the letter ran three of the registered laws
+        for key, what in (("mean_error_m", "mean"), ("rms_error_m", "RMS")):
+            theirs = f"{L[key] * 100:.1f}" if L else "-"
+            rows.append(f"| {name}: {what} position error (cm) | {theirs} | {c[key] * 100:.2f} | "
+                        f"{_ratio(c[key], L[key]) if L else '-'} |")
         rows.append(f"| {name}: signed mean x error (cm) | - | {c['signed_mean_x_error_m'] * 100:.2f} | - |")
     ll = summary["lateral_line"]
     L = LETTER["lateral_line"]
@@ -92,7 +90,7 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
         ax.set_xlabel("X (m)")
         ax.set_ylabel("Y (m)")
         ax.set_aspect("equal")
-        ax.set_title("Fig. 4: double-gyre background flow (eq. 18) at t = 0")
+        ax.set_title(f"Fig. 4: background flow ({type(flow).__name__}) at t = 0")
         ax.legend(loc="upper right", fontsize=8)
         fig.tight_layout()
         paths.append(out_dir / "fig4_flow.png")
@@ -122,13 +120,13 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     # Fig. 6: x trajectory, sway velocity, commanded force per controller.
-    names = [n for n in ("rise_ll", "rise_baseline", "pd_ll") if n in records] + [n for n in records if n not in TITLES]
+    names = [n for n in CONTROLLERS if n in records]
     fig, axs = plt.subplots(3, len(names), figsize=(4.2 * len(names), 7.5), sharex=True, squeeze=False)
     for j, name in enumerate(names):
         r = records[name]
         axs[0, j].plot(r["t"], r["eta"][:, 0], "b-", label="actual")
         axs[0, j].plot(r["t"], r["eta_d"][:, 0], "r--", label="desired")
-        axs[0, j].set_title(TITLES.get(name, name), fontsize=10)
+        axs[0, j].set_title(CONTROLLERS[name].title, fontsize=10)
         axs[1, j].plot(r["t"], r["nu"][:, 1], "b-")
         axs[1, j].plot(r["t"], r["nu_d"][:, 1], "r--")
         axs[2, j].plot(r["t"], r["tau_request"][:, 1], "b-", lw=0.8, label="requested")

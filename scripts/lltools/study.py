@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .experiment import Scenario, lateral_line_metrics, position_metrics, run_offline
-from ll_control.core.controllers import ControllerSettings, PdGains, pd_gains_for_bandwidth
+from ll_control.core.controllers import CONTROLLERS, ControllerSettings, PdGains, pd_gains_for_bandwidth
 
 
 @dataclass
@@ -18,7 +18,7 @@ class Variant:
 def variants(base: Scenario) -> list[Variant]:
     v = base.vehicle()
     out = []
-    for c in ("rise_ll", "rise_baseline", "pd_ll"):
+    for c in CONTROLLERS:
         out.append(Variant("eq. 14 as printed: drag (1/2) rho R", c,
                            base.with_(vehicle_overrides={"crossflow_drag_factor": 0.5}),
                            "the letter's eq. 14 halves the cross-flow drag of eq. 13/16"))

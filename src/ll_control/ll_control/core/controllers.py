@@ -11,6 +11,10 @@ tau_c = tau_FB - tau_ll here.
   mass and linear and quadratic damping (the model of eq. 3).
 - PdLateralLine (pd_ll): tau_c = J^T (K_p eta_tilde + K_d eta_tilde_dot) - tau_ll, as in [39].
 
+The registry CONTROLLERS is the extension point: a control law is one class (its name, title,
+whether it uses the lateral line, `build(vehicle, dt, settings)` and `update`) plus one entry.
+The nodes, the graph runner, the report, the bench and the study iterate it.
+
 Y is the regression matrix evaluated on the desired trajectory (nu_d = J(psi_d)^T eta_d_dot and its
 derivative), as in RISE-based AUV control [12]: it needs no measured acceleration.
 """
@@ -27,9 +31,6 @@ from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
-
-CONTROLLERS = ("rise_ll", "rise_baseline", "pd_ll")
-
 
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
@@ -94,18 +95,19 @@ class RiseController:
     """tau_FB = Y theta_hat + J^T [K_s s + int (K_s s + beta sgn(s)) dt]        (eq. 8)
     theta_hat_dot = Gamma Y^T J^T s                                             (eq. 9)"""
 
+    name = "rise"
+    title = "RISE"
     uses_lateral_line = True
+    parameter_names: tuple[str, ...] = ()     # names of theta's entries (for a hand-over between laws)
 
     def __init__(self, dt: float, gains: RiseGains,
-                 regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray,
-                 uses_lateral_line: bool) -> None:
+                 regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray) -> None:
         if not dt > 0:
             raise ValueError(f"control period must be > 0 s, got {dt}")
         gains.validate()
         self.dt, self.gains, self.regressor = dt, gains, regressor
         self.theta = np.array(theta0, dtype=float)
         self.integral = np.zeros(3)
-        self.uses_lateral_line = uses_lateral_line
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
                tau_ll: np.ndarray | None) -> ControlOutput:
@@ -117,7 +119,7 @@ class RiseController:
         tau = Y @ self.theta + Jt @ (g.K_s * s + self.integral)
         if self.uses_lateral_line:
             if tau_ll is None:
-                raise ValueError("rise_ll needs the lateral-line wrench")
+                raise ValueError(f"{self.name} needs the lateral-line wrench")
             tau = tau - tau_ll
         # Advance the integral and the adaptation (forward Euler over this period).
         self.integral = self.integral + self.dt * (g.K_s * s + g.beta * np.sign(s))
@@ -149,7 +151,11 @@ def pd_gains_for_bandwidth(vehicle: Vehicle, omega_n: float, zeta: float = 1.0) 
 
 
 class PdController:
-    uses_lateral_line = True
+    """tau_c = J^T (K_p eta_tilde + K_d eta_tilde_dot) [- tau_ll]: no state to hand over."""
+    name = "pd"
+    title = "PD"
+    uses_lateral_line = False
+    parameter_names: tuple[str, ...] = ()
 
     def __init__(self, gains: PdGains) -> None:
         gains.validate()
@@ -157,10 +163,12 @@ class PdController:
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
                tau_ll: np.ndarray | None) -> ControlOutput:
-        if tau_ll is None:
-            raise ValueError("pd_ll needs the lateral-line wrench")
         e, e_dot = tracking_error(ref, eta, nu)
-        tau = J(float(eta[2])).T @ (self.K_p * e + self.K_d * e_dot) - tau_ll
+        tau = J(float(eta[2])).T @ (self.K_p * e + self.K_d * e_dot)
+        if self.uses_lateral_line:
+            if tau_ll is None:
+                raise ValueError(f"{self.name} needs the lateral-line wrench")
+            tau = tau - tau_ll
         return ControlOutput(tau, e, np.zeros(3))
 
 
@@ -183,20 +191,54 @@ def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:
     return np.array([axial_drag_constant(v), k * v.length, k * (0.5 * v.length) ** 4 / 2.0])
 
 
-def make_controller(name: str, vehicle: Vehicle, dt: float,
-                    settings: ControllerSettings | None = None) -> RiseController | PdController:
-    st = settings or ControllerSettings()
-    if name == "rise_ll":
-        return RiseController(dt, st.rise, rigid_body_regressor,
-                              np.array([vehicle.mass, vehicle.inertia_z]), True)
-    if name == "rise_baseline":
+class RiseLateralLine(RiseController):
+    """rise_ll: eq. 7-9; Y theta learns the rigid body's inertia and Coriolis terms, theta = [m, I_z]."""
+    name = "rise_ll"
+    title = "(a) RISE + lateral line"
+    uses_lateral_line = True
+    parameter_names = ("m", "I_z")
+
+    @classmethod
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "RiseLateralLine":
+        return cls(dt, settings.rise, rigid_body_regressor, np.array([vehicle.mass, vehicle.inertia_z]))
+
+
+class RiseBaseline(RiseController):
+    """rise_baseline: the same law without the lateral line; theta also adapts added mass and
+    linear and quadratic damping (eq. 3)."""
+    name = "rise_baseline"
+    title = "(b) baseline RISE"
+    uses_lateral_line = False
+    parameter_names = BASELINE_PARAMETERS
+
+    @classmethod
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "RiseBaseline":
         # Initial estimates: the letter's inertia and added mass ([43]), no linear damping, and the
         # quadratic damping of the textbook drag models: the best a-priori model short of a lateral line.
         theta0 = np.concatenate([[vehicle.mass, vehicle.inertia_z, vehicle.X_udot, vehicle.Y_vdot, vehicle.N_rdot,
-                                  0.0, 0.0, 0.0], nominal_damping(vehicle, st.nominal_speed)])
-        if not st.baseline_nominal_damping:
+                                  0.0, 0.0, 0.0], nominal_damping(vehicle, settings.nominal_speed)])
+        if not settings.baseline_nominal_damping:
             theta0[8:] = 0.0
-        return RiseController(dt, st.rise, baseline_regressor, theta0, False)
-    if name == "pd_ll":
-        return PdController(st.pd)
-    raise ValueError(f"unknown controller '{name}' (expected one of {', '.join(CONTROLLERS)})")
+        return cls(dt, settings.rise, baseline_regressor, theta0)
+
+
+class PdLateralLine(PdController):
+    """pd_ll: PD feedback with the lateral line's wrench cancelled, as in [39]."""
+    name = "pd_ll"
+    title = "(c) PD + lateral line"
+    uses_lateral_line = True
+
+    @classmethod
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "PdLateralLine":
+        return cls(settings.pd)
+
+
+# The registry: a control law is one class above plus one entry here.
+CONTROLLERS: dict[str, type] = {c.name: c for c in (RiseLateralLine, RiseBaseline, PdLateralLine)}
+
+
+def make_controller(name: str, vehicle: Vehicle, dt: float,
+                    settings: ControllerSettings | None = None) -> RiseController | PdController:
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller '{name}' (expected one of {', '.join(CONTROLLERS)})")
+    return CONTROLLERS[name].build(vehicle, dt, settings or ControllerSettings())

@@ -20,12 +20,14 @@ import time
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (CONTROLLERS, ControllerSettings, PdGains, RiseGains, desired_body_velocity,
                                          make_controller)
+from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
 from ll_control.core.trajectory import SineSway
 from ll_description.core.frames import quaternion_to_yaw
 from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for,
@@ -33,7 +35,7 @@ from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, decla
 
 PARAMS = [
     VEHICLE_CONFIG,
-    Param("controller", "rise_ll", "control law", choices=CONTROLLERS),
+    Param("controller", "rise_ll", "control law (ll_control.core.controllers.CONTROLLERS)", choices=tuple(CONTROLLERS)),
     Param("control_period", 0.01, "period of the discrete control law [s] (= the sim's)", lo=1e-4, hi=1.0),
     Param("K_s", 25.0, "RISE gain K_s (eq. 8)", lo=1e-6, hi=1e6),
     Param("alpha", 1.0, "RISE filtered-error gain alpha (s = e_dot + alpha e)", lo=1e-6, hi=1e6),
@@ -68,8 +70,11 @@ class ControllerNode(Node):
                                       pd=PdGains(tuple(p.pd_kp), tuple(p.pd_kd)),
                                       nominal_speed=p.nominal_speed, baseline_nominal_damping=p.baseline_nominal_damping)
         try:
-            self.ctrl = make_controller(p.controller, self.vehicle, p.control_period, settings)
-            self.traj = SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading)
+            law = make_controller(p.controller, self.vehicle, p.control_period, settings)
+            backup = (make_controller(FALLBACK_LAW, self.vehicle, p.control_period, settings)
+                      if law.uses_lateral_line and p.fallback else None)
+            self.sup = Supervisor(law, SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading),
+                                  backup, SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending))
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.alloc = ThrusterAllocator(self.vehicle.thruster_matrix(), *self.vehicle.thruster_limits())
@@ -78,141 +83,63 @@ class ControllerNode(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, "control/wrench", DATA_QOS)
         self.pub_ref = self.create_publisher(Odometry, "reference", DATA_QOS)
         self.create_subscription(Odometry, "odom", self.on_odom, DATA_QOS)
-        self.uses_ll = self.ctrl.uses_lateral_line
-        self.backup = None
-        if self.uses_ll:
+        if law.uses_lateral_line:
             self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
-            if p.fallback:
-                self.backup = make_controller("rise_baseline", self.vehicle, p.control_period, settings)
-                from rclpy.clock import Clock, ClockType
-                self.create_timer(0.02, self.check_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.in_fallback = False
-        self.outage_from = -1               # stamp of the last wrench before the outage
-        self.pending_since: dict[int, float] = {}
-        self.odom: dict[int, Odometry] = {}
-        self.wrench: dict[int, np.ndarray] = {}
-        self.latest_wrench: tuple[int, np.ndarray] | None = None
-        self.last_ns: int | None = None
+            if backup is not None and p.input_sync == "exact":
+                self.create_timer(0.02, lambda: self.publish(self.sup.tick(time.monotonic())),
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
-        t = stamp_ns(msg.header.stamp)
         f, m = msg.wrench.force, msg.wrench.torque
-        w = np.array([f.x, f.y, m.z])
-        if not np.all(np.isfinite(w)) or msg.header.frame_id != self.p.base_frame:
-            self.diag.count("invalid_wrenches")
-            self.diag.set(WARN, "lateral_line/wrench refused (non-finite or wrong frame)")
-            return
-        self.latest_wrench = (t, w)
-        if self.p.input_sync == "exact":
-            if self.last_ns is not None and t <= self.last_ns:
-                self.diag.count("late_wrenches")
-                return
-            self.wrench[t] = w
-            if t in self.odom:
-                self.compute(t, self.odom.pop(t), self.wrench.pop(t))
-            self._trim()
+        if msg.header.frame_id != self.p.base_frame:
+            self.sup.counters["invalid_wrenches"] += 1
+            self.diag.set(WARN, f"lateral_line/wrench refused: frame '{msg.header.frame_id}' is not '{self.p.base_frame}'")
+            return self.publish([])
+        before = self.sup.counters["invalid_wrenches"]
+        steps = self.sup.on_wrench(stamp_ns(msg.header.stamp), np.array([f.x, f.y, m.z]))
+        if self.sup.counters["invalid_wrenches"] > before:
+            self.diag.set(WARN, "lateral_line/wrench refused (non-finite)")
+        self.publish(steps)
 
     def on_odom(self, msg: Odometry) -> None:
-        t = stamp_ns(msg.header.stamp)
-        if self.last_ns is not None and t <= self.last_ns:
-            self.diag.count("out_of_order_odom")
-            self.diag.set(WARN, f"odom at {t * 1e-9:.3f} s is not after {self.last_ns * 1e-9:.3f} s: dropped")
-            return
-        if not self.uses_ll:
-            return self.compute(t, msg, None)
-        lw = self.latest_wrench
-        stale = lw is None or (t - lw[0]) * 1e-9 > self.p.wrench_timeout
-        if self.in_fallback and (lw is None or lw[0] <= self.outage_from):
-            stale = True    # nothing new since the outage began: do not wait for a pair again
-        if self.p.input_sync == "latest":
-            if not stale:
-                return self.compute(t, msg, lw[1])
-            return self.stale(t, msg)
-        if t in self.wrench:
-            self.compute(t, msg, self.wrench.pop(t))
-        elif stale and self.in_fallback:
-            self.stale(t, msg)          # already on the fallback law: do not wait again
-        else:
-            self.odom[t] = msg
-            self.pending_since[t] = time.monotonic()
-        self._trim()
-
-    def check_pending(self) -> None:
-        """exact: an odom sample whose wrench has not come within pair_timeout (wall) runs the fallback."""
-        now = time.monotonic()
-        for t in sorted(self.odom):
-            if now - self.pending_since.get(t, now) >= self.p.pair_timeout:
-                self.stale(t, self.odom.pop(t))
-        for t in [t for t in self.pending_since if t not in self.odom]:
-            self.pending_since.pop(t)
-
-    def stale(self, t: int, msg: Odometry) -> None:
-        self.diag.count("stale_wrench")
-        if self.backup is None:
-            self.diag.set(WARN, "no fresh lateral_line/wrench: no command")
-            return
-        self.compute(t, msg, None)
-
-    def _trim(self) -> None:
-        for buf in (self.odom, self.wrench):
-            while len(buf) > self.p.max_pending:
-                buf.pop(min(buf))
-                self.diag.count("unpaired_samples")
-        if self.last_ns is not None:
-            for buf in (self.odom, self.wrench):
-                for k in [k for k in buf if k <= self.last_ns]:
-                    buf.pop(k)
-
-    def compute(self, t_ns: int, odom: Odometry, tau_ll: np.ndarray | None) -> None:
-        pose, tw = odom.pose.pose, odom.twist.twist
+        pose, tw = msg.pose.pose, msg.twist.twist
         q = pose.orientation
         eta = np.array([pose.position.x, pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
-        if not (np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
-            self.diag.count("invalid_odom")
-            self.diag.set(WARN, "odom with non-finite values: no command")
-            return
-        ref = self.traj(t_ns * 1e-9)
-        law = self.ctrl
-        if self.uses_ll and tau_ll is None:          # stale lateral line: the baseline law
-            law = self.backup
-            if not self.in_fallback:
-                self.in_fallback = True
-                self.outage_from = self.latest_wrench[0] if self.latest_wrench else -1
-                if hasattr(self.ctrl, "integral"):
-                    self.backup.integral = self.ctrl.integral.copy()
-                self.diag.count("fallbacks")
-                self.get_logger().warning(f"lateral line stale at t = {t_ns * 1e-9:.3f} s: baseline RISE law")
-        elif self.in_fallback:
-            self.in_fallback = False
-            if hasattr(self.ctrl, "integral"):
-                self.ctrl.integral = self.backup.integral.copy()
-            self.get_logger().info(f"lateral line fresh again at t = {t_ns * 1e-9:.3f} s: {self.p.controller} law")
-        out = law.update(ref, eta, nu, tau_ll)
-        if not np.all(np.isfinite(out.tau)):
-            self.diag.count("non_finite_control")
-            self.diag.set(ERROR, "non-finite control output: no command")
-            return
-        a = self.alloc.solve(out.tau)
-        self.last_ns = t_ns
-        stamp = odom.header.stamp
-        cmd = JointState()
-        cmd.header.stamp, cmd.header.frame_id = stamp, self.p.base_frame
-        cmd.name = self.names
-        cmd.effort = [float(x) for x in a.thrust]
-        self.pub_cmd.publish(cmd)
-        X, Y, N = out.tau
-        self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N)))
-        self.pub_ref.publish(odometry_msg(stamp, self.p.odom_frame, self.p.base_frame, ref.eta,
-                                          desired_body_velocity(ref)[0], pose.position.z))
-        self.diag.count("commands")
-        if a.saturated:
-            self.diag.count("saturated")
-        if self.in_fallback:
-            self.diag.set(WARN, "lateral line stale: baseline RISE law (fallback)", stamp=stamp)
-        else:
-            self.diag.set(OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated", stamp=stamp)
+        self.publish(self.sup.on_odom(stamp_ns(msg.header.stamp), eta, nu, time.monotonic(), msg))
+
+    def publish(self, steps: list[Step]) -> None:
+        """Allocate and publish each answered sample; the supervisor's counters and log lines go
+        to /diagnostics and the log."""
+        for level, text in self.sup.log:
+            {"warning": self.get_logger().warning, "info": self.get_logger().info,
+             "error": self.get_logger().error}[level](text)
+            if level != "info":
+                self.diag.set(WARN if level == "warning" else ERROR, text)
+        self.sup.log.clear()
+        for key, n in self.sup.counters.items():
+            self.diag.counters[key] = n
+        for st in steps:
+            a = self.alloc.solve(st.out.tau)
+            stamp = st.payload.header.stamp
+            cmd = JointState()
+            cmd.header.stamp, cmd.header.frame_id = stamp, self.p.base_frame
+            cmd.name = self.names
+            cmd.effort = [float(x) for x in a.thrust]
+            self.pub_cmd.publish(cmd)
+            X, Y, N = st.out.tau
+            self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N)))
+            self.pub_ref.publish(odometry_msg(stamp, self.p.odom_frame, self.p.base_frame, st.ref.eta,
+                                              desired_body_velocity(st.ref)[0], st.payload.pose.pose.position.z))
+            self.diag.count("commands")
+            if a.saturated:
+                self.diag.count("saturated")
+            if st.fallback:
+                self.diag.set(WARN, "lateral line stale: baseline RISE law (fallback)", stamp=stamp)
+            else:
+                self.diag.set(OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated",
+                              stamp=stamp)
 
 
 def main(args: list[str] | None = None) -> int:
