@@ -90,3 +90,13 @@ def test_robust_laws_track_the_sine_without_flow(name):
     rec = run_offline(name, Scenario(duration=40.0, flow="none", sensor_overrides=QUIET))
     e = np.hypot(*(rec["eta_d"][-1000:, :2] - rec["eta"][-1000:, :2]).T)
     assert e.max() < 5e-3
+
+
+def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
+    """pd and pd_ll differ by the lateral-line wrench exactly, and only pd_ll needs it."""
+    pd, pd_ll = make_controller("pd", vehicle, 0.01), make_controller("pd_ll", vehicle, 0.01)
+    assert not pd.uses_lateral_line and pd_ll.uses_lateral_line
+    ref, eta, nu, w = SineSway()(1.3), np.array([0.2, 0.05, 1.4]), np.array([0.1, -0.2, 0.05]), np.array([1.0, -4.0, 0.3])
+    np.testing.assert_array_equal(pd.update(ref, eta, nu, None).tau - w, pd_ll.update(ref, eta, nu, w).tau)
+    with pytest.raises(ValueError, match="lateral-line wrench"):
+        pd_ll.update(ref, eta, nu, None)

@@ -10,6 +10,7 @@ tau_c = tau_FB - tau_ll here.
 - RiseBaseline (rise_baseline): the same law without the lateral line; Y theta also adapts added
   mass and linear and quadratic damping (the model of eq. 3).
 - PdLateralLine (pd_ll): tau_c = J^T (K_p eta_tilde + K_d eta_tilde_dot) - tau_ll, as in [39].
+- PdOnly (pd): the same PD law without the lateral line.
 
 The registry CONTROLLERS is the extension point: a control law is one class (its name, title,
 whether it uses the lateral line, `build(vehicle, dt, settings)` and `update`) plus one entry.
@@ -233,8 +234,20 @@ class PdLateralLine(PdController):
         return cls(settings.pd)
 
 
+class PdOnly(PdController):
+    """pd: the same PD feedback without the lateral line, the corner the letter leaves out: how
+    much of pd_ll's result is the lateral line's."""
+    name = "pd"
+    title = "(d) PD, no lateral line"
+    uses_lateral_line = False
+
+    @classmethod
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "PdOnly":
+        return cls(settings.pd)
+
+
 # The registry: a control law is one class above plus one entry here.
-CONTROLLERS: dict[str, type] = {c.name: c for c in (RiseLateralLine, RiseBaseline, PdLateralLine)}
+CONTROLLERS: dict[str, type] = {c.name: c for c in (RiseLateralLine, RiseBaseline, PdLateralLine, PdOnly)}
 
 
 def make_controller(name: str, vehicle: Vehicle, dt: float,
