@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from lltools.bagio import records_from_bag, topic_counts
+from lltools.compare import FIELDS, differences
 from lltools.experiment import Scenario, position_metrics, run_offline
 from lltools.graph import TOPICS, run_graph
 from lltools.report import summarize
@@ -25,23 +26,22 @@ PER_STEP = [t for t in TOPICS if t != "/diagnostics"]
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     out = {}
-    for c in ("rise_ll", "rise_baseline", "pd_ll"):
+    for c in ("rise_ll", "rise_baseline", "pd_ll", "pd"):
         d = tmp_path_factory.mktemp(c)
         out[c] = run_graph(c, Scenario(duration=DURATION), d, new_domain_id(), timeout=300)
     return out
 
 
-@pytest.mark.parametrize("controller", ["rise_ll", "rise_baseline", "pd_ll"])
+@pytest.mark.parametrize("controller", ["rise_ll", "rise_baseline", "pd_ll", "pd"])
 def test_graph_equals_offline_loop(runs, controller):
+    """Bit for bit: every recorded field of every sample is equal (the heading after the odom
+    message's quaternion round trip, which the offline loop's controller also sees)."""
     graph = records_from_bag(runs[controller])
     offline = run_offline(controller, Scenario(duration=DURATION))
     assert graph["t"].shape == offline["t"].shape == (N,)
-    np.testing.assert_allclose(graph["eta"][:, :2], offline["eta"][:, :2], atol=1e-9, rtol=0)
-    for key in ("nu", "true_wrench", "ll_wrench", "tau_request", "thrust", "readings"):
-        np.testing.assert_allclose(graph[key], offline[key], atol=1e-9, rtol=0, err_msg=key)
+    assert differences(graph, offline) == {k: 0.0 for k in FIELDS}
     sg, so = summarize({controller: graph}), summarize({controller: offline})
-    for k, v in so["controllers"][controller].items():
-        assert sg["controllers"][controller][k] == pytest.approx(v, abs=1e-9), k
+    assert sg["controllers"][controller] == so["controllers"][controller]
 
 
 def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):

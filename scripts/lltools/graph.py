@@ -12,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from .experiment import Scenario
+from ll_bringup.launch_xml import load_launch
 from ll_control.core.controllers import CONTROLLERS
 from .paths import REPO
 
@@ -77,6 +78,22 @@ class Graph:
         log.close()
         self.procs[name] = proc
         return proc
+
+    def start_node(self, node, override: dict | None = None) -> subprocess.Popen:
+        """Start a node of a launch file (ll_bringup.launch_xml.NodeSpec) with the arguments
+        `ros2 launch` gives it; `override` adds parameters on top (a last params file)."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        files = []
+        for i, layer in enumerate(node.params + ([override] if override else [])):
+            if isinstance(layer, dict):
+                pf = self.log_dir / f"{node.name}.params{i}.yaml"
+                pf.write_text(yaml.safe_dump({"/**": {"ros__parameters": layer}}, sort_keys=False))
+                layer = pf
+            files.append(layer)
+        extra = ["-r", f"__node:={node.name}", "-r", f"__ns:={node.namespace}"]
+        for a, b in node.remaps:
+            extra += ["-r", f"{a}:={b}"]
+        return self.start(node.pkg, node.exec, None, files, name=node.name, extra=extra)
 
     def alive(self, name: str) -> bool:
         return self.procs[name].poll() is None
@@ -150,14 +167,20 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
     params = scenario_params(scenario, controller)
     params["sim"]["wait_for"] = wait_for_list(controller)
     params["sim"]["settle_time"] = 1.5   # graph discovery done; let DDS finish matching the endpoints
+    # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
+    # list go on top of each node's parameters from the launch file.
+    desc = load_launch(share("ll_bringup", "launch/sim.launch.xml"),
+                       {"controller": controller, "record": str(bag), "duration": repr(float(scenario.duration)),
+                        "flow": scenario.flow})
+    overrides = {"sim_node": params["sim"], "fusion_node": params["fusion"], "controller_node": params["controller"],
+                 "recorder": {"topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                              "custom_data": [f"controller={controller}", f"duration={scenario.duration}",
+                                              f"flow={scenario.flow}"],
+                              "metadata_period": 0.2}}
     with Graph(domain_id, out_dir / "logs") as g:
-        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                                           "custom_data": [f"controller={controller}",
-                                                           f"duration={scenario.duration}"],
-                                           "metadata_period": 0.2, "use_sim_time": True})
-        g.start("ll_fusion", "fusion_node", params["fusion"], [share("ll_bringup", "config/letter.yaml")])
-        g.start("ll_control", "controller_node", params["controller"], [share("ll_bringup", "config/letter.yaml")])
-        sim = g.start("ll_sim", "sim_node", params["sim"], [share("ll_bringup", "config/letter.yaml")])
+        for node in desc.nodes:
+            g.start_node(node, overrides.get(node.name))
+        sim = g.procs["sim_node"]
         t0 = time.monotonic()
         last = t0
         while sim.poll() is None:
@@ -176,7 +199,11 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
         # Stop only when the recorder holds every sample of every topic (its metadata.yaml is
         # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
         expected = int(round(scenario.duration / scenario.control_period)) + 1
-        wait_recorded(bag, {t: expected for t in TOPICS if t != "/diagnostics"}, timeout=30.0)
+        want = {t: expected for t in TOPICS if t != "/diagnostics"}
+        if not wait_recorded(bag, want, timeout=30.0):
+            counts = recorded_counts(bag)
+            short = [f"{t} {counts.get(t, 0)} of {n}" for t, n in want.items() if counts.get(t, 0) < n]
+            raise RuntimeError(f"recording of {controller} is incomplete: " + "; ".join(short))
         time.sleep(0.3)
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag

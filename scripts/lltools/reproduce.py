@@ -24,7 +24,7 @@ from .graph import run_graph
 from .report import plots, summarize, table, within_factor, write_summary
 from .study import run_variant, study_table, variants
 from ll_control.core.controllers import CONTROLLERS
-from ll_sim.core.flow import make_flow
+from ll_sim.core.flow import FLOWS, make_flow
 
 
 def _progress(name: str):
@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--offline", action="store_true", help="run the cores in one Python loop instead of the node graph")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated subset of " + ", ".join(CONTROLLERS))
+    ap.add_argument("--flow", default="double_gyre", choices=list(FLOWS), help="background flow (default: the letter's double gyre)")
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
     ap.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "42") or 42),
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--domain-id must be in 0..101")
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    scenario = Scenario(duration=args.duration)
+    scenario = Scenario(duration=args.duration, flow=args.flow)
     mode = "offline loop" if args.offline else f"node graph (lockstep, ROS_DOMAIN_ID {args.domain_id})"
     print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, {mode} -> {out}/", flush=True)
     records, wall = {}, {}

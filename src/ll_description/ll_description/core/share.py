@@ -16,3 +16,15 @@ def share_file(package: str, relative: str) -> Path:
         if candidate.is_file():
             return candidate
     return SRC / package / relative
+
+
+def package_share(package: str) -> Path:
+    """share/<package> of the install on AMENT_PREFIX_PATH (as $(find-pkg-share) gives it), else
+    the package's source folder."""
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        candidate = Path(prefix) / "share" / package
+        if (candidate / "package.xml").is_file():
+            return candidate
+    if (SRC / package / "package.xml").is_file():
+        return SRC / package
+    raise FileNotFoundError(f"package '{package}' not found (AMENT_PREFIX_PATH, {SRC})")

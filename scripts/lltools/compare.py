@@ -1,0 +1,54 @@
+"""Graph against offline loop, field by field and bit for bit:
+
+    python -m lltools.compare GRAPH_OUT OFFLINE_OUT     (two scripts/reproduce --out directories)
+
+A graph run's record comes from its bag; the offline run's from offline.npz. The headings of the
+graph's poses (odom, reference) went through a quaternion, so the offline headings are compared after
+the same round trip (frames.through_message); every other value is compared as it is."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import paths  # noqa: F401
+from .bagio import records_from_bag
+from ll_description.core.frames import through_message
+
+FIELDS = ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench", "tau_request", "tau_applied", "thrust",
+          "readings")
+
+
+def differences(graph: dict, offline: dict) -> dict[str, float]:
+    """Max |graph - offline| per field (0.0 everywhere: bit for bit); inf where the shapes differ."""
+    off = dict(offline)
+    for k in ("eta", "eta_d"):      # poses the graph recorded as nav_msgs/Odometry (odom, reference)
+        off[k] = np.array([through_message(e) for e in offline[k]])
+    out = {}
+    for k in FIELDS:
+        a, b = np.asarray(graph[k], dtype=float), np.asarray(off[k], dtype=float)
+        out[k] = float(np.abs(a - b).max()) if a.shape == b.shape else float("inf")
+    return out
+
+
+def main(argv: list[str]) -> int:
+    graph_dir, offline_dir = map(Path, argv)
+    bad = 0
+    for bag in sorted(graph_dir.glob("*/bag")):
+        name = bag.parent.name
+        npz = offline_dir / name / "offline.npz"
+        if not npz.is_file():
+            print(f"{name}: no offline run in {offline_dir}")
+            bad += 1
+            continue
+        d = differences(records_from_bag(bag), dict(np.load(npz)))
+        worst = max(d.values())
+        bad += worst != 0.0
+        print(f"{name}: {'identical (bit for bit)' if worst == 0.0 else 'DIFFERENT'}; max |diff| per field: "
+              + ", ".join(f"{k} {v:.3g}" for k, v in d.items()))
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,36 @@
+<?xml version="1.0"?>
+<!-- The letter's graph (Sec. IV) in lockstep: sim, fusion, controller and, when `record` names a
+     bag directory, the recorder. Every node reads the run configuration (`config`, keyed by node
+     name); the letter's runs differ only in `controller`.
+       ros2 launch ll_bringup sim.launch.xml controller:=rise_baseline record:=run1/bag
+     scripts/reproduce reads this file and starts the same nodes (README, "Launch files"). -->
+<launch>
+  <arg name="controller" default="rise_ll" description="control law: rise_ll, rise_baseline, pd_ll or pd"/>
+  <arg name="namespace" default="" description="namespace of the whole graph, e.g. cephalobot (topics are relative)"/>
+  <arg name="record" default="" description="bag directory to record every topic to; empty: no recording"/>
+  <arg name="duration" default="60.0" description="simulated seconds; the graph stops when the sim is done"/>
+  <arg name="flow" default="double_gyre" description="background flow: double_gyre, karman_street, uniform or none"/>
+  <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
+
+  <group>
+    <push-ros-namespace namespace="$(var namespace)"/>
+    <node pkg="ll_recording" exec="recorder" name="recorder" if="$(eval '&quot;$(var record)&quot; != &quot;&quot;')">
+      <param name="output" value="$(var record)"/>
+      <param name="use_sim_time" value="true"/>
+    </node>
+    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node">
+      <param from="$(var config)"/>
+      <param name="use_sim_time" value="true"/>
+    </node>
+    <node pkg="ll_control" exec="controller_node" name="controller_node">
+      <param from="$(var config)"/>
+      <param name="controller" value="$(var controller)"/>
+      <param name="use_sim_time" value="true"/>
+    </node>
+    <node pkg="ll_sim" exec="sim_node" name="sim_node" on_exit="shutdown">
+      <param from="$(var config)"/>
+      <param name="duration" value="$(var duration)"/>
+      <param name="flow" value="$(var flow)"/>
+    </node>
+  </group>
+</launch>

@@ -1,0 +1,32 @@
+<?xml version="1.0"?>
+<!-- On CephaloBot: the module driver instead of the sim, in real time (no use_sim_time), with the
+     fusion, the controller (newest wrench within wrench_timeout) and the recorder. The vehicle's
+     navigation publishes odom and its thruster driver takes thrusters/command (README).
+       ros2 launch ll_bringup vehicle.launch.xml port:=/dev/ttyUSB0 record:=/data/run1 -->
+<launch>
+  <arg name="port" description="serial device of the module bus (or module_emulator's link)"/>
+  <arg name="namespace" default="" description="namespace of the whole graph"/>
+  <arg name="record" default="" description="bag directory to record every topic to; empty: no recording"/>
+  <arg name="controller" default="rise_ll" description="control law: rise_ll, rise_baseline, pd_ll or pd"/>
+  <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
+
+  <group>
+    <push-ros-namespace namespace="$(var namespace)"/>
+    <node pkg="ll_recording" exec="recorder" name="recorder" if="$(eval '&quot;$(var record)&quot; != &quot;&quot;')">
+      <param name="output" value="$(var record)"/>
+    </node>
+    <node pkg="ll_sensors" exec="module_driver" name="module_driver">
+      <param name="port" value="$(var port)"/>
+      <param name="stamp" value="bus_offset"/>
+    </node>
+    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node">
+      <param from="$(var config)"/>
+    </node>
+    <node pkg="ll_control" exec="controller_node" name="controller_node">
+      <param from="$(var config)"/>
+      <param name="controller" value="$(var controller)"/>
+      <param name="input_sync" value="latest"/>
+      <param name="wrench_timeout" value="0.1"/>
+    </node>
+  </group>
+</launch>
