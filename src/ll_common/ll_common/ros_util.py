@@ -4,6 +4,7 @@ Not a core: this module imports rclpy."""
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -207,17 +208,54 @@ def report_parameter_error(node: Node | None, name: str, exc: ParameterError) ->
         pass
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _ignore_further_signals() -> None:
+    """During shutdown: a second Ctrl-C (ros2 launch sends SIGINT again a few ms after the
+    terminal's) or a SIGTERM must not interrupt the clean-up."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def _shutdown(node: Node | None) -> None:
+    """Close the node's resources (a recorder's bag), destroy it and shut rclpy down, once,
+    whatever signal or error comes in between; never a traceback."""
+    steps = []
+    if node is not None:
+        close = getattr(node, "close", None)
+        if close is not None:
+            steps.append(close)
+        steps.append(node.destroy_node)
+    steps.append(rclpy.try_shutdown)
+    for step in steps:
+        while True:
+            try:
+                _ignore_further_signals()
+                step()
+                break
+            except KeyboardInterrupt:
+                continue                     # a signal before the ignore took hold: do the step again
+            except Exception as exc:         # e.g. a context already invalid: nothing left to release
+                print(f"[WARN] shutdown: {getattr(step, '__name__', step)}: {exc}", file=sys.stderr, flush=True)
+                break
+    _ignore_further_signals()                # rclpy's shutdown restores the previous handlers
+
+
 def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C or
-    the end of its job, and shut down cleanly. Exit code 2 for invalid parameters."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:   # e.g. an unreadable --params-file: rcl refuses to start
-        print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
-        return 2
+    """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C,
+    SIGTERM or the end of its job, and shut down cleanly: exit 0 on one or two SIGINTs or a SIGTERM,
+    without a traceback. Exit code 2 for invalid parameters."""
+    signal.signal(signal.SIGTERM, _raise_interrupt)   # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
     node = None
     rc = 0
     try:
+        try:
+            rclpy.init(args=args)
+        except Exception as exc:   # e.g. an unreadable --params-file: rcl refuses to start
+            print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
+            return 2
         try:
             node = factory()
         except ParameterError as exc:
@@ -236,10 +274,5 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _shutdown(node)
     return rc

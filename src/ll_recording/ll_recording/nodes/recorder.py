@@ -120,7 +120,8 @@ class Recorder(Node):
 
     def close(self) -> None:
         self.bag.close()
-        self.get_logger().info(f"closed {self.p.output}: {self.bag.message_count} messages")
+        # stderr, not the ROS logger: after Ctrl-C the context (and /rosout) may be gone already
+        print(f"[INFO] [recorder]: closed {self.p.output}: {self.bag.message_count} messages", file=sys.stderr, flush=True)
 
 
 def main(args: list[str] | None = None) -> int:

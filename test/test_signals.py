@@ -1,0 +1,69 @@
+"""Stopping as ROS users stop a launch: Ctrl-C sends SIGINT to every process of the group and
+ros2 launch sends each node a second SIGINT a few milliseconds later; a supervisor sends SIGTERM.
+Every node exits 0 without a traceback, and the recorder's bag is closed (summary and metadata)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from lltools.graph import executable, ros_env
+from rosutil import new_domain_id
+
+pytestmark = pytest.mark.ros
+
+NODES = {
+    "sim_node": ("ll_sim", []),
+    "fusion_node": ("ll_fusion", []),
+    "controller_node": ("ll_control", []),
+    "recorder": ("ll_recording", ["-p", "output:={tmp}/bag"]),
+    "module_driver": ("ll_sensors", ["-p", "port:={tmp}/no_such_port"]),
+}
+CASES = {"SIGINT twice, 5 ms apart": [signal.SIGINT, signal.SIGINT], "SIGINT once": [signal.SIGINT],
+         "SIGTERM": [signal.SIGTERM]}
+
+
+def _wait_started(log, proc, timeout=20.0) -> None:
+    """Up: the process runs and has spun for a moment (its first log line or 2 s, whichever first)."""
+    end = time.monotonic() + timeout
+    t0 = time.monotonic()
+    while time.monotonic() < end and proc.poll() is None:
+        if log.exists() and log.stat().st_size > 0 and time.monotonic() - t0 > 1.0 or time.monotonic() - t0 > 2.0:
+            return
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("node", NODES)
+def test_node_exits_cleanly_on_signals(node, case, tmp_path):
+    pkg, extra = NODES[node]
+    log = tmp_path / "out.log"
+    with open(log, "wb") as f:
+        proc = subprocess.Popen([str(executable(pkg, node)), "--ros-args", *[a.format(tmp=tmp_path) for a in extra]],
+                                stdout=f, stderr=subprocess.STDOUT, env=ros_env(new_domain_id()))
+    try:
+        _wait_started(log, proc)
+        assert proc.poll() is None, log.read_text()
+        for i, sig in enumerate(CASES[case]):
+            if i:
+                time.sleep(0.005)
+            os.kill(proc.pid, sig)
+        rc = proc.wait(20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    text = log.read_text()
+    assert rc == 0, f"{node} exited {rc} on {case}:\n{text}"
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert "context is invalid" not in text, text
+    if node == "recorder":
+        meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert meta["storage_identifier"] == "mcap"
+        from mcap.reader import make_reader
+        with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as fh:
+            assert make_reader(fh).get_summary() is not None     # closed: the summary section is written
