@@ -1,5 +1,6 @@
 """Helpers for the tests that start real node processes: a listener node in the test process,
 on its own ROS_DOMAIN_ID with localhost-only discovery, and process management via lltools.graph."""
+
 from __future__ import annotations
 
 import itertools
@@ -45,6 +46,7 @@ class Listener:
         def cb(msg, topic=topic):
             with self.lock:
                 self.msgs[topic].append(msg)
+
         self.node.create_subscription(msg_type, topic, cb, DATA_QOS)
 
     def _spin(self) -> None:
@@ -86,6 +88,11 @@ def diagnostics_text(listener: Listener) -> list[tuple[int, str, str]]:
     out = []
     for arr in listener.got("/diagnostics"):
         for st in arr.status:
-            out.append((int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
-                        st.name, st.message))
+            out.append(
+                (
+                    int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                    st.name,
+                    st.message,
+                )
+            )
     return out

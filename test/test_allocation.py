@@ -1,4 +1,5 @@
 """Thruster allocation: never beyond the limits, exact on feasible wrenches, optimal otherwise."""
+
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
@@ -26,7 +27,7 @@ def test_meets_every_feasible_wrench_exactly(alloc, vehicle):
     B = vehicle.thruster_matrix()
     rng = np.random.default_rng(1)
     for _ in range(500):
-        u_true = rng.uniform(lo, hi)          # any thrust vector within limits -> a feasible wrench
+        u_true = rng.uniform(lo, hi)  # any thrust vector within limits -> a feasible wrench
         tau = B @ u_true
         a = alloc.solve(tau)
         np.testing.assert_allclose(a.achieved, tau, atol=1e-6)
@@ -42,14 +43,14 @@ def test_optimal_against_scipy_on_infeasible_wrenches(alloc, vehicle):
     for tau in rng.normal(0, 25, (200, 3)):
         a = alloc.solve(tau)
         ref = lsq_linear(A, np.concatenate([tau, np.zeros(5)]), bounds=(lo, hi), method="bvls", tol=1e-14)
-        cost = lambda u: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)
+        cost = lambda u: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)  # noqa: B023 (used at once)
         assert cost(a.thrust) <= cost(ref.x) + 1e-9
 
 
 def test_least_effort_vrt_pairs_do_not_fight(alloc):
     a = alloc.solve(np.array([0.0, 6.0, 0.0]))
     np.testing.assert_allclose(a.thrust, [0.0, 3.0, 0.0, 3.0, 0.0], atol=1e-6)
-    a = alloc.solve(np.array([2.0, 0.0, 1.5]))     # pure yaw: bow to port, stern to starboard
+    a = alloc.solve(np.array([2.0, 0.0, 1.5]))  # pure yaw: bow to port, stern to starboard
     np.testing.assert_allclose(a.thrust, [2.0, 2.5, 0.0, 0.0, 2.5], atol=1e-6)
 
 

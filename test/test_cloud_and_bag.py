@@ -1,4 +1,5 @@
 """The pressure-cloud layout, and bags: round trip, a killed writer, recovery."""
+
 from __future__ import annotations
 
 import os
@@ -27,23 +28,37 @@ def test_cloud_round_trip_and_matching(vehicle):
     assert valid.all()
     # another producer's order and float32 layout are read by name
     order = np.arange(18)[::-1]
-    dt = np.dtype({"names": ["module_id", "differential_pressure", "x", "y", "z"], "formats": ["<u2", "<f4", "<f4", "<f4", "<f4"],
-                   "offsets": [0, 4, 8, 12, 16], "itemsize": 20})
+    dt = np.dtype(
+        {
+            "names": ["module_id", "differential_pressure", "x", "y", "z"],
+            "formats": ["<u2", "<f4", "<f4", "<f4", "<f4"],
+            "offsets": [0, 4, 8, 12, 16],
+            "itemsize": 20,
+        }
+    )
     arr = np.zeros(18, dt)
     arr["module_id"], arr["differential_pressure"] = vehicle.module_ids[order], dp[order]
     arr["x"], arr["y"], arr["z"] = pos[order, 0], pos[order, 1], pos[order, 2]
-    f2 = [("module_id", 0, cloud.UINT16, 1), ("differential_pressure", 4, cloud.FLOAT32, 1), ("x", 8, cloud.FLOAT32, 1),
-          ("y", 12, cloud.FLOAT32, 1), ("z", 16, cloud.FLOAT32, 1)]
+    f2 = [
+        ("module_id", 0, cloud.UINT16, 1),
+        ("differential_pressure", 4, cloud.FLOAT32, 1),
+        ("x", 8, cloud.FLOAT32, 1),
+        ("y", 12, cloud.FLOAT32, 1),
+        ("z", 16, cloud.FLOAT32, 1),
+    ]
     r2, _, valid2 = cloud.match_modules(cloud.unpack(f2, 20, 18, 1, False, arr.tobytes()), vehicle.module_ids, pos)
     np.testing.assert_allclose(r2, dp, rtol=1e-6)
     assert valid2.all()
 
 
-@pytest.mark.parametrize("mutate, message", [
-    (lambda f, d: (f[:3], d), "missing field"),
-    (lambda f, d: (f, d[:-5]), "data bytes"),
-    (lambda f, d: ([(n, o, 99, c) for n, o, _, c in f], d), "unknown datatype"),
-])
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda f, d: (f[:3], d), "missing field"),
+        (lambda f, d: (f, d[:-5]), "data bytes"),
+        (lambda f, d: ([(n, o, 99, c) for n, o, _, c in f], d), "unknown datatype"),
+    ],
+)
 def test_malformed_clouds_are_refused(vehicle, mutate, message):
     data = cloud.pack(vehicle.port_positions(), np.zeros(18), np.ones(18), vehicle.module_ids)
     f, d = mutate(fields(), data)
@@ -57,7 +72,9 @@ def test_invalid_modules_are_flagged_not_fatal(vehicle):
     dp[3] = np.nan
     status = np.zeros(18, np.uint8)
     status[7] = 2
-    c = cloud.unpack(fields(), cloud.POINT_STEP, 18, 1, False, cloud.pack(pos, dp, np.ones(18), vehicle.module_ids, status))
+    c = cloud.unpack(
+        fields(), cloud.POINT_STEP, 18, 1, False, cloud.pack(pos, dp, np.ones(18), vehicle.module_ids, status)
+    )
     _, _, valid = cloud.match_modules(c, vehicle.module_ids, pos)
     assert list(np.flatnonzero(~valid)) == [3, 7]
     ids = vehicle.module_ids.copy()
@@ -78,6 +95,7 @@ def test_leading_stamp():
 
 def test_bag_round_trip(tmp_path):
     from rosbags.highlevel import AnyReader
+
     w = BagWriter(tmp_path / "b", chunk_size=2048)
     w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
     for k in range(3000):
@@ -114,9 +132,10 @@ def test_a_killed_writer_keeps_every_written_chunk_and_recover_mends_it(tmp_path
     os.kill(p.pid, signal.SIGKILL)
     p.join()
     got = [t for _, _, t, _ in iter_raw(tmp_path / "k")]
-    assert len(got) >= 4000 and got == [k * 10**7 for k in range(len(got))]    # a prefix, nothing lost before it
+    assert len(got) >= 4000 and got == [k * 10**7 for k in range(len(got))]  # a prefix, nothing lost before it
     counts = recover(tmp_path / "k")
     assert counts == {"/clock": len(got)}
     from rosbags.highlevel import AnyReader
+
     with AnyReader([tmp_path / "k"]) as r:
         assert r.connections[0].msgcount == len(got)

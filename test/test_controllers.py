@@ -1,12 +1,20 @@
 """Control laws: regressors, signs, and convergence with no background flow and no noise."""
+
 import math
 
 import numpy as np
 import pytest
 
 from lltools.experiment import Scenario, run_offline
-from ll_control.core.controllers import (BASELINE_PARAMETERS, PdGains, RiseGains, baseline_regressor,
-                                         desired_body_velocity, make_controller, rigid_body_regressor)
+from ll_control.core.controllers import (
+    BASELINE_PARAMETERS,
+    PdGains,
+    RiseGains,
+    baseline_regressor,
+    desired_body_velocity,
+    make_controller,
+    rigid_body_regressor,
+)
 from ll_control.core.trajectory import Reference, SineSway
 
 QUIET = dict(noise_std=0.0, bias_std=0.0, resolution=0.0)
@@ -22,8 +30,12 @@ def test_regressors_reproduce_the_model():
         np.testing.assert_allclose(rigid_body_regressor(nu, nud) @ [m, Iz], M_rb @ nud + C_rb @ nu, atol=1e-12)
         theta = np.array([m, Iz, Xu, Yv, Nr, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
         C = np.array([[0, 0, -m * v - Yv * v], [0, 0, m * u + Xu * u], [m * v + Yv * v, -m * u - Xu * u, 0]])
-        expected = np.diag([m + Xu, m + Yv, Iz + Nr]) @ nud + C @ nu + [1 * u, 2 * v, 3 * r] \
+        expected = (
+            np.diag([m + Xu, m + Yv, Iz + Nr]) @ nud
+            + C @ nu
+            + [1 * u, 2 * v, 3 * r]
             + [4 * abs(u) * u, 5 * abs(v) * v, 6 * abs(r) * r]
+        )
         np.testing.assert_allclose(baseline_regressor(nu, nud) @ theta, expected, atol=1e-12)
     assert len(BASELINE_PARAMETERS) == 11
 
@@ -65,6 +77,7 @@ def test_invalid_settings_are_refused(vehicle):
     with pytest.raises(ValueError, match="unknown controller 'mpc'"):
         make_controller("mpc", vehicle, 0.01)
     from ll_control.core.controllers import ControllerSettings
+
     with pytest.raises(ValueError, match="K_s"):
         make_controller("rise_ll", vehicle, 0.01, ControllerSettings(rise=RiseGains(K_s=-1.0)))
     with pytest.raises(ValueError, match="K_p"):
@@ -77,8 +90,9 @@ def test_invalid_settings_are_refused(vehicle):
 def test_all_three_converge_to_a_setpoint_without_flow_or_noise(name):
     """Still water, perfect sensors, a setpoint 0.5 m away: every law regulates to it (the letter,
     Sec. V: PD reaches a setpoint, though it only bounds a tracking error)."""
-    sc = Scenario(duration=40.0, flow="none", sensor_overrides=QUIET, trajectory=SineSway(amplitude=0.0),
-                  start="rest").with_()
+    sc = Scenario(
+        duration=40.0, flow="none", sensor_overrides=QUIET, trajectory=SineSway(amplitude=0.0), start="rest"
+    ).with_()
     sc = sc.with_(initial_override=(0.5, -0.3, math.pi / 2 + 0.2, 0.0, 0.0, 0.0))
     rec = run_offline(name, sc)
     final = np.abs(rec["eta_d"][-1] - rec["eta"][-1])
@@ -96,7 +110,12 @@ def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
     """pd and pd_ll differ by the lateral-line wrench exactly, and only pd_ll needs it."""
     pd, pd_ll = make_controller("pd", vehicle, 0.01), make_controller("pd_ll", vehicle, 0.01)
     assert not pd.uses_lateral_line and pd_ll.uses_lateral_line
-    ref, eta, nu, w = SineSway()(1.3), np.array([0.2, 0.05, 1.4]), np.array([0.1, -0.2, 0.05]), np.array([1.0, -4.0, 0.3])
+    ref, eta, nu, w = (
+        SineSway()(1.3),
+        np.array([0.2, 0.05, 1.4]),
+        np.array([0.1, -0.2, 0.05]),
+        np.array([1.0, -4.0, 0.3]),
+    )
     np.testing.assert_array_equal(pd.update(ref, eta, nu, None).tau - w, pd_ll.update(ref, eta, nu, w).tau)
     with pytest.raises(ValueError, match="lateral-line wrench"):
         pd_ll.update(ref, eta, nu, None)

@@ -1,4 +1,5 @@
 """module_driver on the emulated module bus: the same wrench as the sim path, faults survived."""
+
 from __future__ import annotations
 
 import time
@@ -27,9 +28,14 @@ def recorded(tmp_path_factory):
 def graph_ready(lis) -> None:
     """Driver -> fusion -> this listener all matched before the bus starts streaming."""
     n = lis.node
-    assert lis.wait_until(lambda: n.count_publishers("/lateral_line/pressure") >= 1
-                          and n.count_subscribers("/lateral_line/pressure") >= 1
-                          and n.count_publishers("/lateral_line/wrench") >= 1, 60)
+    assert lis.wait_until(
+        lambda: (
+            n.count_publishers("/lateral_line/pressure") >= 1
+            and n.count_subscribers("/lateral_line/pressure") >= 1
+            and n.count_publishers("/lateral_line/wrench") >= 1
+        ),
+        60,
+    )
     time.sleep(1.0)
 
 
@@ -44,30 +50,60 @@ def test_driver_path_gives_the_sim_paths_wrench_within_quantization(recorded, tm
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
         g.start("ll_sensors", "module_driver", {"port": str(link), "stamp": "bus"})
         graph_ready(lis)
-        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--bag", str(recorded),
-                                                              "--rate", "200", "--start-delay", "1"])
+        g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=["--link", str(link), "--bag", str(recorded), "--rate", "200", "--start-delay", "1"],
+        )
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) >= 201, 60)
     got = {stamp(m): m for m in lis.got("/lateral_line/wrench")}
     rec = read_messages(recorded, {"/lateral_line/wrench"})["/lateral_line/wrench"]
     assert set(got) == set(rec)
     W, _ = LateralLineFusion(vehicle).weights()
     cal = load_calibration(None, vehicle)
-    bound_y = float(np.abs(W[1]).sum() * cal.resolution.max() / 2)     # each reading re-quantized by <= q/2
+    bound_y = float(np.abs(W[1]).sum() * cal.resolution.max() / 2)  # each reading re-quantized by <= q/2
     bound_n = float(np.abs(W[5]).sum() * cal.resolution.max() / 2)
     dy = max(abs(got[t].wrench.force.y - rec[t].wrench.force.y) for t in rec)
     dn = max(abs(got[t].wrench.torque.z - rec[t].wrench.torque.z) for t in rec)
     assert dy <= bound_y and dn <= bound_n, (dy, bound_y, dn, bound_n)
-    assert dy > 0   # it really went through the counts
+    assert dy > 0  # it really went through the counts
 
 
 def test_faults_and_a_vanishing_port(tmp_path):
     dom = new_domain_id()
     link = tmp_path / "ttyLL0"
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/pressure": PointCloud2,
-                                                            "/diagnostics": DiagnosticArray}) as lis:
-        emu = g.start("ll_sim", "module_emulator", ros=False, extra=[
-            "--link", str(link), "--seconds", "4", "--start-delay", "2", "--bad-crc", "7", "--truncate", "11",
-            "--duplicate", "5", "--reorder", "13", "--noise", "3", "--vanish-at", "1.5", "--vanish-for", "1.0"])
+    with (
+        Graph(dom, tmp_path / "logs") as g,
+        Listener(dom, {"/lateral_line/pressure": PointCloud2, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        emu = g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=[
+                "--link",
+                str(link),
+                "--seconds",
+                "4",
+                "--start-delay",
+                "2",
+                "--bad-crc",
+                "7",
+                "--truncate",
+                "11",
+                "--duplicate",
+                "5",
+                "--reorder",
+                "13",
+                "--noise",
+                "3",
+                "--vanish-at",
+                "1.5",
+                "--vanish-for",
+                "1.0",
+            ],
+        )
         g.start("ll_sensors", "module_driver", {"port": str(link), "reconnect_period": 0.1})
         assert emu.wait(60) == 0
         time.sleep(1.5)
@@ -79,8 +115,8 @@ def test_faults_and_a_vanishing_port(tmp_path):
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     assert 150 < len(clouds) < 400
     gaps = np.diff(stamps) * 1e-9
-    assert gaps.max() > 0.8                      # the port was gone for about a second ...
-    assert (np.array(stamps) > stamps[0] + 2.4e9).any()   # ... and the driver read it again after
+    assert gaps.max() > 0.8  # the port was gone for about a second ...
+    assert (np.array(stamps) > stamps[0] + 2.4e9).any()  # ... and the driver read it again after
     assert "lost" in log and "is back" in log and "Traceback" not in log
     text = " ".join(m for _, _, m in diags)
     assert "dropped" in text and "noise bytes" in text
@@ -90,19 +126,34 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
     dom = new_domain_id()
     link = tmp_path / "ttyLL0"
     from geometry_msgs.msg import AccelWithCovarianceStamped
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/lateral_line/wrench": WrenchStamped,
-                                                            "/lateral_line/wrench_with_covariance": AccelWithCovarianceStamped,
-                                                            "/diagnostics": DiagnosticArray}) as lis:
+
+    with (
+        Graph(dom, tmp_path / "logs") as g,
+        Listener(
+            dom,
+            {
+                "/lateral_line/wrench": WrenchStamped,
+                "/lateral_line/wrench_with_covariance": AccelWithCovarianceStamped,
+                "/diagnostics": DiagnosticArray,
+            },
+        ) as lis,
+    ):
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
         g.start("ll_sensors", "module_driver", {"port": str(link)})
         graph_ready(lis)
-        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "2",
-                                                              "--start-delay", "1", "--dead", "2,14"])
+        g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=["--link", str(link), "--seconds", "2", "--start-delay", "1", "--dead", "2,14"],
+        )
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench_with_covariance")) >= 100, 60)
         assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)
     # the published covariance says the estimate is less certain than with all 18 modules
-    var = vehicle.sensor.noise_std**2 + load_calibration(None, vehicle).resolution**2 / 12 + vehicle.sensor.bias_std**2
+    var = (
+        vehicle.sensor.noise_std**2 + load_calibration(None, vehicle).resolution ** 2 / 12 + vehicle.sensor.bias_std**2
+    )
     full = LateralLineFusion(vehicle).estimate(np.zeros(18), variance=var).covariance
     cov = np.array(lis.got("/lateral_line/wrench_with_covariance")[-1].accel.covariance).reshape(6, 6)
     assert cov[1, 1] > 1.05 * full[1, 1] and cov[5, 5] > full[5, 5]
-    assert cov[0, 0] == 1e6   # surge: not sensed
+    assert cov[0, 0] == 1e6  # surge: not sensed

@@ -1,4 +1,5 @@
 """Eq. 6 with RK4: energy, the exact added-mass solve, convergence, kinematics."""
+
 import math
 
 import numpy as np

@@ -1,6 +1,7 @@
 """The flows of the registry: the double gyre of eq. 18 and the Karman street are divergence-free,
 consistent with their stream functions, and the derivatives the hull model needs are the true
 ones; the street also gives the classical answers (its self-induced speed, no flow far away)."""
+
 import math
 
 import numpy as np
@@ -14,9 +15,13 @@ Y = RNG.uniform(-1.0, 1.0, 200)
 TIMES = [0.0, 0.7, 2.3, 11.1]
 # The letter's gyre, the default street, and a street with other values (a phase, an offset
 # centre line, a large core), each sampled where its gradients are steep.
-FIELDS = {"double_gyre": DoubleGyre(), "karman_street": KarmanStreet(),
-          "karman_other": KarmanStreet(U=-0.2, Gamma=0.6, spacing=0.8, row_gap=0.2, core_radius=0.15, y_center=0.1,
-                                       x_phase=0.33)}
+FIELDS = {
+    "double_gyre": DoubleGyre(),
+    "karman_street": KarmanStreet(),
+    "karman_other": KarmanStreet(
+        U=-0.2, Gamma=0.6, spacing=0.8, row_gap=0.2, core_radius=0.15, y_center=0.1, x_phase=0.33
+    ),
+}
 
 
 @pytest.mark.parametrize("name", FIELDS)

@@ -1,4 +1,5 @@
 """Fusion: exact on fields in its span, hydrostatic removal, noise, dead modules, bad input."""
+
 import math
 
 import numpy as np
@@ -9,28 +10,52 @@ from ll_fusion.core.fusion import InsufficientModules, LateralLineFusion
 
 def synthetic(vehicle, a0, a1, b1, a2=lambda x: 0 * x, b2=lambda x: 0 * x, a3=lambda x: 0 * x):
     x, al = vehicle.module_x, vehicle.module_azimuth
-    return a0(x) + a1(x) * np.cos(al) + b1(x) * np.sin(al) + a2(x) * np.cos(2 * al) + b2(x) * np.sin(2 * al) \
+    return (
+        a0(x)
+        + a1(x) * np.cos(al)
+        + b1(x) * np.sin(al)
+        + a2(x) * np.cos(2 * al)
+        + b2(x) * np.sin(2 * al)
         + a3(x) * np.cos(3 * al)
+    )
 
 
 def exact_wrench(vehicle, a1_coef, b1_coef):
     """Analytic eq. 12 for polynomial a1(x) = sum c_k x^k, b1 likewise (force on the hull)."""
     h = vehicle.length / 2
-    mom = lambda c, extra: sum(ck * (h ** (k + extra + 1) - (-h) ** (k + extra + 1)) / (k + extra + 1) for k, ck in enumerate(c))
+    mom = lambda c, extra: sum(
+        ck * (h ** (k + extra + 1) - (-h) ** (k + extra + 1)) / (k + extra + 1) for k, ck in enumerate(c)
+    )
     R = vehicle.radius
-    return np.array([0.0, -math.pi * R * mom(a1_coef, 0), -math.pi * R * mom(b1_coef, 0), 0.0,
-                     math.pi * R * mom(b1_coef, 1), -math.pi * R * mom(a1_coef, 1)])
+    return np.array(
+        [
+            0.0,
+            -math.pi * R * mom(a1_coef, 0),
+            -math.pi * R * mom(b1_coef, 0),
+            0.0,
+            math.pi * R * mom(b1_coef, 1),
+            -math.pi * R * mom(a1_coef, 1),
+        ]
+    )
 
 
-@pytest.mark.parametrize("fit, a1c", [("quadratic", [30.0, -12.0, 40.0]), ("quartic", [30.0, -12.0, 40.0, 5.0, -80.0]),
-                                      ("linear", [30.0, -12.0]), ("cubic", [1.0, 2.0, 3.0, 4.0])])
+@pytest.mark.parametrize(
+    "fit, a1c",
+    [
+        ("quadratic", [30.0, -12.0, 40.0]),
+        ("quartic", [30.0, -12.0, 40.0, 5.0, -80.0]),
+        ("linear", [30.0, -12.0]),
+        ("cubic", [1.0, 2.0, 3.0, 4.0]),
+    ],
+)
 def test_exact_on_noise_free_fields_in_its_span(vehicle, fit, a1c):
     f = LateralLineFusion(vehicle, fit)
     b1c = [-5.0, 20.0]
-    poly = lambda c: (lambda x: sum(ck * x**k for k, ck in enumerate(c)))
+    poly = lambda c: lambda x: sum(ck * x**k for k, ck in enumerate(c))
     # cos(3 alpha) is in the rings' span but aliases into a1 at the port/starboard pairs, so it is left out.
-    p = synthetic(vehicle, a0=lambda x: 100 + 50 * x, a1=poly(a1c), b1=poly(b1c), a2=lambda x: 7 - 3 * x,
-                  b2=lambda x: 2 + x)
+    p = synthetic(
+        vehicle, a0=lambda x: 100 + 50 * x, a1=poly(a1c), b1=poly(b1c), a2=lambda x: 7 - 3 * x, b2=lambda x: 2 + x
+    )
     r = f.estimate(p + f.hydrostatic)
     np.testing.assert_allclose(r.wrench, exact_wrench(vehicle, a1c, b1c), atol=1e-9)
 
@@ -47,11 +72,12 @@ def test_hydrostatic_head_is_removed_and_would_be_buoyancy(vehicle):
 def test_tilted_hydrostatic_head(vehicle):
     f = LateralLineFusion(vehicle)
     np.testing.assert_allclose(f.hydrostatic_head(0.0, 0.0), f.hydrostatic)
-    pitched = f.hydrostatic_head(0.0, 0.1)   # REP-103: positive pitch about +y (left) is nose down
+    pitched = f.hydrostatic_head(0.0, 0.1)  # REP-103: positive pitch about +y (left) is nose down
     ports = vehicle.port_positions()
     bow, stern = ports[:, 0] > 0.3, ports[:, 0] < -0.3
     assert pitched[bow].mean() - pitched[stern].mean() == pytest.approx(
-        vehicle.rho * vehicle.g * 0.7 * math.sin(0.1), rel=1e-9)   # bow ports deeper by 0.7 m sin(pitch)
+        vehicle.rho * vehicle.g * 0.7 * math.sin(0.1), rel=1e-9
+    )  # bow ports deeper by 0.7 m sin(pitch)
     # the head of the tilted vehicle is removed exactly: nothing is left
     r = f.estimate(pitched, hydrostatic=pitched)
     np.testing.assert_allclose(r.wrench, 0.0, atol=1e-9)
@@ -60,6 +86,7 @@ def test_tilted_hydrostatic_head(vehicle):
 def letter_run(duration=20.0, **sensor):
     """Samples of the letter's scenario (rise_ll) with the given sensor settings."""
     from lltools.experiment import Scenario, run_offline
+
     return run_offline("rise_ll", Scenario(duration=duration, sensor_overrides=sensor))
 
 
@@ -90,7 +117,7 @@ def test_degrades_gracefully_with_noise_and_covariance_is_right(vehicle):
         assert errs[:, 1].std() == pytest.approx(math.sqrt(cov[1, 1]), rel=0.06)
         assert errs[:, 5].std() == pytest.approx(math.sqrt(cov[5, 5]), rel=0.06)
     assert stds[1] / stds[0] == pytest.approx(2.0, rel=0.1) and stds[2] / stds[1] == pytest.approx(4.0, rel=0.1)
-    assert math.isinf(f.estimate(p).covariance[0, 0])   # surge is not sensed
+    assert math.isinf(f.estimate(p).covariance[0, 0])  # surge is not sensed
 
 
 def test_dead_modules(vehicle):
@@ -99,7 +126,7 @@ def test_dead_modules(vehicle):
     k = int(np.argmax(np.abs(rec["true_wrench"][:, 1])))
     truth = rec["true_wrench"][k, 1]
     valid = np.ones(18, bool)
-    valid[[2, 14]] = False        # one ring port, one intermediate port
+    valid[[2, 14]] = False  # one ring port, one intermediate port
     readings = rec["readings"][k].copy()
     readings[[2, 14]] = np.nan
     r = f.estimate(readings, valid=valid)

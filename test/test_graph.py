@@ -1,5 +1,6 @@
 """The node graph: real processes (the installed executables), localhost DDS on a domain id of the
 test's own, checked from outside the nodes and from the recording."""
+
 from __future__ import annotations
 
 import subprocess
@@ -53,10 +54,13 @@ def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
     assert meta["message_count"] == sum(counts.values())
-    recorded_types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in meta["topics_with_message_count"]}
+    recorded_types = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in meta["topics_with_message_count"]
+    }
     assert recorded_types == TOPICS
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     with open(next(bag.glob("*.mcap")), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -69,6 +73,7 @@ def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
 def test_topics_frames_stamps_and_units(runs, vehicle):
     from rosbags.highlevel import AnyReader
     from ll_sensors.core.cloud import unpack_msg
+
     bag = runs["pd_ll"]
     stamps = {t: [] for t in PER_STEP}
     frames = {}
@@ -83,10 +88,10 @@ def test_topics_frames_stamps_and_units(runs, vehicle):
                 frames[conn.topic] = (msg.header.frame_id, getattr(msg, "child_frame_id", None))
             if conn.topic == "/lateral_line/pressure":
                 c = unpack_msg(msg)
-                np.testing.assert_allclose(c.positions, vehicle.port_positions(), atol=1e-12)   # metres
+                np.testing.assert_allclose(c.positions, vehicle.port_positions(), atol=1e-12)  # metres
                 assert list(c.module_id) == list(vehicle.module_ids)
-                assert np.abs(c.differential_pressure).max() < vehicle.sensor.full_scale    # Pa, not kPa
-                assert np.abs(c.differential_pressure).max() > 500.0                         # holds the head
+                assert np.abs(c.differential_pressure).max() < vehicle.sensor.full_scale  # Pa, not kPa
+                assert np.abs(c.differential_pressure).max() > 500.0  # holds the head
             if conn.topic == "/thrusters/command":
                 assert list(msg.name) == vehicle.thruster_names
                 assert np.abs(msg.effort).max() <= 10.0 + 1e-9
@@ -96,19 +101,30 @@ def test_topics_frames_stamps_and_units(runs, vehicle):
     for topic in PER_STEP:
         assert stamps[topic] == expected, topic
     assert frames["/odom"] == ("odom", "base_link") and frames["/reference"] == ("odom", "base_link")
-    for topic in ("/lateral_line/pressure", "/sim/true_wrench", "/lateral_line/wrench", "/control/wrench",
-                  "/thrusters/command"):
+    for topic in (
+        "/lateral_line/pressure",
+        "/sim/true_wrench",
+        "/lateral_line/wrench",
+        "/control/wrench",
+        "/thrusters/command",
+    ):
         assert frames[topic][0] == "base_link", topic
 
 
 def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
     from lltools.graph import Graph
     from rosutil import Listener
+
     d = new_domain_id()
     with Graph(d, tmp_path) as g, Listener(d) as lis:
         g.start("ll_control", "controller_node", {"controller": "rise_baseline"})
-        g.start("ll_control", "controller_node", {"controller": "rise_ll"}, name="ll_controller",
-                extra=["-r", "__node:=ll_controller"])
+        g.start(
+            "ll_control",
+            "controller_node",
+            {"controller": "rise_ll"},
+            name="ll_controller",
+            extra=["-r", "__node:=ll_controller"],
+        )
         assert lis.wait_until(lambda: len(lis.node.get_node_names()) >= 3, 20)
         lis.wait_until(lambda: lis.node.count_subscribers("/lateral_line/wrench") >= 1, 20)
         time.sleep(0.5)
@@ -142,6 +158,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     from lltools.graph import Graph, scenario_params, wait_for_list, TOPICS, wait_recorded
     from rosutil import Listener
     from diagnostic_msgs.msg import DiagnosticArray
+
     dom = new_domain_id()
     sc = Scenario(duration=20.0)
     n = 2001
@@ -150,9 +167,18 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     params["controller"]["pair_timeout"] = 0.3
     bag = tmp_path / "bag"
     from rosgraph_msgs.msg import Clock
+
     with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray, "/clock": Clock}) as lis:
-        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                                           "metadata_period": 0.2, "use_sim_time": True})
+        g.start(
+            "ll_recording",
+            "recorder",
+            {
+                "output": str(bag),
+                "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                "metadata_period": 0.2,
+                "use_sim_time": True,
+            },
+        )
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
         sim = g.start("ll_sim", "sim_node", params["sim"])
@@ -166,20 +192,25 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
         g.stop_all(["controller_node", "fusion_node_2", "recorder"])
     counts = topic_counts(bag)
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
-    assert 10 < counts["/lateral_line/wrench"] < n - 10      # the gap while no fusion ran
+    assert 10 < counts["/lateral_line/wrench"] < n - 10  # the gap while no fusion ran
     log = (tmp_path / "logs" / "controller_node.log").read_text()
     assert "baseline RISE law" in log and "fresh again" in log
     # the fallback and the return are on /diagnostics (read from the recording of the run)
     from rosbags.highlevel import AnyReader
+
     with AnyReader([bag]) as r:
         conns = [c for c in r.connections if c.topic == "/diagnostics"]
-        ctrl = [st.message for c, _, raw in r.messages(connections=conns)
-                for st in r.deserialize(raw, c.msgtype).status if st.name == "controller_node"]
+        ctrl = [
+            st.message
+            for c, _, raw in r.messages(connections=conns)
+            for st in r.deserialize(raw, c.msgtype).status
+            if st.name == "controller_node"
+        ]
     first = next(i for i, m in enumerate(ctrl) if "fallback" in m)
     assert any(m == "ok" for m in ctrl[first:])
     rec = records_from_bag(bag)
     assert np.isfinite(rec["thrust"]).all()
-    assert position_metrics(rec)["max_error_m"] < 0.2     # the fallback law kept tracking
+    assert position_metrics(rec)["max_error_m"] < 0.2  # the fallback law kept tracking
 
 
 def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
@@ -187,29 +218,46 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     import signal as sg
     from lltools.graph import Graph, TOPICS, executable, ros_env
     from ll_recording.bag import iter_raw
+
     dom = new_domain_id()
     sc = Scenario(duration=8.0)
     from lltools.graph import scenario_params, wait_for_list
+
     params = scenario_params(sc, "pd_ll")
     params["sim"]["wait_for"] = wait_for_list("pd_ll")
     bag = tmp_path / "bag"
     with Graph(dom, tmp_path / "logs") as g:
-        g.start("ll_recording", "recorder", {"output": str(bag), "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                                           "chunk_size": 16384, "use_sim_time": True})
+        g.start(
+            "ll_recording",
+            "recorder",
+            {
+                "output": str(bag),
+                "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                "chunk_size": 16384,
+                "use_sim_time": True,
+            },
+        )
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
         g.start("ll_sim", "sim_node", params["sim"])
         end = time.monotonic() + 120
-        while time.monotonic() < end and (not (bag / "bag_0.mcap").exists() or (bag / "bag_0.mcap").stat().st_size < 150_000):
+        while time.monotonic() < end and (
+            not (bag / "bag_0.mcap").exists() or (bag / "bag_0.mcap").stat().st_size < 150_000
+        ):
             time.sleep(0.1)
         os.killpg(g.procs["recorder"].pid, sg.SIGKILL)
         g.procs["recorder"].wait(10)
     msgs = list(iter_raw(bag))
     assert len(msgs) > 1000
     odom = [t for topic, _, t, _ in msgs if topic == "/odom"]
-    assert odom == [k * 10_000_000 for k in range(len(odom))]   # every sample up to the cut, none missing
-    rc = subprocess.run([str(executable("ll_recording", "recover_bag")), str(bag)], capture_output=True, text=True,
-                        env=ros_env(dom), timeout=60)
+    assert odom == [k * 10_000_000 for k in range(len(odom))]  # every sample up to the cut, none missing
+    rc = subprocess.run(
+        [str(executable("ll_recording", "recover_bag")), str(bag)],
+        capture_output=True,
+        text=True,
+        env=ros_env(dom),
+        timeout=60,
+    )
     assert rc.returncode == 0, rc.stderr
-    counts = topic_counts(bag)                                   # rosbags reads the mended bag
+    counts = topic_counts(bag)  # rosbags reads the mended bag
     assert counts["/odom"] == len(odom)

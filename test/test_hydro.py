@@ -1,4 +1,5 @@
 """The hull pressure model (eq. 13-17) against integrals known without the code."""
+
 import math
 from dataclasses import replace
 
@@ -56,7 +57,7 @@ def test_water_from_port_pushes_the_hull_to_starboard(vehicle):
     at_rest = np.array([0, 0, math.pi / 2, 0, 0, 0.0])
     from_port = VehicleDynamics(vehicle, UniformFlow(u0=+0.3)).derivative(0.0, at_rest, np.zeros(3))
     assert from_port.tau_hyd[1] < -1.0 and from_port.nu_dot[1] < 0
-    assert abs(from_port.tau_hyd[2]) < 1e-9          # a uniform current gives no yaw moment
+    assert abs(from_port.tau_hyd[2]) < 1e-9  # a uniform current gives no yaw moment
     from_starboard = VehicleDynamics(vehicle, UniformFlow(u0=-0.3)).derivative(0.0, at_rest, np.zeros(3))
     assert from_starboard.tau_hyd[1] == pytest.approx(-from_port.tau_hyd[1])
 
@@ -64,7 +65,7 @@ def test_water_from_port_pushes_the_hull_to_starboard(vehicle):
 def test_pressure_integral_equals_eq14_plus_added_mass(vehicle):
     """Non-uniform V(x), dV/dt(x): integral of eq. 17 over the hull = (1/2) rho D int C_D V|V| dx
     (eq. 14, with D as in eq. 13) + (m_a/L) int dV/dt dx; the yaw moment likewise with x."""
-    V = lambda x: 0.3 * np.cos(3 * x) - 0.1          # changes sign along the hull
+    V = lambda x: 0.3 * np.cos(3 * x) - 0.1  # changes sign along the hull
     dV = lambda x: 0.2 + 0.5 * x
     mu = vehicle.Y_vdot / vehicle.length
 
@@ -74,7 +75,9 @@ def test_pressure_integral_equals_eq14_plus_added_mass(vehicle):
 
     w = surface_integral(vehicle, p, n_x=400)
     xs, wx = gauss_sections(vehicle.length, 400)
-    per_len = 0.5 * vehicle.rho * vehicle.diameter * white_cd_v_abs_v(V(xs), vehicle.diameter, vehicle.nu_water) + mu * dV(xs)
+    per_len = 0.5 * vehicle.rho * vehicle.diameter * white_cd_v_abs_v(
+        V(xs), vehicle.diameter, vehicle.nu_water
+    ) + mu * dV(xs)
     assert w[1] == pytest.approx(np.dot(wx, per_len), rel=1e-6)
     assert w[5] == pytest.approx(np.dot(wx, xs * per_len), rel=1e-6)
     # The added-mass part alone integrates to m_a dV/dt for a uniform acceleration (eq. 17 under neutral buoyancy).

@@ -1,4 +1,5 @@
 """Bad input to running nodes: a clear log line and a diagnostic, never a crash, never NaN out."""
+
 from __future__ import annotations
 
 import math
@@ -23,16 +24,25 @@ pytestmark = pytest.mark.ros
 
 def make_cloud(vehicle, t_ns, readings, n=None):
     n = vehicle.n_modules if n is None else n
-    return pressure_cloud_msg(ns_stamp(t_ns), "base_link", vehicle.port_positions()[:n], readings[:n], np.ones(n),
-                              vehicle.module_ids[:n], None)
+    return pressure_cloud_msg(
+        ns_stamp(t_ns),
+        "base_link",
+        vehicle.port_positions()[:n],
+        readings[:n],
+        np.ones(n),
+        vehicle.module_ids[:n],
+        None,
+    )
 
 
 @pytest.fixture
 def fusion(tmp_path, vehicle):
     d = new_domain_id()
-    with Graph(d, tmp_path) as g, Listener(d, {"/lateral_line/wrench": WrenchStamped,
-                                              "/diagnostics": DiagnosticArray}) as lis:
-        g.start("ll_fusion", "fusion_node", {"max_age": 0.5})   # wall clock: no use_sim_time
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/lateral_line/wrench": WrenchStamped, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_fusion", "fusion_node", {"max_age": 0.5})  # wall clock: no use_sim_time
         pub = lis.publisher(PointCloud2, "/lateral_line/pressure")
         assert lis.wait_for_subscriber(pub)
         yield g, lis, pub
@@ -45,6 +55,7 @@ def now_ns(lis):
 def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     g, lis, pub = fusion
     from ll_fusion.core.fusion import LateralLineFusion
+
     head = LateralLineFusion(vehicle).hydrostatic
     good = head + 20.0 * np.cos(vehicle.module_azimuth)
     pub.publish(make_cloud(vehicle, now_ns(lis), good))
@@ -57,7 +68,9 @@ def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     assert lis.wait_until(lambda: any("without module(s) [4]" in m for _, _, m in diagnostics_text(lis)))
     # wrong number of points, stale stamp, all NaN: dropped, each with its reason
     pub.publish(make_cloud(vehicle, now_ns(lis), good, n=12))
-    assert lis.wait_until(lambda: any("expected 18 points (one per module), got 12" in m for _, _, m in diagnostics_text(lis)))
+    assert lis.wait_until(
+        lambda: any("expected 18 points (one per module), got 12" in m for _, _, m in diagnostics_text(lis))
+    )
     pub.publish(make_cloud(vehicle, now_ns(lis) - 5_000_000_000, good))
     assert lis.wait_until(lambda: any("stale" in m for _, _, m in diagnostics_text(lis)))
     pub.publish(make_cloud(vehicle, now_ns(lis), np.full(18, np.nan)))
@@ -66,8 +79,14 @@ def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     wrenches = lis.got("/lateral_line/wrench")
     assert len(wrenches) == 2
     for w in wrenches:
-        vals = [w.wrench.force.x, w.wrench.force.y, w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y,
-                w.wrench.torque.z]
+        vals = [
+            w.wrench.force.x,
+            w.wrench.force.y,
+            w.wrench.force.z,
+            w.wrench.torque.x,
+            w.wrench.torque.y,
+            w.wrench.torque.z,
+        ]
         assert all(math.isfinite(v) for v in vals)
     assert g.alive("fusion_node")
     log = (g.log_dir / "fusion_node.log").read_text()
@@ -96,12 +115,15 @@ def test_unknown_controller_name_is_a_clear_error(tmp_path):
         assert lis.wait_until(lambda: any(lv == 2 and "mpc" in m for lv, _, m in diagnostics_text(lis)), 5)
 
 
-@pytest.mark.parametrize("node, pkg, params, text", [
-    ("sim_node", "ll_sim", {"control_period": -0.01}, "control_period"),
-    ("sim_node", "ll_sim", {"initial_state": [0.0, 1.0]}, "expected 6 values"),
-    ("fusion_node", "ll_fusion", {"axial_fit": "spline"}, "'spline' is not one of"),
-    ("controller_node", "ll_control", {"K_s": float("nan")}, "K_s"),
-])
+@pytest.mark.parametrize(
+    "node, pkg, params, text",
+    [
+        ("sim_node", "ll_sim", {"control_period": -0.01}, "control_period"),
+        ("sim_node", "ll_sim", {"initial_state": [0.0, 1.0]}, "expected 6 values"),
+        ("fusion_node", "ll_fusion", {"axial_fit": "spline"}, "'spline' is not one of"),
+        ("controller_node", "ll_control", {"K_s": float("nan")}, "K_s"),
+    ],
+)
 def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, text):
     with Graph(new_domain_id(), tmp_path) as g:
         p = g.start(pkg, node, params)
@@ -112,8 +134,10 @@ def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, tex
 
 def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, vehicle):
     d = new_domain_id()
-    with Graph(d, tmp_path) as g, Listener(d, {"/thrusters/command": JointState,
-                                              "/diagnostics": DiagnosticArray}) as lis:
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/thrusters/command": JointState, "/diagnostics": DiagnosticArray}) as lis,
+    ):
         g.start("ll_control", "controller_node", {"controller": "pd_ll", "pair_timeout": 10.0})
         odom_pub = lis.publisher(Odometry, "/odom")
         wrench_pub = lis.publisher(WrenchStamped, "/lateral_line/wrench")
@@ -134,6 +158,7 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
         assert g.alive("controller_node")
         # Ctrl-C: a clean exit
         import os
+
         os.killpg(g.procs["controller_node"].pid, signal.SIGINT)
         assert g.procs["controller_node"].wait(10) == 0
         assert "Traceback" not in (g.log_dir / "controller_node.log").read_text()
@@ -158,14 +183,23 @@ def test_realtime_mode_paces_the_sim_to_the_wall_clock(tmp_path):
     d = new_domain_id()
     with Graph(d, tmp_path) as g:
         g.start("ll_control", "controller_node", {"controller": "rise_baseline", "use_sim_time": True})
-        sim = g.start("ll_sim", "sim_node", {"mode": "realtime", "duration": 2.0, "settle_time": 0.0,
-                                             "wait_for": ["thrusters/command:1:0", "odom:1:1"]})
+        sim = g.start(
+            "ll_sim",
+            "sim_node",
+            {
+                "mode": "realtime",
+                "duration": 2.0,
+                "settle_time": 0.0,
+                "wait_for": ["thrusters/command:1:0", "odom:1:1"],
+            },
+        )
         t0 = time.monotonic()
         assert sim.wait(60) == 0
         wall = time.monotonic() - t0
         log = (g.log_dir / "sim_node.log").read_text()
-    assert wall >= 2.0                     # paced: 2 s of sim time take at least 2 s of wall time
+    assert wall >= 2.0  # paced: 2 s of sim time take at least 2 s of wall time
     import re
+
     m = re.search(r"finished: (\d+) samples, (\d+) missed command\(s\)", log)
     assert m and int(m.group(1)) == 201
-    assert int(m.group(2)) < 100          # deadline misses are counted (a busy 2-core machine misses some)
+    assert int(m.group(2)) < 100  # deadline misses are counted (a busy 2-core machine misses some)

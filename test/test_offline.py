@@ -1,4 +1,5 @@
 """The offline reproduction of the letter's scenario (60 s, three controllers)."""
+
 import pytest
 
 from lltools.experiment import Scenario, lateral_line_metrics, position_metrics, run_offline
@@ -21,9 +22,15 @@ def test_letter_order_holds(records):
 
 def test_position_errors_within_a_factor_of_two_of_the_letter(records):
     ok = within_factor(summarize(records))
-    for key in ("rise_ll.rms_error_m", "rise_baseline.rms_error_m", "pd_ll.rms_error_m",
-                "rise_ll.mean_error_m", "rise_baseline.mean_error_m", "pd_ll.mean_error_m",
-                "lateral_line.max_abs_error_N"):
+    for key in (
+        "rise_ll.rms_error_m",
+        "rise_baseline.rms_error_m",
+        "pd_ll.rms_error_m",
+        "rise_ll.mean_error_m",
+        "rise_baseline.mean_error_m",
+        "pd_ll.mean_error_m",
+        "lateral_line.max_abs_error_N",
+    ):
         assert ok[key], key
     # The relative lateral-line error is the one figure outside 2x (1.8 % against 5.2 %): our peak
     # force is larger and our sensors quieter; README, "Reproduction", and the study say why.

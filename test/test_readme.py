@@ -1,4 +1,5 @@
 """The README's parameter tables are the nodes' own declarations (python -m lltools.docs)."""
+
 from conftest import REPO
 from lltools.docs import NODES, param_table
 

@@ -1,4 +1,5 @@
 """Replay a recorded run into a fresh node; reports from bags alone."""
+
 from __future__ import annotations
 
 import json
@@ -24,11 +25,21 @@ def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wren
     dom = new_domain_id()
     out = tmp_path / "replayed"
     with Graph(dom, tmp_path / "logs") as g:
-        g.start("ll_recording", "recorder", {"output": str(out), "topics": ["/lateral_line/wrench:geometry_msgs/msg/WrenchStamped"],
-                                           "use_sim_time": True})
+        g.start(
+            "ll_recording",
+            "recorder",
+            {
+                "output": str(out),
+                "topics": ["/lateral_line/wrench:geometry_msgs/msg/WrenchStamped"],
+                "use_sim_time": True,
+            },
+        )
         g.start("ll_fusion", "fusion_node", {"use_sim_time": True})
-        rp = g.start("ll_recording", "replay", {"bag": str(recorded), "topics": ["/lateral_line/pressure"],
-                                             "wait_topic": "/lateral_line/wrench"})
+        rp = g.start(
+            "ll_recording",
+            "replay",
+            {"bag": str(recorded), "topics": ["/lateral_line/pressure"], "wait_topic": "/lateral_line/wrench"},
+        )
         assert rp.wait(120) == 0
         g.stop("fusion_node")
         g.stop("recorder")
@@ -39,11 +50,25 @@ def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wren
 def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
     from rosgraph_msgs.msg import Clock
     from rosutil import Listener
+
     dom = new_domain_id()
-    with Graph(dom, tmp_path) as g, Listener(dom, {"/odom_replayed": __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry,
-                                                "/clock": Clock}) as lis:
-        rp = g.start("ll_recording", "replay", {"bag": str(recorded), "topics": ["/odom"], "rate": 4.0,
-                                             "start_offset": 1.0, "remap": ["/odom:=/odom_replayed"]})
+    with (
+        Graph(dom, tmp_path) as g,
+        Listener(
+            dom, {"/odom_replayed": __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, "/clock": Clock}
+        ) as lis,
+    ):
+        rp = g.start(
+            "ll_recording",
+            "replay",
+            {
+                "bag": str(recorded),
+                "topics": ["/odom"],
+                "rate": 4.0,
+                "start_offset": 1.0,
+                "remap": ["/odom:=/odom_replayed"],
+            },
+        )
         assert rp.wait(60) == 0
         lis.wait_until(lambda: len(lis.got("/odom_replayed")) >= 101, 5)
         odom = lis.got("/odom_replayed")

@@ -1,6 +1,7 @@
 """Stopping as ROS users stop a launch: Ctrl-C sends SIGINT to every process of the group and
 ros2 launch sends each node a second SIGINT a few milliseconds later; a supervisor sends SIGTERM.
 Every node exits 0 without a traceback, and the recorder's bag is closed (summary and metadata)."""
+
 from __future__ import annotations
 
 import os
@@ -23,8 +24,11 @@ NODES = {
     "recorder": ("ll_recording", ["-p", "output:={tmp}/bag"]),
     "module_driver": ("ll_sensors", ["-p", "port:={tmp}/no_such_port"]),
 }
-CASES = {"SIGINT twice, 5 ms apart": [signal.SIGINT, signal.SIGINT], "SIGINT once": [signal.SIGINT],
-         "SIGTERM": [signal.SIGTERM]}
+CASES = {
+    "SIGINT twice, 5 ms apart": [signal.SIGINT, signal.SIGINT],
+    "SIGINT once": [signal.SIGINT],
+    "SIGTERM": [signal.SIGTERM],
+}
 
 
 def _wait_started(log, proc, timeout=20.0) -> None:
@@ -43,8 +47,12 @@ def test_node_exits_cleanly_on_signals(node, case, tmp_path):
     pkg, extra = NODES[node]
     log = tmp_path / "out.log"
     with open(log, "wb") as f:
-        proc = subprocess.Popen([str(executable(pkg, node)), "--ros-args", *[a.format(tmp=tmp_path) for a in extra]],
-                                stdout=f, stderr=subprocess.STDOUT, env=ros_env(new_domain_id()))
+        proc = subprocess.Popen(
+            [str(executable(pkg, node)), "--ros-args", *[a.format(tmp=tmp_path) for a in extra]],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            env=ros_env(new_domain_id()),
+        )
     try:
         _wait_started(log, proc)
         assert proc.poll() is None, log.read_text()
@@ -65,5 +73,6 @@ def test_node_exits_cleanly_on_signals(node, case, tmp_path):
         meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         assert meta["storage_identifier"] == "mcap"
         from mcap.reader import make_reader
+
         with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as fh:
-            assert make_reader(fh).get_summary() is not None     # closed: the summary section is written
+            assert make_reader(fh).get_summary() is not None  # closed: the summary section is written

@@ -1,5 +1,6 @@
 """The controller's supervision (ll_control.core.supervision), without ROS: pairing by stamp,
 staleness, the fallback law and back, and the hand-over of the integral and the adaptive estimates."""
+
 import numpy as np
 import pytest
 
@@ -24,13 +25,13 @@ def odom(sup, k, now=0.0, eta=ETA):
 
 def test_exact_pairs_odom_and_wrench_by_stamp_in_either_order(vehicle):
     sup = make(vehicle)
-    assert odom(sup, 1) == []                       # waits for its wrench
-    assert sup.on_wrench(20 * MS, W) == []          # another sample's wrench: keeps it
+    assert odom(sup, 1) == []  # waits for its wrench
+    assert sup.on_wrench(20 * MS, W) == []  # another sample's wrench: keeps it
     (st,) = sup.on_wrench(10 * MS, W)
     assert (st.t_ns, st.payload, st.fallback) == (10 * MS, 1, False)
-    twin = make_controller("rise_ll", vehicle, 0.01)        # the law alone, fed the same pairs
+    twin = make_controller("rise_ll", vehicle, 0.01)  # the law alone, fed the same pairs
     np.testing.assert_array_equal(st.out.tau, twin.update(SineSway()(0.01), ETA, NU, W).tau)
-    (st2,) = odom(sup, 2)                           # its wrench came first
+    (st2,) = odom(sup, 2)  # its wrench came first
     assert st2.t_ns == 20 * MS and not st2.fallback
     np.testing.assert_array_equal(st2.out.tau, twin.update(SineSway()(0.02), ETA, NU, W).tau)
     assert not sup.odom and not sup.wrench and sup.last_ns == 20 * MS
@@ -44,13 +45,13 @@ def test_a_law_without_the_lateral_line_answers_at_once(vehicle):
 
 def test_stale_pair_falls_back_after_pair_timeout_and_hands_over_the_state(vehicle):
     sup = make(vehicle, pair_timeout=0.5)
-    for k in range(1, 4):                                   # three good steps: integral and theta move
+    for k in range(1, 4):  # three good steps: integral and theta move
         odom(sup, k, now=0.01 * k)
         sup.on_wrench(k * 10 * MS, W)
     integral, theta = sup.law.integral.copy(), sup.law.theta.copy()
     assert np.any(integral != 0) and np.any(theta != [vehicle.mass, vehicle.inertia_z])
     assert odom(sup, 4, now=1.0) == []
-    assert sup.tick(1.49) == []                             # not yet pair_timeout
+    assert sup.tick(1.49) == []  # not yet pair_timeout
     (st,) = sup.tick(1.5)
     assert st.fallback and st.t_ns == 40 * MS and sup.in_fallback and sup.counters["fallbacks"] == 1
     # the fallback law started from the primary's integral and its m, I_z estimates
@@ -70,7 +71,7 @@ def test_fresh_wrench_takes_the_primary_law_back_with_the_fallbacks_state(vehicl
     odom(sup, 1)
     (st,) = sup.tick(0.0)
     assert st.fallback
-    odom(sup, 2)                                            # fallback again, at once
+    odom(sup, 2)  # fallback again, at once
     b_integral, b_theta = sup.fallback.integral.copy(), sup.fallback.theta.copy()
     sup.on_wrench(30 * MS, W)
     (st3,) = odom(sup, 3)
@@ -84,9 +85,9 @@ def test_fresh_wrench_takes_the_primary_law_back_with_the_fallbacks_state(vehicl
 def test_latest_uses_the_newest_wrench_within_wrench_timeout(vehicle):
     sup = make(vehicle, input_sync="latest", wrench_timeout=0.1)
     assert sup.on_wrench(0, W) == []
-    (a,) = sup.on_odom(100 * MS, ETA, NU, 0.0)              # 0.1 s old: still fresh
+    (a,) = sup.on_odom(100 * MS, ETA, NU, 0.0)  # 0.1 s old: still fresh
     assert not a.fallback
-    (b,) = sup.on_odom(101 * MS + 1, ETA, NU, 0.0)          # just over 0.1 s: stale
+    (b,) = sup.on_odom(101 * MS + 1, ETA, NU, 0.0)  # just over 0.1 s: stale
     assert b.fallback
     sup.on_wrench(101 * MS, W)
     (c,) = sup.on_odom(102 * MS, ETA, NU, 0.0)
@@ -108,7 +109,7 @@ def test_out_of_order_late_invalid_and_too_many_pending(vehicle):
     assert sup.counters["out_of_order_odom"] == 2
     assert sup.on_wrench(10 * MS, W) == [] and sup.counters["late_wrenches"] == 1
     assert sup.on_wrench(50 * MS, np.array([np.nan, 0, 0])) == [] and sup.counters["invalid_wrenches"] == 1
-    for k in range(10, 15):                                 # five odom samples without wrenches
+    for k in range(10, 15):  # five odom samples without wrenches
         odom(sup, k)
     assert len(sup.odom) == 3 and sup.counters["unpaired_samples"] == 2
     # a non-finite odom sample is refused when it is answered
@@ -127,9 +128,9 @@ def test_hand_over_copies_the_shared_estimates_by_name(vehicle):
     np.testing.assert_array_equal(b.theta[:2], [17.0, 3.0])
     np.testing.assert_array_equal(b.theta[2:], before[2:])
     b.integral[0] = 9.0
-    assert a.integral[0] == 1.0                            # a copy, not a shared array
+    assert a.integral[0] == 1.0  # a copy, not a shared array
     pd = make_controller("pd_ll", vehicle, 0.01)
-    hand_over(pd, b)                                       # PD has no state: nothing changes
+    hand_over(pd, b)  # PD has no state: nothing changes
     assert b.integral[0] == 9.0
 
 

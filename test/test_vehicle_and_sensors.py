@@ -1,4 +1,5 @@
 """The one geometry YAML, its validation, and the differential-pressure sensor model."""
+
 import copy
 import math
 
@@ -20,7 +21,7 @@ def tree():
 
 def test_layout_of_the_letter(vehicle):
     assert vehicle.n_modules == 18
-    assert vehicle.length == pytest.approx(16.0 / (1000 * math.pi * 0.075**2))   # neutral buoyancy, ~0.905 m
+    assert vehicle.length == pytest.approx(16.0 / (1000 * math.pi * 0.075**2))  # neutral buoyancy, ~0.905 m
     stations = {}
     for x, a in zip(vehicle.module_x, np.degrees(vehicle.module_azimuth)):
         stations.setdefault(round(x, 6), []).append(round(a) % 360)
@@ -29,21 +30,29 @@ def test_layout_of_the_letter(vehicle):
     assert rings == [[0, 60, 120, 180, 240, 300]] * 2 and pairs == [[0, 180]] * 3
     ports = vehicle.port_positions()
     np.testing.assert_allclose(np.hypot(ports[:, 1], ports[:, 2]), vehicle.radius)
-    assert vehicle.thruster_names == ["propeller", "vrt_bow_port", "vrt_bow_starboard", "vrt_stern_port",
-                                      "vrt_stern_starboard"]
+    assert vehicle.thruster_names == [
+        "propeller",
+        "vrt_bow_port",
+        "vrt_bow_starboard",
+        "vrt_stern_port",
+        "vrt_stern_starboard",
+    ]
     lo, hi = vehicle.thruster_limits()
     assert hi.max() == 10.0 and lo.min() == -10.0
 
 
-@pytest.mark.parametrize("path, value, message", [
-    (("vehicle", "mass"), None, "missing value 'vehicle.mass'"),
-    (("vehicle", "mass"), -16.0, "'vehicle.mass' must be > 0"),
-    (("vehicle", "hull_diameter"), "wide", "'vehicle.hull_diameter' must be a number"),
-    (("water", "density"), 0.0, "'water.density' must be > 0"),
-    (("lateral_line", "sensor", "noise_std"), -1.0, "'lateral_line.sensor.noise_std' must be >= 0"),
-    (("lateral_line", "sensor", "full_scale"), float("nan"), "must be finite"),
-    (("vehicle", "added_mass", "Y_vdot"), None, "missing value 'vehicle.added_mass.Y_vdot'"),
-])
+@pytest.mark.parametrize(
+    "path, value, message",
+    [
+        (("vehicle", "mass"), None, "missing value 'vehicle.mass'"),
+        (("vehicle", "mass"), -16.0, "'vehicle.mass' must be > 0"),
+        (("vehicle", "hull_diameter"), "wide", "'vehicle.hull_diameter' must be a number"),
+        (("water", "density"), 0.0, "'water.density' must be > 0"),
+        (("lateral_line", "sensor", "noise_std"), -1.0, "'lateral_line.sensor.noise_std' must be >= 0"),
+        (("lateral_line", "sensor", "full_scale"), float("nan"), "must be finite"),
+        (("vehicle", "added_mass", "Y_vdot"), None, "missing value 'vehicle.added_mass.Y_vdot'"),
+    ],
+)
 def test_bad_values_are_refused_by_name(path, value, message):
     t = tree()
     node = t
@@ -92,7 +101,9 @@ def test_sensor_model_is_seeded_and_realistic(vehicle):
     np.testing.assert_allclose(ma.readings / spec.resolution, np.round(ma.readings / spec.resolution), atol=1e-9)
     # noise and bias statistics
     many = np.array([a.measure(np.zeros(18)).readings for _ in range(4000)])
-    assert np.std(many, axis=0).mean() == pytest.approx(math.sqrt(spec.noise_std**2 + spec.resolution**2 / 12), rel=0.05)
+    assert np.std(many, axis=0).mean() == pytest.approx(
+        math.sqrt(spec.noise_std**2 + spec.resolution**2 / 12), rel=0.05
+    )
     np.testing.assert_allclose(many.mean(axis=0), a.bias, atol=0.1)
     assert np.all(ma.status == STATUS_OK)
 

@@ -1,4 +1,5 @@
 """The module bus wire format and its decoder: faults are counted, dropped, and survived."""
+
 import numpy as np
 import pytest
 
@@ -15,7 +16,7 @@ def frames(n=200):
 
 
 def test_crc_and_layout():
-    assert crc16_ccitt(b"123456789") == 0x29B1 == crc16(b"123456789")   # CRC-16/CCITT-FALSE check value
+    assert crc16_ccitt(b"123456789") == 0x29B1 == crc16(b"123456789")  # CRC-16/CCITT-FALSE check value
     f = encode(7, 123456, np.arange(18), np.eye(18, dtype=bool)[3])
     assert len(f) == frame_size(18) == 58 and f[:2] == b"\xa5\x5a"
     (out,) = FrameDecoder(18).feed(f)
@@ -29,7 +30,7 @@ def test_any_read_boundaries(split):
     dec = FrameDecoder(18)
     got = []
     for i in range(0, len(data), split):
-        got += dec.feed(data[i:i + split])
+        got += dec.feed(data[i : i + split])
     assert [f.seq for f in got] == list(range(1, 51)) and dec.stats.noise_bytes == 0
 
 
@@ -42,7 +43,7 @@ def test_faults_are_counted_dropped_and_survived(tmp_path):
     dec = FrameDecoder(18)
     got = dec.feed(data)
     seqs = [f.seq for f in got]
-    assert seqs == sorted(set(seqs))                       # in order, no duplicates delivered
+    assert seqs == sorted(set(seqs))  # in order, no duplicates delivered
     s = dec.stats
     broken = {k for k in range(1, 301) if k % 7 == 0 or k % 11 == 0}
     reordered = {k for k in range(1, 301) if k % 13 == 0}
@@ -68,7 +69,9 @@ def test_calibration(vehicle, tmp_path):
     back = cal.to_pascal(cal.to_counts(p))
     assert np.abs(back - p).max() <= cal.resolution.max() / 2 + 1e-9
     bad = tmp_path / "cal.yaml"
-    text = (__import__("pathlib").Path(__file__).parents[1] / "src" / "ll_sensors" / "config" / "modules_calibration.yaml").read_text()
+    text = (
+        __import__("pathlib").Path(__file__).parents[1] / "src" / "ll_sensors" / "config" / "modules_calibration.yaml"
+    ).read_text()
     bad.write_text(text.replace("{module_id: 5, port: [0.35, 300.0]}", "{module_id: 5, port: [0.30, 300.0]}"))
     with pytest.raises(VehicleConfigError, match="module 5 port"):
         load_calibration(bad, vehicle)

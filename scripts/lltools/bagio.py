@@ -1,5 +1,6 @@
 """A recorded run (rosbag2 directory) -> the same time series as the offline loop, so that the
 summary, table and plots are computed from the recording alone."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,8 +40,18 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     """The offline loop's record fields, one row per odom sample of the bag."""
     v = vehicle or load_vehicle()
     ns = namespace.rstrip("/")
-    names = {k: f"{ns}/{k}" for k in ("odom", "reference", "sim/true_wrench", "lateral_line/wrench",
-                                      "control/wrench", "thrusters/command", "lateral_line/pressure")}
+    names = {
+        k: f"{ns}/{k}"
+        for k in (
+            "odom",
+            "reference",
+            "sim/true_wrench",
+            "lateral_line/wrench",
+            "control/wrench",
+            "thrusters/command",
+            "lateral_line/pressure",
+        )
+    }
     m = read_messages(bag, set(names.values()))
     odom = m[names["odom"]]
     if not odom:
@@ -48,8 +59,22 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     B = v.thruster_matrix()
     ports = v.port_positions()
     nan3, nan6 = np.full(3, np.nan), np.full(6, np.nan)
-    rec: dict[str, list] = {k: [] for k in ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench",
-                                            "tau_request", "tau_applied", "thrust", "readings")}
+    rec: dict[str, list] = {
+        k: []
+        for k in (
+            "t",
+            "eta",
+            "nu",
+            "eta_d",
+            "nu_d",
+            "true_wrench",
+            "ll_wrench",
+            "tau_request",
+            "tau_applied",
+            "thrust",
+            "readings",
+        )
+    }
     for t in sorted(odom):
         o = odom[t]
         p, q, tw = o.pose.pose.position, o.pose.pose.orientation, o.twist.twist
@@ -83,5 +108,6 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
 
 def topic_counts(bag: Path) -> dict[str, int]:
     from rosbags.highlevel import AnyReader
+
     with AnyReader([Path(bag)]) as reader:
         return {c.topic: c.msgcount for c in reader.connections}

@@ -1,4 +1,5 @@
 """scripts/bench: timings that print, never assert (README, "Benchmarks")."""
+
 from __future__ import annotations
 
 import argparse
@@ -26,14 +27,18 @@ def _time_per_call(fn, n: int) -> list[float]:
 
 def bench_offline(duration: float) -> dict:
     from ll_control.core.controllers import CONTROLLERS
+
     res = {}
     for name in CONTROLLERS:
         t0 = time.perf_counter()
         run_offline(name, Scenario(duration=duration))
         wall = time.perf_counter() - t0
         res[name] = wall
-        print(f"offline loop  {name:14s} {duration:.0f} s simulated in {wall:6.2f} s wall: "
-              f"{duration / wall:6.1f} simulated s per wall s", flush=True)
+        print(
+            f"offline loop  {name:14s} {duration:.0f} s simulated in {wall:6.2f} s wall: "
+            f"{duration / wall:6.1f} simulated s per wall s",
+            flush=True,
+        )
     return res
 
 
@@ -41,13 +46,17 @@ def bench_cores() -> None:
     from ll_control.core.allocation import ThrusterAllocator
     from ll_fusion.core.fusion import LateralLineFusion
     from ll_description.core.vehicle import load_vehicle
+
     v = load_vehicle()
     fusion = LateralLineFusion(v)
     rng = np.random.default_rng(0)
     p = fusion.hydrostatic + rng.normal(0, 50, 18)
     t = _time_per_call(lambda: fusion.estimate(p), 20000)
-    print(f"fusion        per sample: median {statistics.median(t) * 1e6:6.1f} us, "
-          f"p99 {np.percentile(t, 99) * 1e6:6.1f} us", flush=True)
+    print(
+        f"fusion        per sample: median {statistics.median(t) * 1e6:6.1f} us, "
+        f"p99 {np.percentile(t, 99) * 1e6:6.1f} us",
+        flush=True,
+    )
     alloc = ThrusterAllocator(v.thruster_matrix(), *v.thruster_limits())
     taus = rng.normal(0, [3, 8, 1.5], (5000, 3))
     it = iter(taus)
@@ -68,15 +77,18 @@ def bench_cores() -> None:
 def bench_graph(duration: float, tmp: Path) -> None:
     """The 60 s scenario through the node graph in lockstep, against the offline loop in the same run."""
     from .graph import run_graph
+
     t0 = time.perf_counter()
     run_offline("rise_ll", Scenario(duration=duration))
     offline = time.perf_counter() - t0
     t0 = time.perf_counter()
     run_graph("rise_ll", Scenario(duration=duration), tmp / "graph", domain_id=_domain())
     graph = time.perf_counter() - t0
-    print(f"graph         rise_ll lockstep, {duration:.0f} s simulated in {graph:6.2f} s wall (start-up included): "
-          f"{duration / graph:5.1f} simulated s per wall s; {graph / offline:4.1f}x the offline loop's {offline:.2f} s",
-          flush=True)
+    print(
+        f"graph         rise_ll lockstep, {duration:.0f} s simulated in {graph:6.2f} s wall (start-up included): "
+        f"{duration / graph:5.1f} simulated s per wall s; {graph / offline:4.1f}x the offline loop's {offline:.2f} s",
+        flush=True,
+    )
 
 
 def _domain() -> int:
@@ -108,20 +120,34 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     ex.add_node(node)
     sent: dict[int, float] = {}
     lat: list[float] = []
-    node.create_subscription(WrenchStamped, "/lateral_line/wrench",
-                             lambda m: lat.append(time.perf_counter() - sent.pop(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.nan)),
-                             DATA_QOS)
+    node.create_subscription(
+        WrenchStamped,
+        "/lateral_line/wrench",
+        lambda m: lat.append(
+            time.perf_counter() - sent.pop(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.nan)
+        ),
+        DATA_QOS,
+    )
     pub = node.create_publisher(PointCloud2, "/lateral_line/pressure", DATA_QOS)
-    pc = pressure_cloud_msg(ns_stamp(0), "base_link", v.port_positions(), LateralLineFusion(v).hydrostatic,
-                            np.ones(v.n_modules), v.module_ids, None)
+    pc = pressure_cloud_msg(
+        ns_stamp(0),
+        "base_link",
+        v.port_positions(),
+        LateralLineFusion(v).hydrostatic,
+        np.ones(v.n_modules),
+        v.module_ids,
+        None,
+    )
     with Graph(dom, tmp / "latency") as g:
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0})
-        g.start("ll_recording", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]})
+        g.start(
+            "ll_recording", "recorder", {"output": str(tmp / "rec"), "topics": ["/bench:sensor_msgs/msg/PointCloud2"]}
+        )
         end = time.monotonic() + 30
         while (pub.get_subscription_count() < 1 or node.count_subscribers("/bench") < 1) and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
         time.sleep(0.5)
-        for k in range(1, 1001):          # 10 s of samples at 100 Hz
+        for k in range(1, 1001):  # 10 s of samples at 100 Hz
             t_ns = k * 10_000_000
             pc.header.stamp = ns_stamp(t_ns)
             sent[t_ns] = time.perf_counter()
@@ -130,15 +156,18 @@ def bench_latency_and_recorder(tmp: Path) -> None:
             while time.perf_counter() < deadline:
                 ex.spin_once(timeout_sec=max(0.0, deadline - time.perf_counter()))
         a = np.array([x for x in lat if np.isfinite(x)]) * 1e6
-        print(f"latency       pressure sample -> lateral_line/wrench (fusion_node, {a.size} samples): "
-              f"median {np.median(a):6.0f} us, p99 {np.percentile(a, 99):6.0f} us", flush=True)
+        print(
+            f"latency       pressure sample -> lateral_line/wrench (fusion_node, {a.size} samples): "
+            f"median {np.median(a):6.0f} us, p99 {np.percentile(a, 99):6.0f} us",
+            flush=True,
+        )
         bench_pub = node.create_publisher(PointCloud2, "/bench", DATA_QOS)
         end = time.monotonic() + 10
         while bench_pub.get_subscription_count() < 1 and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
         n = 5000
         t_next = time.perf_counter()
-        for k in range(n):                 # 5 s at 1 kHz
+        for k in range(n):  # 5 s at 1 kHz
             pc.header.stamp = ns_stamp((k + 1) * 1_000_000)
             bench_pub.publish(pc)
             t_next += 0.001
@@ -166,10 +195,12 @@ def bench_driver(tmp: Path) -> None:
     dec = FrameDecoder(18)
     t0 = time.perf_counter()
     for i in range(0, len(data), 4096):
-        dec.feed(data[i:i + 4096])
+        dec.feed(data[i : i + 4096])
     dt = time.perf_counter() - t0
-    print(f"driver        decoder: {dec.stats.frames / dt:8.0f} frames/s ({dt / dec.stats.frames * 1e6:.1f} us per frame)",
-          flush=True)
+    print(
+        f"driver        decoder: {dec.stats.frames / dt:8.0f} frames/s ({dt / dec.stats.frames * 1e6:.1f} us per frame)",
+        flush=True,
+    )
     dom = _domain()
     os.environ["ROS_DOMAIN_ID"] = str(dom)
     if not rclpy.ok():
@@ -178,14 +209,21 @@ def bench_driver(tmp: Path) -> None:
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     arrivals: list[tuple[int, float]] = []
-    node.create_subscription(PointCloud2, "/lateral_line/pressure",
-                             lambda m: arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                                                        time.time())), DATA_QOS)
+    node.create_subscription(
+        PointCloud2,
+        "/lateral_line/pressure",
+        lambda m: arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.time())),
+        DATA_QOS,
+    )
     link = tmp / "ttyLL0"
     with Graph(dom, tmp / "driver") as g:
         # bus timestamps on the wall clock's epoch: stamp = bus time, so latency = arrival - stamp
-        g.start("ll_sim", "module_emulator", ros=False, extra=["--link", str(link), "--seconds", "10",
-                                                              "--start-delay", "2", "--wall-clock"])
+        g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=["--link", str(link), "--seconds", "10", "--start-delay", "2", "--wall-clock"],
+        )
         g.start("ll_sensors", "module_driver", {"port": str(link), "stamp": "bus"})
         end = time.monotonic() + 40
         while time.monotonic() < end and g.alive("module_emulator"):
@@ -195,8 +233,11 @@ def bench_driver(tmp: Path) -> None:
     if arrivals:
         lat = np.array([a - t * 1e-9 for t, a in arrivals]) * 1e6
         span = (arrivals[-1][1] - arrivals[0][1]) or 1.0
-        print(f"driver        {len(arrivals)} clouds, {len(arrivals) / span:5.0f} per s; frame written -> cloud received: "
-              f"median {np.median(lat):6.0f} us, p99 {np.percentile(lat, 99):6.0f} us", flush=True)
+        print(
+            f"driver        {len(arrivals)} clouds, {len(arrivals) / span:5.0f} per s; frame written -> cloud received: "
+            f"median {np.median(lat):6.0f} us, p99 {np.percentile(lat, 99):6.0f} us",
+            flush=True,
+        )
     node.destroy_node()
 
 

@@ -5,6 +5,7 @@
 A graph run's record comes from its bag; the offline run's from offline.npz. The headings of the
 graph's poses (odom, reference) went through a quaternion, so the offline headings are compared after
 the same round trip (frames.through_message); every other value is compared as it is."""
+
 from __future__ import annotations
 
 import sys
@@ -16,14 +17,25 @@ from . import paths  # noqa: F401
 from .bagio import records_from_bag
 from ll_description.core.frames import through_message
 
-FIELDS = ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench", "tau_request", "tau_applied", "thrust",
-          "readings")
+FIELDS = (
+    "t",
+    "eta",
+    "nu",
+    "eta_d",
+    "nu_d",
+    "true_wrench",
+    "ll_wrench",
+    "tau_request",
+    "tau_applied",
+    "thrust",
+    "readings",
+)
 
 
 def differences(graph: dict, offline: dict) -> dict[str, float]:
     """Max |graph - offline| per field (0.0 everywhere: bit for bit); inf where the shapes differ."""
     off = dict(offline)
-    for k in ("eta", "eta_d"):      # poses the graph recorded as nav_msgs/Odometry (odom, reference)
+    for k in ("eta", "eta_d"):  # poses the graph recorded as nav_msgs/Odometry (odom, reference)
         off[k] = np.array([through_message(e) for e in offline[k]])
     out = {}
     for k in FIELDS:
@@ -45,8 +57,10 @@ def main(argv: list[str]) -> int:
         d = differences(records_from_bag(bag), dict(np.load(npz)))
         worst = max(d.values())
         bad += worst != 0.0
-        print(f"{name}: {'identical (bit for bit)' if worst == 0.0 else 'DIFFERENT'}; max |diff| per field: "
-              + ", ".join(f"{k} {v:.3g}" for k, v in d.items()))
+        print(
+            f"{name}: {'identical (bit for bit)' if worst == 0.0 else 'DIFFERENT'}; max |diff| per field: "
+            + ", ".join(f"{k} {v:.3g}" for k, v in d.items())
+        )
     return 1 if bad else 0
 
 

@@ -1,10 +1,15 @@
 """Print the README's parameter tables from the nodes' own declarations (python -m lltools.docs)."""
+
 from __future__ import annotations
 
 import importlib
 
-NODES = [("ll_sim", "sim_node"), ("ll_fusion", "fusion_node"), ("ll_control", "controller_node"),
-         ("ll_recording", "recorder")]
+NODES = [
+    ("ll_sim", "sim_node"),
+    ("ll_fusion", "fusion_node"),
+    ("ll_control", "controller_node"),
+    ("ll_recording", "recorder"),
+]
 
 
 def param_table(pkg: str, node: str) -> str:

@@ -1,5 +1,6 @@
 """The letter's experiment as one Python loop over the cores (no ROS): sim -> sensors -> fusion ->
 controller -> allocation -> sim, in the same order and with the same arithmetic as the node graph."""
+
 from __future__ import annotations
 
 import math
@@ -23,23 +24,24 @@ from ll_sim.core.simulator import SimConfig, Simulator
 @dataclass
 class Scenario:
     """One run of the letter's scenario (Sec. IV); every default is the letter's or DESIGN.md's."""
+
     duration: float = 60.0
     control_period: float = 0.01
     substeps: int = 1
     seed: int = 1
     axial_fit: str = "quadratic"
-    start: str = "rest"            # 'rest': at eta_d(0), at rest; 'on_trajectory': nu(0) = nu_d(0)
+    start: str = "rest"  # 'rest': at eta_d(0), at rest; 'on_trajectory': nu(0) = nu_d(0)
     flow: str = "double_gyre"
     flow_params: dict = field(default_factory=dict)
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     trajectory: SineSway = field(default_factory=SineSway)
     n_sections: int = 20
     vehicle_path: str | None = None
-    sensor_overrides: dict = field(default_factory=dict)   # e.g. {"noise_std": 0.0}
+    sensor_overrides: dict = field(default_factory=dict)  # e.g. {"noise_std": 0.0}
     vehicle_overrides: dict = field(default_factory=dict)  # e.g. {"crossflow_drag_factor": 0.5}
-    initial_override: tuple[float, ...] | None = None       # [x, y, psi, u, v, r] instead of `start`
+    initial_override: tuple[float, ...] | None = None  # [x, y, psi, u, v, r] instead of `start`
 
-    def with_(self, **kw) -> "Scenario":
+    def with_(self, **kw) -> Scenario:
         return replace(self, **kw)
 
     def vehicle(self) -> Vehicle:
@@ -63,21 +65,37 @@ class Scenario:
         return (*map(float, ref.eta), *map(float, nu))
 
     def sim_config(self) -> SimConfig:
-        return SimConfig(control_period=self.control_period, substeps=self.substeps, seed=self.seed,
-                         initial_state=self.initial_state(),
-                         dynamics=DynamicsOptions(n_sections=self.n_sections))
+        return SimConfig(
+            control_period=self.control_period,
+            substeps=self.substeps,
+            seed=self.seed,
+            initial_state=self.initial_state(),
+            dynamics=DynamicsOptions(n_sections=self.n_sections),
+        )
 
 
-RECORD_FIELDS = ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench", "tau_request",
-                 "tau_applied", "thrust", "readings")
+RECORD_FIELDS = (
+    "t",
+    "eta",
+    "nu",
+    "eta_d",
+    "nu_d",
+    "true_wrench",
+    "ll_wrench",
+    "tau_request",
+    "tau_applied",
+    "thrust",
+    "readings",
+)
 
 
 def steps(scenario: Scenario) -> int:
     return int(round(scenario.duration / scenario.control_period))
 
 
-def run_offline(controller: str, scenario: Scenario | None = None,
-                progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+def run_offline(
+    controller: str, scenario: Scenario | None = None, progress: Callable[[int, int], None] | None = None
+) -> dict[str, np.ndarray]:
     """Run one controller; returns the time series (one row per control period, t = 0 .. duration)."""
     sc = scenario or Scenario()
     if controller not in CONTROLLERS:
@@ -99,10 +117,19 @@ def run_offline(controller: str, scenario: Scenario | None = None,
         ref = sc.trajectory(t)
         out = ctrl.update(ref, eta, nu, ll_planar if ctrl.uses_lateral_line else None)
         a = alloc.solve(out.tau)
-        for key, val in (("t", t), ("eta", smp.state[:3]), ("nu", nu), ("eta_d", ref.eta),
-                         ("nu_d", desired_body_velocity(ref)[0]), ("true_wrench", smp.true_wrench),
-                         ("ll_wrench", ll), ("tau_request", out.tau), ("tau_applied", a.achieved),
-                         ("thrust", a.thrust), ("readings", smp.measurement.readings)):
+        for key, val in (
+            ("t", t),
+            ("eta", smp.state[:3]),
+            ("nu", nu),
+            ("eta_d", ref.eta),
+            ("nu_d", desired_body_velocity(ref)[0]),
+            ("true_wrench", smp.true_wrench),
+            ("ll_wrench", ll),
+            ("tau_request", out.tau),
+            ("tau_applied", a.achieved),
+            ("thrust", a.thrust),
+            ("readings", smp.measurement.readings),
+        ):
             rec[key].append(val)
         if k < n:
             sim.set_thrust(a.thrust)
@@ -117,10 +144,14 @@ def position_metrics(rec: dict[str, np.ndarray]) -> dict[str, float]:
     planar error norm |eta_d - eta|_xy and the signed mean of the x error (DESIGN.md)."""
     e = rec["eta_d"][:, :2] - rec["eta"][:, :2]
     norm = np.hypot(e[:, 0], e[:, 1])
-    return {"mean_error_m": float(norm.mean()), "rms_error_m": float(math.sqrt(np.mean(norm**2))),
-            "signed_mean_x_error_m": float(e[:, 0].mean()), "max_error_m": float(norm.max()),
-            "max_abs_thrust_N": float(np.abs(rec["thrust"]).max()),
-            "saturated_fraction": float(np.mean(np.abs(rec["tau_request"] - rec["tau_applied"]).max(axis=1) > 1e-6))}
+    return {
+        "mean_error_m": float(norm.mean()),
+        "rms_error_m": float(math.sqrt(np.mean(norm**2))),
+        "signed_mean_x_error_m": float(e[:, 0].mean()),
+        "max_error_m": float(norm.max()),
+        "max_abs_thrust_N": float(np.abs(rec["thrust"]).max()),
+        "saturated_fraction": float(np.mean(np.abs(rec["tau_request"] - rec["tau_applied"]).max(axis=1) > 1e-6)),
+    }
 
 
 def lateral_line_metrics(rec: dict[str, np.ndarray]) -> dict[str, float]:
@@ -130,7 +161,10 @@ def lateral_line_metrics(rec: dict[str, np.ndarray]) -> dict[str, float]:
     Fh = rec["ll_wrench"][:, 1]
     err = F - Fh
     peak = float(np.abs(F).max())
-    return {"max_abs_error_N": float(np.abs(err).max()), "rms_error_N": float(math.sqrt(np.mean(err**2))),
-            "max_rel_error": float(np.abs(err).max() / peak) if peak > 0 else float("nan"),
-            "peak_force_N": peak,
-            "max_abs_yaw_error_Nm": float(np.abs(rec["true_wrench"][:, 5] - rec["ll_wrench"][:, 5]).max())}
+    return {
+        "max_abs_error_N": float(np.abs(err).max()),
+        "rms_error_N": float(math.sqrt(np.mean(err**2))),
+        "max_rel_error": float(np.abs(err).max() / peak) if peak > 0 else float("nan"),
+        "peak_force_N": peak,
+        "max_abs_yaw_error_Nm": float(np.abs(rec["true_wrench"][:, 5] - rec["ll_wrench"][:, 5]).max()),
+    }

@@ -1,5 +1,6 @@
 """Start the node graph as separate processes, exactly as `ros2 run` would (the installed
 executables of ros2_ws/install), record it, and stop every process again, also on Ctrl-C."""
+
 from __future__ import annotations
 
 import os
@@ -55,12 +56,21 @@ def ros_env(domain_id: int) -> dict[str, str]:
 @dataclass
 class Graph:
     """Processes of one run; a context manager that stops them all on exit."""
+
     domain_id: int
     log_dir: Path
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
 
-    def start(self, pkg: str, node: str, params: dict | None = None, params_files: list[Path] = (),
-              name: str | None = None, extra: list[str] = (), ros: bool = True) -> subprocess.Popen:
+    def start(
+        self,
+        pkg: str,
+        node: str,
+        params: dict | None = None,
+        params_files: list[Path] = (),
+        name: str | None = None,
+        extra: list[str] = (),
+        ros: bool = True,
+    ) -> subprocess.Popen:
         """Start an installed executable; ros=False for a plain program (no --ros-args)."""
         name = name or node
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -73,8 +83,9 @@ class Graph:
             cmd += ["--params-file", str(pf)]
         cmd += list(extra)
         log = open(self.log_dir / f"{name}.log", "wb")
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=ros_env(self.domain_id),
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, stdout=log, stderr=subprocess.STDOUT, env=ros_env(self.domain_id), start_new_session=True
+        )
         log.close()
         self.procs[name] = proc
         return proc
@@ -117,7 +128,7 @@ class Graph:
         for name in (order or []) + [n for n in self.procs if n not in (order or [])]:
             self.stop(name)
 
-    def __enter__(self) -> "Graph":
+    def __enter__(self) -> Graph:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -130,17 +141,38 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
         raise ValueError("graph runs take the scenario's vehicle from the YAML: no sensor/vehicle overrides")
     g, pd, tr = sc.controller.rise, sc.controller.pd, sc.trajectory
     common = {"vehicle_config": sc.vehicle_path or ""}
-    sim = dict(common, flow=sc.flow, control_period=sc.control_period, substeps=sc.substeps, seed=sc.seed,
-               duration=sc.duration, initial_state=[float(x) for x in sc.initial_state()],
-               n_sections=sc.n_sections, mode="lockstep")
+    sim = dict(
+        common,
+        flow=sc.flow,
+        control_period=sc.control_period,
+        substeps=sc.substeps,
+        seed=sc.seed,
+        duration=sc.duration,
+        initial_state=[float(x) for x in sc.initial_state()],
+        n_sections=sc.n_sections,
+        mode="lockstep",
+    )
     if sc.flow_params:
         sim[sc.flow] = {k: float(v) for k, v in sc.flow_params.items()}
-    ctrl = dict(common, controller=controller, control_period=sc.control_period, K_s=g.K_s, alpha=g.alpha,
-                beta=g.beta, Gamma=g.Gamma, pd_kp=[float(x) for x in pd.K_p], pd_kd=[float(x) for x in pd.K_d],
-                baseline_nominal_damping=sc.controller.baseline_nominal_damping,
-                nominal_speed=sc.controller.nominal_speed, trajectory_amplitude=tr.amplitude,
-                trajectory_half_period=tr.half_period, trajectory_heading=tr.heading, input_sync="exact",
-                pair_timeout=2.0, use_sim_time=True)
+    ctrl = dict(
+        common,
+        controller=controller,
+        control_period=sc.control_period,
+        K_s=g.K_s,
+        alpha=g.alpha,
+        beta=g.beta,
+        Gamma=g.Gamma,
+        pd_kp=[float(x) for x in pd.K_p],
+        pd_kd=[float(x) for x in pd.K_d],
+        baseline_nominal_damping=sc.controller.baseline_nominal_damping,
+        nominal_speed=sc.controller.nominal_speed,
+        trajectory_amplitude=tr.amplitude,
+        trajectory_half_period=tr.half_period,
+        trajectory_heading=tr.heading,
+        input_sync="exact",
+        pair_timeout=2.0,
+        use_sim_time=True,
+    )
     fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
     if not CONTROLLERS[controller].uses_lateral_line:
         # The fusion is only an observer here: the lockstep sim does not wait for it, so on a busy
@@ -152,13 +184,22 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
 def wait_for_list(controller: str) -> list[str]:
     """Graph readiness the sim waits for: every subscriber of the run matched, so nothing is lost."""
     ll = CONTROLLERS[controller].uses_lateral_line
-    return ["thrusters/command:1:2", "lateral_line/pressure:1:2", f"lateral_line/wrench:1:{2 if ll else 1}",
-            "lateral_line/wrench_with_covariance:1:1",
-            "odom:1:2", "sim/true_wrench:1:1", "control/wrench:1:1", "reference:1:1", "/clock:1:3"]
+    return [
+        "thrusters/command:1:2",
+        "lateral_line/pressure:1:2",
+        f"lateral_line/wrench:1:{2 if ll else 1}",
+        "lateral_line/wrench_with_covariance:1:1",
+        "odom:1:2",
+        "sim/true_wrench:1:1",
+        "control/wrench:1:1",
+        "reference:1:1",
+        "/clock:1:3",
+    ]
 
 
-def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int,
-              timeout: float = 1800.0, progress=None) -> Path:
+def run_graph(
+    controller: str, scenario: Scenario, out_dir: Path, domain_id: int, timeout: float = 1800.0, progress=None
+) -> Path:
     """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
@@ -166,17 +207,28 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
         raise FileExistsError(f"{bag} exists: choose another --out or remove it")
     params = scenario_params(scenario, controller)
     params["sim"]["wait_for"] = wait_for_list(controller)
-    params["sim"]["settle_time"] = 1.5   # graph discovery done; let DDS finish matching the endpoints
+    params["sim"]["settle_time"] = 1.5  # graph discovery done; let DDS finish matching the endpoints
     # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
     # list go on top of each node's parameters from the launch file.
-    desc = load_launch(share("ll_bringup", "launch/sim.launch.xml"),
-                       {"controller": controller, "record": str(bag), "duration": repr(float(scenario.duration)),
-                        "flow": scenario.flow})
-    overrides = {"sim_node": params["sim"], "fusion_node": params["fusion"], "controller_node": params["controller"],
-                 "recorder": {"topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                              "custom_data": [f"controller={controller}", f"duration={scenario.duration}",
-                                              f"flow={scenario.flow}"],
-                              "metadata_period": 0.2}}
+    desc = load_launch(
+        share("ll_bringup", "launch/sim.launch.xml"),
+        {
+            "controller": controller,
+            "record": str(bag),
+            "duration": repr(float(scenario.duration)),
+            "flow": scenario.flow,
+        },
+    )
+    overrides = {
+        "sim_node": params["sim"],
+        "fusion_node": params["fusion"],
+        "controller_node": params["controller"],
+        "recorder": {
+            "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+            "custom_data": [f"controller={controller}", f"duration={scenario.duration}", f"flow={scenario.flow}"],
+            "metadata_period": 0.2,
+        },
+    }
     with Graph(domain_id, out_dir / "logs") as g:
         for node in desc.nodes:
             g.start_node(node, overrides.get(node.name))
@@ -186,8 +238,10 @@ def run_graph(controller: str, scenario: Scenario, out_dir: Path, domain_id: int
         while sim.poll() is None:
             for name in ("recorder", "fusion_node", "controller_node"):
                 if not g.alive(name):
-                    raise RuntimeError(f"{name} exited early (code {g.procs[name].returncode}); "
-                                       f"see {out_dir / 'logs' / (name + '.log')}")
+                    raise RuntimeError(
+                        f"{name} exited early (code {g.procs[name].returncode}); "
+                        f"see {out_dir / 'logs' / (name + '.log')}"
+                    )
             if time.monotonic() - t0 > timeout:
                 raise TimeoutError(f"graph run of {controller} exceeded {timeout} s")
             if progress is not None and time.monotonic() - last > 5.0:

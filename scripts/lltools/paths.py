@@ -1,11 +1,21 @@
 """Make the packages' pure cores importable from a source checkout (no colcon install needed)."""
+
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-PACKAGES = ("ll_description", "ll_common", "ll_sensors", "ll_sim", "ll_fusion", "ll_control", "ll_recording", "ll_bringup")
+PACKAGES = (
+    "ll_description",
+    "ll_common",
+    "ll_sensors",
+    "ll_sim",
+    "ll_fusion",
+    "ll_control",
+    "ll_recording",
+    "ll_bringup",
+)
 
 
 def add_source_paths() -> None:

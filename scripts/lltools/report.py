@@ -1,5 +1,6 @@
 """summary.json, the table beside the letter's figures, and the plots of the letter's Fig. 4-6,
 from a run's time series (offline records or the recordings of the node graph)."""
+
 from __future__ import annotations
 
 import json
@@ -47,24 +48,31 @@ def table(summary: dict) -> str:
     rows = ["| quantity | letter | ours | ours / letter |", "|---|---|---|---|"]
     for name in [n for n in CONTROLLERS if n in summary["controllers"]]:
         c = summary["controllers"][name]
-        L = LETTER["controllers"].get(name)   # the letter ran three of the registered laws
+        L = LETTER["controllers"].get(name)  # the letter ran three of the registered laws
         for key, what in (("mean_error_m", "mean"), ("rms_error_m", "RMS")):
             theirs = f"{L[key] * 100:.1f}" if L else "-"
-            rows.append(f"| {name}: {what} position error (cm) | {theirs} | {c[key] * 100:.2f} | "
-                        f"{_ratio(c[key], L[key]) if L else '-'} |")
+            rows.append(
+                f"| {name}: {what} position error (cm) | {theirs} | {c[key] * 100:.2f} | "
+                f"{_ratio(c[key], L[key]) if L else '-'} |"
+            )
         rows.append(f"| {name}: signed mean x error (cm) | - | {c['signed_mean_x_error_m'] * 100:.2f} | - |")
     ll = summary["lateral_line"]
     L = LETTER["lateral_line"]
-    rows.append(f"| lateral line: max sway force error (N) | {L['max_abs_error_N']:.2f} | "
-                f"{ll['max_abs_error_N']:.3f} | {_ratio(ll['max_abs_error_N'], L['max_abs_error_N'])} |")
-    rows.append(f"| lateral line: max error / peak force (%) | {L['max_rel_error'] * 100:.1f} | "
-                f"{ll['max_rel_error'] * 100:.2f} | {_ratio(ll['max_rel_error'], L['max_rel_error'])} |")
+    rows.append(
+        f"| lateral line: max sway force error (N) | {L['max_abs_error_N']:.2f} | "
+        f"{ll['max_abs_error_N']:.3f} | {_ratio(ll['max_abs_error_N'], L['max_abs_error_N'])} |"
+    )
+    rows.append(
+        f"| lateral line: max error / peak force (%) | {L['max_rel_error'] * 100:.1f} | "
+        f"{ll['max_rel_error'] * 100:.2f} | {_ratio(ll['max_rel_error'], L['max_rel_error'])} |"
+    )
     rows.append(f"| lateral line: peak sway force (N) | ~15 (0.78 N / 5.2 %) | {ll['peak_force_N']:.1f} | - |")
     return "\n".join(rows)
 
 
 def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -> list[Path]:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -84,9 +92,19 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
         any_rec = next(iter(records.values()))
         ax.plot(any_rec["eta"][:, 0], any_rec["eta"][:, 1], "b-", lw=0.8, alpha=0.6, label="vehicle (rise_ll)")
         from ll_description.core.vehicle import load_vehicle
-        hull = load_vehicle()     # heading north: the hull lies along y
-        ax.add_patch(plt.Rectangle((-hull.radius, -0.5 * hull.length), hull.diameter, hull.length, fill=False, ec="k",
-                                   lw=1.2, label="hull at x = 0"))
+
+        hull = load_vehicle()  # heading north: the hull lies along y
+        ax.add_patch(
+            plt.Rectangle(
+                (-hull.radius, -0.5 * hull.length),
+                hull.diameter,
+                hull.length,
+                fill=False,
+                ec="k",
+                lw=1.2,
+                label="hull at x = 0",
+            )
+        )
         ax.set_xlabel("X (m)")
         ax.set_ylabel("Y (m)")
         ax.set_aspect("equal")
@@ -157,4 +175,3 @@ def within_factor(summary: dict, factor: float = 2.0) -> dict[str, bool]:
         ours = summary["lateral_line"][k]
         res[f"lateral_line.{k}"] = v / factor <= ours <= v * factor
     return res
-

@@ -1,9 +1,10 @@
 """scripts/report: the summary.json, table and plots of recorded runs, from the bags alone.
 
-    scripts/report BAG [BAG ...] --out DIR      one run per bag (controller from the bag's metadata)
-    scripts/report BAG --compare BAG2 --out DIR the wrench of BAG against BAG2 (e.g. a replayed
-                                                fusion variant), sample by sample
+scripts/report BAG [BAG ...] --out DIR      one run per bag (controller from the bag's metadata)
+scripts/report BAG --compare BAG2 --out DIR the wrench of BAG against BAG2 (e.g. a replayed
+                                            fusion variant), sample by sample
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,15 +28,21 @@ def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:
     if not common:
         raise ValueError(f"no common stamps on {topic} in {bag_a} and {bag_b}")
     d = np.array([wrench6(a[s]) for s in common]) - np.array([wrench6(b[s]) for s in common])
-    return {"topic": topic, "samples_a": len(a), "samples_b": len(b), "common": len(common),
-            "max_abs_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.abs(d).max(axis=0))},
-            "rms_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.sqrt((d**2).mean(axis=0)))},
-            "identical": bool(np.all(d == 0.0) and len(a) == len(b) == len(common))}
+    return {
+        "topic": topic,
+        "samples_a": len(a),
+        "samples_b": len(b),
+        "common": len(common),
+        "max_abs_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.abs(d).max(axis=0))},
+        "rms_diff": {k: float(v) for k, v in zip(("fx", "fy", "fz", "mx", "my", "mz"), np.sqrt((d**2).mean(axis=0)))},
+        "identical": bool(np.all(d == 0.0) and len(a) == len(b) == len(common)),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="scripts/report", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("bags", nargs="+", type=Path, help="rosbag2 directories")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--compare", type=Path, help="a second bag to compare the first with")

@@ -1,10 +1,11 @@
 """scripts/reproduce: the letter's experiment, its table and its plots.
 
-    scripts/reproduce --out DIR              the node graph (sim, fusion, controller, recorder as
-                                             separate processes, lockstep), each run recorded to
-                                             DIR/<controller>/bag/; the summary comes from the bags
-    scripts/reproduce --offline --out DIR    the cores in one Python loop (no ROS)
+scripts/reproduce --out DIR              the node graph (sim, fusion, controller, recorder as
+                                         separate processes, lockstep), each run recorded to
+                                         DIR/<controller>/bag/; the summary comes from the bags
+scripts/reproduce --offline --out DIR    the cores in one Python loop (no ROS)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,6 +31,7 @@ from ll_sim.core.flow import FLOWS, make_flow
 def _progress(name: str):
     def report(k: int, n: int) -> None:
         print(f"  {name}: {100 * k / n:5.1f} % ({k}/{n} steps)", flush=True)
+
     return report
 
 
@@ -45,17 +47,26 @@ def _offline_job(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/reproduce", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="scripts/reproduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--out", type=Path, default=Path("results"), help="output directory (default: results)")
     ap.add_argument("--offline", action="store_true", help="run the cores in one Python loop instead of the node graph")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (default 60)")
-    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated subset of " + ", ".join(CONTROLLERS))
-    ap.add_argument("--flow", default="double_gyre", choices=list(FLOWS), help="background flow (default: the letter's double gyre)")
+    ap.add_argument(
+        "--controllers", default=",".join(CONTROLLERS), help="comma-separated subset of " + ", ".join(CONTROLLERS)
+    )
+    ap.add_argument(
+        "--flow", default="double_gyre", choices=list(FLOWS), help="background flow (default: the letter's double gyre)"
+    )
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
-    ap.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "42") or 42),
-                    help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or 42); discovery stays on localhost")
+    ap.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID", "42") or 42),
+        help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or 42); discovery stays on localhost",
+    )
     args = ap.parse_args(argv)
     names = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLERS]
@@ -83,14 +94,23 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _interrupt)
         for name in names:
             t0 = time.perf_counter()
-            bag = run_graph(name, scenario, out / name, args.domain_id,
-                            progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True))
+            bag = run_graph(
+                name,
+                scenario,
+                out / name,
+                args.domain_id,
+                progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
+            )
             wall[name] = time.perf_counter() - t0
             records[name] = records_from_bag(bag)
-            print(f"  {name}: recorded {bag} in {wall[name]:.1f} s ({args.duration / wall[name]:.1f}x real time)",
-                  flush=True)
-    summary = summarize({n: records[n] for n in names},
-                        meta={"mode": "offline" if args.offline else "graph", "duration_s": args.duration, "wall_s": wall})
+            print(
+                f"  {name}: recorded {bag} in {wall[name]:.1f} s ({args.duration / wall[name]:.1f}x real time)",
+                flush=True,
+            )
+    summary = summarize(
+        {n: records[n] for n in names},
+        meta={"mode": "offline" if args.offline else "graph", "duration_s": args.duration, "wall_s": wall},
+    )
     if not args.no_study:
         vs = variants(scenario)
         print(f"reproduce: assumption study, {len(vs)} runs", flush=True)
@@ -105,8 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     figs = plots(records, out, flow=make_flow(scenario.flow, **scenario.flow_params))
     text = table(summary)
     if "study" in summary:
-        text += "\n\nAssumption study (each row changes one thing; default = the table above):\n\n" + \
-            study_table(summary["study"], summary)
+        text += "\n\nAssumption study (each row changes one thing; default = the table above):\n\n" + study_table(
+            summary["study"], summary
+        )
     (out / "table.md").write_text(text + "\n")
     print("\n" + text + "\n")
     print(f"reproduce: wrote {out / 'summary.json'}, {out / 'table.md'}, " + ", ".join(str(p) for p in figs))

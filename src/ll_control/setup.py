@@ -4,7 +4,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_control"
-NODES = ['controller_node = ll_control.nodes.controller_node:main']
+NODES = ["controller_node = ll_control.nodes.controller_node:main"]
 
 setup(
     name=PACKAGE,

@@ -11,7 +11,7 @@ NODES = []
 # that built the workspace (a venv with pip's ROS 2 wheels) on AMENT_PREFIX_PATH and PATH, so that
 # ament_index finds sensor_msgs & co. next to our packages. Empty on a ROS machine (no venv).
 Path("hook").mkdir(exist_ok=True)
-_env = Path(sys.executable).parent.parent      # the venv of the Python that builds
+_env = Path(sys.executable).parent.parent  # the venv of the Python that builds
 _lines = []
 if (_env / "pyvenv.cfg").is_file():
     _lines = [f"prepend-non-duplicate;AMENT_PREFIX_PATH;{_env}", f"prepend-non-duplicate;PATH;{_env}/bin"]

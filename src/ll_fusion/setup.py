@@ -4,7 +4,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_fusion"
-NODES = ['fusion_node = ll_fusion.nodes.fusion_node:main']
+NODES = ["fusion_node = ll_fusion.nodes.fusion_node:main"]
 
 setup(
     name=PACKAGE,

@@ -4,7 +4,11 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_recording"
-NODES = ['recorder = ll_recording.nodes.recorder:main', 'recover_bag = ll_recording.nodes.recover_bag:main', 'replay = ll_recording.nodes.replay:main']
+NODES = [
+    "recorder = ll_recording.nodes.recorder:main",
+    "recover_bag = ll_recording.nodes.recover_bag:main",
+    "replay = ll_recording.nodes.replay:main",
+]
 
 setup(
     name=PACKAGE,

@@ -4,7 +4,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_sensors"
-NODES = ['module_driver = ll_sensors.nodes.module_driver:main']
+NODES = ["module_driver = ll_sensors.nodes.module_driver:main"]
 
 setup(
     name=PACKAGE,

@@ -4,7 +4,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_sim"
-NODES = ['sim_node = ll_sim.nodes.sim_node:main', 'module_emulator = ll_sim.nodes.module_emulator:main']
+NODES = ["sim_node = ll_sim.nodes.sim_node:main", "module_emulator = ll_sim.nodes.module_emulator:main"]
 
 setup(
     name=PACKAGE,

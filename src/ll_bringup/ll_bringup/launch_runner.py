@@ -7,6 +7,7 @@ Each node is its package's installed executable with the arguments ros2 launch g
 (--ros-args -r __node:= -r __ns:= --params-file ... -p name:=value). Ctrl-C (SIGINT) or SIGTERM is
 passed on to every node, then SIGTERM and SIGKILL after a grace period; a node with
 on_exit="shutdown" ends the launch when it exits. Exit code: 0, or the first failing node's."""
+
 from __future__ import annotations
 
 import os
@@ -21,7 +22,7 @@ from ll_description.core.share import package_share
 
 
 def executable(node: NodeSpec) -> Path:
-    share = package_share(node.pkg)                # <prefix>/share/<pkg>
+    share = package_share(node.pkg)  # <prefix>/share/<pkg>
     exe = share.parent.parent / "lib" / node.pkg / node.exec
     if not exe.is_file():
         raise LaunchError(f"no executable '{node.exec}' in package '{node.pkg}' ({exe})")
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     rc = 0
     while not stopping:
         done = [(n, p) for n, p in procs if p.poll() is not None]
-        for n, p in done:
+        for _, p in done:
             if p.returncode not in (0, None) and rc == 0:
                 rc = p.returncode
         if any(n.on_exit == "shutdown" for n, _ in done) or len(done) == len(procs):
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + grace
         while any(p.poll() is None for p in alive) and time.monotonic() < end:
             time.sleep(0.02)
-    for n, p in procs:
+    for _, p in procs:
         if p.returncode not in (0, None) and rc == 0 and not stopping:
             rc = p.returncode
     return rc

@@ -6,6 +6,7 @@ Supported, with the meaning `ros2 launch` gives them: <launch>, <arg name defaul
 <param from> and <remap from to>; substitutions $(var NAME), $(find-pkg-share PKG),
 $(env NAME [DEFAULT]) and $(eval EXPR). Anything else is refused with its line, so a file that runs
 here runs unchanged under `ros2 launch`. Pure: the standard library, PyYAML and ll_description."""
+
 from __future__ import annotations
 
 import math
@@ -30,9 +31,9 @@ class NodeSpec:
     exec: str
     name: str
     namespace: str = "/"
-    params: list = field(default_factory=list)      # in order: Path (a params file) or dict (name -> value)
-    remaps: list = field(default_factory=list)      # (from, to)
-    on_exit: str = ""                               # 'shutdown': the launch ends when this node exits
+    params: list = field(default_factory=list)  # in order: Path (a params file) or dict (name -> value)
+    remaps: list = field(default_factory=list)  # (from, to)
+    on_exit: str = ""  # 'shutdown': the launch ends when this node exits
 
     @property
     def param_names(self) -> list[str]:
@@ -44,7 +45,10 @@ class NodeSpec:
         for p in self.params:
             if isinstance(p, dict):
                 for k, v in p.items():
-                    out += ["-p", f"{k}:={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}"]
+                    out += [
+                        "-p",
+                        f"{k}:={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}",
+                    ]
             else:
                 out += ["--params-file", str(p)]
         for a, b in self.remaps:
@@ -55,16 +59,21 @@ class NodeSpec:
 @dataclass
 class LaunchDescription:
     path: Path
-    args: dict[str, dict]                 # name -> {default, description}
+    args: dict[str, dict]  # name -> {default, description}
     nodes: list[NodeSpec]
-    used_vars: set[str]                   # every $(var NAME) the file uses
-    files: list[Path]                     # every file a <param from> names
+    used_vars: set[str]  # every $(var NAME) the file uses
+    files: list[Path]  # every file a <param from> names
 
 
-_ALLOWED = {"launch": set(), "arg": {"name", "default", "description"}, "group": {"scoped", "if", "unless"},
-            "push-ros-namespace": {"namespace"}, "remap": {"from", "to"},
-            "node": {"pkg", "exec", "name", "namespace", "on_exit", "if", "unless", "output"},
-            "param": {"name", "value", "value-sep", "from"}}
+_ALLOWED = {
+    "launch": set(),
+    "arg": {"name", "default", "description"},
+    "group": {"scoped", "if", "unless"},
+    "push-ros-namespace": {"namespace"},
+    "remap": {"from", "to"},
+    "node": {"pkg", "exec", "name", "namespace", "on_exit", "if", "unless", "output"},
+    "param": {"name", "value", "value-sep", "from"},
+}
 
 
 class _Context:
@@ -210,10 +219,17 @@ def load_launch(path: str | Path, arguments: dict[str, str] | None = None) -> La
             elif el.tag == "node":
                 if not _condition(el, ctx):
                     continue
-                sub = lambda a: _parse(el.attrib[a], 0, ctx, "")[0]  # noqa: E731
-                node = NodeSpec(sub("pkg"), sub("exec"), sub("name") if "name" in el.attrib else sub("exec"),
-                                _join(ns, sub("namespace")) if "namespace" in el.attrib else ns,
-                                on_exit=sub("on_exit") if "on_exit" in el.attrib else "")
+
+                def sub(attr: str, el: ET.Element = el) -> str:
+                    return _parse(el.attrib[attr], 0, ctx, "")[0]
+
+                node = NodeSpec(
+                    sub("pkg"),
+                    sub("exec"),
+                    sub("name") if "name" in el.attrib else sub("exec"),
+                    _join(ns, sub("namespace")) if "namespace" in el.attrib else ns,
+                    on_exit=sub("on_exit") if "on_exit" in el.attrib else "",
+                )
                 for child in el:
                     check(child)
                     if child.tag == "param" and "from" in child.attrib:
@@ -229,8 +245,9 @@ def load_launch(path: str | Path, arguments: dict[str, str] | None = None) -> La
                         else:
                             node.params.append({child.attrib["name"]: value})
                     elif child.tag == "remap":
-                        node.remaps.append((_parse(child.attrib["from"], 0, ctx, "")[0],
-                                            _parse(child.attrib["to"], 0, ctx, "")[0]))
+                        node.remaps.append(
+                            (_parse(child.attrib["from"], 0, ctx, "")[0], _parse(child.attrib["to"], 0, ctx, "")[0])
+                        )
                     else:
                         raise LaunchError(f"{path}: <{child.tag}> inside <node> is not supported")
                 nodes.append(node)

@@ -1,6 +1,7 @@
 """What the thin rclpy nodes of every package share: declared and validated parameters, time
 conversions, QoS, /diagnostics and the main() wrapper (clean exit on Ctrl-C and on bad parameters).
 Not a core: this module imports rclpy."""
+
 from __future__ import annotations
 
 import math
@@ -28,13 +29,25 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 # Data topics: reliable, so that a lockstep run or a replay loses nothing. Deep: a reliable writer
 # keeps only `depth` samples for a slow reader, and an observer that the lockstep does not wait for
 # (the fusion in a baseline run, the recorder) can fall a few seconds behind on a busy machine.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+DATA_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 # /clock as deep as the data: the recorder is one of its readers and must not lose a tick.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+DIAG_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 class ParameterError(ValueError):
@@ -46,10 +59,10 @@ class Param:
     name: str
     default: Any
     description: str
-    lo: float | None = None          # inclusive bounds for numbers (each element of an array)
+    lo: float | None = None  # inclusive bounds for numbers (each element of an array)
     hi: float | None = None
     choices: Sequence[str] | None = None
-    length: int | None = None        # exact length of an array
+    length: int | None = None  # exact length of an array
     read_only: bool = True
 
     def constraint(self) -> str:
@@ -57,7 +70,9 @@ class Param:
         if self.choices:
             parts.append("one of: " + ", ".join(self.choices))
         if self.lo is not None or self.hi is not None:
-            parts.append(f"range [{self.lo if self.lo is not None else '-inf'}, {self.hi if self.hi is not None else 'inf'}]")
+            parts.append(
+                f"range [{self.lo if self.lo is not None else '-inf'}, {self.hi if self.hi is not None else 'inf'}]"
+            )
         if self.length is not None:
             parts.append(f"{self.length} values")
         return "; ".join(parts)
@@ -85,14 +100,25 @@ def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
     out = {}
     for p in specs:
         c = p.constraint()
-        d = ParameterDescriptor(description=p.description + (f" ({c})" if c else ""), read_only=p.read_only,
-                                additional_constraints=c)
+        d = ParameterDescriptor(
+            description=p.description + (f" ({c})" if c else ""), read_only=p.read_only, additional_constraints=c
+        )
         if isinstance(p.default, float) and (p.lo is not None or p.hi is not None):
-            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo if p.lo is not None else -1e308),
-                                                         to_value=float(p.hi if p.hi is not None else 1e308), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(p.lo if p.lo is not None else -1e308),
+                    to_value=float(p.hi if p.hi is not None else 1e308),
+                    step=0.0,
+                )
+            ]
         elif isinstance(p.default, int) and not isinstance(p.default, bool) and (p.lo is not None or p.hi is not None):
-            d.integer_range = [IntegerRange(from_value=int(p.lo if p.lo is not None else -(2**62)),
-                                            to_value=int(p.hi if p.hi is not None else 2**62), step=1)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=int(p.lo if p.lo is not None else -(2**62)),
+                    to_value=int(p.hi if p.hi is not None else 2**62),
+                    step=1,
+                )
+            ]
         try:
             value = node.declare_parameter(p.name, p.default, d).value
         except Exception as exc:  # rclpy raises several exception types for a bad override
@@ -104,12 +130,15 @@ def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
     return SimpleNamespace(**out)
 
 
-VEHICLE_CONFIG = Param("vehicle_config", "", "vehicle YAML; empty: the installed share/ll_description/config/cephalobot.yaml")
+VEHICLE_CONFIG = Param(
+    "vehicle_config", "", "vehicle YAML; empty: the installed share/ll_description/config/cephalobot.yaml"
+)
 
 
 def vehicle_from_param(path: str):
     """The vehicle of the `vehicle_config` parameter, or a ParameterError naming the problem."""
     from ll_description.core.vehicle import VehicleConfigError, load_vehicle
+
     try:
         return load_vehicle(path or None)
     except VehicleConfigError as exc:
@@ -182,9 +211,11 @@ def make_executor():
     """The single-threaded executor. LL_EXECUTOR=events tries rclpy's experimental EventsExecutor,
     which is faster per hop but here spun without delivering callbacks (README, "Known issues")."""
     import os
+
     if os.environ.get("LL_EXECUTOR", "single") == "events":
         try:
             from rclpy.experimental import EventsExecutor
+
             return EventsExecutor()
         except Exception:  # pragma: no cover - older rclpy
             pass
@@ -237,24 +268,24 @@ def _shutdown(node: Node | None) -> None:
                 step()
                 break
             except KeyboardInterrupt:
-                continue                     # a signal before the ignore took hold: do the step again
-            except Exception as exc:         # e.g. a context already invalid: nothing left to release
+                continue  # a signal before the ignore took hold: do the step again
+            except Exception as exc:  # e.g. a context already invalid: nothing left to release
                 print(f"[WARN] shutdown: {getattr(step, '__name__', step)}: {exc}", file=sys.stderr, flush=True)
                 break
-    _ignore_further_signals()                # rclpy's shutdown restores the previous handlers
+    _ignore_further_signals()  # rclpy's shutdown restores the previous handlers
 
 
 def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C,
     SIGTERM or the end of its job, and shut down cleanly: exit 0 on one or two SIGINTs or a SIGTERM,
     without a traceback. Exit code 2 for invalid parameters."""
-    signal.signal(signal.SIGTERM, _raise_interrupt)   # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
     node = None
     rc = 0
     try:
         try:
             rclpy.init(args=args)
-        except Exception as exc:   # e.g. an unreadable --params-file: rcl refuses to start
+        except Exception as exc:  # e.g. an unreadable --params-file: rcl refuses to start
             print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
         try:

@@ -6,6 +6,7 @@ chunks, so a recording whose writer is killed keeps every chunk written so far; 
 `recover_bag` command) rewrites such a file with its summary and a true metadata.yaml.
 Not a core (it does I/O with the mcap, rosbags and yaml libraries); it imports no rclpy.
 """
+
 from __future__ import annotations
 
 import os
@@ -17,12 +18,18 @@ import yaml
 from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
 
-ROSBAG2_VERSION = 9   # Jazzy
+ROSBAG2_VERSION = 9  # Jazzy
 # Types whose CDR payload starts with a builtin_interfaces/Time (a std_msgs/Header or Clock.clock).
 STAMPED_FIRST = {
-    "rosgraph_msgs/msg/Clock", "sensor_msgs/msg/PointCloud2", "nav_msgs/msg/Odometry",
-    "geometry_msgs/msg/WrenchStamped", "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray",
-    "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TwistStamped", "std_msgs/msg/Header",
+    "rosgraph_msgs/msg/Clock",
+    "sensor_msgs/msg/PointCloud2",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/WrenchStamped",
+    "sensor_msgs/msg/JointState",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/TwistStamped",
+    "std_msgs/msg/Header",
     "geometry_msgs/msg/AccelWithCovarianceStamped",
 }
 
@@ -47,6 +54,7 @@ def message_definition(msgtype: str) -> tuple[str, str]:
     global _TYPESTORE
     if _TYPESTORE is None:
         from rosbags.typesys import Stores, get_typestore
+
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
     try:
         return _TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0], _TYPESTORE.hash_rihs01(msgtype)
@@ -56,9 +64,19 @@ def message_definition(msgtype: str) -> tuple[str, str]:
 
 def default_qos() -> list[dict]:
     inf = {"sec": 9223372036, "nsec": 854775807}
-    return [{"history": "keep_last", "depth": 1000, "reliability": "reliable", "durability": "volatile",
-             "deadline": dict(inf), "lifespan": dict(inf), "liveliness": "automatic",
-             "liveliness_lease_duration": dict(inf), "avoid_ros_namespace_conventions": False}]
+    return [
+        {
+            "history": "keep_last",
+            "depth": 1000,
+            "reliability": "reliable",
+            "durability": "volatile",
+            "deadline": dict(inf),
+            "lifespan": dict(inf),
+            "liveliness": "automatic",
+            "liveliness_lease_duration": dict(inf),
+            "avoid_ros_namespace_conventions": False,
+        }
+    ]
 
 
 @dataclass
@@ -74,6 +92,7 @@ class _Topic:
 @dataclass
 class BagWriter:
     """Write serialized (CDR) messages to `directory`/ (must not exist, or be empty)."""
+
     directory: Path
     chunk_size: int = 256 * 1024
     compression: str = "zstd"
@@ -108,19 +127,28 @@ class BagWriter:
         text, type_hash = message_definition(msgtype)
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._writer.register_schema(
-                name=msgtype, encoding="ros2msg" if text else "", data=text.encode())
+                name=msgtype, encoding="ros2msg" if text else "", data=text.encode()
+            )
         qos = qos or default_qos()
-        cid = self._writer.register_channel(topic=name, message_encoding="cdr", schema_id=self._schemas[msgtype],
-                                            metadata={"offered_qos_profiles": yaml.safe_dump(qos, sort_keys=False)})
+        cid = self._writer.register_channel(
+            topic=name,
+            message_encoding="cdr",
+            schema_id=self._schemas[msgtype],
+            metadata={"offered_qos_profiles": yaml.safe_dump(qos, sort_keys=False)},
+        )
         self.topics[name] = _Topic(name, msgtype, cid, qos, type_hash)
 
     def write(self, name: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         t = self.topics[name]
-        self._writer.add_message(channel_id=t.channel_id, log_time=int(log_time_ns), data=bytes(data),
-                                 publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
-                                 sequence=t.count)
+        self._writer.add_message(
+            channel_id=t.channel_id,
+            log_time=int(log_time_ns),
+            data=bytes(data),
+            publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
+            sequence=t.count,
+        )
         pos = self._file.tell()
-        if pos != self._pos:      # the writer emitted a chunk: hand it to the OS now
+        if pos != self._pos:  # the writer emitted a chunk: hand it to the OS now
             self._file.flush()
             self._pos = pos
         t.count += 1
@@ -132,9 +160,14 @@ class BagWriter:
         return sum(t.count for t in self.topics.values())
 
     def write_metadata(self) -> None:
-        write_metadata(self.directory, self.mcap_path.name,
-                       [(t.name, t.msgtype, t.qos, t.type_hash, t.count) for t in self.topics.values()],
-                       self.t_min or 0, (self.t_max or 0) - (self.t_min or 0), self.custom_data)
+        write_metadata(
+            self.directory,
+            self.mcap_path.name,
+            [(t.name, t.msgtype, t.qos, t.type_hash, t.count) for t in self.topics.values()],
+            self.t_min or 0,
+            (self.t_max or 0) - (self.t_min or 0),
+            self.custom_data,
+        )
 
     def close(self) -> None:
         if self.closed:
@@ -145,8 +178,14 @@ class BagWriter:
         self.write_metadata()
 
 
-def write_metadata(directory: Path, mcap_name: str, topics: list[tuple[str, str, list, str, int]],
-                   start_ns: int, duration_ns: int, custom_data: dict[str, str] | None = None) -> None:
+def write_metadata(
+    directory: Path,
+    mcap_name: str,
+    topics: list[tuple[str, str, list, str, int]],
+    start_ns: int,
+    duration_ns: int,
+    custom_data: dict[str, str] | None = None,
+) -> None:
     count = sum(t[4] for t in topics)
     info = {
         "version": ROSBAG2_VERSION,
@@ -155,14 +194,29 @@ def write_metadata(directory: Path, mcap_name: str, topics: list[tuple[str, str,
         "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
         "message_count": int(count),
         "topics_with_message_count": [
-            {"topic_metadata": {"name": n, "type": ty, "serialization_format": "cdr", "offered_qos_profiles": q,
-                                "type_description_hash": h}, "message_count": int(c)}
-            for n, ty, q, h, c in topics],
+            {
+                "topic_metadata": {
+                    "name": n,
+                    "type": ty,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": q,
+                    "type_description_hash": h,
+                },
+                "message_count": int(c),
+            }
+            for n, ty, q, h, c in topics
+        ],
         "compression_format": "",
         "compression_mode": "",
         "relative_file_paths": [mcap_name],
-        "files": [{"path": mcap_name, "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
-                   "duration": {"nanoseconds": int(duration_ns)}, "message_count": int(count)}],
+        "files": [
+            {
+                "path": mcap_name,
+                "starting_time": {"nanoseconds_since_epoch": int(start_ns)},
+                "duration": {"nanoseconds": int(duration_ns)},
+                "message_count": int(count),
+            }
+        ],
         "custom_data": dict(custom_data or {}),
         "ros_distro": "jazzy",
     }
@@ -196,7 +250,7 @@ def iter_raw(bag: Path) -> Iterator[tuple[str, str, int, bytes]]:
         try:
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 yield channel.topic, schema.name if schema else "", message.log_time, message.data
-        except Exception:   # end of a truncated file: stop at the last complete chunk
+        except Exception:  # end of a truncated file: stop at the last complete chunk
             return
 
 

@@ -1,5 +1,6 @@
 """lateral_line/pressure as a sensor_msgs/PointCloud2 (the layout of ll_sensors.core.cloud), for
 the sim node, the module driver and the tools. Not a core: imports ROS messages."""
+
 from __future__ import annotations
 
 import numpy as np

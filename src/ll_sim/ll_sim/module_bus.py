@@ -2,6 +2,7 @@
 wire format (ll_sensors.core.wire), made from the sensor model or from a recorded bag, with faults
 on request. The driver opens `link` (a symlink to the current pty), so a vanishing port and its
 return can be emulated too. Not a ROS node: it needs no graph."""
+
 from __future__ import annotations
 
 import itertools
@@ -21,11 +22,12 @@ from ll_sensors.core.wire import encode
 @dataclass
 class Faults:
     """Every n-th frame (0: never)."""
+
     bad_crc: int = 0
     truncate: int = 0
     duplicate: int = 0
     reorder: int = 0
-    noise: int = 0          # random bytes before the frame
+    noise: int = 0  # random bytes before the frame
     dead: tuple[int, ...] = ()  # channels flagged invalid in every frame
     vanish_at: float = -1.0  # seconds after the start: the port disappears ...
     vanish_for: float = 0.0  # ... for this long
@@ -34,7 +36,7 @@ class Faults:
 class BusEmulator:
     def __init__(self, link: Path, faults: Faults | None = None, seed: int = 0, wall_clock: bool = False) -> None:
         self.link = Path(link)
-        self.wall_clock = wall_clock   # stamp frames with time.time() at writing instead of the source's time
+        self.wall_clock = wall_clock  # stamp frames with time.time() at writing instead of the source's time
         self.faults = faults or Faults()
         self.rng = np.random.default_rng(seed)
         self.master = self.slave = -1
@@ -90,7 +92,7 @@ class BusEmulator:
                 n = os.write(self.master, view)
                 view = view[n:]
             except BlockingIOError:
-                time.sleep(0.001)   # the reader is slow: the pty buffer is full
+                time.sleep(0.001)  # the reader is slow: the pty buffer is full
 
     def frames(self, samples: Iterable[tuple[int, np.ndarray, np.ndarray]]) -> Iterator[bytes]:
         """Wire bytes for (t_us, raw counts, invalid) samples, faults applied; one chunk per sample."""
@@ -111,7 +113,7 @@ class BusEmulator:
             if f.truncate and k % f.truncate == 0:
                 frame = frame[: len(frame) // 2]
             if f.reorder and k % f.reorder == 0 and held is None:
-                held = frame          # sent after the next one
+                held = frame  # sent after the next one
                 yield chunk
                 continue
             chunk += frame
@@ -133,7 +135,7 @@ class BusEmulator:
             due = t0 + i * period
             while time.monotonic() < due:
                 time.sleep(min(0.001, max(0.0, due - time.monotonic())))
-            chunk = next(gen, None)       # made now, so a wall-clock stamp is the writing time
+            chunk = next(gen, None)  # made now, so a wall-clock stamp is the writing time
             if chunk is None:
                 break
             now = time.monotonic() - t0
@@ -150,8 +152,11 @@ class BusEmulator:
         return self.sent
 
 
-def samples_from_readings(times_ns: np.ndarray, readings: np.ndarray, cal: Calibration,
-                          ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+def samples_from_readings(
+    times_ns: np.ndarray,
+    readings: np.ndarray,
+    cal: Calibration,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """(t_us, counts, invalid) from vehicle-order readings in Pa (NaN = invalid)."""
     for t, r in zip(times_ns, readings):
         bad = ~np.isfinite(r)

@@ -7,6 +7,7 @@ ones (e.g. never both VRTs of a pair pushing against each other) and leaves a fe
 about 1e-8 N. scipy.optimize.lsq_linear solves the same problem; it is the test oracle, not the
 runtime solver, because it costs ~35x more per call (scripts/bench prints both).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -15,14 +16,20 @@ import numpy as np
 
 
 class Allocation(NamedTuple):
-    thrust: np.ndarray     # (n,) N
-    achieved: np.ndarray   # (3,) B @ thrust
-    saturated: bool        # some thruster at a limit while the wrench is not met
+    thrust: np.ndarray  # (n,) N
+    achieved: np.ndarray  # (3,) B @ thrust
+    saturated: bool  # some thruster at a limit while the wrench is not met
 
 
 class ThrusterAllocator:
-    def __init__(self, B: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                 weights: np.ndarray | None = None, regularization: float = 1e-9) -> None:
+    def __init__(
+        self,
+        B: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        weights: np.ndarray | None = None,
+        regularization: float = 1e-9,
+    ) -> None:
         self.B = np.asarray(B, dtype=float)
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
@@ -91,7 +98,7 @@ class ThrusterAllocator:
             target[at != 0] = u[at != 0]
             step = target - u
             ratio, block = 1.0, -1
-            for i in np.flatnonzero(at == 0):   # longest feasible step towards target
+            for i in np.flatnonzero(at == 0):  # longest feasible step towards target
                 if target[i] < lo[i]:
                     r = (lo[i] - u[i]) / step[i]
                 elif target[i] > hi[i]:

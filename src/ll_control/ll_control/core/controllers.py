@@ -19,6 +19,7 @@ The nodes, the graph runner, the report, the bench and the study iterate it.
 Y is the regression matrix evaluated on the desired trajectory (nu_d = J(psi_d)^T eta_d_dot and its
 derivative), as in RISE-based AUV control [12]: it needs no measured acceleration.
 """
+
 from __future__ import annotations
 
 import math
@@ -32,6 +33,7 @@ from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
+
 
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
@@ -57,17 +59,19 @@ def baseline_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     theta = BASELINE_PARAMETERS; C_A with the letter's C(nu) and the vehicle's own velocity."""
     u, v, r = nu
     ud, vd, rd = nu_dot
-    return np.array([
-        [ud - v * r, 0.0, ud, -v * r, 0.0, u, 0.0, 0.0, abs(u) * u, 0.0, 0.0],
-        [vd + u * r, 0.0, u * r, vd, 0.0, 0.0, v, 0.0, 0.0, abs(v) * v, 0.0],
-        [0.0, rd, -u * v, u * v, rd, 0.0, 0.0, r, 0.0, 0.0, abs(r) * r],
-    ])
+    return np.array(
+        [
+            [ud - v * r, 0.0, ud, -v * r, 0.0, u, 0.0, 0.0, abs(u) * u, 0.0, 0.0],
+            [vd + u * r, 0.0, u * r, vd, 0.0, 0.0, v, 0.0, 0.0, abs(v) * v, 0.0],
+            [0.0, rd, -u * v, u * v, rd, 0.0, 0.0, r, 0.0, 0.0, abs(r) * r],
+        ]
+    )
 
 
 class ControlOutput(NamedTuple):
-    tau: np.ndarray          # (3,) requested body wrench [X, Y, N]
-    eta_tilde: np.ndarray    # (3,) tracking error
-    s: np.ndarray            # (3,) filtered error (zeros for PD)
+    tau: np.ndarray  # (3,) requested body wrench [X, Y, N]
+    eta_tilde: np.ndarray  # (3,) tracking error
+    s: np.ndarray  # (3,) filtered error (zeros for PD)
 
 
 def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,10 +103,11 @@ class RiseController:
     name = "rise"
     title = "RISE"
     uses_lateral_line = True
-    parameter_names: tuple[str, ...] = ()     # names of theta's entries (for a hand-over between laws)
+    parameter_names: tuple[str, ...] = ()  # names of theta's entries (for a hand-over between laws)
 
-    def __init__(self, dt: float, gains: RiseGains,
-                 regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray) -> None:
+    def __init__(
+        self, dt: float, gains: RiseGains, regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray
+    ) -> None:
         if not dt > 0:
             raise ValueError(f"control period must be > 0 s, got {dt}")
         gains.validate()
@@ -110,8 +115,7 @@ class RiseController:
         self.theta = np.array(theta0, dtype=float)
         self.integral = np.zeros(3)
 
-    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
-               tau_ll: np.ndarray | None) -> ControlOutput:
+    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
         g = self.gains
         e, e_dot = tracking_error(ref, eta, nu)
         s = e_dot + g.alpha * e
@@ -133,6 +137,7 @@ class PdGains:
     """The gains of [39] are not known here. Default: critically damped at a closed-loop natural
     frequency of 0.5 rad/s on the rigid body (K_p = M_RB w^2, K_d = 2 M_RB w), a station keeper's
     bandwidth; see pd_gains_for_bandwidth and the README study of how the result moves with w."""
+
     K_p: tuple[float, float, float] = (4.0, 4.0, 0.5675)
     K_d: tuple[float, float, float] = (16.0, 16.0, 2.27)
 
@@ -153,6 +158,7 @@ def pd_gains_for_bandwidth(vehicle: Vehicle, omega_n: float, zeta: float = 1.0) 
 
 class PdController:
     """tau_c = J^T (K_p eta_tilde + K_d eta_tilde_dot) [- tau_ll]: no state to hand over."""
+
     name = "pd"
     title = "PD"
     uses_lateral_line = False
@@ -162,8 +168,7 @@ class PdController:
         gains.validate()
         self.K_p, self.K_d = np.array(gains.K_p), np.array(gains.K_d)
 
-    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray,
-               tau_ll: np.ndarray | None) -> ControlOutput:
+    def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
         e, e_dot = tracking_error(ref, eta, nu)
         tau = J(float(eta[2])).T @ (self.K_p * e + self.K_d * e_dot)
         if self.uses_lateral_line:
@@ -177,7 +182,7 @@ class PdController:
 class ControllerSettings:
     rise: RiseGains = field(default_factory=RiseGains)
     pd: PdGains = field(default_factory=PdGains)
-    nominal_speed: float = math.pi / 10   # m/s, where the baseline's a-priori drag is linearised (peak of eta_d)
+    nominal_speed: float = math.pi / 10  # m/s, where the baseline's a-priori drag is linearised (peak of eta_d)
     baseline_nominal_damping: bool = True  # False: the baseline's damping estimates start at zero
 
 
@@ -194,30 +199,36 @@ def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:
 
 class RiseLateralLine(RiseController):
     """rise_ll: eq. 7-9; Y theta learns the rigid body's inertia and Coriolis terms, theta = [m, I_z]."""
+
     name = "rise_ll"
     title = "(a) RISE + lateral line"
     uses_lateral_line = True
     parameter_names = ("m", "I_z")
 
     @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "RiseLateralLine":
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> RiseLateralLine:
         return cls(dt, settings.rise, rigid_body_regressor, np.array([vehicle.mass, vehicle.inertia_z]))
 
 
 class RiseBaseline(RiseController):
     """rise_baseline: the same law without the lateral line; theta also adapts added mass and
     linear and quadratic damping (eq. 3)."""
+
     name = "rise_baseline"
     title = "(b) baseline RISE"
     uses_lateral_line = False
     parameter_names = BASELINE_PARAMETERS
 
     @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "RiseBaseline":
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> RiseBaseline:
         # Initial estimates: the letter's inertia and added mass ([43]), no linear damping, and the
         # quadratic damping of the textbook drag models: the best a-priori model short of a lateral line.
-        theta0 = np.concatenate([[vehicle.mass, vehicle.inertia_z, vehicle.X_udot, vehicle.Y_vdot, vehicle.N_rdot,
-                                  0.0, 0.0, 0.0], nominal_damping(vehicle, settings.nominal_speed)])
+        theta0 = np.concatenate(
+            [
+                [vehicle.mass, vehicle.inertia_z, vehicle.X_udot, vehicle.Y_vdot, vehicle.N_rdot, 0.0, 0.0, 0.0],
+                nominal_damping(vehicle, settings.nominal_speed),
+            ]
+        )
         if not settings.baseline_nominal_damping:
             theta0[8:] = 0.0
         return cls(dt, settings.rise, baseline_regressor, theta0)
@@ -225,24 +236,26 @@ class RiseBaseline(RiseController):
 
 class PdLateralLine(PdController):
     """pd_ll: PD feedback with the lateral line's wrench cancelled, as in [39]."""
+
     name = "pd_ll"
     title = "(c) PD + lateral line"
     uses_lateral_line = True
 
     @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "PdLateralLine":
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdLateralLine:
         return cls(settings.pd)
 
 
 class PdOnly(PdController):
     """pd: the same PD feedback without the lateral line, the corner the letter leaves out: how
     much of pd_ll's result is the lateral line's."""
+
     name = "pd"
     title = "(d) PD, no lateral line"
     uses_lateral_line = False
 
     @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> "PdOnly":
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdOnly:
         return cls(settings.pd)
 
 
@@ -250,8 +263,9 @@ class PdOnly(PdController):
 CONTROLLERS: dict[str, type] = {c.name: c for c in (RiseLateralLine, RiseBaseline, PdLateralLine, PdOnly)}
 
 
-def make_controller(name: str, vehicle: Vehicle, dt: float,
-                    settings: ControllerSettings | None = None) -> RiseController | PdController:
+def make_controller(
+    name: str, vehicle: Vehicle, dt: float, settings: ControllerSettings | None = None
+) -> RiseController | PdController:
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller '{name}' (expected one of {', '.join(CONTROLLERS)})")
     return CONTROLLERS[name].build(vehicle, dt, settings or ControllerSettings())

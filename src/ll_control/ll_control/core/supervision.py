@@ -12,6 +12,7 @@ which wrench and by which law (pure: no ROS; the controller node converts messag
 - Stamps: an odom sample not after the last one answered is dropped; pending samples older than
   the last answer are forgotten; at most max_pending of each kind wait for their partner.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,14 +25,14 @@ import numpy as np
 from .controllers import ControlOutput
 from .trajectory import Reference
 
-FALLBACK_LAW = "rise_baseline"   # the law that runs while the lateral line is stale
+FALLBACK_LAW = "rise_baseline"  # the law that runs while the lateral line is stale
 
 
 @dataclass
 class SupervisorConfig:
-    input_sync: str = "exact"      # 'exact' | 'latest'
-    wrench_timeout: float = 0.1    # s of stamp time
-    pair_timeout: float = 0.5      # s of wall time
+    input_sync: str = "exact"  # 'exact' | 'latest'
+    wrench_timeout: float = 0.1  # s of stamp time
+    pair_timeout: float = 0.5  # s of wall time
     max_pending: int = 100
 
     def validate(self) -> None:
@@ -46,11 +47,12 @@ class SupervisorConfig:
 
 class Step(NamedTuple):
     """One answered odom sample: what the node publishes."""
+
     t_ns: int
-    payload: Any           # the caller's odom object (e.g. the message, for its stamp)
+    payload: Any  # the caller's odom object (e.g. the message, for its stamp)
     ref: Reference
     out: ControlOutput
-    fallback: bool         # answered by the fallback law
+    fallback: bool  # answered by the fallback law
 
 
 def hand_over(src, dst) -> None:
@@ -64,18 +66,18 @@ def hand_over(src, dst) -> None:
 
 @dataclass
 class Supervisor:
-    law: Any                                   # the configured control law
+    law: Any  # the configured control law
     trajectory: Callable[[float], Reference]
-    fallback: Any | None = None                # the law for stale lateral-line data; None: no command then
+    fallback: Any | None = None  # the law for stale lateral-line data; None: no command then
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
     counters: Counter = field(default_factory=Counter)
-    log: list = field(default_factory=list)    # (level, text): 'warning' | 'info' | 'error'
+    log: list = field(default_factory=list)  # (level, text): 'warning' | 'info' | 'error'
 
     def __post_init__(self) -> None:
         self.config.validate()
         self.uses_ll = bool(self.law.uses_lateral_line)
         self.in_fallback = False
-        self.outage_from = -1                   # stamp of the last wrench before the outage
+        self.outage_from = -1  # stamp of the last wrench before the outage
         self.last_ns: int | None = None
         self.odom: dict[int, tuple[np.ndarray, np.ndarray, Any]] = {}
         self.pending_since: dict[int, float] = {}
@@ -108,21 +110,23 @@ class Supervisor:
         """An odom sample (eta in odom, nu in base_link) stamped t_ns, received at wall time now."""
         if self.last_ns is not None and t_ns <= self.last_ns:
             self.counters["out_of_order_odom"] += 1
-            self.log.append(("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {self.last_ns * 1e-9:.3f} s: dropped"))
+            self.log.append(
+                ("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {self.last_ns * 1e-9:.3f} s: dropped")
+            )
             return []
         if not self.uses_ll:
             return self._answer(t_ns, eta, nu, payload, None)
         lw = self.latest_wrench
         stale = lw is None or (t_ns - lw[0]) * 1e-9 > self.config.wrench_timeout
         if self.in_fallback and (lw is None or lw[0] <= self.outage_from):
-            stale = True    # nothing new since the outage began: do not wait for a pair again
+            stale = True  # nothing new since the outage began: do not wait for a pair again
         if self.config.input_sync == "latest":
             return self._answer(t_ns, eta, nu, payload, None if stale else lw[1])
         steps = []
         if t_ns in self.wrench:
             steps = self._answer(t_ns, eta, nu, payload, self.wrench.pop(t_ns))
         elif stale and self.in_fallback:
-            steps = self._answer(t_ns, eta, nu, payload, None)   # already on the fallback law: do not wait again
+            steps = self._answer(t_ns, eta, nu, payload, None)  # already on the fallback law: do not wait again
         else:
             self.odom[t_ns] = (eta, nu, payload)
             self.pending_since[t_ns] = now

@@ -1,4 +1,5 @@
 """Reference trajectories eta_d(t) = [x_d, y_d, psi_d] in odom with two time derivatives."""
+
 from __future__ import annotations
 
 import math
@@ -9,7 +10,7 @@ import numpy as np
 
 
 class Reference(NamedTuple):
-    eta: np.ndarray       # [x, y, psi]
+    eta: np.ndarray  # [x, y, psi]
     eta_dot: np.ndarray
     eta_ddot: np.ndarray
 
@@ -18,6 +19,7 @@ class Reference(NamedTuple):
 class SineSway:
     """The letter's eta_d = [A sin(pi t / T), 0, psi_d] with A = 1 m, T = 10 s, psi_d = pi/2 (Sec. IV-B):
     heading north while moving east-west, so the motion is pure sway and so is the flow's push."""
+
     amplitude: float = 1.0
     half_period: float = 10.0
     heading: float = math.pi / 2
@@ -31,6 +33,8 @@ class SineSway:
     def __call__(self, t: float) -> Reference:
         w = math.pi / self.half_period
         a = self.amplitude
-        return Reference(np.array([a * math.sin(w * t), 0.0, self.heading]),
-                         np.array([a * w * math.cos(w * t), 0.0, 0.0]),
-                         np.array([-a * w * w * math.sin(w * t), 0.0, 0.0]))
+        return Reference(
+            np.array([a * math.sin(w * t), 0.0, self.heading]),
+            np.array([a * w * math.cos(w * t), 0.0, 0.0]),
+            np.array([-a * w * w * math.sin(w * t), 0.0, 0.0]),
+        )

@@ -11,6 +11,7 @@ invalid, a lateral-line law hands over to the baseline RISE law (no lateral line
 /diagnostics, and takes the lateral-line law back with the first fresh wrench. The two RISE laws
 hand their integral term over at each switch, so the command does not jump.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,13 +26,33 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ll_control.core.allocation import ThrusterAllocator
-from ll_control.core.controllers import (CONTROLLERS, ControllerSettings, PdGains, RiseGains, desired_body_velocity,
-                                         make_controller)
+from ll_control.core.controllers import (
+    CONTROLLERS,
+    ControllerSettings,
+    PdGains,
+    RiseGains,
+    desired_body_velocity,
+    make_controller,
+)
 from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
 from ll_control.core.trajectory import SineSway
 from ll_description.core.frames import quaternion_to_yaw
-from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for,
-                                 odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
+from ll_common.ros_util import (
+    DATA_QOS,
+    ERROR,
+    OK,
+    VEHICLE_CONFIG,
+    WARN,
+    declare,
+    Diagnostics,
+    main_for,
+    odometry_msg,
+    Param,
+    ParameterError,
+    stamp_ns,
+    vehicle_from_param,
+    wrench_msg,
+)
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -41,18 +62,31 @@ PARAMS = [
     Param("alpha", 1.0, "RISE filtered-error gain alpha (s = e_dot + alpha e)", lo=1e-6, hi=1e6),
     Param("beta", 1.0, "RISE sign gain beta (eq. 8)", lo=0.0, hi=1e6),
     Param("Gamma", 1.0, "adaptation gain Gamma (eq. 9)", lo=0.0, hi=1e6),
-    Param("pd_kp", list(PdGains().K_p), "PD proportional gains [x, y, psi] (N/m, N/m, N m/rad)", lo=0.0, hi=1e6, length=3),
+    Param(
+        "pd_kp", list(PdGains().K_p), "PD proportional gains [x, y, psi] (N/m, N/m, N m/rad)", lo=0.0, hi=1e6, length=3
+    ),
     Param("pd_kd", list(PdGains().K_d), "PD derivative gains [x, y, psi]", lo=0.0, hi=1e6, length=3),
     Param("baseline_nominal_damping", True, "baseline: start the quadratic damping estimates at the textbook drag"),
     Param("nominal_speed", math.pi / 10, "baseline: speed for the a-priori drag coefficient [m/s]", lo=1e-3, hi=10.0),
     Param("trajectory_amplitude", 1.0, "eta_d = [A sin(pi t / T), 0, heading]: A [m]", lo=0.0, hi=1e4),
     Param("trajectory_half_period", 10.0, "T [s]", lo=1e-3, hi=1e6),
     Param("trajectory_heading", math.pi / 2, "heading psi_d [rad]", lo=-math.pi, hi=math.pi),
-    Param("input_sync", "exact", "exact: pair odom and wrench by stamp; latest: newest wrench within wrench_timeout",
-          choices=("exact", "latest")),
-    Param("wrench_timeout", 0.1, "a wrench older than this (odom stamp minus wrench stamp) is stale [s]", lo=0.0, hi=60.0),
-    Param("pair_timeout", 0.5, "exact: wall seconds an odom sample waits for its wrench before the fallback law runs",
-          lo=0.0, hi=60.0),
+    Param(
+        "input_sync",
+        "exact",
+        "exact: pair odom and wrench by stamp; latest: newest wrench within wrench_timeout",
+        choices=("exact", "latest"),
+    ),
+    Param(
+        "wrench_timeout", 0.1, "a wrench older than this (odom stamp minus wrench stamp) is stale [s]", lo=0.0, hi=60.0
+    ),
+    Param(
+        "pair_timeout",
+        0.5,
+        "exact: wall seconds an odom sample waits for its wrench before the fallback law runs",
+        lo=0.0,
+        hi=60.0,
+    ),
     Param("fallback", True, "a lateral-line law falls back to the baseline RISE law on stale lateral-line data"),
     Param("max_pending", 100, "exact: samples kept while waiting for their partner", lo=1, hi=100000),
     Param("odom_frame", "odom", "frame of the reference pose"),
@@ -66,15 +100,25 @@ class ControllerNode(Node):
         self.diag = Diagnostics(self)
         p = self.p = declare(self, PARAMS)
         self.vehicle = vehicle_from_param(p.vehicle_config)
-        settings = ControllerSettings(rise=RiseGains(p.K_s, p.alpha, p.beta, p.Gamma),
-                                      pd=PdGains(tuple(p.pd_kp), tuple(p.pd_kd)),
-                                      nominal_speed=p.nominal_speed, baseline_nominal_damping=p.baseline_nominal_damping)
+        settings = ControllerSettings(
+            rise=RiseGains(p.K_s, p.alpha, p.beta, p.Gamma),
+            pd=PdGains(tuple(p.pd_kp), tuple(p.pd_kd)),
+            nominal_speed=p.nominal_speed,
+            baseline_nominal_damping=p.baseline_nominal_damping,
+        )
         try:
             law = make_controller(p.controller, self.vehicle, p.control_period, settings)
-            backup = (make_controller(FALLBACK_LAW, self.vehicle, p.control_period, settings)
-                      if law.uses_lateral_line and p.fallback else None)
-            self.sup = Supervisor(law, SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading),
-                                  backup, SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending))
+            backup = (
+                make_controller(FALLBACK_LAW, self.vehicle, p.control_period, settings)
+                if law.uses_lateral_line and p.fallback
+                else None
+            )
+            self.sup = Supervisor(
+                law,
+                SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading),
+                backup,
+                SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending),
+            )
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.alloc = ThrusterAllocator(self.vehicle.thruster_matrix(), *self.vehicle.thruster_limits())
@@ -86,15 +130,20 @@ class ControllerNode(Node):
         if law.uses_lateral_line:
             self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
             if backup is not None and p.input_sync == "exact":
-                self.create_timer(0.02, lambda: self.publish(self.sup.tick(time.monotonic())),
-                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self.create_timer(
+                    0.02,
+                    lambda: self.publish(self.sup.tick(time.monotonic())),
+                    clock=Clock(clock_type=ClockType.STEADY_TIME),
+                )
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
         f, m = msg.wrench.force, msg.wrench.torque
         if msg.header.frame_id != self.p.base_frame:
             self.sup.counters["invalid_wrenches"] += 1
-            self.diag.set(WARN, f"lateral_line/wrench refused: frame '{msg.header.frame_id}' is not '{self.p.base_frame}'")
+            self.diag.set(
+                WARN, f"lateral_line/wrench refused: frame '{msg.header.frame_id}' is not '{self.p.base_frame}'"
+            )
             return self.publish([])
         before = self.sup.counters["invalid_wrenches"]
         steps = self.sup.on_wrench(stamp_ns(msg.header.stamp), np.array([f.x, f.y, m.z]))
@@ -113,8 +162,9 @@ class ControllerNode(Node):
         """Allocate and publish each answered sample; the supervisor's counters and log lines go
         to /diagnostics and the log."""
         for level, text in self.sup.log:
-            {"warning": self.get_logger().warning, "info": self.get_logger().info,
-             "error": self.get_logger().error}[level](text)
+            {"warning": self.get_logger().warning, "info": self.get_logger().info, "error": self.get_logger().error}[
+                level
+            ](text)
             if level != "info":
                 self.diag.set(WARN if level == "warning" else ERROR, text)
         self.sup.log.clear()
@@ -130,16 +180,25 @@ class ControllerNode(Node):
             self.pub_cmd.publish(cmd)
             X, Y, N = st.out.tau
             self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N)))
-            self.pub_ref.publish(odometry_msg(stamp, self.p.odom_frame, self.p.base_frame, st.ref.eta,
-                                              desired_body_velocity(st.ref)[0], st.payload.pose.pose.position.z))
+            self.pub_ref.publish(
+                odometry_msg(
+                    stamp,
+                    self.p.odom_frame,
+                    self.p.base_frame,
+                    st.ref.eta,
+                    desired_body_velocity(st.ref)[0],
+                    st.payload.pose.pose.position.z,
+                )
+            )
             self.diag.count("commands")
             if a.saturated:
                 self.diag.count("saturated")
             if st.fallback:
                 self.diag.set(WARN, "lateral line stale: baseline RISE law (fallback)", stamp=stamp)
             else:
-                self.diag.set(OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated",
-                              stamp=stamp)
+                self.diag.set(
+                    OK if not a.saturated else WARN, "ok" if not a.saturated else "thrusters saturated", stamp=stamp
+                )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -6,6 +6,7 @@ nu, with psi counter-clockwise from odom x. Both are right-handed in the plane w
 towards y, so eq. 1-9 hold unchanged; only the out-of-plane axes (z up, not down) differ from
 Fossen's NED/FRD, which matters for heave and pitch (see ll_fusion.core.fusion).
 """
+
 from __future__ import annotations
 
 import math

@@ -2,6 +2,7 @@
 "Assumptions"): White's cross-flow drag law, the hull's drag constants and the variance of one
 lateral-line reading. The sim integrates them, the baseline controller linearises them, the sensor
 model and the module driver report them."""
+
 from __future__ import annotations
 
 import math

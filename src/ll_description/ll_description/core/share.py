@@ -2,12 +2,13 @@
 
 The colcon install on AMENT_PREFIX_PATH wins; in a source checkout (tests, offline scripts) the
 file next to the package's sources (src/<pkg>/<relative>) is used."""
+
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parents[3]   # src/ of a source checkout
+SRC = Path(__file__).resolve().parents[3]  # src/ of a source checkout
 
 
 def share_file(package: str, relative: str) -> Path:

@@ -2,6 +2,7 @@
 
 Everything is SI. See ``config/cephalobot.yaml`` for the frames and the meaning of each value.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,19 +26,19 @@ class VehicleConfigError(ValueError):
 @dataclass(frozen=True)
 class Thruster:
     name: str
-    position: tuple[float, float]   # point of action in base_link [m]
+    position: tuple[float, float]  # point of action in base_link [m]
     direction: tuple[float, float]  # unit force direction in base_link
-    min: float                      # [N]
-    max: float                      # [N]
+    min: float  # [N]
+    max: float  # [N]
 
 
 @dataclass(frozen=True)
 class SensorSpec:
-    full_scale: float   # [Pa]
-    resolution: float   # [Pa]
-    noise_std: float    # [Pa]
-    bias_std: float     # [Pa]
-    rate: float         # [Hz]
+    full_scale: float  # [Pa]
+    resolution: float  # [Pa]
+    noise_std: float  # [Pa]
+    bias_std: float  # [Pa]
+    rate: float  # [Hz]
 
 
 @dataclass(frozen=True)
@@ -56,11 +57,11 @@ class Vehicle:
     nu_water: float
     g: float
     p_atm: float
-    module_ids: np.ndarray        # (18,) uint16
-    module_x: np.ndarray          # (18,) axial station [m]
-    module_azimuth: np.ndarray    # (18,) [rad]
+    module_ids: np.ndarray  # (18,) uint16
+    module_x: np.ndarray  # (18,) axial station [m]
+    module_azimuth: np.ndarray  # (18,) [rad]
     reference_x: float
-    reference_azimuth: float      # [rad]
+    reference_azimuth: float  # [rad]
     sensor: SensorSpec
     thrusters: tuple[Thruster, ...]
     source: str = field(default="", compare=False)
@@ -76,13 +77,11 @@ class Vehicle:
     def port_positions(self) -> np.ndarray:
         """(n, 3) port positions in base_link [m]: x, R cos(alpha), R sin(alpha)."""
         r = self.radius
-        return np.column_stack([self.module_x, r * np.cos(self.module_azimuth),
-                                r * np.sin(self.module_azimuth)])
+        return np.column_stack([self.module_x, r * np.cos(self.module_azimuth), r * np.sin(self.module_azimuth)])
 
     def reference_position(self) -> np.ndarray:
         r = self.radius
-        return np.array([self.reference_x, r * math.cos(self.reference_azimuth),
-                         r * math.sin(self.reference_azimuth)])
+        return np.array([self.reference_x, r * math.cos(self.reference_azimuth), r * math.sin(self.reference_azimuth)])
 
     @property
     def thruster_names(self) -> list[str]:
@@ -115,8 +114,7 @@ def _get(tree: Mapping[str, Any], dotted: str) -> Any:
     return node
 
 
-def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True,
-            nonnegative: bool = False) -> float:
+def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True, nonnegative: bool = False) -> float:
     raw = _get(tree, dotted)
     if isinstance(raw, bool) or not isinstance(raw, (int, float)):
         raise VehicleConfigError(f"vehicle config: '{dotted}' must be a number, got {raw!r}")
@@ -148,11 +146,16 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
     ids, xs, azs = [], [], []
     for key in sorted(modules, key=lambda k: int(k)):
         val = modules[key]
-        if (not isinstance(val, (list, tuple)) or len(val) != 2
-                or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in val)):
+        if (
+            not isinstance(val, (list, tuple))
+            or len(val) != 2
+            or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in val)
+        ):
             raise VehicleConfigError(f"vehicle config: module {key} must be [x_m, azimuth_deg], got {val!r}")
         if abs(val[0]) > 0.5 * length:
-            raise VehicleConfigError(f"vehicle config: module {key} x={val[0]} lies off the hull (|x| > L/2 = {0.5 * length:.4f})")
+            raise VehicleConfigError(
+                f"vehicle config: module {key} x={val[0]} lies off the hull (|x| > L/2 = {0.5 * length:.4f})"
+            )
         ids.append(int(key))
         xs.append(float(val[0]))
         azs.append(math.radians(float(val[1])))
@@ -181,8 +184,11 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
         pos = _get(sub, "t.position")
         direction = _get(sub, "t.direction")
         for label, vec in (("position", pos), ("direction", direction)):
-            if (not isinstance(vec, (list, tuple)) or len(vec) != 2
-                    or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vec)):
+            if (
+                not isinstance(vec, (list, tuple))
+                or len(vec) != 2
+                or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vec)
+            ):
                 raise VehicleConfigError(f"vehicle config: thruster '{name}' {label} must be [x, y]")
         norm = math.hypot(*direction)
         if abs(norm - 1.0) > 1e-6:
@@ -191,8 +197,9 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
         hi = _number(sub, "t.max")
         if lo >= hi:
             raise VehicleConfigError(f"vehicle config: thruster '{name}' needs min < max, got {lo} >= {hi}")
-        thrusters.append(Thruster(name, (float(pos[0]), float(pos[1])),
-                                  (float(direction[0]), float(direction[1])), lo, hi))
+        thrusters.append(
+            Thruster(name, (float(pos[0]), float(pos[1])), (float(direction[0]), float(direction[1])), lo, hi)
+        )
     if len({t.name for t in thrusters}) != len(thrusters):
         raise VehicleConfigError("vehicle config: thruster names must be distinct")
 

@@ -17,6 +17,7 @@
 Every step is linear in the readings, so the whole estimate is wrench = W (p - p_hydrostatic), with W
 built once per set of valid modules; its covariance is W diag(var) W^T.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,17 +40,24 @@ class InsufficientModules(ValueError):
 
 @dataclass(frozen=True)
 class FusionResult:
-    wrench: np.ndarray      # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
+    wrench: np.ndarray  # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
     covariance: np.ndarray  # (6, 6); inf on the diagonal where a component is not observed (Fx, Mx)
-    n_valid: int            # modules used
-    degree: int             # degree of the a1(x) fit actually used
+    n_valid: int  # modules used
+    degree: int  # degree of the a1(x) fit actually used
 
 
 def _fourier_columns(alpha: np.ndarray) -> tuple[np.ndarray, list[str]]:
     """Fourier basis at the given azimuths, as many independent columns as there are ports."""
     names = ["a0", "a1", "b1", "a2", "b2", "a3", "b3"]
-    funcs = [np.ones_like(alpha), np.cos(alpha), np.sin(alpha), np.cos(2 * alpha), np.sin(2 * alpha),
-             np.cos(3 * alpha), np.sin(3 * alpha)]
+    funcs = [
+        np.ones_like(alpha),
+        np.cos(alpha),
+        np.sin(alpha),
+        np.cos(2 * alpha),
+        np.sin(2 * alpha),
+        np.cos(3 * alpha),
+        np.sin(3 * alpha),
+    ]
     cols: list[np.ndarray] = []
     keep: list[str] = []
     for name, f in zip(names, funcs):
@@ -75,7 +83,7 @@ class LateralLineFusion:
         self.hydrostatic = vehicle.rho * vehicle.g * (ref[2] - ports[:, 2])
         xs = vehicle.module_x
         order = np.argsort(xs, kind="stable")
-        self._stations: list[np.ndarray] = []   # module indices per axial station, fore to aft sorted by x
+        self._stations: list[np.ndarray] = []  # module indices per axial station, fore to aft sorted by x
         for i in order:
             if self._stations and abs(xs[self._stations[-1][0]] - xs[i]) < _STATION_TOL:
                 self._stations[-1] = np.append(self._stations[-1], i)
@@ -90,7 +98,7 @@ class LateralLineFusion:
         v = self.vehicle
         ports, ref = v.port_positions(), v.reference_position()
         cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        up = np.array([-sp, sr * cp, cr * cp])   # world z expressed in base_link (ZYX, yaw-free)
+        up = np.array([-sp, sr * cp, cr * cp])  # world z expressed in base_link (ZYX, yaw-free)
         return v.rho * v.g * ((ref - ports) @ up)
 
     def weights(self, valid: np.ndarray | None = None) -> tuple[np.ndarray, int]:
@@ -118,7 +126,8 @@ class LateralLineFusion:
         if len(a1_x) < 2:
             raise InsufficientModules(
                 f"only {len(a1_x)} axial station(s) observe the sway mode a1 with the valid modules "
-                f"{[int(v.module_ids[i]) for i in range(self.n) if mask[i]]}; at least 2 are needed")
+                f"{[int(v.module_ids[i]) for i in range(self.n) if mask[i]]}; at least 2 are needed"
+            )
         half = 0.5 * v.length
         if self.axial_fit == "linear":
             # [39]: a straight line through the ring stations (the two best-observed stations).
@@ -148,16 +157,21 @@ class LateralLineFusion:
     def _axial_functionals(xs: np.ndarray, degree: int, half: float) -> tuple[np.ndarray, np.ndarray]:
         """Row vectors g, h with int a(x) dx = g @ a_s and int x a(x) dx = h @ a_s over [-L/2, L/2],
         where a_s are the values at stations xs and a(x) is their least-squares polynomial."""
-        s = xs / half                                   # scaled station, in [-1, 1]
-        V = np.vander(s, degree + 1, increasing=True)   # a(x) = sum c_k s^k
-        fit = np.linalg.pinv(V)                         # c = fit @ a_s
+        s = xs / half  # scaled station, in [-1, 1]
+        V = np.vander(s, degree + 1, increasing=True)  # a(x) = sum c_k s^k
+        fit = np.linalg.pinv(V)  # c = fit @ a_s
         k = np.arange(degree + 1)
-        mom0 = np.where(k % 2 == 0, 2.0 / (k + 1), 0.0)     # int_{-1}^{1} s^k ds
-        mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)     # int_{-1}^{1} s^(k+1) ds
+        mom0 = np.where(k % 2 == 0, 2.0 / (k + 1), 0.0)  # int_{-1}^{1} s^k ds
+        mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)  # int_{-1}^{1} s^(k+1) ds
         return half * (mom0 @ fit), half * half * (mom1 @ fit)
 
-    def estimate(self, readings: np.ndarray, valid: np.ndarray | None = None,
-                 variance: np.ndarray | None = None, hydrostatic: np.ndarray | None = None) -> FusionResult:
+    def estimate(
+        self,
+        readings: np.ndarray,
+        valid: np.ndarray | None = None,
+        variance: np.ndarray | None = None,
+        hydrostatic: np.ndarray | None = None,
+    ) -> FusionResult:
         """Wrench from one sample of all modules. Invalid modules (valid False) are left out; their
         readings may be NaN. Raises ValueError naming what is wrong with the input."""
         p = np.asarray(readings, dtype=float)
@@ -178,13 +192,13 @@ class LateralLineFusion:
         head = self.hydrostatic if hydrostatic is None else hydrostatic
         wrench = W @ (p - head)
         if variance is None:
-            var = np.full(self.n, self.vehicle.sensor.noise_std ** 2)
+            var = np.full(self.n, self.vehicle.sensor.noise_std**2)
         else:
             var = np.asarray(variance, dtype=float)
             if var.shape != (self.n,):
                 raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
             var = np.where(np.isfinite(var) if mask is None else mask & np.isfinite(var), var, 0.0)
         cov = (W * var) @ W.T
-        for i in (0, 3):   # surge force and roll moment: not sensed by a cylinder's pressure
+        for i in (0, 3):  # surge force and roll moment: not sensed by a cylinder's pressure
             cov[i, i] = _UNOBSERVED
         return FusionResult(wrench, cov, used, degree)

@@ -6,6 +6,7 @@ the vehicle YAML, a stale stamp, too few valid modules) is dropped with a log li
 diagnostic; a module whose reading is NaN, missing or flagged invalid is left out of the fit.
 Nothing non-finite is ever published.
 """
+
 from __future__ import annotations
 
 import sys
@@ -17,18 +18,39 @@ from sensor_msgs.msg import PointCloud2
 
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import CloudError, match_modules, unpack_msg
-from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, Param,
-                                 stamp_ns, vehicle_from_param, wrench_msg)
+from ll_common.ros_util import (
+    DATA_QOS,
+    ERROR,
+    OK,
+    VEHICLE_CONFIG,
+    WARN,
+    declare,
+    Diagnostics,
+    main_for,
+    Param,
+    stamp_ns,
+    vehicle_from_param,
+    wrench_msg,
+)
 
 PARAMS = [
     VEHICLE_CONFIG,
-    Param("axial_fit", "quadratic", "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)",
-          choices=tuple(AXIAL_FITS)),
+    Param(
+        "axial_fit",
+        "quadratic",
+        "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)",
+        choices=tuple(AXIAL_FITS),
+    ),
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds must be in, and of the wrench"),
-    Param("unobserved_variance", 1e6, "variance published for components the lateral line does not sense (surge, roll)",
-          lo=0.0, hi=1e300),
+    Param(
+        "unobserved_variance",
+        1e6,
+        "variance published for components the lateral line does not sense (surge, roll)",
+        lo=0.0,
+        hi=1e300,
+    ),
 ]
 
 
@@ -43,7 +65,9 @@ class FusionNode(Node):
         self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", DATA_QOS)
         # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
         # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
-        self.pub_cov = self.create_publisher(AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", DATA_QOS)
+        self.pub_cov = self.create_publisher(
+            AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", DATA_QOS
+        )
         self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
         self.last_ns: int | None = None
         self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
@@ -62,8 +86,9 @@ class FusionNode(Node):
             if age > self.p.max_age:
                 return self.refuse(f"stale: {age:.3f} s old (max_age {self.p.max_age} s)", "stale")
         if self.last_ns is not None and t_ns <= self.last_ns:
-            return self.refuse(f"stamp {t_ns * 1e-9:.3f} s is not after the last one ({self.last_ns * 1e-9:.3f} s)",
-                               "out_of_order")
+            return self.refuse(
+                f"stamp {t_ns * 1e-9:.3f} s is not after the last one ({self.last_ns * 1e-9:.3f} s)", "out_of_order"
+            )
         try:
             c = unpack_msg(msg)
             readings, variance, valid = match_modules(c, self.vehicle.module_ids, self.ports, self.p.position_tolerance)
@@ -71,23 +96,34 @@ class FusionNode(Node):
             return self.refuse(str(exc), "invalid_clouds")
         n_bad = int((~valid).sum())
         try:
-            res = self.fusion.estimate(readings, valid=None if n_bad == 0 else valid,
-                                       variance=np.where(np.isfinite(variance), variance, self.vehicle.sensor.noise_std**2))
+            res = self.fusion.estimate(
+                readings,
+                valid=None if n_bad == 0 else valid,
+                variance=np.where(np.isfinite(variance), variance, self.vehicle.sensor.noise_std**2),
+            )
         except InsufficientModules as exc:
             return self.refuse(str(exc), "insufficient_modules", ERROR)
-        if not np.all(np.isfinite(res.wrench)):   # cannot happen with finite valid readings; never publish NaN
+        if not np.all(np.isfinite(res.wrench)):  # cannot happen with finite valid readings; never publish NaN
             return self.refuse("non-finite estimate", "non_finite", ERROR)
         self.last_ns = t_ns
         w = wrench_msg(msg.header.stamp, self.p.base_frame, res.wrench)
         self.pub.publish(w)
         c = AccelWithCovarianceStamped()
         c.header = w.header
-        c.accel.accel.linear.x, c.accel.accel.linear.y, c.accel.accel.linear.z = w.wrench.force.x, w.wrench.force.y, w.wrench.force.z
-        c.accel.accel.angular.x, c.accel.accel.angular.y, c.accel.accel.angular.z = (w.wrench.torque.x, w.wrench.torque.y,
-                                                                                     w.wrench.torque.z)
+        c.accel.accel.linear.x, c.accel.accel.linear.y, c.accel.accel.linear.z = (
+            w.wrench.force.x,
+            w.wrench.force.y,
+            w.wrench.force.z,
+        )
+        c.accel.accel.angular.x, c.accel.accel.angular.y, c.accel.accel.angular.z = (
+            w.wrench.torque.x,
+            w.wrench.torque.y,
+            w.wrench.torque.z,
+        )
         cov = np.where(np.isfinite(res.covariance), res.covariance, 0.0)
-        cov[np.diag_indices(6)] = np.where(np.isfinite(np.diag(res.covariance)), np.diag(res.covariance),
-                                           self.p.unobserved_variance)
+        cov[np.diag_indices(6)] = np.where(
+            np.isfinite(np.diag(res.covariance)), np.diag(res.covariance), self.p.unobserved_variance
+        )
         c.accel.covariance = [float(x) for x in cov.ravel()]
         self.pub_cov.publish(c)
         self.diag.count("samples")

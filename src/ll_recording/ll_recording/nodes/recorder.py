@@ -5,6 +5,7 @@ that starts with a stamp (Header or Clock) is that stamp, so a sim-time run is r
 timeline; other messages get the node's clock. Killed, the bag keeps every written chunk
 (`recover_bag` mends it); stopped with Ctrl-C it is closed properly.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -19,8 +20,12 @@ from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, dec
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),
-    Param("topics", [""], "topics to record as 'name' or 'name:pkg/msg/Type' (typed ones are subscribed at once); "
-          "empty: every topic discovered"),
+    Param(
+        "topics",
+        [""],
+        "topics to record as 'name' or 'name:pkg/msg/Type' (typed ones are subscribed at once); "
+        "empty: every topic discovered",
+    ),
     Param("exclude", ["/rosout", "/parameter_events"], "topics never recorded"),
     Param("discovery_period", 0.2, "how often to look for new topics [s, wall]", lo=0.01, hi=60.0),
     Param("chunk_size", 262144, "MCAP chunk size [bytes]: what a killed recorder can lose at most", lo=1024, hi=2**30),
@@ -40,10 +45,18 @@ def qos_dict(q) -> dict:
     def dur(d):
         ns = d.nanoseconds
         return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-    return {"history": q.history.name.lower(), "depth": q.depth, "reliability": q.reliability.name.lower(),
-            "durability": q.durability.name.lower(), "deadline": dur(q.deadline), "lifespan": dur(q.lifespan),
-            "liveliness": q.liveliness.name.lower(), "liveliness_lease_duration": dur(q.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions}
+
+    return {
+        "history": q.history.name.lower(),
+        "depth": q.depth,
+        "reliability": q.reliability.name.lower(),
+        "durability": q.durability.name.lower(),
+        "deadline": dur(q.deadline),
+        "lifespan": dur(q.lifespan),
+        "liveliness": q.liveliness.name.lower(),
+        "liveliness_lease_duration": dur(q.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions,
+    }
 
 
 class Recorder(Node):
@@ -99,9 +112,11 @@ class Recorder(Node):
             return
         reliable = not offered or all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
         latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-        qos = QoSProfile(depth=self.p.depth,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+        qos = QoSProfile(
+            depth=self.p.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
         self.bag.add_topic(name, msgtype, [qos_dict(q) for q in offered] if offered else None)
         stamped = msgtype in STAMPED_FIRST
         clock = self.get_clock()
@@ -121,7 +136,9 @@ class Recorder(Node):
     def close(self) -> None:
         self.bag.close()
         # stderr, not the ROS logger: after Ctrl-C the context (and /rosout) may be gone already
-        print(f"[INFO] [recorder]: closed {self.p.output}: {self.bag.message_count} messages", file=sys.stderr, flush=True)
+        print(
+            f"[INFO] [recorder]: closed {self.p.output}: {self.bag.message_count} messages", file=sys.stderr, flush=True
+        )
 
 
 def main(args: list[str] | None = None) -> int:

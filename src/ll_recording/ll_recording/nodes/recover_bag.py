@@ -1,5 +1,6 @@
 """recover_bag BAG: mend a bag whose recorder was killed (every complete chunk is kept; the
 summary and metadata.yaml are rewritten). Plain command, no ROS graph needed."""
+
 from __future__ import annotations
 
 import argparse

@@ -8,6 +8,7 @@ each message on `trigger_topic` the replay waits (up to `wait_timeout`) for one 
 `wait_topic` before it goes on, as fast as the node under test allows; replaying a run's
 pressures into a fresh fusion_node this way reproduces the recorded wrench exactly.
 """
+
 from __future__ import annotations
 
 import sys
@@ -19,7 +20,18 @@ from rosgraph_msgs.msg import Clock
 
 from ll_recording.bag import iter_raw
 from ll_recording.nodes.recorder import message_class
-from ll_common.ros_util import CLOCK_QOS, DATA_QOS, OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, ns_stamp
+from ll_common.ros_util import (
+    CLOCK_QOS,
+    DATA_QOS,
+    OK,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    declare,
+    main_for,
+    ns_stamp,
+)
 
 PARAMS = [
     Param("bag", "", "rosbag2 directory (or .mcap) to replay"),
@@ -30,7 +42,9 @@ PARAMS = [
     Param("publish_clock", True, "publish /clock from the messages' log times"),
     Param("trigger_topic", "/lateral_line/pressure", "lockstep: after each message on this (input) topic ..."),
     Param("wait_topic", "", "... wait for one message on this (output) topic; empty: free-running"),
-    Param("wait_timeout", 5.0, "lockstep: wall seconds to wait before going on (counted as a miss)", lo=1e-3, hi=3600.0),
+    Param(
+        "wait_timeout", 5.0, "lockstep: wall seconds to wait before going on (counted as a miss)", lo=1e-3, hi=3600.0
+    ),
     Param("startup_timeout", 30.0, "wall seconds to wait for a subscriber on every replayed topic", lo=0.0, hi=3600.0),
 ]
 
@@ -55,10 +69,13 @@ class Replay(Node):
         except (OSError, ValueError) as exc:
             raise ParameterError(f"parameter 'bag': {exc}") from None
         wanted = {t for t in p.topics if t}
-        self.messages = [(topic, ty, t, data) for topic, ty, t, data in msgs
-                         if (topic in wanted if wanted else topic != "/clock")]
+        self.messages = [
+            (topic, ty, t, data) for topic, ty, t, data in msgs if (topic in wanted if wanted else topic != "/clock")
+        ]
         if not self.messages:
-            raise ParameterError(f"parameter 'topics': nothing to replay from {p.bag} (topics {sorted(wanted) or 'all'})")
+            raise ParameterError(
+                f"parameter 'topics': nothing to replay from {p.bag} (topics {sorted(wanted) or 'all'})"
+            )
         self.messages.sort(key=lambda m: m[2])
         t_first = self.messages[0][2] + int(p.start_offset * 1e9)
         self.messages = [m for m in self.messages if m[2] >= t_first]
@@ -67,7 +84,9 @@ class Replay(Node):
             if topic not in self.pubs:
                 qos = CLOCK_QOS if topic == "/clock" else DATA_QOS
                 self.pubs[topic] = self.create_publisher(message_class(ty), self.remap.get(topic, topic), qos)
-        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p.publish_clock and "/clock" not in self.pubs else None
+        self.clock_pub = (
+            self.create_publisher(Clock, "/clock", CLOCK_QOS) if p.publish_clock and "/clock" not in self.pubs else None
+        )
         self.got = 0
         self.misses = 0
 
@@ -90,8 +109,9 @@ class Replay(Node):
             else:
                 self.get_logger().error(f"lockstep: no publisher of {p.wait_topic} appeared")
                 return 1
-            self.create_subscription(message_class(types[p.wait_topic][0]), p.wait_topic, self._on_output, DATA_QOS,
-                                     raw=True)
+            self.create_subscription(
+                message_class(types[p.wait_topic][0]), p.wait_topic, self._on_output, DATA_QOS, raw=True
+            )
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
@@ -118,8 +138,11 @@ class Replay(Node):
                     self.diag.count("missed_outputs")
                     self.diag.set(WARN, f"lockstep: no {p.wait_topic} after the message at {t * 1e-9:.3f} s")
         time.sleep(0.2)
-        self.diag.set(OK if not self.misses else WARN,
-                      f"replayed {len(self.messages)} messages, {self.misses} missed output(s)", force=True)
+        self.diag.set(
+            OK if not self.misses else WARN,
+            f"replayed {len(self.messages)} messages, {self.misses} missed output(s)",
+            force=True,
+        )
         self.get_logger().info(f"replayed {len(self.messages)} messages, {self.misses} missed output(s)")
         return 0
 

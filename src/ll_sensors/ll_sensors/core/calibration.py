@@ -1,4 +1,5 @@
 """Per-module calibration of the real modules: bus channel -> module, counts -> pascals."""
+
 from __future__ import annotations
 
 import math
@@ -14,9 +15,9 @@ from ll_description.core.vehicle import Vehicle, VehicleConfigError
 
 @dataclass(frozen=True)
 class Calibration:
-    module_index: np.ndarray   # (n_channels,) index into the vehicle's modules for each channel
-    offset: np.ndarray         # (n_channels,) counts
-    gain: np.ndarray           # (n_channels,) Pa/count
+    module_index: np.ndarray  # (n_channels,) index into the vehicle's modules for each channel
+    offset: np.ndarray  # (n_channels,) counts
+    gain: np.ndarray  # (n_channels,) Pa/count
 
     def to_pascal(self, raw: np.ndarray) -> np.ndarray:
         """Readings in the vehicle's module order (Pa)."""
@@ -63,10 +64,14 @@ def load_calibration(path: str | Path | None, vehicle: Vehicle) -> Calibration:
         i = index[mid]
         if "port" in entry:
             x, az = (float(v) for v in entry["port"])
-            if abs(x - vehicle.module_x[i]) > tol or abs(math.radians(az) - vehicle.module_azimuth[i]) * vehicle.radius > tol:
+            if (
+                abs(x - vehicle.module_x[i]) > tol
+                or abs(math.radians(az) - vehicle.module_azimuth[i]) * vehicle.radius > tol
+            ):
                 raise VehicleConfigError(
                     f"calibration {p}: module {mid} port [{x}, {az}] disagrees with the vehicle YAML "
-                    f"[{vehicle.module_x[i]}, {math.degrees(vehicle.module_azimuth[i]):.1f}]")
+                    f"[{vehicle.module_x[i]}, {math.degrees(vehicle.module_azimuth[i]):.1f}]"
+                )
         mods.append(i)
         offs.append(off)
         gains.append(gain)

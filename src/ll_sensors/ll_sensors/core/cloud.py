@@ -5,6 +5,7 @@ variance (Pa^2), module_id (uint16), plus status (uint8: 0 ok, 1 saturated, 2 in
 hardware driver can flag a module it knows is bad. Pure numpy: the nodes copy these bytes into
 and out of the message, and a cloud from any producer is read by field name, offset and type.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple, Sequence
@@ -15,13 +16,24 @@ import numpy as np
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
 _NUMPY = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4", FLOAT32: "f4", FLOAT64: "f8"}
 
-FIELDS: tuple[tuple[str, int, int], ...] = (   # (name, offset, datatype), count 1 each
-    ("x", 0, FLOAT64), ("y", 8, FLOAT64), ("z", 16, FLOAT64), ("differential_pressure", 24, FLOAT64),
-    ("variance", 32, FLOAT64), ("module_id", 40, UINT16), ("status", 42, UINT8),
+FIELDS: tuple[tuple[str, int, int], ...] = (  # (name, offset, datatype), count 1 each
+    ("x", 0, FLOAT64),
+    ("y", 8, FLOAT64),
+    ("z", 16, FLOAT64),
+    ("differential_pressure", 24, FLOAT64),
+    ("variance", 32, FLOAT64),
+    ("module_id", 40, UINT16),
+    ("status", 42, UINT8),
 )
 POINT_STEP = 48
-DTYPE = np.dtype({"names": [f[0] for f in FIELDS], "formats": [_NUMPY[f[2]] for f in FIELDS],
-                  "offsets": [f[1] for f in FIELDS], "itemsize": POINT_STEP})
+DTYPE = np.dtype(
+    {
+        "names": [f[0] for f in FIELDS],
+        "formats": [_NUMPY[f[2]] for f in FIELDS],
+        "offsets": [f[1] for f in FIELDS],
+        "itemsize": POINT_STEP,
+    }
+)
 REQUIRED = ("x", "y", "z", "differential_pressure", "module_id")
 
 
@@ -30,15 +42,20 @@ class CloudError(ValueError):
 
 
 class PressureCloud(NamedTuple):
-    positions: np.ndarray              # (n, 3) m
+    positions: np.ndarray  # (n, 3) m
     differential_pressure: np.ndarray  # (n,) Pa
-    variance: np.ndarray               # (n,) Pa^2 (NaN where the producer gave none)
-    module_id: np.ndarray              # (n,) uint16
-    status: np.ndarray                 # (n,) uint8
+    variance: np.ndarray  # (n,) Pa^2 (NaN where the producer gave none)
+    module_id: np.ndarray  # (n,) uint16
+    status: np.ndarray  # (n,) uint8
 
 
-def pack(positions: np.ndarray, differential_pressure: np.ndarray, variance: np.ndarray,
-         module_id: np.ndarray, status: np.ndarray | None = None) -> bytes:
+def pack(
+    positions: np.ndarray,
+    differential_pressure: np.ndarray,
+    variance: np.ndarray,
+    module_id: np.ndarray,
+    status: np.ndarray | None = None,
+) -> bytes:
     n = len(differential_pressure)
     arr = np.zeros(n, dtype=DTYPE)
     pos = np.asarray(positions, dtype=float).reshape(n, 3)
@@ -50,8 +67,14 @@ def pack(positions: np.ndarray, differential_pressure: np.ndarray, variance: np.
     return arr.tobytes()
 
 
-def unpack(fields: Sequence[tuple[str, int, int, int]], point_step: int, width: int, height: int,
-           is_bigendian: bool, data: bytes | bytearray | memoryview) -> PressureCloud:
+def unpack(
+    fields: Sequence[tuple[str, int, int, int]],
+    point_step: int,
+    width: int,
+    height: int,
+    is_bigendian: bool,
+    data: bytes | bytearray | memoryview,
+) -> PressureCloud:
     """Read a cloud given its PointField list as (name, offset, datatype, count) tuples."""
     n = int(width) * int(height)
     by_name = {}
@@ -75,8 +98,14 @@ def unpack(fields: Sequence[tuple[str, int, int, int]], point_step: int, width: 
     if by_name["module_id"][1] not in (UINT8, UINT16, UINT32, INT32):
         raise CloudError("pressure cloud: field 'module_id' must be an unsigned integer")
     end = ">" if is_bigendian else "<"
-    dt = np.dtype({"names": list(by_name), "formats": [end + _NUMPY[d] for _, d in by_name.values()],
-                   "offsets": [o for o, _ in by_name.values()], "itemsize": point_step})
+    dt = np.dtype(
+        {
+            "names": list(by_name),
+            "formats": [end + _NUMPY[d] for _, d in by_name.values()],
+            "offsets": [o for o, _ in by_name.values()],
+            "itemsize": point_step,
+        }
+    )
     arr = np.frombuffer(bytes(data), dtype=dt, count=n)
     col = lambda name: arr[name].astype(float) if name in by_name else np.full(n, np.nan)
     pos = np.column_stack([col("x"), col("y"), col("z")])
@@ -86,12 +115,19 @@ def unpack(fields: Sequence[tuple[str, int, int, int]], point_step: int, width: 
 
 def unpack_msg(msg) -> PressureCloud:
     """unpack() for a sensor_msgs/PointCloud2 object of any library (rclpy's, rosbags') by its fields."""
-    return unpack([(f.name, f.offset, f.datatype, f.count) for f in msg.fields], msg.point_step, msg.width,
-                  msg.height, msg.is_bigendian, msg.data)
+    return unpack(
+        [(f.name, f.offset, f.datatype, f.count) for f in msg.fields],
+        msg.point_step,
+        msg.width,
+        msg.height,
+        msg.is_bigendian,
+        msg.data,
+    )
 
 
-def match_modules(cloud: PressureCloud, module_ids: np.ndarray, port_positions: np.ndarray,
-                  tolerance: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def match_modules(
+    cloud: PressureCloud, module_ids: np.ndarray, port_positions: np.ndarray, tolerance: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Readings, variances and a validity mask in the order of the vehicle's modules.
 
     Raises CloudError when the cloud's modules are not the vehicle's (not one point per module,
@@ -103,13 +139,13 @@ def match_modules(cloud: PressureCloud, module_ids: np.ndarray, port_positions: 
         raise CloudError(f"pressure cloud: expected {n} points (one per module), got {len(cloud.module_id)}")
     ids = np.asarray(cloud.module_id, dtype=np.int64)
     vehicle_ids = np.asarray(module_ids, dtype=np.int64)
-    if np.array_equal(ids, vehicle_ids):          # the usual case: the vehicle's own order
+    if np.array_equal(ids, vehicle_ids):  # the usual case: the vehicle's own order
         order = np.arange(n)
     else:
         sorter = np.argsort(vehicle_ids)
         pos_in_sorted = np.searchsorted(vehicle_ids, ids, sorter=sorter)
         pos_in_sorted = np.clip(pos_in_sorted, 0, n - 1)
-        order = sorter[pos_in_sorted]             # vehicle index of each point
+        order = sorter[pos_in_sorted]  # vehicle index of each point
         unknown = vehicle_ids[order] != ids
         if unknown.any():
             raise CloudError(f"pressure cloud: unknown module_id {int(ids[np.flatnonzero(unknown)[0]])}")
@@ -119,8 +155,10 @@ def match_modules(cloud: PressureCloud, module_ids: np.ndarray, port_positions: 
     off = np.abs(cloud.positions - port_positions[order]).max(axis=1) > tolerance
     if off.any():
         j = int(np.flatnonzero(off)[0])
-        raise CloudError(f"pressure cloud: module {int(ids[j])} at {cloud.positions[j].round(4).tolist()} m, "
-                         f"the vehicle YAML has it at {port_positions[order[j]].round(4).tolist()} m")
+        raise CloudError(
+            f"pressure cloud: module {int(ids[j])} at {cloud.positions[j].round(4).tolist()} m, "
+            f"the vehicle YAML has it at {port_positions[order[j]].round(4).tolist()} m"
+        )
     readings = np.empty(n)
     variance = np.empty(n)
     status = np.empty(n, np.uint8)

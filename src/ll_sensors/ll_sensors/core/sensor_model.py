@@ -4,6 +4,7 @@ A module reads p_port - p_ref (Pa). The model adds a fixed per-module bias (the 
 in-water zero calibration), white noise, quantizes to the output resolution and clips at the
 full-scale range. Seeded: the same seed gives the same bias and noise sequence.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,8 +15,8 @@ from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import SensorSpec
 
 STATUS_OK = 0
-STATUS_SATURATED = 1   # reading clipped at +-full_scale
-STATUS_INVALID = 2     # no valid reading (NaN/inf input, dead module)
+STATUS_SATURATED = 1  # reading clipped at +-full_scale
+STATUS_INVALID = 2  # no valid reading (NaN/inf input, dead module)
 
 
 def check_readings(values: np.ndarray | list[float], n: int, what: str = "readings") -> np.ndarray:
@@ -31,9 +32,9 @@ def check_readings(values: np.ndarray | list[float], n: int, what: str = "readin
 
 @dataclass
 class Measurement:
-    readings: np.ndarray   # (n,) Pa
-    variance: np.ndarray   # (n,) Pa^2
-    status: np.ndarray     # (n,) STATUS_*
+    readings: np.ndarray  # (n,) Pa
+    variance: np.ndarray  # (n,) Pa^2
+    status: np.ndarray  # (n,) STATUS_*
 
 
 class DifferentialPressureSensors:

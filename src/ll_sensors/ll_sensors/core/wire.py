@@ -16,6 +16,7 @@ The decoder resynchronises on the sync word after any bad byte: line noise betwe
 cut short by the next one, a bad CRC. It counts what it drops; duplicated and out-of-order frames
 (by sequence number) are dropped too, and gaps are counted as lost frames.
 """
+
 from __future__ import annotations
 
 import struct
@@ -26,7 +27,7 @@ import numpy as np
 
 SYNC = b"\xa5\x5a"
 VERSION = 1
-HEADER = struct.Struct("<2sBBIQ")   # sync, version, n, seq, t_us
+HEADER = struct.Struct("<2sBBIQ")  # sync, version, n, seq, t_us
 MAX_MODULES = 32
 
 
@@ -56,7 +57,7 @@ def frame_size(n: int) -> int:
 class Frame(NamedTuple):
     seq: int
     t_us: int
-    raw: np.ndarray      # (n,) uint16 counts
+    raw: np.ndarray  # (n,) uint16 counts
     invalid: np.ndarray  # (n,) bool
 
 
@@ -69,20 +70,23 @@ def encode(seq: int, t_us: int, raw: np.ndarray, invalid: np.ndarray | None = No
     if invalid is not None:
         for i in np.flatnonzero(invalid):
             bits |= 1 << int(i)
-    body = HEADER.pack(SYNC, VERSION, n, seq & 0xFFFFFFFF, t_us) + \
-        np.clip(raw, 0, 65535).astype("<u2").tobytes() + struct.pack("<I", bits)
+    body = (
+        HEADER.pack(SYNC, VERSION, n, seq & 0xFFFFFFFF, t_us)
+        + np.clip(raw, 0, 65535).astype("<u2").tobytes()
+        + struct.pack("<I", bits)
+    )
     return body + struct.pack("<H", crc16(body[2:]))
 
 
 @dataclass
 class DecoderStats:
-    frames: int = 0            # good frames delivered
-    bad_crc: int = 0           # a sync word whose frame failed its CRC (includes truncated frames)
-    bad_header: int = 0        # a sync word with a wrong version or module count
-    noise_bytes: int = 0       # bytes skipped while looking for a sync word
-    duplicates: int = 0        # same sequence number as the last good frame
-    out_of_order: int = 0      # an older sequence number than the last good frame
-    lost: int = 0              # sequence numbers skipped (frames never seen)
+    frames: int = 0  # good frames delivered
+    bad_crc: int = 0  # a sync word whose frame failed its CRC (includes truncated frames)
+    bad_header: int = 0  # a sync word with a wrong version or module count
+    noise_bytes: int = 0  # bytes skipped while looking for a sync word
+    duplicates: int = 0  # same sequence number as the last good frame
+    out_of_order: int = 0  # an older sequence number than the last good frame
+    lost: int = 0  # sequence numbers skipped (frames never seen)
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -91,6 +95,7 @@ class DecoderStats:
 @dataclass
 class FrameDecoder:
     """Feed bytes as they come off the port; get complete, checked, in-order frames."""
+
     n_modules: int
     stats: DecoderStats = field(default_factory=DecoderStats)
 
@@ -110,9 +115,9 @@ class FrameDecoder:
         while True:
             i = buf.find(SYNC)
             if i < 0:
-                keep = 1 if buf[-1:] == SYNC[:1] else 0     # a sync word may be split across reads
+                keep = 1 if buf[-1:] == SYNC[:1] else 0  # a sync word may be split across reads
                 self.stats.noise_bytes += len(buf) - keep
-                del buf[:len(buf) - keep]
+                del buf[: len(buf) - keep]
                 break
             if i:
                 self.stats.noise_bytes += i
@@ -126,12 +131,12 @@ class FrameDecoder:
                 del buf[:1]
                 continue
             (crc,) = struct.unpack_from("<H", buf, size - 2)
-            if crc16(memoryview(buf)[2:size - 2]) != crc:
+            if crc16(memoryview(buf)[2 : size - 2]) != crc:
                 self.stats.bad_crc += 1
                 self.stats.noise_bytes += 1
-                del buf[:1]            # resynchronise on the next sync word
+                del buf[:1]  # resynchronise on the next sync word
                 continue
-            raw = np.frombuffer(bytes(buf[16:16 + 2 * n]), dtype="<u2").copy()
+            raw = np.frombuffer(bytes(buf[16 : 16 + 2 * n]), dtype="<u2").copy()
             (bits,) = struct.unpack_from("<I", buf, 16 + 2 * n)
             del buf[:size]
             invalid = np.array([(bits >> k) & 1 == 1 for k in range(n)])
@@ -140,7 +145,7 @@ class FrameDecoder:
                 if delta == 0:
                     self.stats.duplicates += 1
                     continue
-                if delta > 0x7FFFFFFF:            # behind the last one (modulo wrap)
+                if delta > 0x7FFFFFFF:  # behind the last one (modulo wrap)
                     self.stats.out_of_order += 1
                     continue
                 self.stats.lost += delta - 1

@@ -9,6 +9,7 @@ CRC, truncated, duplicated or out of order, and line noise are counted and dropp
 resynchronises on the next sync word. A module flagged invalid is published with a NaN reading and
 status 2. If the port vanishes the driver reports it and reopens it every reconnect_period.
 """
+
 from __future__ import annotations
 
 import sys
@@ -25,17 +26,34 @@ from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
 from ll_sensors.core.wire import FrameDecoder
 from ll_sensors.cloud_msg import pressure_cloud_msg
-from ll_common.ros_util import (DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics, main_for, ns_stamp,
-                                 Param, ParameterError, vehicle_from_param)
+from ll_common.ros_util import (
+    DATA_QOS,
+    ERROR,
+    OK,
+    VEHICLE_CONFIG,
+    WARN,
+    declare,
+    Diagnostics,
+    main_for,
+    ns_stamp,
+    Param,
+    ParameterError,
+    vehicle_from_param,
+)
 
 PARAMS = [
     Param("port", "", "serial device of the module bus (e.g. /dev/ttyUSB0, or module_emulator's --link)"),
     Param("baud", 921600, "baud rate", lo=1200, hi=12_000_000),
     VEHICLE_CONFIG,
     Param("calibration", "", "calibration YAML; empty: the installed share/ll_sensors/config/modules_calibration.yaml"),
-    Param("stamp", "bus_offset", "receive: the node clock when a frame is read; bus_offset: the bus timestamp "
-          "shifted so the first frame after (re)connecting is stamped at its receipt; bus: the bus timestamp as is "
-          "(modules synchronised to ROS time, or the emulator)", choices=("receive", "bus_offset", "bus")),
+    Param(
+        "stamp",
+        "bus_offset",
+        "receive: the node clock when a frame is read; bus_offset: the bus timestamp "
+        "shifted so the first frame after (re)connecting is stamped at its receipt; bus: the bus timestamp as is "
+        "(modules synchronised to ROS time, or the emulator)",
+        choices=("receive", "bus_offset", "bus"),
+    ),
     Param("read_period", 0.002, "how often the port is read [s, wall]", lo=1e-4, hi=1.0),
     Param("reconnect_period", 0.5, "how often a lost port is reopened [s, wall]", lo=0.01, hi=60.0),
     Param("base_frame", "base_link", "frame of the cloud"),
@@ -70,6 +88,7 @@ class ModuleDriver(Node):
 
     def open_port(self) -> None:
         import serial
+
         now = time.monotonic()
         if now - self.last_open_try < self.p.reconnect_period:
             return
@@ -90,6 +109,7 @@ class ModuleDriver(Node):
 
     def poll(self) -> None:
         import serial
+
         if self.serial is None:
             self.open_port()
             if self.serial is None:
@@ -127,11 +147,15 @@ class ModuleDriver(Node):
         readings = self.cal.to_pascal(frame.raw)
         invalid = np.empty(v.n_modules, bool)
         invalid[self.cal.module_index] = frame.invalid
-        status = np.where(invalid, STATUS_INVALID,
-                          np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK)).astype(np.uint8)
+        status = np.where(
+            invalid, STATUS_INVALID, np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK)
+        ).astype(np.uint8)
         readings = np.where(invalid, np.nan, readings)
-        self.pub.publish(pressure_cloud_msg(ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance,
-                                            v.module_ids, status))
+        self.pub.publish(
+            pressure_cloud_msg(
+                ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance, v.module_ids, status
+            )
+        )
         if invalid.any():
             self.diag.count("frames_with_invalid_modules")
 
@@ -141,8 +165,11 @@ class ModuleDriver(Node):
         dropped = s["bad_crc"] + s["bad_header"] + s["duplicates"] + s["out_of_order"]
         if self.serial is not None:
             level = WARN if dropped or s["lost"] else OK
-            self.diag.set(level, f"{s['frames']} frames, {dropped} dropped, {s['lost']} lost, "
-                                 f"{s['noise_bytes']} noise bytes", force=True)
+            self.diag.set(
+                level,
+                f"{s['frames']} frames, {dropped} dropped, {s['lost']} lost, {s['noise_bytes']} noise bytes",
+                force=True,
+            )
         else:
             self.diag.publish()
 

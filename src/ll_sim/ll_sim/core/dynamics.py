@@ -10,6 +10,7 @@ mass matrix becomes M = M_RB + M_A with M_A = diag(X_udot, Y_vdot, Y_vdot L^2 / 
 added-mass Coriolis terms of the letter's C(nu) (with relative velocities), which no pressure
 term of eq. 17 represents.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,14 +29,14 @@ STATE_SIZE = 6  # [x, y, psi, u, v, r]
 
 
 class Derivative(NamedTuple):
-    state_dot: np.ndarray   # (6,)
-    nu_dot: np.ndarray      # (3,) [u_dot, v_dot, r_dot]
-    tau_hyd: np.ndarray     # (3,) hydrodynamic [X, Y, N] acting on the hull, added mass included
+    state_dot: np.ndarray  # (6,)
+    nu_dot: np.ndarray  # (3,) [u_dot, v_dot, r_dot]
+    tau_hyd: np.ndarray  # (3,) hydrodynamic [X, Y, N] acting on the hull, added mass included
 
 
 @dataclass
 class DynamicsOptions:
-    n_sections: int = 20      # Gauss points along the hull for the eq. 12/14 integrals
+    n_sections: int = 20  # Gauss points along the hull for the eq. 12/14 integrals
     hydrodynamics: bool = True  # False: a rigid body in vacuum (eq. 1)
 
 
@@ -49,16 +50,15 @@ class VehicleDynamics:
         self.w_xi = self.w * self.xi
         self._wq = np.column_stack((self.w, self.w_xi))
         self._buf = np.empty((5, self.xi.size))
-        self.mu = v.Y_vdot / v.length          # sway added mass per unit length [kg/m]
+        self.mu = v.Y_vdot / v.length  # sway added mass per unit length [kg/m]
         # drag per length = k (1/2) rho D C_D V|V| (eq. 13/16; k = crossflow_drag_factor)
         self.rhoR = crossflow_drag_per_length(v)
         self.axial_drag = axial_drag_constant(v)
         m = v.mass
         if self.options.hydrodynamics:
-            s1 = float(self.mu * self.w_xi.sum())            # 0 for a symmetric hull
+            s1 = float(self.mu * self.w_xi.sum())  # 0 for a symmetric hull
             s2 = float(self.mu * np.dot(self.w_xi, self.xi))  # Y_vdot L^2 / 12
-            M = np.array([[m + v.X_udot, 0.0, 0.0], [0.0, m + self.mu * v.length, s1],
-                          [0.0, s1, v.inertia_z + s2]])
+            M = np.array([[m + v.X_udot, 0.0, 0.0], [0.0, m + self.mu * v.length, s1], [0.0, s1, v.inertia_z + s2]])
         else:
             M = np.diag([m, m, v.inertia_z])
         self.M = M
@@ -98,7 +98,7 @@ class VehicleDynamics:
         xi = self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi))
         xic, xis = xi * c, xi * s
         uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
-        V_all = (c * vf_all - s * uf_all) - (v + r * xi)   # relative sway flow (as section_flow)
+        V_all = (c * vf_all - s * uf_all) - (v + r * xi)  # relative sway flow (as section_flow)
         uf, vf, du, dv, V = uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], V_all[:n]
         drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
         # All hull integrals at once: rows . [w, w*xi] (Gauss quadrature over -L/2..L/2).
@@ -111,16 +111,20 @@ class VehicleDynamics:
         Y_s = self.rhoR * Id + self.mu * (c * Idv - s * Idu - r * Wx_int)
         N_s = self.rhoR * Ixd + self.mu * (c * Ixdv - s * Ixdu - r * Wx_xint)
         inv_L = 1.0 / veh.length
-        wx_mean = Wx_int * inv_L                       # mean axial water velocity
-        wy_mean = Wy_int * inv_L                       # mean sway water velocity
+        wx_mean = Wx_int * inv_L  # mean axial water velocity
+        wy_mean = Wy_int * inv_L  # mean sway water velocity
         dWx_mean = (c * Idu + s * Idv + r * Wy_int) * inv_L
         U_rel = wx_mean - u
         X_s = self.axial_drag * U_rel * abs(U_rel) + veh.X_udot * dWx_mean
         # tau_dist: added-mass Coriolis of the letter's C(nu), with Fossen's relative velocities.
         u_r, v_r = u - wx_mean, v - wy_mean
-        rhs = np.array([X_s + m * v * r + veh.Y_vdot * v_r * r,
-                        Y_s - m * u * r - veh.X_udot * u_r * r,
-                        N_s - (veh.Y_vdot * v_r * u - veh.X_udot * u_r * v)])
+        rhs = np.array(
+            [
+                X_s + m * v * r + veh.Y_vdot * v_r * r,
+                Y_s - m * u * r - veh.X_udot * u_r * r,
+                N_s - (veh.Y_vdot * v_r * u - veh.X_udot * u_r * v),
+            ]
+        )
         forces = rhs, np.array([X_s, Y_s, N_s])
         if extra_xi is None:
             return forces
@@ -128,8 +132,9 @@ class VehicleDynamics:
         dWy_e = c * dv_all[n:] - s * du_all[n:] - r * Wx_e
         return forces, (V_all[n:], dWy_e)
 
-    def derivative(self, t: float, state: np.ndarray, tau_c: np.ndarray,
-                   forces: tuple[np.ndarray, np.ndarray] | None = None) -> Derivative:
+    def derivative(
+        self, t: float, state: np.ndarray, tau_c: np.ndarray, forces: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> Derivative:
         """State derivative; `forces` may pass state_forces(t, state) when already computed."""
         rhs, hyd = forces if forces is not None else self.state_forces(t, state)
         nu_dot = self.M_inv @ (rhs + tau_c)
@@ -138,8 +143,14 @@ class VehicleDynamics:
         state_dot = np.array([c * u - s * v, s * u + c * v, r, nu_dot[0], nu_dot[1], nu_dot[2]])
         return Derivative(state_dot, nu_dot, hyd - self.M_A @ nu_dot)
 
-    def rk4_step(self, t: float, state: np.ndarray, tau_c: np.ndarray, h: float,
-                 forces0: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    def rk4_step(
+        self,
+        t: float,
+        state: np.ndarray,
+        tau_c: np.ndarray,
+        h: float,
+        forces0: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
         """One classical Runge-Kutta step of length h with tau_c held (zero-order hold).
         forces0: state_forces(t, state) if the caller has it (saves one evaluation)."""
         f = self.derivative

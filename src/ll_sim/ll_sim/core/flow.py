@@ -5,6 +5,7 @@ seen by a moving section (eq. 17).
 
 A flow is one frozen dataclass plus one FLOWS entry: its fields (with `flow_field` metadata: a
 description and a range) are its parameters, and the sim node declares `<flow>.<field>` from them."""
+
 from __future__ import annotations
 
 import math
@@ -16,6 +17,7 @@ import numpy as np
 
 class FlowSample(NamedTuple):
     """Velocity [m/s] and its derivatives at points (arrays of one shape)."""
+
     u: np.ndarray
     v: np.ndarray
     u_x: np.ndarray
@@ -34,8 +36,9 @@ def flow_field(default: float, doc: str, lo: float | None = None, hi: float | No
 class Flow(Protocol):
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample: ...
 
-    def along(self, x: np.ndarray, y: np.ndarray, xd: np.ndarray, yd: np.ndarray,
-              t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def along(
+        self, x: np.ndarray, y: np.ndarray, xd: np.ndarray, yd: np.ndarray, t: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, du/dt, dv/dt) at points moving with velocity (xd, yd): the rates are the
         local plus convective change, u_t + u_x xd + u_y yd (what a moving hull section sees)."""
         ...
@@ -46,6 +49,7 @@ class DoubleGyre:
     """phi(x, y, t) = A sin(pi f(x, t)) sin(pi y), f = a(t) x^2 + b(t) x,
     a = eps sin(omega t), b = 1 - 2 eps sin(omega t)   (eq. 18; A = 0.1 m/s, eps = 0.3, omega = 1 rad/s).
     u_bg = -d phi / dy, v_bg = d phi / dx (letter, Sec. IV-A-3)."""
+
     A: float = flow_field(0.1, "amplitude A [m/s] (eq. 18)", 0.0, 10.0)
     epsilon: float = flow_field(0.3, "epsilon, the oscillation of the gyres' boundary (eq. 18)", 0.0, 10.0)
     omega: float = flow_field(1.0, "omega [rad/s] (eq. 18)", 0.0, 100.0)
@@ -89,7 +93,7 @@ class DoubleGyre:
         a_t = self.epsilon * self.omega * cw
         b_t = -2.0 * a_t
         f_x = 2.0 * a * x + b
-        g = (a_t * x + b_t) * x + f_x * xd          # f_t + f_x xd: rate of f along the path
+        g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
         pf, py = pi * ((a * x + b) * x), pi * y
         sf, cf, sy, cy = np.sin(pf), np.cos(pf), np.sin(py), np.cos(py)
         piA = pi * self.A
@@ -120,21 +124,26 @@ class KarmanStreet:
     exp(-r^2 / r_c^2), so the five vortices nearest a point per row carry them exactly (the next is
     1.5 a away). Velocity and derivatives are analytic; the field is frozen in a frame moving with U,
     so d/dt = -U d/dx."""
+
     U: float = flow_field(0.1, "mean flow along odom x, which also convects the vortices [m/s]", -10.0, 10.0)
     Gamma: float = flow_field(0.25, "circulation of each vortex [m^2/s] (upper row clockwise)", -100.0, 100.0)
     spacing: float = flow_field(1.2, "distance a between vortices of one row [m]", 1e-3, 1e3)
-    row_gap: float = flow_field(0.34, "distance h between the two rows [m] (h/a = 0.281: von Karman's stable street)", 0.0, 1e3)
+    row_gap: float = flow_field(
+        0.34, "distance h between the two rows [m] (h/a = 0.281: von Karman's stable street)", 0.0, 1e3
+    )
     core_radius: float = flow_field(0.08, "Lamb-Oseen core radius r_c [m]", 1e-4, 1e2)
     y_center: float = flow_field(0.0, "odom y of the street's centre line [m]", -1e4, 1e4)
     x_phase: float = flow_field(0.0, "odom x of an upper-row vortex at t = 0 [m]", -1e4, 1e4)
 
-    NEAR: ClassVar[int] = 2   # vortices each side of the nearest one that carry the core term
+    NEAR: ClassVar[int] = 2  # vortices each side of the nearest one that carry the core term
 
     def _rows(self, t: float):
         a = self.spacing
         x0 = self.x_phase + self.U * t
-        return ((self.y_center + 0.5 * self.row_gap, -self.Gamma, x0),
-                (self.y_center - 0.5 * self.row_gap, self.Gamma, x0 + 0.5 * a))
+        return (
+            (self.y_center + 0.5 * self.row_gap, -self.Gamma, x0),
+            (self.y_center - 0.5 * self.row_gap, self.Gamma, x0 + 0.5 * a),
+        )
 
     def _offsets(self, x, y, x0, y_row):
         """Offset from the nearest vortex of a row (dx in [-a/2, a/2]) and that vortex's index."""
@@ -144,15 +153,19 @@ class KarmanStreet:
         return dx - k0 * a, np.asarray(y, dtype=float) - y_row
 
     def stream_function(self, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
-        from scipy.special import exp1   # E1 only here (tests, plots); the velocity needs none
+        from scipy.special import exp1  # E1 only here (tests, plots); the velocity needs none
+
         a, c = self.spacing, self.core_radius**2
         phi = -self.U * np.asarray(y, dtype=float)
         for y_row, G, x0 in self._rows(t):
             dxn, dy = self._offsets(x, y, x0, y_row)
             wr, wi = math.pi * dxn / a, math.pi * dy / a
             with np.errstate(over="ignore"):
-                ln_sin = np.where(np.abs(wi) > 20.0, np.abs(wi) - math.log(2.0),
-                                  0.5 * np.log(np.sin(wr) ** 2 + np.sinh(np.minimum(np.abs(wi), 20.0)) ** 2))
+                ln_sin = np.where(
+                    np.abs(wi) > 20.0,
+                    np.abs(wi) - math.log(2.0),
+                    0.5 * np.log(np.sin(wr) ** 2 + np.sinh(np.minimum(np.abs(wi), 20.0)) ** 2),
+                )
             phi = phi + G / (2.0 * math.pi) * ln_sin
             for k in range(-self.NEAR, self.NEAR + 1):
                 r2 = (dxn - k * a) ** 2 + dy**2
@@ -172,7 +185,7 @@ class KarmanStreet:
             w = (math.pi / a) * (dxn + 1j * dy)
             S, dS = _cot_less_poles(w, poles)
             coef = -1j * G / (2.0 * a)
-            g, dg = coef * S, coef * dS * (math.pi / a)      # u - i v and its z-derivative
+            g, dg = coef * S, coef * dS * (math.pi / a)  # u - i v and its z-derivative
             u, v = u + g.real, v - g.imag
             u_x, v_x, u_y, v_y = u_x + dg.real, v_x - dg.imag, u_y - dg.imag, v_y - dg.real
             K = G / (2.0 * math.pi)
@@ -198,13 +211,17 @@ def _cot_less_poles(w: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.nd
     drest = sum(1.0 / (w - p) ** 2 for p in others)
     small = np.abs(w) < 1e-3
     far = np.abs(w.imag) > 20.0
-    ws = np.where(small | far, 0.5, w)     # placeholder where the closed form is not used
+    ws = np.where(small | far, 0.5, w)  # placeholder where the closed form is not used
     with np.errstate(all="ignore"):
         cot = np.cos(ws) / np.sin(ws)
         csc2 = 1.0 / np.sin(ws) ** 2
     w2 = w * w
-    cot_less = np.where(small, -w / 3.0 - w * w2 / 45.0 - 2.0 * w * w2 * w2 / 945.0, cot - 1.0 / np.where(small, 1.0, w))
-    dcot_less = np.where(small, -(1.0 / 3.0 + w2 / 15.0 + 2.0 * w2 * w2 / 189.0), -csc2 + 1.0 / np.where(small, 1.0, w2))
+    cot_less = np.where(
+        small, -w / 3.0 - w * w2 / 45.0 - 2.0 * w * w2 * w2 / 945.0, cot - 1.0 / np.where(small, 1.0, w)
+    )
+    dcot_less = np.where(
+        small, -(1.0 / 3.0 + w2 / 15.0 + 2.0 * w2 * w2 / 189.0), -csc2 + 1.0 / np.where(small, 1.0, w2)
+    )
     far_cot = -1j * np.sign(w.imag)
     cot_less = np.where(far, far_cot - 1.0 / np.where(small, 1.0, w), cot_less)
     dcot_less = np.where(far, 1.0 / np.where(small, 1.0, w2), dcot_less)
@@ -225,6 +242,7 @@ def _lamb_oseen(r2: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
 @dataclass(frozen=True)
 class UniformFlow:
     """A steady uniform current [m/s] in odom."""
+
     u0: float = flow_field(0.0, "current towards odom x (east) [m/s]", -10.0, 10.0)
     v0: float = flow_field(0.0, "current towards odom y (north) [m/s]", -10.0, 10.0)
 
@@ -240,19 +258,26 @@ class UniformFlow:
 @dataclass(frozen=True)
 class StillWater(UniformFlow):
     """No background flow (a uniform current of zero, with no parameters of its own)."""
+
     u0: ClassVar[float] = 0.0
     v0: ClassVar[float] = 0.0
 
 
 # The registry: a flow is one class above plus one entry here.
-FLOWS: dict[str, type] = {"double_gyre": DoubleGyre, "karman_street": KarmanStreet, "uniform": UniformFlow,
-                          "none": StillWater}
+FLOWS: dict[str, type] = {
+    "double_gyre": DoubleGyre,
+    "karman_street": KarmanStreet,
+    "uniform": UniformFlow,
+    "none": StillWater,
+}
 
 
 def flow_parameters(name: str) -> list[tuple[str, float, str, float | None, float | None]]:
     """(field, default, description, lo, hi) of each parameter of a registered flow."""
-    return [(f.name, f.default, f.metadata.get("doc", f.name), f.metadata.get("lo"), f.metadata.get("hi"))
-            for f in fields(FLOWS[name])]
+    return [
+        (f.name, f.default, f.metadata.get("doc", f.name), f.metadata.get("lo"), f.metadata.get("hi"))
+        for f in fields(FLOWS[name])
+    ]
 
 
 def make_flow(name: str, **params: float) -> Flow:

@@ -11,6 +11,7 @@ so the upstream side (alpha = 0 when water comes from port, V < 0) carries the s
 pressure, and the force on the hull, -R * integral(p n dalpha) per unit length, points downstream.
 In Fourier terms: a1 = -[(1/2) rho D (m_a/m) dV/dt + (rho/pi) C_D V|V|], a2 = (rho/pi) C_D V^2.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,8 +21,15 @@ import numpy as np
 from ll_description.core.physics import white_cd_v2, white_cd_v_abs_v
 
 
-def pressure_modes(V: np.ndarray, dVdt: np.ndarray, rho: float, diameter: float, nu_water: float,
-                   added_mass_per_length: float, drag_factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def pressure_modes(
+    V: np.ndarray,
+    dVdt: np.ndarray,
+    rho: float,
+    diameter: float,
+    nu_water: float,
+    added_mass_per_length: float,
+    drag_factor: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Fourier coefficients (a1, a2) of the dynamic hull pressure at stations with relative sway
     flow V and its rate dVdt (eq. 17). The added-mass term (1/2) rho D (m_a/m) dV/dt is written with
     the per-length added mass mu = m_a / L: (1/2) rho D (m_a/m) = mu / (pi R) under neutral buoyancy.

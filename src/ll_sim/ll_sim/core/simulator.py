@@ -1,5 +1,6 @@
 """The simulated vehicle: dynamics + lateral-line pressure sampling + sensor model, on an integer
 nanosecond clock so that the offline loop and the node graph step through identical times."""
+
 from __future__ import annotations
 
 import math
@@ -20,12 +21,13 @@ NS = 1_000_000_000
 @dataclass
 class Sample:
     """Everything the sim publishes at one instant t_ns."""
+
     t_ns: int
-    state: np.ndarray            # [x, y, psi, u, v, r] (odom pose, base_link twist)
-    nu_dot: np.ndarray           # [u_dot, v_dot, r_dot] under the thrust currently held
+    state: np.ndarray  # [x, y, psi, u, v, r] (odom pose, base_link twist)
+    nu_dot: np.ndarray  # [u_dot, v_dot, r_dot] under the thrust currently held
     true_differential: np.ndarray  # (18,) true p_port - p_ref [Pa]
-    measurement: Measurement     # what the modules report
-    true_wrench: np.ndarray      # (6,) hydrodynamic [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link
+    measurement: Measurement  # what the modules report
+    true_wrench: np.ndarray  # (6,) hydrodynamic [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link
 
     @property
     def t(self) -> float:
@@ -34,9 +36,9 @@ class Sample:
 
 @dataclass
 class SimConfig:
-    control_period: float = 0.01   # s; one step() advances this much
-    substeps: int = 1              # RK4 steps per control period
-    seed: int = 1                  # sensor bias and noise
+    control_period: float = 0.01  # s; one step() advances this much
+    substeps: int = 1  # RK4 steps per control period
+    seed: int = 1  # sensor bias and noise
     initial_state: tuple[float, ...] = (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)
     dynamics: DynamicsOptions = field(default_factory=DynamicsOptions)
 
@@ -61,7 +63,9 @@ class Simulator:
         self.period_ns = period_ns(self.config.control_period)
         state0 = np.asarray(self.config.initial_state, dtype=float)
         if state0.shape != (6,) or not np.all(np.isfinite(state0)):
-            raise ValueError(f"initial_state must be 6 finite numbers [x, y, psi, u, v, r], got {self.config.initial_state}")
+            raise ValueError(
+                f"initial_state must be 6 finite numbers [x, y, psi, u, v, r], got {self.config.initial_state}"
+            )
         self.state = state0.copy()
         self.t_ns = 0
         self.thrust = np.zeros(self.B.shape[1])
@@ -86,14 +90,15 @@ class Simulator:
         from section_flow's (V, dWy) at the port stations and the vehicle's acceleration."""
         dVdt = dWy - nu_dot[1] - nu_dot[2] * self._port_xi
         veh = self.vehicle
-        a1, a2 = pressure_modes(V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu,
-                                veh.crossflow_drag_factor)
+        a1, a2 = pressure_modes(
+            V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
+        )
         return self._p_static + dynamic_pressure(self._port_alpha, a1, a2)
 
     def sample(self) -> Sample:
         t = self.t
         forces, (V, dWy) = self.dynamics.state_forces(t, self.state, self._port_xi)
-        self._forces = (self.t_ns, forces)     # the next RK4 step starts from this (t, state)
+        self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
         d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
         p = self.port_pressures(V, dWy, d.nu_dot)
         diff = p[:-1] - p[-1]

@@ -7,6 +7,7 @@ Source: the pressures of a recorded bag (at their recorded stamps), or the simul
 model (the vehicle drifting in the double gyre). Faults: --bad-crc N, --truncate N, --duplicate N,
 --reorder N, --noise N (every N-th frame), --dead 3,7 (channels flagged invalid), --vanish-at S
 --vanish-for S (the port disappears and comes back)."""
+
 from __future__ import annotations
 
 import argparse
@@ -28,6 +29,7 @@ def readings_from_bag(bag: Path, vehicle):
     from ll_recording.bag import iter_raw
     from ll_sensors.core.cloud import match_modules, unpack_msg
     from rosbags.typesys import Stores, get_typestore
+
     ts = get_typestore(Stores.ROS2_JAZZY)
     times, rows = [], []
     for topic, ty, _, data in iter_raw(bag):
@@ -42,8 +44,11 @@ def readings_from_bag(bag: Path, vehicle):
 
 
 def readings_from_sim(vehicle, seconds: float, rate: float):
-    sim = Simulator(vehicle, DoubleGyre(), SimConfig(control_period=1.0 / rate,
-                                                     initial_state=(0.3, 0.0, math.pi / 2, 0.0, 0.2, 0.0)))
+    sim = Simulator(
+        vehicle,
+        DoubleGyre(),
+        SimConfig(control_period=1.0 / rate, initial_state=(0.3, 0.0, math.pi / 2, 0.0, 0.2, 0.0)),
+    )
     n = int(seconds * rate)
     times, rows = [], []
     for _ in range(n):
@@ -55,8 +60,9 @@ def readings_from_sim(vehicle, seconds: float, rate: float):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="module_emulator", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="module_emulator", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--link", type=Path, required=True, help="symlink to create for the pty (the driver's port)")
     ap.add_argument("--bag", type=Path, help="stream the pressures of this bag")
     ap.add_argument("--seconds", type=float, default=60.0, help="without --bag: seconds of sensor-model data")
@@ -69,10 +75,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vanish-at", type=float, default=-1.0)
     ap.add_argument("--vanish-for", type=float, default=0.0)
     ap.add_argument("--start-delay", type=float, default=1.0, help="seconds between creating the port and streaming")
-    ap.add_argument("--wait-reader", type=float, default=60.0, metavar="S",
-                    help="wait up to S seconds for a reader to open the port before streaming (0: do not wait)")
-    ap.add_argument("--wall-clock", action="store_true",
-                    help="stamp each frame with the wall clock when it is written (for latency measurements)")
+    ap.add_argument(
+        "--wait-reader",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wait up to S seconds for a reader to open the port before streaming (0: do not wait)",
+    )
+    ap.add_argument(
+        "--wall-clock",
+        action="store_true",
+        help="stamp each frame with the wall clock when it is written (for latency measurements)",
+    )
     args = ap.parse_args(argv)
     if args.rate <= 0:
         ap.error("--rate must be > 0")
@@ -82,16 +96,27 @@ def main(argv: list[str] | None = None) -> int:
         times, rows = readings_from_bag(args.bag, vehicle)
     else:
         times, rows = readings_from_sim(vehicle, args.seconds, args.rate)
-    faults = Faults(args.bad_crc, args.truncate, args.duplicate, args.reorder, args.noise,
-                    tuple(int(c) for c in args.dead.split(",") if c.strip()), args.vanish_at, args.vanish_for)
+    faults = Faults(
+        args.bad_crc,
+        args.truncate,
+        args.duplicate,
+        args.reorder,
+        args.noise,
+        tuple(int(c) for c in args.dead.split(",") if c.strip()),
+        args.vanish_at,
+        args.vanish_for,
+    )
     emu = BusEmulator(args.link, faults, wall_clock=args.wall_clock)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     print(f"module_emulator: {args.link} -> {emu.link.resolve()}, {len(times)} frames at {args.rate} Hz", flush=True)
     try:
         import time
+
         if args.wait_reader > 0 and not emu.wait_for_reader(args.wait_reader):
-            print(f"module_emulator: no reader opened {args.link} within {args.wait_reader} s; streaming anyway",
-                  flush=True)
+            print(
+                f"module_emulator: no reader opened {args.link} within {args.wait_reader} s; streaming anyway",
+                flush=True,
+            )
         time.sleep(args.start_delay)
         sent = emu.stream(samples_from_readings(times, rows, cal), args.rate)
         print(f"module_emulator: sent {sent} frames", flush=True)

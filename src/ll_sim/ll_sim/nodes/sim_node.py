@@ -7,6 +7,7 @@ reported and the last thrust held, so the run's numbers never depend on machine 
 realtime: a wall-clock timer advances the sim every control period; a command that has not arrived
 by then is a deadline miss (counted; the last thrust is held).
 """
+
 from __future__ import annotations
 
 import math
@@ -21,8 +22,24 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 
 from ll_sensors.cloud_msg import pressure_cloud_msg
-from ll_common.ros_util import (CLOCK_QOS, DATA_QOS, ERROR, OK, VEHICLE_CONFIG, WARN, declare, Diagnostics,
-                                 main_for, ns_stamp, odometry_msg, Param, ParameterError, stamp_ns, vehicle_from_param, wrench_msg)
+from ll_common.ros_util import (
+    CLOCK_QOS,
+    DATA_QOS,
+    ERROR,
+    OK,
+    VEHICLE_CONFIG,
+    WARN,
+    declare,
+    Diagnostics,
+    main_for,
+    ns_stamp,
+    odometry_msg,
+    Param,
+    ParameterError,
+    stamp_ns,
+    vehicle_from_param,
+    wrench_msg,
+)
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from ll_sim.core.simulator import SimConfig, Simulator
@@ -31,21 +48,45 @@ PARAMS = [
     VEHICLE_CONFIG,
     Param("flow", "double_gyre", "background flow (ll_sim.core.flow.FLOWS)", choices=tuple(FLOWS)),
     # Each registered flow's own fields, as '<flow>.<field>' (only the selected flow's are used).
-    *[Param(f"{name}.{field}", float(default), f"{name}: {doc}", lo=lo, hi=hi)
-      for name in FLOWS for field, default, doc, lo, hi in flow_parameters(name)],
+    *[
+        Param(f"{name}.{field}", float(default), f"{name}: {doc}", lo=lo, hi=hi)
+        for name in FLOWS
+        for field, default, doc, lo, hi in flow_parameters(name)
+    ],
     Param("control_period", 0.01, "one sim step = one control period [s]", lo=1e-4, hi=1.0),
     Param("substeps", 1, "RK4 steps per control period", lo=1, hi=1000),
     Param("n_sections", 20, "Gauss points along the hull for the force integrals", lo=2, hi=400),
     Param("seed", 1, "sensor bias and noise seed", lo=0, hi=2**31 - 1),
     Param("duration", 60.0, "simulated seconds, then the node exits; 0: run until stopped", lo=0.0, hi=1e7),
-    Param("initial_state", [0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0], "[x, y, psi, u, v, r] at t = 0 (odom pose, base_link twist)",
-          lo=-1e6, hi=1e6, length=6),
-    Param("mode", "lockstep", "lockstep: wait for each command; realtime: pace to the wall clock",
-          choices=("lockstep", "realtime")),
-    Param("command_timeout", 5.0, "lockstep: wall seconds to wait for the command of a period before holding the last", lo=1e-3, hi=3600.0),
-    Param("startup_timeout", 60.0, "wall seconds to wait for the graph in wait_for before giving up", lo=0.0, hi=3600.0),
-    Param("wait_for", ["thrusters/command:1:0"],
-          "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness)"),
+    Param(
+        "initial_state",
+        [0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0],
+        "[x, y, psi, u, v, r] at t = 0 (odom pose, base_link twist)",
+        lo=-1e6,
+        hi=1e6,
+        length=6,
+    ),
+    Param(
+        "mode",
+        "lockstep",
+        "lockstep: wait for each command; realtime: pace to the wall clock",
+        choices=("lockstep", "realtime"),
+    ),
+    Param(
+        "command_timeout",
+        5.0,
+        "lockstep: wall seconds to wait for the command of a period before holding the last",
+        lo=1e-3,
+        hi=3600.0,
+    ),
+    Param(
+        "startup_timeout", 60.0, "wall seconds to wait for the graph in wait_for before giving up", lo=0.0, hi=3600.0
+    ),
+    Param(
+        "wait_for",
+        ["thrusters/command:1:0"],
+        "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness)",
+    ),
     Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
     Param("odom_frame", "odom", "frame of the pose"),
     Param("base_frame", "base_link", "frame of the twist, the pressure ports and the wrench"),
@@ -67,9 +108,17 @@ class SimNode(Node):
                 raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
             self.wait_for.append((parts[0], int(parts[1]), int(parts[2])))
         flow = make_flow(p.flow, **{f: vars(p)[f"{p.flow}.{f}"] for f, *_ in flow_parameters(p.flow)})
-        self.sim = Simulator(self.vehicle, flow, SimConfig(
-            control_period=p.control_period, substeps=p.substeps, seed=p.seed, initial_state=tuple(p.initial_state),
-            dynamics=DynamicsOptions(n_sections=p.n_sections)))
+        self.sim = Simulator(
+            self.vehicle,
+            flow,
+            SimConfig(
+                control_period=p.control_period,
+                substeps=p.substeps,
+                seed=p.seed,
+                initial_state=tuple(p.initial_state),
+                dynamics=DynamicsOptions(n_sections=p.n_sections),
+            ),
+        )
         self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
@@ -105,10 +154,14 @@ class SimNode(Node):
         self.pub_clock.publish(Clock(clock=stamp))
         p = self.p
         m = smp.measurement
-        self.pub_cloud.publish(pressure_cloud_msg(stamp, p.base_frame, self.ports, m.readings, m.variance,
-                                                  self.vehicle.module_ids, m.status))
-        self.pub_odom.publish(odometry_msg(stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:],
-                                           -self.vehicle.depth))
+        self.pub_cloud.publish(
+            pressure_cloud_msg(
+                stamp, p.base_frame, self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status
+            )
+        )
+        self.pub_odom.publish(
+            odometry_msg(stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:], -self.vehicle.depth)
+        )
         self.pub_true.publish(wrench_msg(stamp, p.base_frame, smp.true_wrench))
         return smp.t_ns
 
@@ -126,9 +179,11 @@ class SimNode(Node):
     def wait_for_graph(self, executor) -> bool:
         deadline = time.monotonic() + self.p.startup_timeout
         while True:
-            missing = [f"{t} ({self.count_publishers(t)}/{np_} publishers, {self.count_subscribers(t)}/{ns} subscribers)"
-                       for t, np_, ns in self.wait_for
-                       if self.count_publishers(t) < np_ or self.count_subscribers(t) < ns]
+            missing = [
+                f"{t} ({self.count_publishers(t)}/{np_} publishers, {self.count_subscribers(t)}/{ns} subscribers)"
+                for t, np_, ns in self.wait_for
+                if self.count_publishers(t) < np_ or self.count_subscribers(t) < ns
+            ]
             if not missing:
                 break
             if time.monotonic() > deadline:
@@ -165,8 +220,9 @@ class SimNode(Node):
                 executor.spin_once(timeout_sec=min(left, 0.1))
             got = self.apply_command(t_ns)
             if not got:
-                self.get_logger().warning(f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s",
-                                          throttle_duration_sec=1.0)
+                self.get_logger().warning(
+                    f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s", throttle_duration_sec=1.0
+                )
             if self.n_steps is None or self.k < self.n_steps:
                 self.sim.step()
             self.k += 1
