@@ -1,0 +1,117 @@
+"""The launch files against the installed workspace: every node an installed executable, every file
+it names there, every $(var) declared, every parameter one the node declares (also in the run
+configuration it reads); the reader refuses what is outside the launch XML subset; and the launch
+runner brings the letter's graph up and down as ros2 launch would."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+
+import pytest
+import yaml
+
+from conftest import REPO
+from ll_bringup.launch_xml import LaunchError, load_launch
+from lltools.graph import INSTALL, ros_env
+from rosutil import new_domain_id
+
+LAUNCH_DIR = INSTALL / "ll_bringup" / "share" / "ll_bringup" / "launch"
+FILES = sorted(p.name for p in (REPO / "src" / "ll_bringup" / "launch").glob("*.launch.xml"))
+REQUIRED = {"replay.launch.xml": {"bag": "some/bag"}, "vehicle.launch.xml": {"port": "/dev/ttyUSB0"}}
+ALWAYS = {"use_sim_time"}  # declared by rclpy for every node
+
+
+def declared(pkg: str, exe: str) -> set[str]:
+    return {p.name for p in importlib.import_module(f"{pkg}.nodes.{exe}").PARAMS} | ALWAYS
+
+
+def flatten(tree: dict, prefix: str = "") -> set[str]:
+    out = set()
+    for k, v in tree.items():
+        out |= flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k}
+    return out
+
+
+def test_the_three_launch_files_are_installed():
+    assert FILES == ["replay.launch.xml", "sim.launch.xml", "vehicle.launch.xml"]
+    assert sorted(p.name for p in LAUNCH_DIR.glob("*.launch.xml")) == FILES
+
+
+@pytest.mark.parametrize("record", ["", "run/bag"])
+@pytest.mark.parametrize("name", FILES)
+def test_launch_file_matches_the_installed_workspace(name, record):
+    desc = load_launch(LAUNCH_DIR / name, {**REQUIRED.get(name, {}), "record": record})
+    assert desc.used_vars <= set(desc.args), desc.used_vars - set(desc.args)
+    assert ("recorder" in [n.name for n in desc.nodes]) == bool(record)
+    for node in desc.nodes:
+        exe = INSTALL / node.pkg / "lib" / node.pkg / node.exec
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+        known = declared(node.pkg, node.exec)
+        assert set(node.param_names) <= known, (node.name, set(node.param_names) - known)
+        for f in (p for p in node.params if not isinstance(p, dict)):
+            assert f.is_file(), f
+            assert str(f).startswith(str(INSTALL)), f"{f}: not the installed file"
+            tree = yaml.safe_load(f.read_text())
+            sections = [v["ros__parameters"] for k, v in tree.items() if k in (f"/**/{node.name}", node.name, "/**")]
+            assert sections, f"{f} has no section for {node.name}"
+            for sec in sections:
+                assert flatten(sec) <= known, (f.name, node.name, flatten(sec) - known)
+
+
+def test_every_section_of_the_run_configuration_is_a_node_of_a_launch_file():
+    cfg = yaml.safe_load((REPO / "src" / "ll_bringup" / "config" / "letter.yaml").read_text())
+    names = {n.name for f in FILES for n in load_launch(LAUNCH_DIR / f, REQUIRED.get(f, {})).nodes}
+    assert {k.removeprefix("/**/") for k in cfg} <= names
+
+
+def test_namespace_controller_and_substitutions(tmp_path):
+    desc = load_launch(LAUNCH_DIR / "sim.launch.xml", {"namespace": "cephalobot", "controller": "pd", "duration": "5"})
+    assert {n.namespace for n in desc.nodes} == {"/cephalobot"}
+    ctrl = next(n for n in desc.nodes if n.name == "controller_node")
+    assert ctrl.params[-1] == {"controller": "pd", "use_sim_time": True}
+    sim = next(n for n in desc.nodes if n.name == "sim_node")
+    assert sim.params[-1]["duration"] == 5 and sim.on_exit == "shutdown"
+    assert str(sim.params[0]).endswith("share/ll_bringup/config/letter.yaml")
+    assert {n.namespace for n in load_launch(LAUNCH_DIR / "sim.launch.xml").nodes} == {"/"}
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ('<include file="x.launch.xml"/>', "not in the supported"),
+        ('<node pkg="a" exec="b" respawn="true"/>', "unsupported attribute"),
+        ('<node pkg="$(command ls)" exec="b"/>', "not in the supported subset"),
+        ('<node pkg="$(var nope)" exec="b"/>', "not declared"),
+        ('<arg name="x"/>', "has no default"),
+        ('<node pkg="a" exec="b" if="maybe"/>', "true/false"),
+    ],
+)
+def test_the_reader_refuses_what_it_does_not_know(tmp_path, body, message):
+    f = tmp_path / "bad.launch.xml"
+    f.write_text(f"<launch>{body}</launch>")
+    with pytest.raises(LaunchError, match=message):
+        load_launch(f)
+    with pytest.raises(LaunchError, match="unknown launch argument"):
+        load_launch(LAUNCH_DIR / "sim.launch.xml", {"contoller": "pd"})
+
+
+@pytest.mark.ros
+def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
+    """ros2 launch's behaviour: every node started, the sim's exit (on_exit="shutdown") ends the
+    launch, the others get SIGINT and exit 0, and the recording is closed and complete."""
+    runner = INSTALL / "ll_bringup" / "lib" / "ll_bringup" / "launch"
+    bag = tmp_path / "bag"
+    r = subprocess.run(
+        [str(runner), "ll_bringup", "sim.launch.xml", "duration:=1.0", f"record:={bag}", "controller:=pd"],
+        env=ros_env(new_domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts.get("/thrusters/command") == 101 and counts.get("/odom") == 101, counts
