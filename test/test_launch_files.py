@@ -6,6 +6,7 @@ runner brings the letter's graph up and down as ros2 launch would."""
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import subprocess
 
@@ -104,7 +105,15 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     runner = INSTALL / "ll_bringup" / "lib" / "ll_bringup" / "launch"
     bag = tmp_path / "bag"
     r = subprocess.run(
-        [str(runner), "ll_bringup", "sim.launch.xml", "duration:=1.0", f"record:={bag}", "controller:=pd"],
+        [
+            str(runner),
+            "ll_bringup",
+            "sim.launch.xml",
+            "duration:=1.0",
+            f"record:={bag}",
+            "controller:=pd",
+            "namespace:=cephalobot",
+        ],
         env=ros_env(new_domain_id()),
         capture_output=True,
         text=True,
@@ -114,4 +123,11 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     assert "Traceback" not in r.stderr
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts.get("/thrusters/command") == 101 and counts.get("/odom") == 101, counts
+    assert counts.get("/cephalobot/thrusters/command") == 101 and counts.get("/cephalobot/odom") == 101, counts
+    assert counts.get("/clock") == 101, counts
+    # the report reads such a recording without extra flags: the law from the bag, the namespace from its topics
+    from lltools.report_cli import main as report
+
+    assert report([str(bag), "--out", str(tmp_path / "report")]) == 0
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert list(summary["controllers"]) == ["pd"] and summary["controllers"]["pd"]["rms_error_m"] > 0

@@ -106,6 +106,46 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     return {k: np.asarray(val, dtype=float) for k, val in rec.items()}
 
 
+def bag_topics(bag: Path) -> dict[str, str]:
+    """{topic: type} from a bag's metadata.yaml."""
+    import yaml
+
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in meta["topics_with_message_count"]}
+
+
+def bag_namespace(bag: Path) -> str:
+    """The namespace the run's graph was pushed into ('' for the root), from where its odom is."""
+    odoms = sorted(t for t, ty in bag_topics(bag).items() if t.endswith("/odom") and ty == "nav_msgs/msg/Odometry")
+    if "/odom" in odoms or not odoms:
+        return ""
+    if len(odoms) > 1:
+        raise ValueError(f"{bag}: several runs in one bag ({', '.join(odoms)}): give the namespace")
+    return odoms[0][: -len("/odom")]
+
+
+def controller_of(bag: Path) -> str | None:
+    """The control law of a recorded run: the bag's custom_data (a launch file or scripts/reproduce
+    writes it), else what controller_node said on /diagnostics (a by-hand recording)."""
+    from ll_recording.bag import custom_data
+
+    name = custom_data(bag).get("controller")
+    if name:
+        return name
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/diagnostics"]
+        for conn, _, raw in reader.messages(connections=conns):
+            for st in reader.deserialize(raw, conn.msgtype).status:
+                if st.name.endswith("controller_node"):
+                    for kv in st.values:
+                        if kv.key == "controller":
+                            return kv.value
+    return None
+
+
 def topic_counts(bag: Path) -> dict[str, int]:
     from rosbags.highlevel import AnyReader
 

@@ -225,7 +225,6 @@ def run_graph(
         "controller_node": params["controller"],
         "recorder": {
             "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-            "custom_data": [f"controller={controller}", f"duration={scenario.duration}", f"flow={scenario.flow}"],
             "metadata_period": 0.2,
         },
     }

@@ -46,7 +46,8 @@ def _ratio(ours: float, letter: float) -> str:
 def table(summary: dict) -> str:
     """Markdown table: ours beside the letter's, with the ratio."""
     rows = ["| quantity | letter | ours | ours / letter |", "|---|---|---|---|"]
-    for name in [n for n in CONTROLLERS if n in summary["controllers"]]:
+    names = [n for n in CONTROLLERS if n in summary["controllers"]]
+    for name in names + [n for n in summary["controllers"] if n not in names]:
         c = summary["controllers"][name]
         L = LETTER["controllers"].get(name)  # the letter ran three of the registered laws
         for key, what in (("mean_error_m", "mean"), ("rms_error_m", "RMS")):
@@ -138,13 +139,13 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     # Fig. 6: x trajectory, sway velocity, commanded force per controller.
-    names = [n for n in CONTROLLERS if n in records]
+    names = [n for n in CONTROLLERS if n in records] + [n for n in records if n not in CONTROLLERS]
     fig, axs = plt.subplots(3, len(names), figsize=(4.2 * len(names), 7.5), sharex=True, squeeze=False)
     for j, name in enumerate(names):
         r = records[name]
         axs[0, j].plot(r["t"], r["eta"][:, 0], "b-", label="actual")
         axs[0, j].plot(r["t"], r["eta_d"][:, 0], "r--", label="desired")
-        axs[0, j].set_title(CONTROLLERS[name].title, fontsize=10)
+        axs[0, j].set_title(CONTROLLERS[name].title if name in CONTROLLERS else name, fontsize=10)
         axs[1, j].plot(r["t"], r["nu"][:, 1], "b-")
         axs[1, j].plot(r["t"], r["nu_d"][:, 1], "r--")
         axs[2, j].plot(r["t"], r["tau_request"][:, 1], "b-", lw=0.8, label="requested")

@@ -15,9 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
-from .bagio import read_messages, records_from_bag, wrench6
+from .bagio import bag_namespace, controller_of, read_messages, records_from_bag, wrench6
 from .report import plots, summarize, table, within_factor, write_summary
-from ll_recording.bag import custom_data
 
 
 def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:
@@ -60,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     records = {}
     for b in args.bags:
-        name = args.controller or custom_data(b).get("controller") or b.parent.name
-        records[name] = records_from_bag(b)
+        name = args.controller or controller_of(b) or b.parent.name
+        records[name] = records_from_bag(b, namespace=bag_namespace(b))
     summary = summarize(records, meta={"mode": "report", "bags": [str(b) for b in args.bags]})
     summary["within_factor_2"] = within_factor(summary) if set(records) >= {"rise_ll"} else {}
     write_summary(summary, args.out)

@@ -16,6 +16,7 @@
     <push-ros-namespace namespace="$(var namespace)"/>
     <node pkg="ll_recording" exec="recorder" name="recorder" if="$(eval '&quot;$(var record)&quot; != &quot;&quot;')">
       <param name="output" value="$(var record)"/>
+      <param name="custom_data" value="controller=$(var controller);duration=$(var duration);flow=$(var flow)" value-sep=";"/>
       <param name="use_sim_time" value="true"/>
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node">

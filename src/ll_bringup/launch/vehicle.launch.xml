@@ -14,6 +14,7 @@
     <push-ros-namespace namespace="$(var namespace)"/>
     <node pkg="ll_recording" exec="recorder" name="recorder" if="$(eval '&quot;$(var record)&quot; != &quot;&quot;')">
       <param name="output" value="$(var record)"/>
+      <param name="custom_data" value="controller=$(var controller);port=$(var port)" value-sep=";"/>
     </node>
     <node pkg="ll_sensors" exec="module_driver" name="module_driver">
       <param name="port" value="$(var port)"/>

@@ -135,6 +135,7 @@ class ControllerNode(Node):
                     lambda: self.publish(self.sup.tick(time.monotonic())),
                     clock=Clock(clock_type=ClockType.STEADY_TIME),
                 )
+        self.diag.counters["controller"] = p.controller   # in every recording of /diagnostics
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
