@@ -194,7 +194,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
     assert 10 < counts["/lateral_line/wrench"] < n - 10  # the gap while no fusion ran
     log = (tmp_path / "logs" / "controller_node.log").read_text()
-    assert "baseline RISE law" in log and "fresh again" in log
+    assert "stale" in log and "rise_baseline law" in log and "fresh again" in log
     # the fallback and the return are on /diagnostics (read from the recording of the run)
     from rosbags.highlevel import AnyReader
 

@@ -135,7 +135,7 @@ class ControllerNode(Node):
                     lambda: self.publish(self.sup.tick(time.monotonic())),
                     clock=Clock(clock_type=ClockType.STEADY_TIME),
                 )
-        self.diag.counters["controller"] = p.controller   # in every recording of /diagnostics
+        self.diag.counters["controller"] = p.controller  # in every recording of /diagnostics
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
@@ -162,12 +162,16 @@ class ControllerNode(Node):
     def publish(self, steps: list[Step]) -> None:
         """Allocate and publish each answered sample; the supervisor's counters and log lines go
         to /diagnostics and the log."""
+        # One call site per severity: rclpy's logger refuses a call site whose severity changes.
         for level, text in self.sup.log:
-            {"warning": self.get_logger().warning, "info": self.get_logger().info, "error": self.get_logger().error}[
-                level
-            ](text)
-            if level != "info":
-                self.diag.set(WARN if level == "warning" else ERROR, text)
+            if level == "info":
+                self.get_logger().info(text)
+                continue
+            if level == "warning":
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().error(text)
+            self.diag.set(WARN if level == "warning" else ERROR, text)
         self.sup.log.clear()
         for key, n in self.sup.counters.items():
             self.diag.counters[key] = n
