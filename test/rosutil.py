@@ -42,12 +42,12 @@ class Listener:
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
-    def subscribe(self, topic: str, msg_type: type) -> None:
+    def subscribe(self, topic: str, msg_type: type, qos=DATA_QOS) -> None:
         def cb(msg, topic=topic):
             with self.lock:
                 self.msgs[topic].append(msg)
 
-        self.node.create_subscription(msg_type, topic, cb, DATA_QOS)
+        self.node.create_subscription(msg_type, topic, cb, qos)
 
     def _spin(self) -> None:
         while not self._stop and self.ctx.ok():

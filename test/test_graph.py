@@ -150,9 +150,9 @@ def test_graph_agrees_with_offline_on_a_loaded_machine(tmp_path):
 
 
 def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resumes(tmp_path):
-    """SIGKILL the fusion node 1 s into a lockstep run, start a new one 2 s later: the controller
-    answers every sample (baseline law while the lateral line is gone), reports it, and goes back
-    to the lateral-line law; the recording holds every command."""
+    """SIGKILL the fusion node about 1 s into a lockstep run, start a new one 2 s (wall) later: the
+    controller answers every sample (baseline law while the lateral line is gone), reports it, and
+    goes back to the lateral-line law; the recording holds every command."""
     import os
     import signal as sg
     from lltools.graph import Graph, scenario_params, wait_for_list, TOPICS, wait_recorded
@@ -168,7 +168,11 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     bag = tmp_path / "bag"
     from rosgraph_msgs.msg import Clock
 
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray, "/clock": Clock}) as lis:
+    from rclpy.qos import QoSProfile
+
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray}) as lis:
+        # the newest tick only (depth 1): a listener that falls behind must not see old sim time
+        lis.subscribe("/clock", Clock, QoSProfile(depth=1))
         g.start(
             "ll_recording",
             "recorder",
@@ -183,16 +187,19 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
         g.start("ll_control", "controller_node", params["controller"])
         sim = g.start("ll_sim", "sim_node", params["sim"])
         # kill the fusion once the run is 1 s of sim time in, and start a new one at once
-        assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-5:]), 120, period=0.01)
+        assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-1:]), 120, period=0.01)
         os.killpg(g.procs["fusion_node"].pid, sg.SIGKILL)
         g.procs["fusion_node"].wait(10)
+        time.sleep(2.0)
         g.start("ll_fusion", "fusion_node", params["fusion"], name="fusion_node_2")
         assert sim.wait(300) == 0
         wait_recorded(bag, {"/thrusters/command": n}, 30)
         g.stop_all(["controller_node", "fusion_node_2", "recorder"])
     counts = topic_counts(bag)
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
-    assert 10 < counts["/lateral_line/wrench"] < n - 10  # the gap while no fusion ran
+    # The gap while no fusion ran: the killed one's last samples. The lockstep sim waits (fusion_timeout)
+    # for the fusion's wrench while a fusion publisher is listed, so the new one joins within a few samples.
+    assert n - 50 < counts["/lateral_line/wrench"] < n
     log = (tmp_path / "logs" / "controller_node.log").read_text()
     assert "stale" in log and "rise_baseline law" in log and "fresh again" in log
     # the fallback and the return are on /diagnostics (read from the recording of the run)

@@ -174,10 +174,6 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
         use_sim_time=True,
     )
     fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
-    if not CONTROLLERS[controller].uses_lateral_line:
-        # The fusion is only an observer here: the lockstep sim does not wait for it, so on a busy
-        # machine it may fall behind the sim clock; it must not drop those samples as stale.
-        fusion["max_age"] = 0.0
     return {"sim": sim, "controller": ctrl, "fusion": fusion}
 
 

@@ -2,8 +2,11 @@
 state and the true hydrodynamic wrench; applies thrusters/command.
 
 lockstep (default): sample k is published, then the sim waits (command_timeout, wall time) for the
-thrusters/command stamped with sample k before it advances one control period; a miss is counted,
-reported and the last thrust held, so the run's numbers never depend on machine load.
+thrusters/command stamped with sample k, and (fusion_timeout) for the fusion's lateral_line/wrench of
+sample k while a fusion node publishes one (wait_for_fusion: the fusion is recorded in every run,
+also where the controller does not use it, and a restarted fusion must catch up), before it
+advances one control period; a missed command is counted, reported and the last thrust held, so
+the run's numbers never depend on machine load.
 realtime: a wall-clock timer advances the sim every control period; a command that has not arrived
 by then is a deadline miss (counted; the last thrust is held).
 """
@@ -80,6 +83,19 @@ PARAMS = [
         hi=3600.0,
     ),
     Param(
+        "wait_for_fusion",
+        True,
+        "lockstep: also wait for the lateral_line/wrench of each sample while a fusion node publishes it, so that "
+        "the fusion (recorded in every run, used or not) never falls behind and a restarted one rejoins",
+    ),
+    Param(
+        "fusion_timeout",
+        1.0,
+        "lockstep: wall seconds to wait for a sample's lateral_line/wrench before going on (counted)",
+        lo=1e-3,
+        hi=3600.0,
+    ),
+    Param(
         "startup_timeout", 60.0, "wall seconds to wait for the graph in wait_for before giving up", lo=0.0, hi=3600.0
     ),
     Param(
@@ -127,6 +143,9 @@ class SimNode(Node):
         self.pub_odom = self.create_publisher(Odometry, "odom", DATA_QOS)
         self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
         self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
+        self._wrench_ns: int | None = None
+        if p.wait_for_fusion and p.mode == "lockstep":
+            self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
         self._cmd_ns: int | None = None
         self._cmd: np.ndarray | None = None
         self.k = 0
@@ -146,6 +165,17 @@ class SimNode(Node):
             self.diag.set(WARN, f"invalid thrusters/command: {exc}")
             return
         self._cmd_ns, self._cmd = stamp_ns(msg.header.stamp), effort
+
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        self._wrench_ns = stamp_ns(msg.header.stamp)
+
+    def _fusion_pending(self, t_ns: int) -> bool:
+        """lockstep: the fusion's wrench for sample t_ns has not come, and a fusion is there to send it."""
+        return (
+            self.p.wait_for_fusion
+            and (self._wrench_ns is None or self._wrench_ns < t_ns)
+            and self.count_publishers("lateral_line/wrench") > 0
+        )
 
     # --- publishing -----------------------------------------------------------------------
     def publish_sample(self) -> int:
@@ -218,6 +248,13 @@ class SimNode(Node):
                 if left <= 0:
                     break
                 executor.spin_once(timeout_sec=min(left, 0.1))
+            deadline = time.monotonic() + self.p.fusion_timeout
+            while self._fusion_pending(t_ns):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.diag.count("missed_fusion_outputs")
+                    break
+                executor.spin_once(timeout_sec=min(left, 0.05))
             got = self.apply_command(t_ns)
             if not got:
                 self.get_logger().warning(
