@@ -131,10 +131,12 @@ def test_a_killed_writer_keeps_every_written_chunk_and_recover_mends_it(tmp_path
         written = q.get(timeout=30)
     os.kill(p.pid, signal.SIGKILL)
     p.join()
-    got = [t for _, _, t, _ in iter_raw(tmp_path / "k")]
+    got = [t for _, _, t, _ in iter_raw(tmp_path / "k", allow_partial=True)]
     assert len(got) >= 4000 and got == [k * 10**7 for k in range(len(got))]  # a prefix, nothing lost before it
-    counts = recover(tmp_path / "k")
-    assert counts == {"/clock": len(got)}
+    r = recover(tmp_path / "k")
+    assert r.kept == {"/clock": len(got)}
+    assert r.lost_chunks <= 1 and r.orphans == 0  # at most the chunk being written when it was killed
+    assert r.damaged_copy is not None and r.damaged_copy.is_file()  # the original (unclosed) is kept
     from rosbags.highlevel import AnyReader
 
     with AnyReader([tmp_path / "k"]) as r:

@@ -254,7 +254,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
             time.sleep(0.1)
         os.killpg(g.procs["recorder"].pid, sg.SIGKILL)
         g.procs["recorder"].wait(10)
-    msgs = list(iter_raw(bag))
+    msgs = list(iter_raw(bag, allow_partial=True))  # the open chunk may be cut off
     assert len(msgs) > 1000
     odom = [t for topic, _, t, _ in msgs if topic == "/odom"]
     assert odom == [k * 10_000_000 for k in range(len(odom))]  # every sample up to the cut, none missing
@@ -265,6 +265,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
         env=ros_env(dom),
         timeout=60,
     )
-    assert rc.returncode == 0, rc.stderr
+    assert rc.returncode in (0, 1), rc.stderr  # 1: the open chunk was cut off and is reported lost
+    assert ("could not keep" in rc.stderr) == (rc.returncode == 1)
     counts = topic_counts(bag)  # rosbags reads the mended bag
     assert counts["/odom"] == len(odom)

@@ -60,6 +60,7 @@ class Graph:
     domain_id: int
     log_dir: Path
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+    expected_dead: set = field(default_factory=set)
 
     def start(
         self,
@@ -194,9 +195,20 @@ def wait_for_list(controller: str) -> list[str]:
 
 
 def run_graph(
-    controller: str, scenario: Scenario, out_dir: Path, domain_id: int, timeout: float = 1800.0, progress=None
+    controller: str,
+    scenario: Scenario,
+    out_dir: Path,
+    domain_id: int,
+    timeout: float = 1800.0,
+    progress=None,
+    fault=None,
+    namespace: str = "",
+    require_complete: bool = True,
 ) -> Path:
-    """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path."""
+    """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path.
+    It fails naming each topic the recording is short of (require_complete; else it waits for the
+    recording as long and returns). fault(graph, wall_seconds_since_start) is called while the sim
+    runs (scripts/faults); a process the fault means to stop is named in graph.expected_dead."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
     if bag.exists():
@@ -213,14 +225,16 @@ def run_graph(
             "record": str(bag),
             "duration": repr(float(scenario.duration)),
             "flow": scenario.flow,
+            "namespace": namespace,
         },
     )
+    topics = namespaced(TOPICS, namespace)
     overrides = {
         "sim_node": params["sim"],
         "fusion_node": params["fusion"],
         "controller_node": params["controller"],
         "recorder": {
-            "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+            "topics": [f"{k}:{v}" for k, v in topics.items()],
             "metadata_period": 0.2,
         },
     }
@@ -232,7 +246,7 @@ def run_graph(
         last = t0
         while sim.poll() is None:
             for name in ("recorder", "fusion_node", "controller_node"):
-                if not g.alive(name):
+                if name not in g.expected_dead and not g.alive(name):
                     raise RuntimeError(
                         f"{name} exited early (code {g.procs[name].returncode}); "
                         f"see {out_dir / 'logs' / (name + '.log')}"
@@ -242,20 +256,28 @@ def run_graph(
             if progress is not None and time.monotonic() - last > 5.0:
                 last = time.monotonic()
                 progress(time.monotonic() - t0)
+            if fault is not None:
+                fault(g, time.monotonic() - t0)
             time.sleep(0.05)
         if sim.returncode != 0:
             raise RuntimeError(f"sim_node failed (code {sim.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
         # Stop only when the recorder holds every sample of every topic (its metadata.yaml is
         # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
         expected = int(round(scenario.duration / scenario.control_period)) + 1
-        want = {t: expected for t in TOPICS if t != "/diagnostics"}
-        if not wait_recorded(bag, want, timeout=30.0):
+        want = {t: expected for t in topics if t != "/diagnostics"}
+        if not wait_recorded(bag, want, timeout=30.0) and require_complete:
             counts = recorded_counts(bag)
             short = [f"{t} {counts.get(t, 0)} of {n}" for t, n in want.items() if counts.get(t, 0) < n]
             raise RuntimeError(f"recording of {controller} is incomplete: " + "; ".join(short))
         time.sleep(0.3)
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag
+
+
+def namespaced(topics: dict[str, str], namespace: str) -> dict[str, str]:
+    """The graph's topics under a pushed namespace (/clock and /diagnostics stay global)."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return {(t if t in ("/clock", "/diagnostics") else ns + t): ty for t, ty in topics.items()}
 
 
 def recorded_counts(bag: Path) -> dict[str, int]:

@@ -1,9 +1,11 @@
 """rosbag2 directories (metadata.yaml + one .mcap) written without ROS: what `ros2 bag info`,
 rosbags' AnyReader, Foxglove and the mcap library's ROS 2 decoder all read.
 
-The .mcap is chunked and zstd-compressed, and schema and channel records are written into the
-chunks, so a recording whose writer is killed keeps every chunk written so far; `recover()` (the
-`recover_bag` command) rewrites such a file with its summary and a true metadata.yaml.
+The .mcap is chunked and zstd-compressed, and every chunk repeats the schema and channel records of
+every topic so far (MCAP allows identical repeats), so each chunk can be read alone: a recording
+whose writer is killed keeps every chunk written so far, and a chunk damaged on disk costs only its
+own messages. `recover()` (the `recover_bag` command) writes a mended copy beside the original,
+verifies it and only then puts it in place, keeping the original as `<name>.mcap.damaged`.
 Not a core (it does I/O with the mcap, rosbags and yaml libraries); it imports no rclpy.
 """
 
@@ -16,7 +18,10 @@ from typing import Iterator
 
 import yaml
 from mcap.reader import NonSeekingReader
+from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, Writer
+
+from .recovery import Scan, scan
 
 ROSBAG2_VERSION = 9  # Jazzy
 # Types whose CDR payload starts with a builtin_interfaces/Time (a std_msgs/Header or Clock.clock).
@@ -116,6 +121,7 @@ class BagWriter:
         self._file.flush()
         self._pos = self._file.tell()
         self._schemas: dict[str, int] = {}
+        self._records: list[Schema | Channel] = []
         self.t_min: int | None = None
         self.t_max: int | None = None
         self.closed = False
@@ -125,18 +131,26 @@ class BagWriter:
         if name in self.topics:
             return
         text, type_hash = message_definition(msgtype)
+        encoding = "ros2msg" if text else ""
         if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._writer.register_schema(
-                name=msgtype, encoding="ros2msg" if text else "", data=text.encode()
-            )
+            sid = self._writer.register_schema(name=msgtype, encoding=encoding, data=text.encode())
+            self._schemas[msgtype] = sid
+            self._records.append(Schema(id=sid, name=msgtype, encoding=encoding, data=text.encode()))
         qos = qos or default_qos()
+        metadata = {"offered_qos_profiles": yaml.safe_dump(qos, sort_keys=False)}
         cid = self._writer.register_channel(
-            topic=name,
-            message_encoding="cdr",
-            schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": yaml.safe_dump(qos, sort_keys=False)},
+            topic=name, message_encoding="cdr", schema_id=self._schemas[msgtype], metadata=metadata
+        )
+        self._records.append(
+            Channel(id=cid, topic=name, message_encoding="cdr", schema_id=self._schemas[msgtype], metadata=metadata)
         )
         self.topics[name] = _Topic(name, msgtype, cid, qos, type_hash)
+
+    def _repeat_definitions(self) -> None:
+        """Open the new chunk with every schema and channel so far: each chunk reads alone."""
+        builder = self._writer._Writer__chunk_builder  # mcap==1.6.0 (pinned): the chunk being filled
+        for rec in self._records:
+            (builder.add_schema if isinstance(rec, Schema) else builder.add_channel)(rec)
 
     def write(self, name: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         t = self.topics[name]
@@ -151,6 +165,7 @@ class BagWriter:
         if pos != self._pos:  # the writer emitted a chunk: hand it to the OS now
             self._file.flush()
             self._pos = pos
+            self._repeat_definitions()
         t.count += 1
         self.t_min = log_time_ns if self.t_min is None else min(self.t_min, log_time_ns)
         self.t_max = log_time_ns if self.t_max is None else max(self.t_max, log_time_ns)
@@ -241,63 +256,113 @@ def mcap_file(bag: Path) -> Path:
     return files[0]
 
 
-def iter_raw(bag: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, type, log_time_ns, cdr bytes) in file order; reads a truncated file up to its last
-    complete chunk."""
-    with open(mcap_file(bag), "rb") as f:
-        # Streaming, record by record: needs no summary, so it reads a file cut short too.
-        reader = NonSeekingReader(f, validate_crcs=True)
-        try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                yield channel.topic, schema.name if schema else "", message.log_time, message.data
-        except Exception:  # end of a truncated file: stop at the last complete chunk
-            return
+class DamagedBag(ValueError):
+    """A bag whose .mcap has unreadable chunks or bytes; the message says which (recover_bag mends it)."""
 
 
-def recover(bag: Path) -> dict[str, int]:
-    """Rewrite a bag whose writer was killed: every message of every complete chunk is kept, the
-    summary and metadata.yaml are made anew. Returns message counts per topic."""
+def describe_damage(sc: Scan) -> str:
+    parts = []
+    if sc.lost_chunks:
+        parts.append(
+            f"{len(sc.lost_chunks)} of {sc.chunks} chunks unreadable ("
+            + ", ".join(f"chunk {c.index}: {c.reason}" for c in sc.lost_chunks[:3])
+            + (", ..." if len(sc.lost_chunks) > 3 else "")
+            + ")"
+        )
+    if sc.unreadable_bytes:
+        parts.append(f"{sc.unreadable_bytes} bytes in no record")
+    if sc.orphans:
+        parts.append(f"{sc.orphans} messages of unknown channels")
+    return "; ".join(parts) or "intact"
+
+
+def iter_raw(bag: Path, allow_partial: bool = False) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, type, log_time_ns, cdr bytes) in file order. A damaged file (a chunk that fails or
+    is cut off, bytes in no record) raises DamagedBag naming the damage, unless allow_partial. A
+    killed recorder's file, whose last chunk is complete but which has no summary, is intact."""
+    sc = scan(mcap_file(bag))
+    if sc.damaged and not allow_partial:
+        raise DamagedBag(f"{bag}: damaged: {describe_damage(sc)}; run recover_bag to keep the intact part")
+    for m in sc.messages:
+        ch = sc.channels.get(m.channel_id)
+        if ch is None:
+            continue
+        schema = sc.schemas.get(ch.schema_id)
+        yield ch.topic, schema.name if schema else "", m.log_time, m.data
+
+
+@dataclass
+class Recovery:
+    kept: dict[str, int]  # topic -> messages in the recovered bag
+    lost: dict[str, int]  # topic -> messages of unreadable chunks (from their message index)
+    lost_chunks: int
+    chunks: int
+    unreadable_bytes: int
+    orphans: int
+    damaged_copy: Path | None  # where the original now is (None: it was intact and stays)
+
+    @property
+    def complete(self) -> bool:
+        return not (self.lost_chunks or self.unreadable_bytes or self.orphans)
+
+
+def recover(bag: Path) -> Recovery:
+    """Mend a bag: keep every message of every intact chunk, skip the damaged ones. The mended file
+    is written beside the original (`<bag>.recovering/`), read back with CRC validation and
+    compared message by message; only then does it take the original's place, and the original
+    is kept as `<name>.mcap.damaged` (a file that needed no mending is left as it was). Raises
+    NotMcap for a file that is not MCAP, leaving it alone."""
     bag = Path(bag)
     src = mcap_file(bag)
-    qos: dict[str, list] = {}
-    types: dict[str, str] = {}
-    msgs = []
-    with open(src, "rb") as f:
-        reader = NonSeekingReader(f, validate_crcs=True)
-        try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                if channel.topic not in types:
-                    types[channel.topic] = schema.name if schema else ""
-                    q = channel.metadata.get("offered_qos_profiles")
-                    qos[channel.topic] = yaml.safe_load(q) if q else default_qos()
-                msgs.append((channel.topic, message.log_time, message.publish_time, message.data))
-        except Exception:
-            pass
-    old_meta = bag / "metadata.yaml"
+    directory = src.parent
+    sc = scan(src)
     custom = {}
+    old_meta = directory / "metadata.yaml"
     if old_meta.is_file():
         try:
             custom = yaml.safe_load(old_meta.read_text())["rosbag2_bagfile_information"].get("custom_data") or {}
         except Exception:
             custom = {}
-    tmp_dir = bag.parent / (bag.name + ".recovering")
+    tmp_dir = directory.parent / (directory.name + ".recovering")
     if tmp_dir.exists():
         for p in tmp_dir.iterdir():
             p.unlink()
         tmp_dir.rmdir()
     w = BagWriter(tmp_dir, custom_data=custom)
-    for topic, ty in types.items():
-        w.add_topic(topic, ty, qos[topic])
-    for topic, lt, pt, data in msgs:
-        w.write(topic, data, lt, pt)
+    for cid in sorted({m.channel_id for m in sc.messages} & set(sc.channels)):
+        ch = sc.channels[cid]
+        schema = sc.schemas.get(ch.schema_id)
+        q = ch.metadata.get("offered_qos_profiles")
+        w.add_topic(ch.topic, schema.name if schema else "", yaml.safe_load(q) if q else default_qos())
+    kept = [m for m in sc.messages if m.channel_id in sc.channels]
+    for m in kept:
+        w.write(sc.channels[m.channel_id].topic, m.data, m.log_time, m.publish_time)
     w.close()
-    counts = {t.name: t.count for t in w.topics.values()}
-    os.replace(w.mcap_path, src)
-    meta = yaml.safe_load((tmp_dir / "metadata.yaml").read_text())
-    info = meta["rosbag2_bagfile_information"]
-    info["relative_file_paths"] = [src.name]
-    info["files"][0]["path"] = src.name
-    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    # Verify: the mended file reads back, CRCs and all, with exactly the messages kept.
+    back = list(NonSeekingReader(open(w.mcap_path, "rb"), validate_crcs=True).iter_messages(log_time_order=False))
+    if len(back) != len(kept) or any(b[2].data != m.data for b, m in zip(back, kept)):
+        raise RuntimeError(f"recover: the mended copy in {tmp_dir} does not read back; the original is untouched")
+    kept_counts = {t.name: t.count for t in w.topics.values()}
+    damaged_copy = None
+    if sc.damaged or not sc.closed:
+        damaged_copy = src.with_name(src.name + ".damaged")
+        os.replace(src, damaged_copy)
+        os.replace(w.mcap_path, src)
+        meta = yaml.safe_load((tmp_dir / "metadata.yaml").read_text())
+        info = meta["rosbag2_bagfile_information"]
+        info["relative_file_paths"] = [src.name]
+        info["files"][0]["path"] = src.name
+        (directory / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    else:
+        w.mcap_path.unlink()
     (tmp_dir / "metadata.yaml").unlink()
     tmp_dir.rmdir()
-    return counts
+    return Recovery(
+        kept_counts,
+        dict(sc.lost_per_topic()),
+        len(sc.lost_chunks),
+        sc.chunks,
+        sc.unreadable_bytes,
+        sc.orphans,
+        damaged_copy,
+    )

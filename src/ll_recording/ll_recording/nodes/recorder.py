@@ -13,7 +13,7 @@ import sys
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for
@@ -30,7 +30,13 @@ PARAMS = [
     Param("discovery_period", 0.2, "how often to look for new topics [s, wall]", lo=0.01, hi=60.0),
     Param("chunk_size", 262144, "MCAP chunk size [bytes]: what a killed recorder can lose at most", lo=1024, hi=2**30),
     Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
-    Param("depth", 1000, "subscription queue depth per topic", lo=1, hi=100000),
+    Param(
+        "depth",
+        0,
+        "subscription history per topic; 0: keep all (never overwrite a sample not yet written)",
+        lo=0,
+        hi=100000,
+    ),
     Param("custom_data", [""], "'key=value' pairs stored in metadata.yaml (e.g. controller=rise_ll)"),
     Param("metadata_period", 2.0, "rewrite metadata.yaml this often while recording [s, wall]", lo=0.1, hi=3600.0),
 ]
@@ -113,7 +119,8 @@ class Recorder(Node):
         reliable = not offered or all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
         latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         qos = QoSProfile(
-            depth=self.p.depth,
+            history=HistoryPolicy.KEEP_ALL if self.p.depth == 0 else HistoryPolicy.KEEP_LAST,
+            depth=self.p.depth or 1000,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )

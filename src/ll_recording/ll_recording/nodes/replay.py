@@ -53,6 +53,8 @@ class Replay(Node):
     def __init__(self) -> None:
         super().__init__("replay")
         self.diag = Diagnostics(self)
+        self._now_ns = 0
+        self.diag.now = lambda: ns_stamp(self._now_ns)  # the replay is the clock: the bag's time
         p = self.p = declare(self, PARAMS)
         if self.get_parameter("use_sim_time").value:
             raise ParameterError("parameter 'use_sim_time': the replay is the clock; run it with use_sim_time false")
@@ -117,6 +119,7 @@ class Replay(Node):
                 executor.spin_once(timeout_sec=0.05)
         self.diag.set(OK, f"replaying {len(self.messages)} messages from {p.bag}", force=True)
         t0_bag = self.messages[0][2]
+        self._now_ns = t0_bag
         t0_wall = time.monotonic()
         last_clock = None
         for topic, _, t, data in self.messages:
@@ -124,6 +127,7 @@ class Replay(Node):
                 due = t0_wall + (t - t0_bag) * 1e-9 / p.rate
                 while (left := due - time.monotonic()) > 0:
                     executor.spin_once(timeout_sec=left)
+            self._now_ns = t
             if self.clock_pub is not None and t != last_clock:
                 self.clock_pub.publish(Clock(clock=ns_stamp(t)))
                 last_clock = t

@@ -113,6 +113,7 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_node")
         self.diag = Diagnostics(self)
+        self.diag.now = lambda: ns_stamp(self.sim.t_ns if hasattr(self, "sim") else 0)  # the sim is the clock
         p = self.p = declare(self, PARAMS)
         if self.get_parameter("use_sim_time").value:
             raise ParameterError("parameter 'use_sim_time': the sim is the clock; run it with use_sim_time false")
