@@ -106,6 +106,38 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     return {k: np.asarray(val, dtype=float) for k, val in rec.items()}
 
 
+class BagError(ValueError):
+    """A bag that cannot be read as a run: the message names the problem in one line."""
+
+
+def check_bag(bag: Path) -> None:
+    """Raise BagError for a bag that is missing, has an unreadable metadata.yaml, no .mcap, or
+    damaged chunks (recover_bag mends those); return quietly for a readable one."""
+    import yaml
+
+    from ll_recording.bag import describe_damage, mcap_file
+    from ll_recording.recovery import NotMcap, scan
+
+    bag = Path(bag)
+    if not bag.is_dir():
+        raise BagError(f"{bag}: no such bag directory")
+    try:
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+        meta["rosbag2_bagfile_information"]["topics_with_message_count"]
+    except FileNotFoundError:
+        raise BagError(f"{bag}: no metadata.yaml (a killed recording? run recover_bag)") from None
+    except (yaml.YAMLError, KeyError, TypeError) as exc:
+        raise BagError(f"{bag}: metadata.yaml is not rosbag2 metadata ({type(exc).__name__}: {exc})") from None
+    try:
+        sc = scan(mcap_file(bag))
+    except (FileNotFoundError, NotMcap) as exc:
+        raise BagError(str(exc)) from None
+    if sc.damaged:
+        raise BagError(f"{bag}: damaged: {describe_damage(sc)}; run recover_bag to keep the intact part")
+    if not sc.messages:
+        raise BagError(f"{bag}: the bag holds no messages")
+
+
 def bag_topics(bag: Path) -> dict[str, str]:
     """{topic: type} from a bag's metadata.yaml."""
     import yaml

@@ -34,6 +34,15 @@ TOPICS = {
 }
 
 
+def die_with_parent() -> None:
+    """In a child, before exec: SIGTERM it when the process that started it dies, however that
+    dies (SIGKILL included: Linux prctl PR_SET_PDEATHSIG), so no node outlives its runner."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def executable(pkg: str, node: str) -> Path:
     path = INSTALL / pkg / "lib" / pkg / node
     if not path.is_file():
@@ -85,7 +94,12 @@ class Graph:
         cmd += list(extra)
         log = open(self.log_dir / f"{name}.log", "wb")
         proc = subprocess.Popen(
-            cmd, stdout=log, stderr=subprocess.STDOUT, env=ros_env(self.domain_id), start_new_session=True
+            cmd,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=ros_env(self.domain_id),
+            start_new_session=True,
+            preexec_fn=die_with_parent,
         )
         log.close()
         self.procs[name] = proc

@@ -33,14 +33,34 @@ def summarize(records: dict[str, dict[str, np.ndarray]], meta: dict | None = Non
     return out
 
 
+def finite_json(x):
+    """The summary with every non-finite number as null: JSON has no NaN (and a reader's parser
+    may refuse it). The metrics say why a figure is missing (`reason`)."""
+    if isinstance(x, dict):
+        return {k: finite_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite_json(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
 def write_summary(summary: dict, out_dir: Path) -> Path:
     path = Path(out_dir) / "summary.json"
-    path.write_text(json.dumps(summary, indent=2, sort_keys=True, default=float) + "\n")
+    path.write_text(json.dumps(finite_json(summary), indent=2, sort_keys=True, allow_nan=False) + "\n")
     return path
 
 
-def _ratio(ours: float, letter: float) -> str:
-    return f"{ours / letter:5.2f}x" if letter else "   -"
+def _ratio(ours: float | None, letter: float) -> str:
+    return f"{ours / letter:5.2f}x" if letter and ours is not None else "   -"
+
+
+def _f(x: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
+    return "n/a" if x is None else format(x * scale, fmt)
 
 
 def table(summary: dict) -> str:
@@ -53,21 +73,27 @@ def table(summary: dict) -> str:
         for key, what in (("mean_error_m", "mean"), ("rms_error_m", "RMS")):
             theirs = f"{L[key] * 100:.1f}" if L else "-"
             rows.append(
-                f"| {name}: {what} position error (cm) | {theirs} | {c[key] * 100:.2f} | "
+                f"| {name}: {what} position error (cm) | {theirs} | {_f(c[key], 100)} | "
                 f"{_ratio(c[key], L[key]) if L else '-'} |"
             )
-        rows.append(f"| {name}: signed mean x error (cm) | - | {c['signed_mean_x_error_m'] * 100:.2f} | - |")
+        rows.append(f"| {name}: signed mean x error (cm) | - | {_f(c['signed_mean_x_error_m'], 100)} | - |")
+        if c.get("coverage", 1.0) < 1.0:
+            rows.append(f"| {name}: samples with pose and reference (%) | - | {_f(c['coverage'], 100, '.1f')} | - |")
     ll = summary["lateral_line"]
     L = LETTER["lateral_line"]
     rows.append(
         f"| lateral line: max sway force error (N) | {L['max_abs_error_N']:.2f} | "
-        f"{ll['max_abs_error_N']:.3f} | {_ratio(ll['max_abs_error_N'], L['max_abs_error_N'])} |"
+        f"{_f(ll['max_abs_error_N'], 1, '.3f')} | {_ratio(ll['max_abs_error_N'], L['max_abs_error_N'])} |"
     )
     rows.append(
         f"| lateral line: max error / peak force (%) | {L['max_rel_error'] * 100:.1f} | "
-        f"{ll['max_rel_error'] * 100:.2f} | {_ratio(ll['max_rel_error'], L['max_rel_error'])} |"
+        f"{_f(ll['max_rel_error'], 100)} | {_ratio(ll['max_rel_error'], L['max_rel_error'])} |"
     )
-    rows.append(f"| lateral line: peak sway force (N) | ~15 (0.78 N / 5.2 %) | {ll['peak_force_N']:.1f} | - |")
+    rows.append(
+        f"| lateral line: peak sway force (N) | ~15 (0.78 N / 5.2 %) | {_f(ll['peak_force_N'], 1, '.1f')} | - |"
+    )
+    if ll.get("coverage", 1.0) < 1.0:
+        rows.append(f"| lateral line: samples with both wrenches (%) | - | {_f(ll['coverage'], 100, '.1f')} | - |")
     return "\n".join(rows)
 
 
@@ -171,8 +197,8 @@ def within_factor(summary: dict, factor: float = 2.0) -> dict[str, bool]:
         if name in summary["controllers"]:
             for k, v in L.items():
                 ours = summary["controllers"][name][k]
-                res[f"{name}.{k}"] = v / factor <= ours <= v * factor
+                res[f"{name}.{k}"] = ours is not None and v / factor <= ours <= v * factor
     for k, v in LETTER["lateral_line"].items():
         ours = summary["lateral_line"][k]
-        res[f"lateral_line.{k}"] = v / factor <= ours <= v * factor
+        res[f"lateral_line.{k}"] = ours is not None and v / factor <= ours <= v * factor
     return res

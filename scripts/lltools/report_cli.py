@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
-from .bagio import bag_namespace, controller_of, read_messages, records_from_bag, wrench6
+from .bagio import BagError, bag_namespace, check_bag, controller_of, read_messages, records_from_bag, wrench6
 from .report import plots, summarize, table, within_factor, write_summary
 
 
@@ -49,9 +49,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", help="name of the run when the bag does not say")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    for b in args.bags + ([args.compare] if args.compare else []):
-        if not (b / "metadata.yaml").is_file():
-            ap.error(f"{b} is not a rosbag2 directory (no metadata.yaml); a killed recording: run recover_bag first")
+    try:
+        for b in args.bags + ([args.compare] if args.compare else []):
+            check_bag(b)
+        return _report(args)
+    except (BagError, ValueError, KeyError) as exc:
+        print(f"report: {exc}", file=sys.stderr)
+        return 2
+
+
+def _report(args) -> int:
     if args.compare:
         res = compare(args.bags[0], args.compare, args.topic)
         (args.out / "compare.json").write_text(json.dumps(res, indent=2) + "\n")

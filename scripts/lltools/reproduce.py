@@ -47,6 +47,19 @@ def _offline_job(args):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command: one line, no traceback, for Ctrl-C/SIGTERM (exit 130), an existing --out bag,
+    a recording found incomplete or a node that failed (exit 1)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("reproduce: interrupted; every process it started is stopped", file=sys.stderr)
+        return 130
+    except (FileExistsError, RuntimeError, TimeoutError) as exc:
+        print(f"reproduce: {exc}", file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="scripts/reproduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -77,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 <= args.domain_id <= 101:
         ap.error("--domain-id must be in 0..101")
     out = args.out
+    if not args.offline:
+        taken = [str(out / n / "bag") for n in names if (out / n / "bag").exists()]
+        if taken:
+            raise FileExistsError(f"{', '.join(taken)} exist(s): choose another --out or remove it")
     out.mkdir(parents=True, exist_ok=True)
     scenario = Scenario(duration=args.duration, flow=args.flow)
     mode = "offline loop" if args.offline else f"node graph (lockstep, ROS_DOMAIN_ID {args.domain_id})"

@@ -120,7 +120,7 @@ def scan(path: str | Path) -> Scan:
                     out.lost_chunks.append(LostChunk(out.chunks - 1, pos, "cut off (file truncated)"))
                 out.unreadable_bytes += len(data) - pos
                 break
-            if op == CHUNK:   # a chunk whose length field is broken: lost, up to the next chunk that validates
+            if op == CHUNK:  # a chunk whose length field is broken: lost, up to the next chunk that validates
                 out.chunks += 1
                 last_lost = LostChunk(out.chunks - 1, pos, "record length broken")
                 out.lost_chunks.append(last_lost)
