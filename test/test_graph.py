@@ -45,6 +45,24 @@ def test_graph_equals_offline_loop(runs, controller):
     assert sg["controllers"][controller] == so["controllers"][controller]
 
 
+@pytest.mark.parametrize("controller", ["rise_ll", "rise_baseline", "pd_ll", "pd"])
+def test_every_run_holds_one_message_per_sample_and_spans_its_clock(runs, controller):
+    """Exactly one message per sample on every data topic (the fusion's wrench in runs whose
+    controller does not use it included), and metadata.yaml's span is the /clock span (no
+    wall-clock stamp in a sim-time recording)."""
+    bag = runs[controller]
+    counts = topic_counts(bag)
+    assert {t: counts.get(t) for t in PER_STEP} == {t: N for t in PER_STEP}
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    start = meta["starting_time"]["nanoseconds_since_epoch"]
+    span = meta["duration"]["nanoseconds"]
+    from ll_recording.bag import iter_raw
+
+    clock = [t for topic, _, t, _ in iter_raw(bag) if topic == "/clock"]
+    assert abs(start - clock[0]) <= 10_000_000 and abs(start + span - clock[-1]) <= 10_000_000, (start, span)
+    assert clock[0] == 0 and clock[-1] == int(DURATION * 1e9)
+
+
 def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
     bag = runs["rise_ll"]
     counts = topic_counts(bag)
@@ -62,7 +80,7 @@ def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
     from mcap_ros2.decoder import DecoderFactory
 
     with open(next(bag.glob("*.mcap")), "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
         summary = reader.get_summary()
         assert summary.statistics.chunk_count >= 1
         assert all(c.compression == "zstd" for c in summary.chunk_indexes)

@@ -70,6 +70,8 @@ class Graph:
     log_dir: Path
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
     expected_dead: set = field(default_factory=set)
+    specs: dict = field(default_factory=dict)  # launch-file node specs by name (restarts)
+    overrides: dict = field(default_factory=dict)
 
     def start(
         self,
@@ -92,7 +94,7 @@ class Graph:
             pf.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}, sort_keys=False))
             cmd += ["--params-file", str(pf)]
         cmd += list(extra)
-        log = open(self.log_dir / f"{name}.log", "wb")
+        log = open(self.log_dir / f"{name}.log", "ab")  # a restarted node appends
         proc = subprocess.Popen(
             cmd,
             stdout=log,
@@ -253,6 +255,7 @@ def run_graph(
         },
     }
     with Graph(domain_id, out_dir / "logs") as g:
+        g.specs, g.overrides = {node.name: node for node in desc.nodes}, overrides
         for node in desc.nodes:
             g.start_node(node, overrides.get(node.name))
         sim = g.procs["sim_node"]

@@ -142,6 +142,22 @@ def vehicle_from_param(path: str):
         raise ParameterError(f"parameter 'vehicle_config': {exc}") from None
 
 
+def drain(publishers, timeout: float) -> list[str]:
+    """Wait (wall, at most `timeout` s in all) until every reliable reader has acknowledged every
+    sample of these publishers; the topics still not acknowledged. A node that exits on its own
+    (the sim at the end of its run, the replay) calls it first: a writer's history, which holds the
+    samples a stalled reader (a stopped recorder) has not taken yet, dies with its process."""
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + timeout
+    left = []
+    for pub in publishers:
+        remaining = max(0.0, end - time.monotonic())
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+            left.append(pub.topic_name)
+    return left
+
+
 def wrench_msg(stamp: Time, frame_id: str, w6):
     """geometry_msgs/WrenchStamped from [Fx, Fy, Fz, Mx, My, Mz]."""
     w = WrenchStamped()

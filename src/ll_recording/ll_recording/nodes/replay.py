@@ -21,6 +21,7 @@ from rosgraph_msgs.msg import Clock
 from ll_recording.bag import iter_raw
 from ll_recording.nodes.recorder import message_class
 from ll_common.ros_util import (
+    drain,
     CLOCK_QOS,
     DATA_QOS,
     OK,
@@ -148,6 +149,10 @@ class Replay(Node):
             force=True,
         )
         self.get_logger().info(f"replayed {len(self.messages)} messages, {self.misses} missed output(s)")
+        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
+        left = drain(pubs, 30.0)  # a slow reader still catching up keeps what we sent
+        if left:
+            self.get_logger().error(f"exiting with samples not acknowledged on {', '.join(left)}")
         return 0
 
 

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
+    drain,
     CLOCK_QOS,
     DATA_QOS,
     ERROR,
@@ -93,6 +94,14 @@ PARAMS = [
         1.0,
         "lockstep: wall seconds to wait for a sample's lateral_line/wrench before going on (counted)",
         lo=1e-3,
+        hi=3600.0,
+    ),
+    Param(
+        "drain_timeout",
+        60.0,
+        "wall seconds to wait at the end until every reader has acknowledged every sample (a stalled "
+        "recorder catching up) before the node exits",
+        lo=0.0,
         hi=3600.0,
     ),
     Param(
@@ -294,6 +303,12 @@ class SimNode(Node):
         level = OK if self.misses == 0 else WARN
         self.diag.set(level, f"finished: {self.k} samples, {self.misses} missed command(s)", force=True)
         self.get_logger().info(f"finished: {self.k} samples, {self.misses} missed command(s)")
+        pubs = [self.pub_clock, self.pub_cloud, self.pub_odom, self.pub_true, self.diag.pub]
+        left = drain(pubs, self.p.drain_timeout)
+        if left:
+            msg = f"exiting with samples not acknowledged by every reader on {', '.join(left)}"
+            self.get_logger().error(msg)
+            self.diag.set(ERROR, msg, force=True)
         time.sleep(0.1)
         return 0
 

@@ -1,0 +1,375 @@
+"""scripts/faults: inject faults for real into the node graph and its recordings, and check what was
+kept, message by message. Prints a table (fault, expected, observed, messages lost) and exits 1 if
+any row loses data it promised to keep.
+
+    scripts/faults [--duration S] [--only NAME[,NAME]] [--keep DIR]
+
+Graph faults run a lockstep rise_ll run of --duration (20 s) simulated seconds through
+sim.launch.xml, on a domain id of their own, localhost only: the recorder, the fusion stopped
+(SIGSTOP) for 5 s and continued; the fusion or the controller killed (SIGKILL) and restarted 2 s
+later; the recorder killed and its bag mended; the runner (scripts/reproduce) killed; a namespaced
+run. File faults damage a clean run's bag: a flipped byte in the first, a middle and the last
+chunk, and truncations at random offsets, each mended by recover_bag."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import paths  # noqa: F401
+from .experiment import Scenario
+from .graph import TOPICS, executable, namespaced, recorded_counts, ros_env, run_graph
+
+STEP_TOPICS = [t for t in TOPICS if t != "/diagnostics"]
+
+
+@dataclass
+class Row:
+    fault: str
+    expected: str
+    observed: str
+    lost: int  # messages lost that were promised
+    ok: bool
+
+
+def _domain() -> int:
+    return 10 + (os.getpid() * 13 + int(time.monotonic() * 1000)) % 90
+
+
+def _counts_row(name: str, bag: Path, n: int, promised: list[str], expected: str, note: str = "") -> Row:
+    counts = recorded_counts(bag)
+    short = {t: counts.get(t, 0) for t in promised if counts.get(t, 0) != n}
+    lost = sum(max(0, n - counts.get(t, 0)) for t in promised)
+    extra = sum(max(0, counts.get(t, 0) - n) for t in promised)
+    if not short:
+        observed = f"{len(promised)} topics x {n}"
+    else:
+        observed = "; ".join(f"{t.rsplit('/', 1)[-1]} {c}" for t, c in short.items())
+    if note:
+        observed += f" ({note})"
+    return Row(name, expected, observed, lost, lost == 0 and extra == 0)
+
+
+class Stop:
+    """SIGSTOP a node at `at` s (wall, from the sim's start) and SIGCONT it `hold` s later (on a
+    timer of its own: the run may end meanwhile)."""
+
+    def __init__(self, node: str, at: float = 5.0, hold: float = 5.0) -> None:
+        self.node, self.at, self.hold, self.done = node, at, hold, False
+
+    def __call__(self, g, t: float) -> None:
+        if not self.done and t >= self.at:
+            import threading
+
+            pgid = g.procs[self.node].pid
+            os.killpg(pgid, signal.SIGSTOP)
+            threading.Timer(self.hold, os.killpg, (pgid, signal.SIGCONT)).start()
+            self.done = True
+
+
+class KillRestart:
+    """SIGKILL a node at `at` s and start the same node again `after` s later (or never)."""
+
+    def __init__(self, node: str, at: float = 5.0, after: float | None = 2.0) -> None:
+        self.node, self.at, self.after, self.state, self.spec = node, at, after, 0, None
+
+    def __call__(self, g, t: float) -> None:
+        if self.state == 0 and t >= self.at:
+            g.expected_dead.add(self.node)
+            os.killpg(g.procs[self.node].pid, signal.SIGKILL)
+            g.procs[self.node].wait(10)
+            self.state = 1
+        elif self.state == 1 and self.after is not None and t >= self.at + self.after:
+            g.start_node(g.specs[self.node], g.overrides.get(self.node))
+            g.expected_dead.discard(self.node)
+            self.state = 2
+
+
+def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], Path | None]:
+    n = int(round(duration / 0.01)) + 1
+    sc = Scenario(duration=duration)
+    rows: list[Row] = []
+    clean_bag = None
+
+    def run(name, fault=None, namespace="", complete=True):
+        out = tmp / name.replace(" ", "_")
+        return run_graph(
+            "rise_ll", sc, out, _domain(), timeout=600, fault=fault, namespace=namespace, require_complete=complete
+        )
+
+    every = "every data topic: one message per sample"
+    if not only or "clean" in only or "bytes" in only or "truncate" in only:
+        clean_bag = run("clean")
+        rows.append(_counts_row("none (a clean run)", clean_bag, n, STEP_TOPICS, every))
+    if not only or "recorder-stop" in only:
+        rows.append(
+            _counts_row(
+                "recorder SIGSTOP 5 s", run("recorder stop", Stop("recorder"), complete=False), n, STEP_TOPICS, every
+            )
+        )
+    if not only or "fusion-stop" in only:
+        rows.append(
+            _counts_row(
+                "fusion SIGSTOP 5 s", run("fusion stop", Stop("fusion_node"), complete=False), n, STEP_TOPICS, every
+            )
+        )
+    if not only or "fusion-kill" in only:
+        bag = run("fusion kill", KillRestart("fusion_node"), complete=False)
+        promised = [t for t in STEP_TOPICS if not t.startswith("/lateral_line/wrench")]
+        gap = n - recorded_counts(bag).get("/lateral_line/wrench", 0)
+        rows.append(
+            _counts_row(
+                "fusion SIGKILL, restarted 2 s later",
+                bag,
+                n,
+                promised,
+                "every topic but the fusion's; its gap counted",
+                f"wrench gap {gap} samples",
+            )
+        )
+    if not only or "controller-kill" in only:
+        bag = run("controller kill", KillRestart("controller_node"), complete=False)
+        ctrl = ("/thrusters/command", "/control/wrench", "/reference")
+        promised = [t for t in STEP_TOPICS if t not in ctrl]
+        gap = n - recorded_counts(bag).get("/thrusters/command", 0)
+        rows.append(
+            _counts_row(
+                "controller SIGKILL, restarted 2 s later",
+                bag,
+                n,
+                promised,
+                "every topic but the controller's; its gap counted",
+                f"command gap {gap} samples",
+            )
+        )
+    if not only or "recorder-kill" in only:
+        rows.append(recorder_kill_row(run, n))
+    if not only or "namespace" in only:
+        bag = run("namespaced", namespace="cephalobot")
+        row = _counts_row(
+            "namespaced run (cephalobot)", bag, n, list(namespaced({t: "" for t in STEP_TOPICS}, "cephalobot")), every
+        )
+        from .report_cli import main as report
+
+        rc = report([str(bag), "--out", str(bag.parent / "report")])
+        row.observed += "; report reads it" if rc == 0 else f"; report failed ({rc})"
+        row.ok = row.ok and rc == 0
+        rows.append(row)
+    if not only or "runner-kill" in only:
+        rows.append(runner_kill_row(tmp, duration))
+    return rows, clean_bag
+
+
+def recorder_kill_row(run, n: int) -> Row:
+    from ll_recording.bag import iter_raw, recover
+
+    state = {}
+
+    def fault(g, t):
+        if not state and t >= 5.0:
+            g.expected_dead.add("recorder")
+            os.killpg(g.procs["recorder"].pid, signal.SIGKILL)
+            g.procs["recorder"].wait(10)
+            state["killed"] = True
+
+    bag = run("recorder kill", fault, complete=False)
+    before = list(iter_raw(bag, allow_partial=True))  # what the intact chunks hold
+    odom = [t for topic, _, t, _ in before if topic == "/odom"]
+    prefix_ok = odom == [k * 10_000_000 for k in range(len(odom))]
+    r = recover(bag)
+    from .bagio import topic_counts
+
+    after = topic_counts(bag)  # rosbags reads the mended bag
+    lost = abs(sum(after.values()) - len(before)) + (0 if prefix_ok else 1)
+    return Row(
+        "recorder SIGKILL, then recover_bag",
+        "every message of every chunk written before the kill",
+        f"{len(before)} messages kept ({len(odom)} of {n} samples, a prefix), {r.lost_chunks} open chunk lost",
+        lost,
+        lost == 0,
+    )
+
+
+def runner_kill_row(tmp: Path, duration: float) -> Row:
+    """SIGKILL scripts/reproduce mid-run: every node it started must die with it."""
+    out = tmp / "runner_kill"
+    env = ros_env(_domain())
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "lltools.reproduce",
+            "--duration",
+            str(duration),
+            "--controllers",
+            "rise_ll",
+            "--no-study",
+            "--out",
+            str(out),
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    end = time.monotonic() + 60
+    while time.monotonic() < end and not (out / "rise_ll" / "logs" / "sim_node.log").exists():
+        time.sleep(0.1)
+    time.sleep(2.0)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    time.sleep(3.0)
+    left = [
+        line
+        for line in subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout.splitlines()
+        if str(out) in line
+    ]
+    for line in left:  # do not leave them behind ourselves
+        try:
+            os.kill(int(line.split()[0]), signal.SIGKILL)
+        except (ProcessLookupError, ValueError):
+            pass
+    return Row(
+        "runner (scripts/reproduce) SIGKILL",
+        "every node it started dies with it",
+        f"{len(left)} process(es) left" + (": " + "; ".join(s[:60] for s in left) if left else ""),
+        len(left),
+        not left,
+    )
+
+
+def chunks_of(path: Path):
+    """[(offset, length, messages)] per chunk, read with the mcap library (not the code under test)."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    data = path.read_bytes()
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    out = []
+    for ci in summary.chunk_indexes:
+        body = data[ci.chunk_start_offset + 9 : ci.chunk_start_offset + ci.chunk_length]
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+        msgs = [(r.channel_id, r.log_time, r.data) for r in breakup_chunk(chunk, True) if isinstance(r, Message)]
+        out.append((ci.chunk_start_offset, ci.chunk_length, msgs))
+    return out
+
+
+def _mended_messages(bag: Path):
+    from mcap.reader import make_reader
+
+    from ll_recording.bag import mcap_file
+
+    with open(mcap_file(bag), "rb") as f:
+        return [
+            (m.log_time, m.data) for _, _, m in make_reader(f, validate_crcs=True).iter_messages(log_time_order=False)
+        ]
+
+
+def file_rows(clean_bag: Path, tmp: Path, only: set[str]) -> list[Row]:
+    from ll_recording.bag import mcap_file
+
+    rows = []
+    src = mcap_file(clean_bag)
+    chunks = chunks_of(src)
+    data = src.read_bytes()
+    recover_bag = executable("ll_recording", "recover_bag")
+    cases = []
+    if not only or "bytes" in only:
+        for k in (0, len(chunks) // 2, len(chunks) - 1):
+            off, length, _ = chunks[k]
+            cases.append((f"byte flip in chunk {k + 1} of {len(chunks)}", off + length - 64, None, k))
+    if not only or "truncate" in only:
+        rng = random.Random(7)
+        for _ in range(3):
+            cut = rng.randrange(chunks[0][0] + chunks[0][1], len(data))
+            cases.append((f"truncated at byte {cut} of {len(data)}", None, cut, None))
+    for name, flip, cut, k in cases:
+        d = tmp / ("file_" + str(len(rows)))
+        shutil.copytree(clean_bag, d / "bag")
+        f = mcap_file(d / "bag")
+        b = bytearray(data)
+        if flip is not None:
+            b[flip] ^= 0xA5
+            expected = [(t, x) for i, (_, _, msgs) in enumerate(chunks) if i != k for _, t, x in msgs]
+            promise = "every message of the other chunks"
+        else:
+            b = b[:cut]
+            expected = [(t, x) for off, length, msgs in chunks if off + length <= cut for _, t, x in msgs]
+            promise = "every message of every chunk before the cut"
+        f.write_bytes(bytes(b))
+        given = bytes(b)
+        r = subprocess.run([str(recover_bag), str(d / "bag")], capture_output=True, text=True)
+        got = _mended_messages(d / "bag")
+        kept = sorted(got) == sorted(expected)
+        damaged = f.with_name(f.name + ".damaged")
+        original_kept = damaged.is_file() and damaged.read_bytes() == given
+        lost = len(set(expected) - set(got))
+        rows.append(
+            Row(
+                name,
+                promise + "; the original kept",
+                f"{len(got)} of {len(expected)} kept, recover_bag exit {r.returncode}"
+                + ("" if original_kept else "; ORIGINAL NOT KEPT"),
+                lost,
+                kept and original_kept and r.returncode in (0, 1),
+            )
+        )
+    return rows
+
+
+def table(rows: list[Row]) -> str:
+    out = ["| fault | expected | observed | messages lost | promise kept |", "|---|---|---|---|---|"]
+    out += [f"| {r.fault} | {r.expected} | {r.observed} | {r.lost} | {'yes' if r.ok else '**NO**'} |" for r in rows]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="scripts/faults", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per graph run (default 20)")
+    ap.add_argument(
+        "--only",
+        default="",
+        help="comma-separated: clean, recorder-stop, fusion-stop, fusion-kill, "
+        "controller-kill, recorder-kill, namespace, runner-kill, bytes, truncate",
+    )
+    ap.add_argument("--keep", type=Path, help="keep the runs here (default: a temporary directory)")
+    args = ap.parse_args(argv)
+    only = {s.strip() for s in args.only.split(",") if s.strip()}
+    tmp = args.keep or Path(tempfile.mkdtemp(prefix="faults_"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    try:
+        rows, clean = graph_rows(tmp, args.duration, only)
+        if clean is not None and (not only or only & {"bytes", "truncate"}):
+            rows += file_rows(clean, tmp, only)
+    except KeyboardInterrupt:
+        print("faults: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if args.keep is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    print(table(rows))
+    bad = [r.fault for r in rows if not r.ok]
+    print(
+        f"faults: {len(rows) - len(bad)} of {len(rows)} kept their promise"
+        + (f"; broken: {', '.join(bad)}" if bad else "")
+    )
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
