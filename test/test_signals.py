@@ -76,3 +76,24 @@ def test_node_exits_cleanly_on_signals(node, case, tmp_path):
 
         with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as fh:
             assert make_reader(fh).get_summary() is not None  # closed: the summary section is written
+
+
+def test_recorder_refuses_a_topic_type_it_cannot_record(tmp_path):
+    r = subprocess.run(
+        [
+            str(executable("ll_recording", "recorder")),
+            "--ros-args",
+            "-p",
+            f"output:={tmp_path}/bag",
+            "-p",
+            "topics:=['/x:no_such_msgs/msg/Thing']",
+        ],
+        capture_output=True,
+        text=True,
+        env=ros_env(new_domain_id()),
+        timeout=60,
+    )
+    assert (
+        r.returncode == 2 and "cannot record /x: type 'no_such_msgs/msg/Thing' is not installed" in r.stderr + r.stdout
+    )
+    assert "Traceback" not in r.stderr

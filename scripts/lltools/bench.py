@@ -89,6 +89,24 @@ def bench_graph(duration: float, tmp: Path) -> None:
         f"{duration / graph:5.1f} simulated s per wall s; {graph / offline:4.1f}x the offline loop's {offline:.2f} s",
         flush=True,
     )
+    # The cost of the no-loss lockstep: in a baseline run nothing else waits for the fusion.
+    walls = {}
+    for wait in (False, True):
+        t0 = time.perf_counter()
+        run_graph(
+            "rise_baseline",
+            Scenario(duration=duration),
+            tmp / f"graph_wait_{wait}",
+            domain_id=_domain(),
+            extra={"sim_node": {"wait_for_fusion": wait}},
+            require_complete=wait,
+        )
+        walls[wait] = time.perf_counter() - t0
+    print(
+        f"graph         rise_baseline lockstep, {duration:.0f} s: {walls[True]:6.2f} s wall waiting for the fusion "
+        f"(no-loss), {walls[False]:6.2f} s without: cost {100 * (walls[True] / walls[False] - 1):+.0f} %",
+        flush=True,
+    )
 
 
 def _domain() -> int:

@@ -220,11 +220,13 @@ def run_graph(
     fault=None,
     namespace: str = "",
     require_complete: bool = True,
+    extra: dict[str, dict] | None = None,
 ) -> Path:
     """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path.
     It fails naming each topic the recording is short of (require_complete; else it waits for the
     recording as long and returns). fault(graph, wall_seconds_since_start) is called while the sim
-    runs (scripts/faults); a process the fault means to stop is named in graph.expected_dead."""
+    runs (scripts/faults); a process the fault means to stop is named in graph.expected_dead.
+    extra: more parameters per node name, on top of everything else (scripts/bench)."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
     if bag.exists():
@@ -254,6 +256,8 @@ def run_graph(
             "metadata_period": 0.2,
         },
     }
+    for name, more in (extra or {}).items():
+        overrides[name] = {**overrides.get(name, {}), **more}
     with Graph(domain_id, out_dir / "logs") as g:
         g.specs, g.overrides = {node.name: node for node in desc.nodes}, overrides
         for node in desc.nodes:

@@ -90,6 +90,12 @@ class Recorder(Node):
         self.received: dict[str, int] = {}
         for name, msgtype in self.wanted.items():
             if msgtype:
+                try:
+                    message_class(msgtype)
+                except (ImportError, AttributeError, ValueError):
+                    raise ParameterError(
+                        f"parameter 'topics': cannot record {name}: type '{msgtype}' is not installed"
+                    ) from None
                 self.subscribe(name, msgtype, None)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p.discovery_period, self.discover, clock=wall)
