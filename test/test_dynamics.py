@@ -91,3 +91,52 @@ def test_substeps_converge(vehicle):
             sim.step()
         out.append(sim.sample().state)
     np.testing.assert_allclose(out[0], out[1], atol=1e-9)
+
+
+def test_substeps_refine_a_coarse_step_at_fourth_order(vehicle):
+    """The sim's `substeps` divide its control period: with a 0.2 s period, the error against a fine
+    reference falls by about 2^4 = 16 per halving (RK4, Richardson; measured 19.9 and 18.0). The
+    cross current keeps the relative sway flow one-signed along the hull, where White's law (its
+    |V|^(1/3) term) is smooth. A sim that ignored `substeps` gives one state for 1, 2 and 4."""
+
+    def run(n):
+        cfg = SimConfig(control_period=0.2, substeps=n, initial_state=(0.0, 0.0, 1.2, 0.3, 0.1, 0.1))
+        sim = Simulator(vehicle, UniformFlow(u0=0.3), cfg)
+        sim.set_thrust(np.array([2.0, 0.0, 0.0, 0.0, 0.0]))
+        for _ in range(10):
+            sim.step()
+        return sim.state.copy()
+
+    ref = run(128)
+    e1, e2, e4 = (np.abs(run(n) - ref).max() for n in (1, 2, 4))
+    assert e1 > 1e-6  # the coarse step is visibly off the reference
+    assert 12.0 < e1 / e2 < 24.0 and 12.0 < e2 / e4 < 24.0, (e1, e2, e4)
+
+
+def test_a_free_body_in_an_ideal_fluid_keeps_its_linear_impulse(vehicle):
+    """Still water, no drag (Kirchhoff's equations): the hydrodynamic branch's Coriolis terms must
+    leave the inertial linear impulse R(psi) [(m + X_udot) u, (m + Y_vdot) v] constant while the
+    hull spins and the Munk moment turns it. With no added mass either, the inertial velocity is
+    constant and the path a straight line. A flipped rigid-body Coriolis sign rotates the impulse
+    at 2 r and fails both by metres."""
+    from dataclasses import replace
+
+    ideal = replace(vehicle, crossflow_drag_factor=0.0, surge_drag_coefficient=0.0)
+    s0 = np.array([0.0, 0.0, 0.3, 0.4, -0.2, 0.8])
+    for veh in (ideal, replace(ideal, X_udot=0.0, Y_vdot=0.0)):
+        dyn = VehicleDynamics(veh, UniformFlow())
+        M = dyn.M
+
+        def impulse(s, M=M):
+            c, sn = math.cos(s[2]), math.sin(s[2])
+            pb = M[:2, :2] @ s[3:5]
+            return np.array([c * pb[0] - sn * pb[1], sn * pb[0] + c * pb[1]])
+
+        s = s0.copy()
+        for k in range(1000):
+            s = dyn.rk4_step(0.01 * k, s, np.zeros(3), 0.01)
+        np.testing.assert_allclose(impulse(s), impulse(s0), atol=1e-9)
+    # no added mass: a straight line at the initial inertial velocity
+    c, sn = math.cos(0.3), math.sin(0.3)
+    v_inertial = np.array([c * 0.4 + sn * 0.2, sn * 0.4 - c * 0.2])
+    np.testing.assert_allclose(s[:2], 10.0 * v_inertial, atol=1e-8)

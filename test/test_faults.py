@@ -13,6 +13,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 def test_scripts_faults_keeps_every_promise():
     r = subprocess.run([sys.executable, "-m", "lltools.faults"], cwd=REPO, capture_output=True, text=True, timeout=1500)
-    rows = [line for line in r.stdout.splitlines() if line.startswith("| ") and not line.startswith("| fault")]
+    lines = r.stdout.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith("| fault |")), len(lines))
+    rows = [line for line in lines[start + 2 :] if line.startswith("| ")]
     assert len(rows) == 14, r.stdout + r.stderr
     assert r.returncode == 0 and all(line.endswith("| yes |") for line in rows), r.stdout + r.stderr[-3000:]

@@ -258,7 +258,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
             {
                 "output": str(bag),
                 "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                "chunk_size": 16384,
+                "chunk_size": 65536,
                 "use_sim_time": True,
             },
         )
@@ -267,7 +267,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
         g.start("ll_sim", "sim_node", params["sim"])
         end = time.monotonic() + 120
         while time.monotonic() < end and (
-            not (bag / "bag_0.mcap").exists() or (bag / "bag_0.mcap").stat().st_size < 150_000
+            not (bag / "bag_0.mcap").exists() or (bag / "bag_0.mcap").stat().st_size < 400_000
         ):
             time.sleep(0.1)
         os.killpg(g.procs["recorder"].pid, sg.SIGKILL)

@@ -115,3 +115,26 @@ def test_drag_factor_scales_pressure_and_force_together(vehicle):
     full_f = VehicleDynamics(vehicle, UniformFlow()).state_forces(0.0, state)[1]
     half_f = VehicleDynamics(half, UniformFlow()).state_forces(0.0, state)[1]
     assert half_f[1] == pytest.approx(0.5 * full_f[1])
+
+
+@pytest.mark.parametrize("factor", [1.0, 0.5, 0.25])
+def test_what_the_modules_see_integrates_to_the_sims_force_for_any_drag_factor(vehicle, factor):
+    """A uniform cross current on a hull at rest: a1 is the same at every station, so the fusion's
+    eq. 12 on the noise-free port pressures the sim reports (not rebuilt from the sim's helpers)
+    is exact, and must equal the sim's sway force for every crossflow_drag_factor (eq. 14 as
+    printed is 0.5). Ports that left the factor out would read 1/factor times the force."""
+    from dataclasses import replace
+
+    from ll_fusion.core.fusion import LateralLineFusion
+
+    veh = replace(
+        vehicle,
+        crossflow_drag_factor=factor,
+        sensor=replace(vehicle.sensor, noise_std=0.0, bias_std=0.0, resolution=0.0, full_scale=1e9),
+    )
+    sim = Simulator(veh, UniformFlow(u0=0.25), SimConfig(initial_state=(0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)))
+    smp = sim.sample()
+    est = LateralLineFusion(veh, "quadratic").estimate(smp.true_differential).wrench
+    assert abs(smp.true_wrench[1]) > 0.5
+    assert est[1] == pytest.approx(smp.true_wrench[1], rel=1e-9)
+    assert est[5] == pytest.approx(smp.true_wrench[5], abs=1e-9)  # yaw: zero by symmetry, both ways

@@ -161,7 +161,10 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         )
         from .report_cli import main as report
 
-        rc = report([str(bag), "--out", str(bag.parent / "report")])
+        import contextlib
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            rc = report([str(bag), "--out", str(bag.parent / "report")])
         row.observed += "; report reads it" if rc == 0 else f"; report failed ({rc})"
         row.ok = row.ok and rc == 0
         rows.append(row)

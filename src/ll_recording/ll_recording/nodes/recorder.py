@@ -28,7 +28,14 @@ PARAMS = [
     ),
     Param("exclude", ["/rosout", "/parameter_events"], "topics never recorded"),
     Param("discovery_period", 0.2, "how often to look for new topics [s, wall]", lo=0.01, hi=60.0),
-    Param("chunk_size", 262144, "MCAP chunk size [bytes]: what a killed recorder can lose at most", lo=1024, hi=2**30),
+    Param(
+        "chunk_size",
+        262144,
+        "MCAP chunk size [bytes]: what a killed recorder can lose at most; it includes the schema and channel "
+        "records each chunk repeats (about 19 kB for the graph's ten topics)",
+        lo=65536,
+        hi=2**30,
+    ),
     Param("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
     Param(
         "depth",
