@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paths  # noqa: F401
+from .experiment import RECORD_FIELDS
 from ll_sensors.core.cloud import match_modules, unpack_msg
 from ll_description.core.frames import quaternion_to_yaw
 from ll_description.core.vehicle import Vehicle, load_vehicle
@@ -59,22 +60,7 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     B = v.thruster_matrix()
     ports = v.port_positions()
     nan3, nan6 = np.full(3, np.nan), np.full(6, np.nan)
-    rec: dict[str, list] = {
-        k: []
-        for k in (
-            "t",
-            "eta",
-            "nu",
-            "eta_d",
-            "nu_d",
-            "true_wrench",
-            "ll_wrench",
-            "tau_request",
-            "tau_applied",
-            "thrust",
-            "readings",
-        )
-    }
+    rec: dict[str, list] = {k: [] for k in RECORD_FIELDS}  # the offline loop's fields, one row per sample
     for t in sorted(odom):
         o = odom[t]
         p, q, tw = o.pose.pose.position, o.pose.pose.orientation, o.twist.twist

@@ -15,21 +15,10 @@ import numpy as np
 
 from . import paths  # noqa: F401
 from .bagio import records_from_bag
+from .experiment import RECORD_FIELDS
 from ll_description.core.frames import through_message
 
-FIELDS = (
-    "t",
-    "eta",
-    "nu",
-    "eta_d",
-    "nu_d",
-    "true_wrench",
-    "ll_wrench",
-    "tau_request",
-    "tau_applied",
-    "thrust",
-    "readings",
-)
+FIELDS = RECORD_FIELDS
 
 
 def differences(graph: dict, offline: dict) -> dict[str, float]:
