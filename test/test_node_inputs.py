@@ -122,6 +122,10 @@ def test_unknown_controller_name_is_a_clear_error(tmp_path):
         ("sim_node", "ll_sim", {"initial_state": [0.0, 1.0]}, "expected 6 values"),
         ("fusion_node", "ll_fusion", {"axial_fit": "spline"}, "'spline' is not one of"),
         ("controller_node", "ll_control", {"K_s": float("nan")}, "K_s"),
+        # a misspelt name (params file or command line) is refused, not ignored for the default
+        ("controller_node", "ll_control", {"K_S": 30.0}, "unknown parameter(s) 'K_S' (did you mean 'K_s'?)"),
+        ("sim_node", "ll_sim", {"double_gyre": {"amplitude": 0.2}}, "unknown parameter(s) 'double_gyre.amplitude'"),
+        ("fusion_node", "ll_fusion", {"axial_fti": "linear"}, "'axial_fti' (did you mean 'axial_fit'?)"),
     ],
 )
 def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, text):

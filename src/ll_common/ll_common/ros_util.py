@@ -124,7 +124,22 @@ def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:
             value = value.tolist()
         p.check(value)
         out[p.name] = value
+    # A misspelt name (-p K_S:=30.0, a params-file key) would otherwise be ignored and the node
+    # would run on its default: refuse it, naming it and the nearest declared names.
+    known = {p.name for p in specs} | RCLPY_PARAMETERS
+    unknown = sorted(
+        k for k in getattr(node, "_parameter_overrides", {}) if k not in known and not k.startswith("qos_overrides.")
+    )
+    if unknown:
+        import difflib
+
+        hints = {k: difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.5) for k in unknown}
+        text = ", ".join(f"'{k}'" + (f" (did you mean '{h[0]}'?)" if h else "") for k, h in hints.items())
+        raise ParameterError(f"unknown parameter(s) {text}: not declared by {node.get_name()}")
     return SimpleNamespace(**out)
+
+
+RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}  # declared by rclpy for every node
 
 
 VEHICLE_CONFIG = Param(
