@@ -130,3 +130,25 @@ def test_frames():
         np.testing.assert_allclose(J(psi) @ J(psi).T, np.eye(3), atol=1e-15)
     assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
     np.testing.assert_allclose(J(math.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)  # forward = north
+
+
+def test_a_key_given_twice_is_refused(tmp_path):
+    """YAML keeps the last of two equal keys: module 5 given twice would load 17 modules with
+    module 5 moved, silently."""
+    text = YAML.read_text().replace("    5: [0.35, 300.0]\n", "    5: [0.35, 300.0]\n    5: [0.30, 300.0]\n", 1)
+    assert text.count("    5: [") == 2
+    f = tmp_path / "dup.yaml"
+    f.write_text(text)
+    with pytest.raises(VehicleConfigError, match=r"duplicate key '5' at line \d+ \(first at line \d+\)"):
+        load_vehicle(f)
+
+
+@pytest.mark.parametrize("where, key", [("vehicle:\n", "dpeth"), ("water:\n", "salinity"), ("  sensor:\n", "gain")])
+def test_an_unknown_key_is_refused(tmp_path, where, key):
+    text = YAML.read_text()
+    indent = "    " if where.startswith("  ") else "  "
+    text = text.replace(where, f"{where}{indent}{key}: 1.0\n", 1)
+    f = tmp_path / "typo.yaml"
+    f.write_text(text)
+    with pytest.raises(VehicleConfigError, match=f"unknown key\\(s\\) .*{key}"):
+        load_vehicle(f)

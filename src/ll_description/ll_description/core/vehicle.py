@@ -128,10 +128,69 @@ def _number(tree: Mapping[str, Any], dotted: str, *, positive: bool = True, nonn
     return value
 
 
+# Every key the vehicle YAML may hold (None: a mapping of free keys, e.g. module ids). A key not
+# here is a typo (`dpeth`) that would otherwise leave a default in force silently.
+SCHEMA: dict[str, Any] = {
+    "vehicle": {
+        "mass": 0,
+        "inertia_z": 0,
+        "added_mass": {"X_udot": 0, "Y_vdot": 0, "N_rdot": 0},
+        "hull_diameter": 0,
+        "hull_length": 0,
+        "depth": 0,
+        "surge_drag_coefficient": 0,
+        "crossflow_drag_factor": 0,
+    },
+    "water": {"density": 0, "kinematic_viscosity": 0, "gravity": 0, "atmospheric_pressure": 0},
+    "lateral_line": {
+        "reference_port": {"x": 0, "azimuth_deg": 0},
+        "modules": None,
+        "sensor": {"full_scale": 0, "resolution": 0, "noise_std": 0, "bias_std": 0, "rate": 0},
+    },
+    "thrusters": [{"name": 0, "position": 0, "direction": 0, "min": 0, "max": 0}],
+}
+
+
+def _unknown_keys(tree: Any, schema: Any, where: str = "") -> list[str]:
+    out = []
+    if isinstance(schema, dict) and isinstance(tree, Mapping):
+        for k, v in tree.items():
+            if k not in schema:
+                out.append(f"{where}{k}")
+            else:
+                out += _unknown_keys(v, schema[k], f"{where}{k}.")
+    elif isinstance(schema, list) and isinstance(tree, list):
+        for i, item in enumerate(tree):
+            out += _unknown_keys(item, schema[0], f"{where[:-1]}[{i}].")
+    return out
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """safe_load that refuses a key given twice in one mapping (YAML would keep the last one)."""
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise VehicleConfigError(
+                f"duplicate key '{key}' at line {key_node.start_mark.line + 1} (first at line {seen[key]})"
+            )
+        seen[key] = key_node.start_mark.line + 1
+    return loader.construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+
 def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicle:
     """Build and validate a Vehicle from the parsed YAML tree; every error names the value."""
     if not isinstance(tree, Mapping):
         raise VehicleConfigError(f"vehicle config {source}: top level must be a mapping")
+    unknown = _unknown_keys(tree, SCHEMA)
+    if unknown:
+        raise VehicleConfigError(f"vehicle config {source}: unknown key(s) {', '.join(unknown)}")
     mass = _number(tree, "vehicle.mass")
     diameter = _number(tree, "vehicle.hull_diameter")
     rho = _number(tree, "water.density")
@@ -238,7 +297,9 @@ def load_vehicle(path: str | os.PathLike[str] | None = None) -> Vehicle:
     except OSError as exc:
         raise VehicleConfigError(f"vehicle config: cannot read {p}: {exc.strerror}") from exc
     try:
-        tree = yaml.safe_load(text)
+        tree = yaml.load(text, Loader=_StrictLoader)
+    except VehicleConfigError as exc:
+        raise VehicleConfigError(f"vehicle config {p}: {exc}") from None
     except yaml.YAMLError as exc:
         raise VehicleConfigError(f"vehicle config {p}: not valid YAML: {exc}") from exc
     return vehicle_from_dict(tree, source=str(p))
