@@ -141,3 +141,29 @@ def test_a_killed_writer_keeps_every_written_chunk_and_recover_mends_it(tmp_path
 
     with AnyReader([tmp_path / "k"]) as r:
         assert r.connections[0].msgcount == len(got)
+
+
+def test_match_modules_names_each_reading_beyond_the_sensors_limits(vehicle):
+    pos = vehicle.port_positions()
+    r = np.full(18, 100.0)
+    var = np.ones(18)
+    status = np.zeros(18, np.uint8)
+    r[0], r[1] = 1e300, np.nan
+    status[2], status[3] = 1, 7
+    var[4], var[5] = -1.0, np.nan  # NaN: not given (valid), negative: refused
+    p = pos.copy()
+    p[6, 1] = np.nan
+    c = cloud.PressureCloud(p, r, var, vehicle.module_ids.copy(), status)
+    _, _, valid, fault = cloud.match_modules(
+        c, vehicle.module_ids, pos, full_scale=vehicle.sensor.full_scale, with_faults=True
+    )
+    names = {i: cloud.FAULTS[int(fault[i])] for i in np.flatnonzero(fault)}
+    assert names == {
+        0: "beyond_full_scale",
+        1: "non_finite",
+        2: "saturated",
+        3: "unknown_status",
+        4: "bad_variance",
+        6: "bad_position",
+    }
+    assert valid.sum() == 12 and valid[5]

@@ -152,3 +152,24 @@ def test_bad_input_is_refused(vehicle):
         f.estimate(bad)
     with pytest.raises(ValueError, match="axial_fit"):
         LateralLineFusion(vehicle, "spline")
+
+
+def test_components_the_valid_modules_do_not_observe_are_unobserved_not_zero(vehicle):
+    """One ring left: heave is seen, pitch (its slope along the hull) is not; no ring: neither.
+    An unobserved component has infinite variance (the node publishes unobserved_variance), not
+    a confident 0 with variance 0."""
+    f = LateralLineFusion(vehicle)
+    p = f.hydrostatic + 30.0 * np.sin(vehicle.module_azimuth) + 10.0 * np.cos(vehicle.module_azimuth)
+    full = f.estimate(p, variance=np.ones(18))
+    assert np.isfinite(np.diag(full.covariance)[[1, 2, 4, 5]]).all() and (np.diag(full.covariance)[[2, 4]] > 0).all()
+    bow_ring = np.ones(18, bool)
+    bow_ring[:6] = False
+    one = f.estimate(p, valid=bow_ring, variance=np.ones(18))
+    assert np.isinf(one.covariance[4, 4]) and one.wrench[4] == 0.0
+    assert np.isfinite(one.covariance[2, 2]) and one.covariance[2, 2] > 0
+    no_ring = np.ones(18, bool)
+    no_ring[:12] = False
+    none = f.estimate(p, valid=no_ring, variance=np.ones(18))
+    assert np.isinf(none.covariance[2, 2]) and np.isinf(none.covariance[4, 4])
+    assert none.wrench[2] == 0.0 and none.wrench[4] == 0.0
+    assert np.isfinite(none.covariance[1, 1]) and np.isinf(none.covariance[0, 0])

@@ -65,7 +65,7 @@ def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     bad[4] = np.nan
     pub.publish(make_cloud(vehicle, now_ns(lis), bad))
     assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 2)
-    assert lis.wait_until(lambda: any("without module(s) [4]" in m for _, _, m in diagnostics_text(lis)))
+    assert lis.wait_until(lambda: any("without module(s) 4 (non_finite)" in m for _, _, m in diagnostics_text(lis)))
     # wrong number of points, stale stamp, all NaN: dropped, each with its reason
     pub.publish(make_cloud(vehicle, now_ns(lis), good, n=12))
     assert lis.wait_until(
@@ -91,6 +91,54 @@ def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     assert g.alive("fusion_node")
     log = (g.log_dir / "fusion_node.log").read_text()
     assert "dropped" in log and "Traceback" not in log
+
+
+def test_fusion_leaves_out_readings_beyond_the_sensors_limits(fusion, vehicle):
+    """1e300 Pa, 1e6 Pa (400x full scale), a saturated and an unknown status, a NaN port
+    position and a negative variance: each module is left out, counted by module and reason, and
+    the wrench is the one fitted without them (not 1.66e4 N or 1.66e298 N)."""
+    g, lis, pub = fusion
+    from ll_fusion.core.fusion import LateralLineFusion
+
+    fus = LateralLineFusion(vehicle)
+    good = fus.hydrostatic + 20.0 * np.cos(vehicle.module_azimuth)
+    pc = make_cloud(vehicle, now_ns(lis), good)
+    arr = np.frombuffer(bytes(pc.data), dtype=cloud.DTYPE).copy()
+    arr["differential_pressure"][1] = 1e300
+    arr["differential_pressure"][7] = 1e6
+    arr["status"][2] = 1
+    arr["status"][8] = 7
+    arr["x"][13] = np.nan
+    arr["variance"][15] = -1.0
+    pc.data = arr.tobytes()
+    pub.publish(pc)
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 1)
+    w = lis.got("/lateral_line/wrench")[0].wrench
+    valid = np.ones(18, bool)
+    valid[[1, 7, 2, 8, 13, 15]] = False
+    expected = fus.estimate(good, valid=valid).wrench
+    np.testing.assert_allclose([w.force.y, w.torque.z], expected[[1, 5]], rtol=1e-9, atol=1e-9)
+    assert abs(w.force.y) < 100.0
+    want = {
+        "excluded.module_1.beyond_full_scale",
+        "excluded.module_7.beyond_full_scale",
+        "excluded.module_2.saturated",
+        "excluded.module_8.unknown_status",
+        "excluded.module_13.bad_position",
+        "excluded.module_15.bad_variance",
+    }
+
+    def counted():
+        keys = {
+            kv.key
+            for arr_ in lis.got("/diagnostics")
+            for st in arr_.status
+            if st.name == "fusion_node"
+            for kv in st.values
+        }
+        return want <= keys
+
+    assert lis.wait_until(counted, 5), "per-module exclusion counters on /diagnostics"
 
 
 def test_fusion_refuses_a_cloud_that_is_not_this_vehicle(fusion, vehicle):

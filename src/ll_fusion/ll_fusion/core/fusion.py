@@ -41,7 +41,8 @@ class InsufficientModules(ValueError):
 @dataclass(frozen=True)
 class FusionResult:
     wrench: np.ndarray  # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
-    covariance: np.ndarray  # (6, 6); inf on the diagonal where a component is not observed (Fx, Mx)
+    covariance: np.ndarray  # (6, 6); inf on the diagonal where a component is not observed (Fx, Mx; Fz, My too
+    #                         when too few ring modules are valid)
     n_valid: int  # modules used
     degree: int  # degree of the a1(x) fit actually used
 
@@ -102,7 +103,11 @@ class LateralLineFusion:
         return v.rho * v.g * ((ref - ports) @ up)
 
     def weights(self, valid: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-        """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules."""
+        """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules, and
+        the degree of the a1(x) fit used."""
+        return self._weights_and_unobserved(valid)[:2]
+
+    def _weights_and_unobserved(self, valid: np.ndarray | None):
         mask = tuple(bool(b) for b in (np.ones(self.n, bool) if valid is None else valid))
         return self._weights(mask)
 
@@ -145,13 +150,16 @@ class LateralLineFusion:
         M_z = -math.pi * v.radius * (int_xa1 @ P)
         W = np.zeros((6, self.n))
         W[1], W[5] = F_y, M_z
+        # Heave needs b1 at one station at least, pitch its slope: two. A component the valid
+        # modules do not observe is unobserved (infinite variance), not a confident zero.
+        unobserved = {0, 3} | ({2, 4} if not b1_x else {4} if len(b1_x) < 2 else set())
         if b1_x:
             deg_b = min(1, len(b1_x) - 1)
             int_b1, int_xb1 = self._axial_functionals(np.array(b1_x), deg_b, half)
             Q = np.array(b1_rows)
             W[2] = -math.pi * v.radius * (int_b1 @ Q)
-            W[4] = math.pi * v.radius * (int_xb1 @ Q)
-        return W, degree
+            W[4] = math.pi * v.radius * (int_xb1 @ Q) if 4 not in unobserved else 0.0
+        return W, degree, frozenset(unobserved)
 
     @staticmethod
     def _axial_functionals(xs: np.ndarray, degree: int, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +196,7 @@ class LateralLineFusion:
             check_readings(p[mask], int(mask.sum()), "readings of valid modules")
             p = np.where(mask, p, 0.0)
             used = int(mask.sum())
-        W, degree = self.weights(mask)
+        W, degree, unobserved = self._weights_and_unobserved(mask)
         head = self.hydrostatic if hydrostatic is None else hydrostatic
         wrench = W @ (p - head)
         if variance is None:
@@ -199,6 +207,10 @@ class LateralLineFusion:
                 raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
             var = np.where(np.isfinite(var) if mask is None else mask & np.isfinite(var), var, 0.0)
         cov = (W * var) @ W.T
-        for i in (0, 3):  # surge force and roll moment: not sensed by a cylinder's pressure
+        # surge force and roll moment (never sensed by a cylinder's pressure), and heave and pitch
+        # when too few ring modules are valid: infinite variance, not a confident zero
+        for i in sorted(unobserved):
+            cov[i, :] = 0.0
+            cov[:, i] = 0.0
             cov[i, i] = _UNOBSERVED
         return FusionResult(wrench, cov, used, degree)

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
-from ll_sensors.core.cloud import CloudError, match_modules, unpack_msg
+from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
 from ll_common.ros_util import (
     DATA_QOS,
     ERROR,
@@ -91,7 +91,14 @@ class FusionNode(Node):
             )
         try:
             c = unpack_msg(msg)
-            readings, variance, valid = match_modules(c, self.vehicle.module_ids, self.ports, self.p.position_tolerance)
+            readings, variance, valid, fault = match_modules(
+                c,
+                self.vehicle.module_ids,
+                self.ports,
+                self.p.position_tolerance,
+                full_scale=self.vehicle.sensor.full_scale,
+                with_faults=True,
+            )
         except CloudError as exc:
             return self.refuse(str(exc), "invalid_clouds")
         n_bad = int((~valid).sum())
@@ -128,9 +135,12 @@ class FusionNode(Node):
         self.pub_cov.publish(c)
         self.diag.count("samples")
         if n_bad:
-            bad = [int(i) for i in self.vehicle.module_ids[~valid]]
+            ids = self.vehicle.module_ids
+            bad = [f"{int(ids[i])} ({FAULTS[int(fault[i])]})" for i in np.flatnonzero(fault)]
+            for i in np.flatnonzero(fault):  # per module and reason, on /diagnostics
+                self.diag.count(f"excluded.module_{int(ids[i])}.{FAULTS[int(fault[i])]}")
             self.diag.count("samples_with_invalid_modules")
-            self.diag.set(WARN, f"fitted without module(s) {bad}", stamp=msg.header.stamp)
+            self.diag.set(WARN, f"fitted without module(s) {', '.join(bad)}", stamp=msg.header.stamp)
         else:
             self.diag.set(OK, "ok", stamp=msg.header.stamp)
 

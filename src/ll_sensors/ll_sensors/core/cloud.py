@@ -125,15 +125,36 @@ def unpack_msg(msg) -> PressureCloud:
     )
 
 
+# Why a module's reading is left out (match_modules(..., with_faults=True)); 0: it is used.
+FAULTS = {
+    1: "saturated",
+    2: "invalid",
+    3: "unknown_status",
+    4: "non_finite",
+    5: "beyond_full_scale",
+    6: "bad_position",
+    7: "bad_variance",
+}
+
+
 def match_modules(
-    cloud: PressureCloud, module_ids: np.ndarray, port_positions: np.ndarray, tolerance: float = 1e-3
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Readings, variances and a validity mask in the order of the vehicle's modules.
+    cloud: PressureCloud,
+    module_ids: np.ndarray,
+    port_positions: np.ndarray,
+    tolerance: float = 1e-3,
+    full_scale: float | None = None,
+    with_faults: bool = False,
+):
+    """Readings, variances and a validity mask in the order of the vehicle's modules (and, with
+    with_faults, the FAULTS code of each module: 0 where it is valid).
 
     Raises CloudError when the cloud's modules are not the vehicle's (not one point per module,
-    unknown or repeated ids, a port position that disagrees with the geometry YAML by more than
-    `tolerance` m). A module whose reading is non-finite or flagged invalid is returned as not
-    valid: a producer reports a dead module that way, it does not leave the point out."""
+    unknown or repeated ids, a finite port position that disagrees with the geometry YAML by more
+    than `tolerance` m). A module is not valid, as the sensor model defines its limits, when its
+    status is not 0 (1 saturated, 2 invalid, anything else unknown), its reading is non-finite or
+    (given full_scale) at or beyond full scale, its port position is non-finite, or its variance
+    is given but not a positive finite number (NaN: not given): a producer reports a dead module that way, it does not leave
+    the point out, and the fusion fits without it."""
     n = len(module_ids)
     if len(cloud.module_id) != n:
         raise CloudError(f"pressure cloud: expected {n} points (one per module), got {len(cloud.module_id)}")
@@ -152,7 +173,10 @@ def match_modules(
         counts = np.bincount(order, minlength=n)
         if counts.max() > 1:
             raise CloudError(f"pressure cloud: module_id {int(vehicle_ids[int(np.argmax(counts))])} appears twice")
-    off = np.abs(cloud.positions - port_positions[order]).max(axis=1) > tolerance
+    pos_finite = np.all(np.isfinite(cloud.positions), axis=1)
+    off = pos_finite & (
+        np.abs(np.where(pos_finite[:, None], cloud.positions, 0.0) - port_positions[order]).max(axis=1) > tolerance
+    )
     if off.any():
         j = int(np.flatnonzero(off)[0])
         raise CloudError(
@@ -162,8 +186,22 @@ def match_modules(
     readings = np.empty(n)
     variance = np.empty(n)
     status = np.empty(n, np.uint8)
+    positions_ok = np.empty(n, bool)
     readings[order] = cloud.differential_pressure
     variance[order] = cloud.variance
     status[order] = cloud.status
-    valid = np.isfinite(readings) & (status != 2)
-    return readings, variance, valid
+    positions_ok[order] = pos_finite
+    fault = np.zeros(n, np.uint8)
+    # the first reason that applies, most specific last so that it wins
+    with np.errstate(invalid="ignore"):  # NaN: the producer gave none (the fusion assumes the spec's)
+        fault[np.isinf(variance) | (variance <= 0)] = 7
+    fault[~positions_ok] = 6
+    if full_scale is not None:
+        with np.errstate(invalid="ignore"):
+            fault[np.abs(readings) >= full_scale] = 5
+    fault[~np.isfinite(readings)] = 4
+    fault[status > 2] = 3
+    fault[status == 2] = 2
+    fault[status == 1] = 1
+    valid = fault == 0
+    return (readings, variance, valid, fault) if with_faults else (readings, variance, valid)
