@@ -197,6 +197,7 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
         for k, x in enumerate([0.1, float("nan"), 0.2]):
             o = Odometry()
             o.header.stamp, o.header.frame_id = ns_stamp((k + 1) * 10_000_000), "odom"
+            o.child_frame_id = "base_link"
             o.pose.pose.position.x, o.pose.pose.orientation.w = x, 1.0
             w = WrenchStamped()
             w.header.stamp, w.header.frame_id = o.header.stamp, "base_link"
@@ -255,3 +256,90 @@ def test_realtime_mode_paces_the_sim_to_the_wall_clock(tmp_path):
     m = re.search(r"finished: (\d+) samples, (\d+) missed command\(s\)", log)
     assert m and int(m.group(1)) == 201
     assert int(m.group(2)) < 100  # deadline misses are counted (a busy 2-core machine misses some)
+
+
+def _odom(stamp_ns_, q=(0.0, 0.0, 0.0, 1.0), frame="odom", child="base_link"):
+    o = Odometry()
+    o.header.stamp, o.header.frame_id, o.child_frame_id = ns_stamp(stamp_ns_), frame, child
+    o.pose.pose.orientation.x, o.pose.pose.orientation.y, o.pose.pose.orientation.z, o.pose.pose.orientation.w = q
+    return o
+
+
+def test_controller_refuses_future_stamps_bad_quaternions_and_frames_and_resets_on_a_time_jump(tmp_path):
+    """A stamp a day ahead is refused and blocks nothing; a zero quaternion and wrong frames are
+    refused with a log line; time jumping back (a new run) resets the law and is answered."""
+    d = new_domain_id()
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/thrusters/command": JointState, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_control", "controller_node", {"controller": "rise_baseline"})
+        pub = lis.publisher(Odometry, "/odom")
+        assert lis.wait_for_subscriber(pub)
+        now = now_ns(lis)
+        pub.publish(_odom(now + 86_400 * 10**9))  # a day ahead
+        pub.publish(_odom(now + 10_000_000))  # good: answered, not blocked by the first
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 1)
+        pub.publish(_odom(now + 20_000_000, q=(0.0, 0.0, 0.0, 0.0)))
+        pub.publish(_odom(now + 30_000_000, frame="map"))
+        pub.publish(_odom(now + 40_000_000, child="imu_link"))
+        pub.publish(_odom(now - 30 * 10**9))  # time restarted 30 s earlier
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 2)
+        time.sleep(0.5)
+        cmds = lis.got("/thrusters/command")
+        assert len(cmds) == 2 and stamp_ns_of(cmds[1]) == now - 30 * 10**9
+
+        def counter(key):
+            vals = [
+                kv.value
+                for a in lis.got("/diagnostics")
+                for st in a.status
+                if st.name == "controller_node"
+                for kv in st.values
+                if kv.key == key
+            ]
+            return vals[-1] if vals else None
+
+        assert lis.wait_until(lambda: counter("wrong_frames") == "2" and counter("future_stamps") == "1", 5)
+        assert counter("bad_orientation") == "1" and counter("time_resets") == "1"
+    log = (tmp_path / "controller_node.log").read_text()
+    assert "ahead of the node clock: refused" in log and "not a unit quaternion (norm 0)" in log
+    assert "frames 'map' -> 'base_link'" in log  # the second wrong frame within 1 s: counted, not logged again
+    assert "time jumped back" in log and "Traceback" not in log
+
+
+def stamp_ns_of(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def test_fusion_refuses_a_future_stamp_and_resets_on_a_time_jump(fusion, vehicle):
+    g, lis, pub = fusion
+    from ll_fusion.core.fusion import LateralLineFusion
+
+    good = LateralLineFusion(vehicle).hydrostatic + 20.0 * np.cos(vehicle.module_azimuth)
+    now = now_ns(lis)
+    pub.publish(make_cloud(vehicle, now + 86_400 * 10**9, good))
+    pub.publish(make_cloud(vehicle, now_ns(lis), good))
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 1)
+    assert stamp_ns_of(lis.got("/lateral_line/wrench")[0]) < now + 10**9
+    assert lis.wait_until(lambda: any("ahead of the node clock" in m for _, _, m in diagnostics_text(lis)))
+
+
+def test_a_second_clock_publisher_is_an_error(tmp_path):
+    """Two sim graphs in one domain share /clock and corrupt each other: the nodes say so."""
+    from rosgraph_msgs.msg import Clock
+
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_fusion", "fusion_node", {"use_sim_time": True})
+        a, b = lis.publisher(Clock, "/clock"), lis.publisher(Clock, "/clock")
+        assert lis.wait_for_subscriber(a)
+        assert lis.wait_until(
+            lambda: any(
+                lv == 2 and "2 publishers of /clock" in m
+                for lv, name, m in diagnostics_text(lis)
+                if name == "fusion_node"
+            ),
+            10,
+        )
+        del a, b

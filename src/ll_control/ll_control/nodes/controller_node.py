@@ -38,6 +38,9 @@ from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, Supervis
 from ll_control.core.trajectory import SineSway
 from ll_description.core.frames import quaternion_to_yaw
 from ll_common.ros_util import (
+    TIME_PARAMS,
+    stamp_check,
+    watch_clock,
     DATA_QOS,
     ERROR,
     OK,
@@ -91,6 +94,10 @@ PARAMS = [
     Param("max_pending", 100, "exact: samples kept while waiting for their partner", lo=1, hi=100000),
     Param("odom_frame", "odom", "frame of the reference pose"),
     Param("base_frame", "base_link", "frame of the wrenches"),
+    Param(
+        "quaternion_tolerance", 1e-3, "refuse an odom orientation whose norm differs from 1 by more", lo=1e-9, hi=0.5
+    ),
+    *TIME_PARAMS,
 ]
 
 
@@ -106,21 +113,29 @@ class ControllerNode(Node):
             nominal_speed=p.nominal_speed,
             baseline_nominal_damping=p.baseline_nominal_damping,
         )
-        try:
+
+        def supervisor() -> Supervisor:
+            """A fresh supervisor and laws (at start, and when time restarts)."""
             law = make_controller(p.controller, self.vehicle, p.control_period, settings)
             backup = (
                 make_controller(FALLBACK_LAW, self.vehicle, p.control_period, settings)
                 if law.uses_lateral_line and p.fallback
                 else None
             )
-            self.sup = Supervisor(
+            return Supervisor(
                 law,
                 SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading),
                 backup,
                 SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending),
             )
+
+        self._last_refusal_log: dict[str, float] = {}
+        try:
+            self.new_supervisor = supervisor
+            self.sup = supervisor()
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
+        law, backup = self.sup.law, self.sup.fallback
         self.alloc = ThrusterAllocator(self.vehicle.thruster_matrix(), *self.vehicle.thruster_limits())
         self.names = self.vehicle.thruster_names
         self.pub_cmd = self.create_publisher(JointState, "thrusters/command", DATA_QOS)
@@ -136,6 +151,8 @@ class ControllerNode(Node):
                     clock=Clock(clock_type=ClockType.STEADY_TIME),
                 )
         self.diag.counters["controller"] = p.controller  # in every recording of /diagnostics
+        if self.get_parameter("use_sim_time").value:
+            watch_clock(self, self.diag)
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
@@ -146,18 +163,62 @@ class ControllerNode(Node):
                 WARN, f"lateral_line/wrench refused: frame '{msg.header.frame_id}' is not '{self.p.base_frame}'"
             )
             return self.publish([])
+        t_ns = stamp_ns(msg.header.stamp)
+        if not self.time_ok(t_ns, "lateral_line/wrench"):
+            return
         before = self.sup.counters["invalid_wrenches"]
-        steps = self.sup.on_wrench(stamp_ns(msg.header.stamp), np.array([f.x, f.y, m.z]))
+        steps = self.sup.on_wrench(t_ns, np.array([f.x, f.y, m.z]))
         if self.sup.counters["invalid_wrenches"] > before:
             self.diag.set(WARN, "lateral_line/wrench refused (non-finite)")
         self.publish(steps)
 
+    def refuse(self, counter: str, text: str) -> None:
+        """Count, log (at most once a second per reason) and report a refused input."""
+        self.sup.counters[counter] += 1
+        now = time.monotonic()
+        if now - self._last_refusal_log.get(counter, -1e9) >= 1.0:
+            self._last_refusal_log[counter] = now
+            self.get_logger().warning(text)
+        self.diag.set(WARN, text)
+        self.publish([])
+
+    def time_ok(self, t_ns: int, what: str) -> bool:
+        """Refuse a stamp far ahead of the node clock; reset everything when time jumped back."""
+        when = stamp_check(self, self.p, t_ns, self.sup.last_ns)
+        if when == "future":
+            self.refuse("future_stamps", f"{what} stamped {t_ns * 1e-9:.3f} s is ahead of the node clock: refused")
+            return False
+        if when == "jump":
+            counters = self.sup.counters
+            self.get_logger().warning(
+                f"time jumped back from {self.sup.last_ns * 1e-9:.3f} s to {t_ns * 1e-9:.3f} s: integral, "
+                "adaptive estimates and pending samples reset"
+            )
+            self.sup = self.new_supervisor()
+            self.sup.counters = counters
+            self.sup.counters["time_resets"] += 1
+        return True
+
     def on_odom(self, msg: Odometry) -> None:
         pose, tw = msg.pose.pose, msg.twist.twist
+        if msg.header.frame_id != self.p.odom_frame or msg.child_frame_id != self.p.base_frame:
+            return self.refuse(
+                "wrong_frames",
+                f"odom refused: frames '{msg.header.frame_id}' -> '{msg.child_frame_id}', expected "
+                f"'{self.p.odom_frame}' -> '{self.p.base_frame}'",
+            )
         q = pose.orientation
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if not abs(norm - 1.0) <= self.p.quaternion_tolerance:
+            return self.refuse(
+                "bad_orientation", f"odom refused: orientation is not a unit quaternion (norm {norm:.6g})"
+            )
+        t_ns = stamp_ns(msg.header.stamp)
+        if not self.time_ok(t_ns, "odom"):
+            return
         eta = np.array([pose.position.x, pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
-        self.publish(self.sup.on_odom(stamp_ns(msg.header.stamp), eta, nu, time.monotonic(), msg))
+        self.publish(self.sup.on_odom(t_ns, eta, nu, time.monotonic(), msg))
 
     def publish(self, steps: list[Step]) -> None:
         """Allocate and publish each answered sample; the supervisor's counters and log lines go

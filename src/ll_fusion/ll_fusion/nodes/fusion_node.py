@@ -19,6 +19,9 @@ from sensor_msgs.msg import PointCloud2
 from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
 from ll_common.ros_util import (
+    TIME_PARAMS,
+    stamp_check,
+    watch_clock,
     DATA_QOS,
     ERROR,
     OK,
@@ -44,6 +47,7 @@ PARAMS = [
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds must be in, and of the wrench"),
+    *TIME_PARAMS,
     Param(
         "unobserved_variance",
         1e6,
@@ -70,6 +74,8 @@ class FusionNode(Node):
         )
         self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
         self.last_ns: int | None = None
+        if self.get_parameter("use_sim_time").value:
+            watch_clock(self, self.diag)
         self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
 
     def refuse(self, reason: str, counter: str, level: int = WARN) -> None:
@@ -81,6 +87,16 @@ class FusionNode(Node):
         t_ns = stamp_ns(msg.header.stamp)
         if msg.header.frame_id != self.p.base_frame:
             return self.refuse(f"frame '{msg.header.frame_id}' is not '{self.p.base_frame}'", "wrong_frame")
+        when = stamp_check(self, self.p, t_ns, self.last_ns)
+        if when == "future":
+            ahead = (t_ns - self.get_clock().now().nanoseconds) * 1e-9
+            return self.refuse(f"stamp {ahead:.3f} s ahead of the node clock (future_tolerance)", "future_stamps")
+        if when == "jump":
+            self.get_logger().warning(
+                f"time jumped back from {self.last_ns * 1e-9:.3f} s to {t_ns * 1e-9:.3f} s: state reset"
+            )
+            self.diag.count("time_resets")
+            self.last_ns = None
         if self.p.max_age > 0:
             age = (self.get_clock().now().nanoseconds - t_ns) * 1e-9
             if age > self.p.max_age:

@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState, PointCloud2
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
     drain,
+    watch_clock,
     CLOCK_QOS,
     DATA_QOS,
     ERROR,
@@ -154,6 +155,7 @@ class SimNode(Node):
         self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
         self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
         self._wrench_ns: int | None = None
+        watch_clock(self, self.diag, own=1)  # a second sim (or a replay) on this domain: ERROR
         if p.wait_for_fusion and p.mode == "lockstep":
             self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
         self._cmd_ns: int | None = None
