@@ -148,7 +148,9 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
             extra=["--link", str(link), "--seconds", "2", "--start-delay", "1", "--dead", "2,14"],
         )
         assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench_with_covariance")) >= 100, 60)
-        assert lis.wait_until(lambda: any("without module(s) [2, 14]" in m for _, _, m in diagnostics_text(lis)), 10)
+        assert lis.wait_until(
+            lambda: any("without module(s) 2 (invalid), 14 (invalid)" in m for _, _, m in diagnostics_text(lis)), 10
+        )
     # the published covariance says the estimate is less certain than with all 18 modules
     var = (
         vehicle.sensor.noise_std**2 + load_calibration(None, vehicle).resolution ** 2 / 12 + vehicle.sensor.bias_std**2

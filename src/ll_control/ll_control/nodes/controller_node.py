@@ -39,6 +39,7 @@ from ll_control.core.trajectory import SineSway
 from ll_description.core.frames import quaternion_to_yaw
 from ll_common.ros_util import (
     TIME_PARAMS,
+    wait_matched,
     stamp_check,
     watch_clock,
     DATA_QOS,
@@ -130,6 +131,7 @@ class ControllerNode(Node):
             )
 
         self._last_refusal_log: dict[str, float] = {}
+        self._matched = False
         try:
             self.new_supervisor = supervisor
             self.sup = supervisor()
@@ -236,6 +238,8 @@ class ControllerNode(Node):
         self.sup.log.clear()
         for key, n in self.sup.counters.items():
             self.diag.counters[key] = n
+        if steps and not self._matched:
+            self._matched = wait_matched(self, [self.pub_cmd, self.pub_wrench, self.pub_ref])
         for st in steps:
             a = self.alloc.solve(st.out.tau)
             stamp = st.payload.header.stamp

@@ -20,6 +20,7 @@ from ll_fusion.core.fusion import AXIAL_FITS, InsufficientModules, LateralLineFu
 from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
 from ll_common.ros_util import (
     TIME_PARAMS,
+    wait_matched,
     stamp_check,
     watch_clock,
     DATA_QOS,
@@ -74,6 +75,7 @@ class FusionNode(Node):
         )
         self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
         self.last_ns: int | None = None
+        self._matched = False
         if self.get_parameter("use_sim_time").value:
             watch_clock(self, self.diag)
         self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
@@ -129,6 +131,8 @@ class FusionNode(Node):
         if not np.all(np.isfinite(res.wrench)):  # cannot happen with finite valid readings; never publish NaN
             return self.refuse("non-finite estimate", "non_finite", ERROR)
         self.last_ns = t_ns
+        if not self._matched:
+            self._matched = wait_matched(self, [self.pub, self.pub_cov])
         w = wrench_msg(msg.header.stamp, self.p.base_frame, res.wrench)
         self.pub.publish(w)
         c = AccelWithCovarianceStamped()
