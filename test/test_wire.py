@@ -78,3 +78,32 @@ def test_calibration(vehicle, tmp_path):
     bad.write_text(text.replace("{module_id: 17, port: [-0.175, 180.0]}", "{module_id: 16, port: [-0.175, 0.0]}"))
     with pytest.raises(VehicleConfigError, match="exactly one channel"):
         load_calibration(bad, vehicle)
+
+
+def _frames(seqs, t0_us=0):
+    raw = np.arange(18, dtype=np.uint16)
+    return b"".join(encode(s, t0_us + 10_000 * i, raw) for i, s in enumerate(seqs))
+
+
+def test_a_module_reset_is_followed_within_two_frames():
+    """The bus restarts (sequence and time from 0, port still open): the decoder follows the new
+    sequence at its second frame instead of dropping every frame for as long as the bus had run."""
+    d = FrameDecoder(18)
+    before = d.feed(_frames(range(5000, 5100)))
+    after = d.feed(_frames(range(0, 50), t0_us=0))
+    assert len(before) == 100 and [f.seq for f in after] == list(range(50))
+    assert after[0].resync and not any(f.resync for f in after[1:])
+    assert (d.stats.resyncs, d.stats.out_of_order, d.stats.lost, d.stats.wild) == (1, 0, 0, 0)
+
+
+def test_one_wild_sequence_number_is_dropped_and_counted_not_lost():
+    """A valid-CRC frame with a wild sequence number between good ones: dropped as wild; it no
+    longer makes lost 2147482538 and stalls the stream."""
+    d = FrameDecoder(18)
+    got = d.feed(_frames(list(range(100)) + [2_000_000_000] + list(range(100, 200))))
+    assert [f.seq for f in got] == list(range(200))
+    assert (d.stats.wild, d.stats.lost, d.stats.resyncs, d.stats.out_of_order) == (1, 0, 0, 0)
+    # a jump within max_gap is loss, counted as before
+    d2 = FrameDecoder(18)
+    d2.feed(_frames([0, 1, 2, 500, 501]))
+    assert d2.stats.lost == 497 and d2.stats.resyncs == 0

@@ -59,6 +59,7 @@ class Frame(NamedTuple):
     t_us: int
     raw: np.ndarray  # (n,) uint16 counts
     invalid: np.ndarray  # (n,) bool
+    resync: bool = False  # the first frame after a sequence discontinuity (the bus clock may have restarted)
 
 
 def encode(seq: int, t_us: int, raw: np.ndarray, invalid: np.ndarray | None = None) -> bytes:
@@ -87,6 +88,8 @@ class DecoderStats:
     duplicates: int = 0  # same sequence number as the last good frame
     out_of_order: int = 0  # an older sequence number than the last good frame
     lost: int = 0  # sequence numbers skipped (frames never seen)
+    resyncs: int = 0  # sequence discontinuities followed: a module reset, a counter jump
+    wild: int = 0  # single frames with a sequence number far from their neighbours' (dropped)
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -98,15 +101,18 @@ class FrameDecoder:
 
     n_modules: int
     stats: DecoderStats = field(default_factory=DecoderStats)
+    max_gap: int = 1000  # a jump of more frames than this (either way) is a discontinuity, not loss
 
     def __post_init__(self) -> None:
         self._buf = bytearray()
         self._size = frame_size(self.n_modules)
         self._last_seq: int | None = None
+        self._candidate: Frame | None = None  # a frame past a discontinuity, until the next one confirms it
 
     def reset_sequence(self) -> None:
         """Forget the last sequence number (after a reconnect the bus may have restarted)."""
         self._last_seq = None
+        self._candidate = None
 
     def feed(self, data: bytes) -> list[Frame]:
         self._buf += data
@@ -140,16 +146,33 @@ class FrameDecoder:
             (bits,) = struct.unpack_from("<I", buf, 16 + 2 * n)
             del buf[:size]
             invalid = np.array([(bits >> k) & 1 == 1 for k in range(n)])
+            frame = Frame(seq, t_us, raw, invalid)
+            if self._candidate is not None:
+                # After a discontinuity: the next frame says which side is true. Continuing from
+                # the candidate, the bus restarted or jumped (a module reset): follow it. Continuing
+                # from the old sequence, the candidate was one wild frame: drop it.
+                cd = (seq - self._candidate.seq) & 0xFFFFFFFF
+                if 0 < cd <= self.max_gap:
+                    self.stats.resyncs += 1
+                    self._last_seq = self._candidate.seq
+                    self.stats.frames += 1
+                    out.append(self._candidate._replace(resync=True))
+                else:
+                    self.stats.wild += 1
+                self._candidate = None
             if self._last_seq is not None:
                 delta = (seq - self._last_seq) & 0xFFFFFFFF
                 if delta == 0:
                     self.stats.duplicates += 1
                     continue
-                if delta > 0x7FFFFFFF:  # behind the last one (modulo wrap)
+                if self.max_gap < delta < 0x100000000 - self.max_gap:  # far from the last: hold it
+                    self._candidate = frame
+                    continue
+                if delta > 0x7FFFFFFF:  # a little behind the last one (modulo wrap): reordered
                     self.stats.out_of_order += 1
                     continue
                 self.stats.lost += delta - 1
             self._last_seq = seq
             self.stats.frames += 1
-            out.append(Frame(seq, t_us, raw, invalid))
+            out.append(frame)
         return out

@@ -129,6 +129,9 @@ class ModuleDriver(Node):
         if not data:
             return
         for frame in self.decoder.feed(data):
+            if frame.resync:  # a module reset: its bus clock restarted with its sequence
+                self.offset_ns = None
+                self.diag.count("resyncs")
             self.publish(frame)
 
     def publish(self, frame) -> None:
