@@ -7,19 +7,9 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = (
-    "ll_description",
-    "ll_common",
-    "ll_sensors",
-    "ll_sim",
-    "ll_fusion",
-    "ll_control",
-    "ll_recording",
-    "ll_bringup",
-)
-for p in [REPO / "scripts"] + [REPO / "src" / pkg for pkg in PACKAGES]:
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
+if str(REPO / "scripts") not in sys.path:
+    sys.path.insert(0, str(REPO / "scripts"))
+from lltools.paths import PACKAGES  # noqa: E402, F401  (re-exported; importing it puts every package source on sys.path)
 
 import pytest  # noqa: E402
 

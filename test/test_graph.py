@@ -215,11 +215,22 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
         g.stop_all(["controller_node", "fusion_node_2", "recorder"])
     counts = topic_counts(bag)
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
-    # The gap while no fusion ran: the killed one's last samples. The lockstep sim waits (fusion_timeout)
-    # for the fusion's wrench while a fusion publisher is listed, so the new one joins within a few samples.
-    assert n - 50 < counts["/lateral_line/wrench"] < n
+    # A gap while no fusion ran, and the new fusion's wrenches to the end. The controller takes the
+    # new one within a few samples (the lockstep sim waits, fusion_timeout, while a fusion publisher
+    # is listed); the recorder may match the new writer seconds later (seen: 4 to 450 samples), so
+    # how many of its first wrenches the bag holds is not promised (README, scripts/faults).
+    assert counts["/lateral_line/wrench"] < n
+    from ll_recording.bag import iter_raw
+
+    wrench_t = [t for topic, _, t, _ in iter_raw(bag) if topic == "/lateral_line/wrench"]
+    assert max(wrench_t) == int(sc.duration * 1e9)
     log = (tmp_path / "logs" / "controller_node.log").read_text()
     assert "stale" in log and "rise_baseline law" in log and "fresh again" in log
+    import re
+
+    stale_t = float(re.search(r"stale at t = ([0-9.]+) s", log).group(1))
+    fresh_t = float(re.search(r"fresh again at t = ([0-9.]+) s", log).group(1))
+    assert 0.0 < fresh_t - stale_t < 1.0, (stale_t, fresh_t)  # the new fusion rejoined within 100 samples
     # the fallback and the return are on /diagnostics (read from the recording of the run)
     from rosbags.highlevel import AnyReader
 

@@ -177,6 +177,10 @@ class PdController:
             tau = tau - tau_ll
         return ControlOutput(tau, e, np.zeros(3))
 
+    @classmethod
+    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdController:
+        return cls(settings.pd)
+
 
 @dataclass
 class ControllerSettings:
@@ -241,10 +245,6 @@ class PdLateralLine(PdController):
     title = "(c) PD + lateral line"
     uses_lateral_line = True
 
-    @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdLateralLine:
-        return cls(settings.pd)
-
 
 class PdOnly(PdController):
     """pd: the same PD feedback without the lateral line, the corner the letter leaves out: how
@@ -253,10 +253,6 @@ class PdOnly(PdController):
     name = "pd"
     title = "(d) PD, no lateral line"
     uses_lateral_line = False
-
-    @classmethod
-    def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdOnly:
-        return cls(settings.pd)
 
 
 # The registry: a control law is one class above plus one entry here.
