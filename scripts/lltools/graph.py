@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from .experiment import Scenario
+from ll_bringup.launch_runner import die_with_parent
 from ll_bringup.launch_xml import load_launch
 from ll_control.core.controllers import CONTROLLERS
 from .paths import REPO
@@ -32,15 +33,6 @@ TOPICS = {
     "/reference": "nav_msgs/msg/Odometry",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
-
-
-def die_with_parent() -> None:
-    """In a child, before exec: SIGTERM it when the process that started it dies, however that
-    dies (SIGKILL included: Linux prctl PR_SET_PDEATHSIG), so no node outlives its runner."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def executable(pkg: str, node: str) -> Path:

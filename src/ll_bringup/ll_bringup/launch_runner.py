@@ -21,11 +21,13 @@ from ll_bringup.launch_xml import LaunchError, NodeSpec, load_launch
 from ll_description.core.share import package_share
 
 
-def _die_with_parent() -> None:
-    """SIGTERM the node when the launch dies, also by SIGKILL (Linux PR_SET_PDEATHSIG)."""
+def die_with_parent() -> None:
+    """In a child, before exec: SIGTERM it when the process that started it dies, however that
+    dies (SIGKILL included: Linux prctl PR_SET_PDEATHSIG), so no node outlives its runner."""
     import ctypes
 
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def executable(node: NodeSpec) -> Path:
@@ -68,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     procs = []
     for node, cmd in cmds:
         print(f"[launch] {node.namespace.rstrip('/')}/{node.name}: {' '.join(cmd)}", flush=True)
-        procs.append((node, subprocess.Popen(cmd, preexec_fn=_die_with_parent)))
+        procs.append((node, subprocess.Popen(cmd, preexec_fn=die_with_parent)))
     rc = 0
     while not stopping:
         done = [(n, p) for n, p in procs if p.poll() is not None]
