@@ -132,8 +132,9 @@ def test_dead_modules(vehicle):
     r = f.estimate(readings, valid=valid)
     assert r.n_valid == 16
     assert r.wrench[1] == pytest.approx(truth, rel=0.05)
-    cov_full = f.estimate(rec["readings"][k], variance=np.ones(18)).covariance
-    cov_dead = f.estimate(readings, valid=valid, variance=np.ones(18)).covariance
+    noise_only = LateralLineFusion(vehicle, model_error=False)  # the noise part of the covariance
+    cov_full = noise_only.estimate(rec["readings"][k], variance=np.ones(18)).covariance
+    cov_dead = noise_only.estimate(readings, valid=valid, variance=np.ones(18)).covariance
     assert cov_dead[1, 1] > cov_full[1, 1]
     # only one station left that sees a1 -> refused
     valid = np.zeros(18, bool)
@@ -173,3 +174,69 @@ def test_components_the_valid_modules_do_not_observe_are_unobserved_not_zero(veh
     assert np.isinf(none.covariance[2, 2]) and np.isinf(none.covariance[4, 4])
     assert none.wrench[2] == 0.0 and none.wrench[4] == 0.0
     assert np.isfinite(none.covariance[1, 1]) and np.isinf(none.covariance[0, 0])
+
+
+def _chi2_quantile(dof: int, q: float) -> float:
+    """Wilson-Hilferty: chi-square quantile to 0.1 % at these degrees of freedom."""
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(q)
+    return dof * (1 - 2 / (9 * dof) + z * math.sqrt(2 / (9 * dof))) ** 3
+
+
+def true_pressures_of_the_letters_run(vehicle, stride: int):
+    """The true port pressures and wrench of the letter's 60 s rise_ll run (every stride-th sample)."""
+    from ll_sim.core.flow import make_flow
+    from ll_sim.core.simulator import Simulator
+    from lltools.experiment import Scenario, run_offline
+
+    sc = Scenario()
+    rec = run_offline("rise_ll", sc)
+    sim = Simulator(vehicle, make_flow(sc.flow), sc.sim_config())  # the same run: its true pressures
+    diffs, truth = [], []
+    for k in range(len(rec["t"])):
+        s = sim.sample()
+        if k % stride == 0:
+            diffs.append(s.true_differential)
+            truth.append(s.true_wrench)
+        if k < len(rec["t"]) - 1:
+            sim.set_thrust(rec["thrust"][k])
+            sim.step()
+    return diffs, truth
+
+
+def nees_of_noisy_runs(vehicle, diffs, truth, n_runs: int, **fusion_kw):
+    """Normalised estimation error squared of the published covariance over the observed components
+    (F_y, F_z, M_y, M_z), for n_runs sensor draws (bias and noise seeds) of the same run; one row per
+    run, one column per sample."""
+    from ll_sensors.core.sensor_model import DifferentialPressureSensors
+
+    f = LateralLineFusion(vehicle, **fusion_kw)
+    obs = [1, 2, 4, 5]
+    out = np.zeros((n_runs, len(diffs)))
+    for i in range(n_runs):
+        sensors = DifferentialPressureSensors(vehicle.sensor, 18, seed=1000 + i)
+        for k, (d, w) in enumerate(zip(diffs, truth)):
+            m = sensors.measure(d)
+            r = f.estimate(m.readings, variance=m.variance)
+            e = (r.wrench - w)[obs]
+            out[i, k] = e @ np.linalg.solve(r.covariance[np.ix_(obs, obs)], e)
+    return out
+
+
+def test_nees_of_the_published_covariance_is_inside_its_95_percent_band(vehicle):
+    """Bar-Shalom's test: averaged over N independent sensor draws, NEES at each sample is
+    chi-square(4 N) / N; it must lie in the 95 % band at (about) 95 % of the samples and its mean at
+    4. With the fit's truncation left out of the covariance (model_error False) it does not: the
+    sway force's error is then larger than its variance says."""
+    N = 20
+    lo, hi = _chi2_quantile(4 * N, 0.025) / N, _chi2_quantile(4 * N, 0.975) / N
+    diffs, truth = true_pressures_of_the_letters_run(vehicle, stride=10)
+    nees = nees_of_noisy_runs(vehicle, diffs, truth, N)
+    avg = nees.mean(axis=0)
+    inside = float(np.mean((avg >= lo) & (avg <= hi)))
+    assert lo <= nees.mean() <= hi  # neither too confident nor too cautious
+    assert 0.85 <= inside <= 1.0
+    without = nees_of_noisy_runs(vehicle, diffs, truth, N, model_error=False)
+    assert np.mean((without.mean(axis=0) >= lo) & (without.mean(axis=0) <= hi)) < 0.75
+    assert without.mean() > nees.mean()

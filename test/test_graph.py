@@ -129,6 +129,32 @@ def test_topics_frames_stamps_and_units(runs, vehicle):
         assert frames[topic][0] == "base_link", topic
 
 
+def test_a_rolling_and_pitching_vehicle_flies_as_the_level_one(tmp_path):
+    """The sim rolls +-10 deg at 1 Hz and pitches +-5 deg at 0.2 Hz: the fusion removes the head of
+    imu/data's attitude, so the lateral line's error and rise_ll's tracking stay within 10 % of the
+    level run; and the rolling graph equals the rolling offline loop bit for bit."""
+    import math
+
+    from ll_sim.core.simulator import AttitudeMotion
+    from lltools.experiment import lateral_line_metrics
+
+    att = AttitudeMotion(math.radians(10.0), 1.0, math.radians(5.0), 0.2)
+    sc = Scenario(duration=6.0, attitude=att)
+    graph = records_from_bag(run_graph("rise_ll", sc, tmp_path, new_domain_id(), timeout=300))
+    rolled = run_offline("rise_ll", sc)
+    assert differences(graph, rolled) == {k: 0.0 for k in FIELDS}
+    assert np.abs(graph["attitude"]).max(axis=0) == pytest.approx([math.radians(10.0), math.radians(5.0)], rel=0.01)
+    level = run_offline("rise_ll", Scenario(duration=6.0))
+    for metrics, key in (
+        (lateral_line_metrics, "max_abs_error_N"),
+        (lateral_line_metrics, "rms_error_N"),
+        (position_metrics, "rms_error_m"),
+        (position_metrics, "mean_error_m"),
+    ):
+        ratio = metrics(graph)[key] / metrics(level)[key]
+        assert 0.9 <= ratio <= 1.1, (key, ratio)
+
+
 def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
     from lltools.graph import Graph
     from rosutil import Listener

@@ -10,7 +10,7 @@ import numpy as np
 from . import paths  # noqa: F401
 from .experiment import RECORD_FIELDS
 from ll_sensors.core.cloud import match_modules, unpack_msg
-from ll_description.core.frames import quaternion_to_yaw
+from ll_description.core.frames import quaternion_to_roll_pitch, quaternion_to_yaw
 from ll_description.core.vehicle import Vehicle, load_vehicle
 
 
@@ -66,6 +66,7 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
         p, q, tw = o.pose.pose.position, o.pose.pose.orientation, o.twist.twist
         rec["t"].append(t * 1e-9)
         rec["eta"].append([p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
+        rec["attitude"].append(quaternion_to_roll_pitch(q.x, q.y, q.z, q.w))
         rec["nu"].append([tw.linear.x, tw.linear.y, tw.angular.z])
         r = m[names["reference"]].get(t)
         if r is None:

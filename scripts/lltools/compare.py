@@ -16,7 +16,7 @@ import numpy as np
 from . import paths  # noqa: F401
 from .bagio import records_from_bag
 from .experiment import RECORD_FIELDS
-from ll_description.core.frames import through_message
+from ll_description.core.frames import through_attitude_message, through_message
 
 FIELDS = RECORD_FIELDS
 
@@ -24,8 +24,11 @@ FIELDS = RECORD_FIELDS
 def differences(graph: dict, offline: dict) -> dict[str, float]:
     """Max |graph - offline| per field (0.0 everywhere: bit for bit); inf where the shapes differ."""
     off = dict(offline)
-    for k in ("eta", "eta_d"):  # poses the graph recorded as nav_msgs/Odometry (odom, reference)
-        off[k] = np.array([through_message(e) for e in offline[k]])
+    # poses the graph recorded as nav_msgs/Odometry: odom (with roll and pitch), reference (level)
+    trip = [through_attitude_message(r, p, e[2]) for (r, p), e in zip(offline["attitude"], offline["eta"])]
+    off["eta"] = np.array([[e[0], e[1], t[2]] for e, t in zip(offline["eta"], trip)])
+    off["attitude"] = np.array([t[:2] for t in trip])
+    off["eta_d"] = np.array([through_message(e) for e in offline["eta_d"]])
     out = {}
     for k in FIELDS:
         a, b = np.asarray(graph[k], dtype=float), np.asarray(off[k], dtype=float)

@@ -14,11 +14,11 @@ from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import CONTROLLERS, ControllerSettings, desired_body_velocity, make_controller
 from ll_control.core.trajectory import SineSway
 from ll_fusion.core.fusion import LateralLineFusion
-from ll_description.core.frames import through_message
+from ll_description.core.frames import through_attitude_message
 from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
-from ll_sim.core.simulator import SimConfig, Simulator
+from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
 
 
 @dataclass
@@ -40,6 +40,7 @@ class Scenario:
     sensor_overrides: dict = field(default_factory=dict)  # e.g. {"noise_std": 0.0}
     vehicle_overrides: dict = field(default_factory=dict)  # e.g. {"crossflow_drag_factor": 0.5}
     initial_override: tuple[float, ...] | None = None  # [x, y, psi, u, v, r] instead of `start`
+    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)  # prescribed roll and pitch
 
     def with_(self, **kw) -> Scenario:
         return replace(self, **kw)
@@ -71,6 +72,7 @@ class Scenario:
             seed=self.seed,
             initial_state=self.initial_state(),
             dynamics=DynamicsOptions(n_sections=self.n_sections),
+            attitude=self.attitude,
         )
 
 
@@ -86,6 +88,7 @@ RECORD_FIELDS = (
     "tau_applied",
     "thrust",
     "readings",
+    "attitude",
 )
 
 
@@ -110,9 +113,12 @@ def run_offline(
     for k in range(n + 1):
         smp = sim.sample()
         t = smp.t
-        eta = through_message(smp.state[:3])
+        # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
+        roll, pitch, yaw = through_attitude_message(*smp.attitude, float(smp.state[2]))
+        eta = np.array([float(smp.state[0]), float(smp.state[1]), yaw])
         nu = smp.state[3:].copy()
-        ll = fusion.estimate(smp.measurement.readings).wrench
+        m = smp.measurement
+        ll = fusion.estimate(m.readings, variance=m.variance, attitude=(roll, pitch)).wrench
         ll_planar = np.array([ll[0], ll[1], ll[5]])
         ref = sc.trajectory(t)
         out = ctrl.update(ref, eta, nu, ll_planar if ctrl.uses_lateral_line else None)
@@ -129,6 +135,7 @@ def run_offline(
             ("tau_applied", a.achieved),
             ("thrust", a.thrust),
             ("readings", smp.measurement.readings),
+            ("attitude", smp.attitude),
         ):
             rec[key].append(val)
         if k < n:

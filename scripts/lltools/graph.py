@@ -23,6 +23,7 @@ INSTALL = REPO / "ros2_ws" / "install"
 # Every topic of the graph, typed, so the recorder subscribes before the sim starts.
 TOPICS = {
     "/clock": "rosgraph_msgs/msg/Clock",
+    "/imu/data": "sensor_msgs/msg/Imu",
     "/lateral_line/pressure": "sensor_msgs/msg/PointCloud2",
     "/odom": "nav_msgs/msg/Odometry",
     "/sim/true_wrench": "geometry_msgs/msg/WrenchStamped",
@@ -160,6 +161,10 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
         initial_state=[float(x) for x in sc.initial_state()],
         n_sections=sc.n_sections,
         mode="lockstep",
+        roll_amplitude=sc.attitude.roll_amplitude,
+        roll_frequency=sc.attitude.roll_frequency,
+        pitch_amplitude=sc.attitude.pitch_amplitude,
+        pitch_frequency=sc.attitude.pitch_frequency,
     )
     if sc.flow_params:
         sim[sc.flow] = {k: float(v) for k, v in sc.flow_params.items()}
@@ -191,6 +196,7 @@ def wait_for_list(controller: str) -> list[str]:
     ll = CONTROLLERS[controller].uses_lateral_line
     return [
         "thrusters/command:1:2",
+        "imu/data:1:2",
         "lateral_line/pressure:1:2",
         f"lateral_line/wrench:1:{2 if ll else 1}",
         "lateral_line/wrench_with_covariance:1:1",

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .experiment import Scenario, lateral_line_metrics, position_metrics, run_offline
+from ll_sim.core.simulator import AttitudeMotion
 from ll_control.core.controllers import CONTROLLERS, ControllerSettings, PdGains, pd_gains_for_bandwidth
 
 
@@ -47,6 +49,15 @@ def variants(base: Scenario) -> list[Variant]:
             "what the baseline is told a priori",
         )
     )
+    for fr, fp in ((1.0, 0.2), (0.2, 1.0)):
+        out.append(
+            Variant(
+                f"rolling +-10 deg at {fr} Hz, pitching +-5 deg at {fp} Hz",
+                "rise_ll",
+                base.with_(attitude=AttitudeMotion(math.radians(10.0), fr, math.radians(5.0), fp)),
+                "the head of a vehicle that is not level (imu/data's attitude removes it)",
+            )
+        )
     for fit in ("linear", "quartic"):
         out.append(
             Variant(

@@ -41,3 +41,49 @@ def through_message(eta: np.ndarray) -> np.ndarray:
     The offline loop calls this so that it does the same arithmetic as the node graph."""
     q = yaw_to_quaternion(float(eta[2]))
     return np.array([float(eta[0]), float(eta[1]), quaternion_to_yaw(*q)])
+
+
+def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (ZYX, REP-103 fixed axes X-Y-Z)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def quaternion_to_roll_pitch(x: float, y: float, z: float, w: float) -> tuple[float, float]:
+    """Roll and pitch (ZYX) of a unit quaternion; independent of the world frame's yaw reference, so
+    any z-up world frame of REP-145 gives the same two angles."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    return roll, pitch
+
+
+def up_in_body(roll: float, pitch: float) -> np.ndarray:
+    """The world's z (up) axis expressed in base_link for a ZYX attitude (yaw does not enter)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    return np.array([-sp, sr * cp, cr * cp])
+
+
+def body_rates(roll: float, pitch: float, roll_rate: float, pitch_rate: float, yaw_rate: float) -> np.ndarray:
+    """Angular velocity in base_link [p, q, r] from the ZYX Euler rates (what a gyro measures)."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    return np.array(
+        [
+            roll_rate - yaw_rate * sp,
+            pitch_rate * cr + yaw_rate * cp * sr,
+            -pitch_rate * sr + yaw_rate * cp * cr,
+        ]
+    )
+
+
+def through_attitude_message(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) after a round trip through a quaternion message (imu/data, odom), so the
+    offline loop does the node graph's arithmetic."""
+    q = rpy_to_quaternion(roll, pitch, yaw)
+    return (*quaternion_to_roll_pitch(*q), quaternion_to_yaw(*q))

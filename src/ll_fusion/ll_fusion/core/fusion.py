@@ -3,13 +3,22 @@
 1. Hydrostatic removal: a module reads p_port - p_ref, which holds rho g (z_ref - z_port) of water
    column; that head is known from the geometry and attitude and is subtracted (letter Sec. II-B).
    Left in, it would integrate to the buoyancy, -rho g pi R^2 L upwards, and be fed to the thrusters.
+   The head depends on roll and pitch (2 degrees of roll left unremoved put rho g V sin(2 deg), 5.5 N,
+   into the sway force). With no attitude at all, the level head is removed and the covariance gets
+   the head's error for an attitude of +-tilt_std on each axis (sigma points, so the second-order
+   heave term is in it too).
 2. First Fourier modes per station: at each axial station the valid ports are fitted with
    p(alpha) = a0 + a1 cos(alpha) + b1 sin(alpha) + a2 cos(2 alpha) + ... (as many modes as ports;
    six ports give modes 0..2 and cos 3 alpha exactly). A pair of ports at alpha = 0, pi gives a1 alone.
-3. Axial function: a1(x) is fitted through all stations that observe it (a polynomial, least squares
-   when it has fewer coefficients than stations), the letter's improvement over the linear
+   With as many columns as valid ports the fit is exact, so the modules' variances do not enter it.
+3. Axial function: a1(x) is fitted through all stations that observe it (a polynomial, weighted least
+   squares with each station's a1 variance when it has fewer coefficients than stations), the letter's improvement over the linear
    ring-to-ring interpolation of [39] ("linear", kept for comparison). b1(x) is seen by the rings only
    and is interpolated linearly between them.
+   The fit's truncation (the a1(x) it cannot follow) is model error, not noise: its size is
+   estimated per sample from the difference d between this fit and a fit of two degrees more
+   through all a1 stations (an embedded error estimate, as in Runge-Kutta pairs), as
+   max(d^2 - var_noise(d), 0), and added to the sway-force and yaw-moment variances.
 4. Eq. 12, with the force on the hull (our sign; the letter's tau_hyd is the reaction, eq. 6/7):
    F_y = -pi R int a1 dx, F_z = -pi R int b1 dx, M_y = pi R int x b1 dx, M_z = -pi R int x a1 dx.
    (The letter's Pi(x) lists +x b1 for pitch in its z-down frame; with z up the sign is as here.)
@@ -26,12 +35,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from ll_sensors.core.sensor_model import check_readings
+from ll_description.core.frames import up_in_body
+from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import Vehicle
+from ll_sensors.core.sensor_model import check_readings
 
 AXIAL_FITS = {"linear": 1, "quadratic": 2, "cubic": 3, "quartic": 4}
 _STATION_TOL = 1e-6  # m: ports closer than this axially share a station
 _UNOBSERVED = math.inf
+DEFAULT_TILT_STD = math.radians(10.0)  # rad: attitude assumed when none is known (the letter's vehicle rolls +-10 deg)
 
 
 class InsufficientModules(ValueError):
@@ -45,6 +57,7 @@ class FusionResult:
     #                         when too few ring modules are valid)
     n_valid: int  # modules used
     degree: int  # degree of the a1(x) fit actually used
+    model_variance: np.ndarray | None = None  # (6,) the axial fit's truncation estimate in the diagonal
 
 
 def _fourier_columns(alpha: np.ndarray) -> tuple[np.ndarray, list[str]]:
@@ -72,10 +85,20 @@ def _fourier_columns(alpha: np.ndarray) -> tuple[np.ndarray, list[str]]:
 
 
 class LateralLineFusion:
-    def __init__(self, vehicle: Vehicle, axial_fit: str = "quadratic") -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        axial_fit: str = "quadratic",
+        tilt_std: float = DEFAULT_TILT_STD,
+        model_error: bool = True,
+    ) -> None:
         if axial_fit not in AXIAL_FITS:
             raise ValueError(f"axial_fit must be one of {sorted(AXIAL_FITS)}, got '{axial_fit}'")
+        if not (math.isfinite(tilt_std) and 0.0 <= tilt_std < 0.5 * math.pi):
+            raise ValueError(f"tilt_std must be in [0, pi/2) rad, got {tilt_std}")
         self.vehicle = vehicle
+        self.tilt_std = tilt_std
+        self.model_error = model_error
         self.axial_fit = axial_fit
         self.n = vehicle.n_modules
         ports = vehicle.port_positions()
@@ -91,6 +114,14 @@ class LateralLineFusion:
             else:
                 self._stations.append(np.array([i]))
         self._weights = lru_cache(maxsize=64)(self._build)
+        self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
+        # Head error of an unknown attitude: the level head minus the head at +-tilt_std per axis.
+        self._head_errors = np.array(
+            [
+                self.hydrostatic_head(r, p) - self.hydrostatic
+                for r, p in ((tilt_std, 0.0), (-tilt_std, 0.0), (0.0, tilt_std), (0.0, -tilt_std))
+            ]
+        )
 
     def hydrostatic_head(self, roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
         """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default)."""
@@ -98,23 +129,22 @@ class LateralLineFusion:
             return self.hydrostatic
         v = self.vehicle
         ports, ref = v.port_positions(), v.reference_position()
-        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        up = np.array([-sp, sr * cp, cr * cp])  # world z expressed in base_link (ZYX, yaw-free)
-        return v.rho * v.g * ((ref - ports) @ up)
+        return v.rho * v.g * ((ref - ports) @ up_in_body(roll, pitch))
 
-    def weights(self, valid: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-        """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules, and
-        the degree of the a1(x) fit used."""
-        return self._weights_and_unobserved(valid)[:2]
+    def weights(self, valid: np.ndarray | None = None, variance: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules and
+        their variances (the sensor model's by default), and the degree of the a1(x) fit used."""
+        return self._weights_and_unobserved(valid, self.default_variance if variance is None else variance)[:2]
 
-    def _weights_and_unobserved(self, valid: np.ndarray | None):
+    def _weights_and_unobserved(self, valid: np.ndarray | None, var: np.ndarray):
         mask = tuple(bool(b) for b in (np.ones(self.n, bool) if valid is None else valid))
-        return self._weights(mask)
+        return self._weights(mask, tuple(float(x) if m else 0.0 for x, m in zip(var, mask)))
 
-    def _build(self, mask: tuple[bool, ...]) -> tuple[np.ndarray, int]:
+    def _build(self, mask: tuple[bool, ...], var: tuple[float, ...]):
         v = self.vehicle
         alpha_all = v.module_azimuth
         a1_rows, a1_x, b1_rows, b1_x = [], [], [], []
+        var_m = np.array(var)
         for idx in self._stations:
             use = idx[np.array([mask[i] for i in idx])]
             if use.size < 2:
@@ -144,12 +174,27 @@ class LateralLineFusion:
         else:
             A_rows, A_x = a1_rows, a1_x
             degree = min(AXIAL_FITS[self.axial_fit], len(a1_x) - 1)
-        int_a1, int_xa1 = self._axial_functionals(np.array(A_x), degree, half)
         P = np.array(A_rows)
+        var_a1 = (P * P) @ var_m  # each station's a1 variance (stations share no module)
+        w_a1 = 1.0 / var_a1 if np.all(var_a1 > 0) else None  # noise-free sensors: unweighted
+        int_a1, int_xa1 = self._axial_functionals(np.array(A_x), degree, half, w_a1)
+        # The embedded truncation estimate: a fit of two degrees more through all a1 stations.
+        P_all = np.array(a1_rows)
+        var_all = (P_all * P_all) @ var_m
+        ref_degree = min(degree + 2, len(a1_x) - 1)
+        D = None
+        if ref_degree > degree or len(A_x) < len(a1_x):
+            w_all = 1.0 / var_all if np.all(var_all > 0) else None
+            g, h = self._axial_functionals(np.array(a1_x), ref_degree, half, w_all)
+            D = np.zeros((6, self.n))
+            D[1] = -math.pi * v.radius * (g @ P_all)
+            D[5] = -math.pi * v.radius * (h @ P_all)
         F_y = -math.pi * v.radius * (int_a1 @ P)
         M_z = -math.pi * v.radius * (int_xa1 @ P)
         W = np.zeros((6, self.n))
         W[1], W[5] = F_y, M_z
+        if D is not None:
+            D = D - W  # (reference fit - this fit) rows for F_y and M_z; zero elsewhere
         # Heave needs b1 at one station at least, pitch its slope: two. A component the valid
         # modules do not observe is unobserved (infinite variance), not a confident zero.
         unobserved = {0, 3} | ({2, 4} if not b1_x else {4} if len(b1_x) < 2 else set())
@@ -159,15 +204,21 @@ class LateralLineFusion:
             Q = np.array(b1_rows)
             W[2] = -math.pi * v.radius * (int_b1 @ Q)
             W[4] = math.pi * v.radius * (int_xb1 @ Q) if 4 not in unobserved else 0.0
-        return W, degree, frozenset(unobserved)
+        return W, degree, frozenset(unobserved), D
 
     @staticmethod
-    def _axial_functionals(xs: np.ndarray, degree: int, half: float) -> tuple[np.ndarray, np.ndarray]:
+    def _axial_functionals(
+        xs: np.ndarray, degree: int, half: float, weight: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Row vectors g, h with int a(x) dx = g @ a_s and int x a(x) dx = h @ a_s over [-L/2, L/2],
-        where a_s are the values at stations xs and a(x) is their least-squares polynomial."""
+        where a_s are the values at stations xs and a(x) is their (weighted) least-squares polynomial."""
         s = xs / half  # scaled station, in [-1, 1]
         V = np.vander(s, degree + 1, increasing=True)  # a(x) = sum c_k s^k
-        fit = np.linalg.pinv(V)  # c = fit @ a_s
+        if weight is None or V.shape[0] == V.shape[1]:
+            fit = np.linalg.pinv(V)  # c = fit @ a_s (exact when as many stations as coefficients)
+        else:
+            sw = np.sqrt(weight / weight.max())
+            fit = np.linalg.pinv(sw[:, None] * V) * sw  # c = (V^T Wt V)^-1 V^T Wt a_s
         k = np.arange(degree + 1)
         mom0 = np.where(k % 2 == 0, 2.0 / (k + 1), 0.0)  # int_{-1}^{1} s^k ds
         mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)  # int_{-1}^{1} s^(k+1) ds
@@ -179,9 +230,13 @@ class LateralLineFusion:
         valid: np.ndarray | None = None,
         variance: np.ndarray | None = None,
         hydrostatic: np.ndarray | None = None,
+        attitude: tuple[float, float] | None = (0.0, 0.0),
     ) -> FusionResult:
         """Wrench from one sample of all modules. Invalid modules (valid False) are left out; their
-        readings may be NaN. Raises ValueError naming what is wrong with the input."""
+        readings may be NaN. attitude: (roll, pitch) [rad] of base_link, whose head is removed; None:
+        unknown, the level head is removed and its error for +-tilt_std is added to the covariance.
+        `hydrostatic` gives the head itself instead. variance: per module [Pa^2], the sensor model's
+        by default. Raises ValueError naming what is wrong with the input."""
         p = np.asarray(readings, dtype=float)
         if p.ndim != 1 or p.size != self.n:
             raise ValueError(f"readings: expected {self.n} modules, got shape {p.shape}")
@@ -196,21 +251,40 @@ class LateralLineFusion:
             check_readings(p[mask], int(mask.sum()), "readings of valid modules")
             p = np.where(mask, p, 0.0)
             used = int(mask.sum())
-        W, degree, unobserved = self._weights_and_unobserved(mask)
-        head = self.hydrostatic if hydrostatic is None else hydrostatic
-        wrench = W @ (p - head)
         if variance is None:
-            var = np.full(self.n, self.vehicle.sensor.noise_std**2)
+            var = self.default_variance
         else:
             var = np.asarray(variance, dtype=float)
             if var.shape != (self.n,):
                 raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
-            var = np.where(np.isfinite(var) if mask is None else mask & np.isfinite(var), var, 0.0)
+            ok = np.isfinite(var) & (var >= 0) if mask is None else mask & np.isfinite(var) & (var >= 0)
+            if not np.all(ok if mask is None else ok[mask]):
+                raise ValueError(f"variance: not a finite value >= 0 at module index {np.flatnonzero(~ok).tolist()}")
+            var = np.where(ok, var, 0.0)
+        W, degree, unobserved, D = self._weights_and_unobserved(mask, var)
+        if hydrostatic is not None:
+            head = hydrostatic
+        elif attitude is None:
+            head = self.hydrostatic
+        else:
+            roll, pitch = attitude
+            if not (math.isfinite(roll) and math.isfinite(pitch)):
+                raise ValueError(f"attitude: roll and pitch must be finite, got {attitude}")
+            head = self.hydrostatic_head(roll, pitch)
+        wrench = W @ (p - head)
         cov = (W * var) @ W.T
+        model_var = None
+        if self.model_error and D is not None:
+            d = D @ (p - head)
+            model_var = np.maximum(d * d - np.einsum("ij,j,ij->i", D, var, D), 0.0)
+            cov[np.diag_indices(6)] += model_var
+        if attitude is None and hydrostatic is None:
+            e = self._head_errors @ W.T  # (4, 6): wrench error of the level head at +-tilt_std per axis
+            cov = cov + 0.5 * (e.T @ e)
         # surge force and roll moment (never sensed by a cylinder's pressure), and heave and pitch
         # when too few ring modules are valid: infinite variance, not a confident zero
         for i in sorted(unobserved):
             cov[i, :] = 0.0
             cov[:, i] = 0.0
             cov[i, i] = _UNOBSERVED
-        return FusionResult(wrench, cov, used, degree)
+        return FusionResult(wrench, cov, used, degree, model_var)

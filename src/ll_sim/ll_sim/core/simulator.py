@@ -1,5 +1,9 @@
 """The simulated vehicle: dynamics + lateral-line pressure sampling + sensor model, on an integer
-nanosecond clock so that the offline loop and the node graph step through identical times."""
+nanosecond clock so that the offline loop and the node graph step through identical times.
+
+Roll and pitch are prescribed (AttitudeMotion, a sine per axis) on top of the planar dynamics, which
+stay as they are: the attitude moves the ports up and down, so their hydrostatic head follows it,
+and it is published (odom, imu/data); the hull's flow and forces are the planar model's."""
 
 from __future__ import annotations
 
@@ -8,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
+from ll_description.core.frames import up_in_body
 from ll_description.core.vehicle import Vehicle
+from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
 
 from .dynamics import DynamicsOptions, VehicleDynamics
 from .flow import Flow
@@ -28,10 +33,44 @@ class Sample:
     true_differential: np.ndarray  # (18,) true p_port - p_ref [Pa]
     measurement: Measurement  # what the modules report
     true_wrench: np.ndarray  # (6,) hydrodynamic [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link
+    attitude: tuple[float, float] = (0.0, 0.0)  # (roll, pitch) [rad], ZYX, of base_link in odom
+    attitude_rate: tuple[float, float] = (0.0, 0.0)  # their time derivatives [rad/s]
 
     @property
     def t(self) -> float:
         return self.t_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class AttitudeMotion:
+    """Prescribed roll(t) = roll_amplitude sin(2 pi roll_frequency t), pitch(t) likewise [rad, Hz]."""
+
+    roll_amplitude: float = 0.0
+    roll_frequency: float = 0.0
+    pitch_amplitude: float = 0.0
+    pitch_frequency: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("roll_amplitude", "pitch_amplitude"):
+            a = getattr(self, name)
+            if not (math.isfinite(a) and abs(a) < 0.5 * math.pi):
+                raise ValueError(f"{name} must be finite and below pi/2 rad in magnitude, got {a}")
+        for name in ("roll_frequency", "pitch_frequency"):
+            f = getattr(self, name)
+            if not (math.isfinite(f) and f >= 0.0):
+                raise ValueError(f"{name} must be a finite frequency >= 0 Hz, got {f}")
+
+    @property
+    def level(self) -> bool:
+        return self.roll_amplitude == 0.0 and self.pitch_amplitude == 0.0
+
+    def __call__(self, t: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((roll, pitch), (roll_rate, pitch_rate)) at time t [s]."""
+        wr, wp = 2.0 * math.pi * self.roll_frequency, 2.0 * math.pi * self.pitch_frequency
+        return (
+            (self.roll_amplitude * math.sin(wr * t), self.pitch_amplitude * math.sin(wp * t)),
+            (self.roll_amplitude * wr * math.cos(wr * t), self.pitch_amplitude * wp * math.cos(wp * t)),
+        )
 
 
 @dataclass
@@ -41,6 +80,7 @@ class SimConfig:
     seed: int = 1  # sensor bias and noise
     initial_state: tuple[float, ...] = (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)
     dynamics: DynamicsOptions = field(default_factory=DynamicsOptions)
+    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)
 
 
 def period_ns(period: float) -> int:
@@ -73,9 +113,11 @@ class Simulator:
         # Lateral-line geometry: ports and reference as stations + azimuths.
         self._port_xi = np.append(vehicle.module_x, vehicle.reference_x)
         self._port_alpha = np.append(vehicle.module_azimuth, vehicle.reference_azimuth)
-        # Hydrostatic: p = p_atm + rho g (depth - z), z the port height in base_link (level vehicle).
-        z = vehicle.radius * np.sin(self._port_alpha)
-        self._p_static = vehicle.p_atm + vehicle.rho * vehicle.g * (vehicle.depth - z)
+        # Hydrostatic: p = p_atm + rho g (depth - z), z the port height above base_link's origin in
+        # the water frame; for a level vehicle, its z in base_link.
+        R = vehicle.radius
+        self._port_body = np.column_stack([self._port_xi, R * np.cos(self._port_alpha), R * np.sin(self._port_alpha)])
+        self._p_static = self.static_pressure(0.0, 0.0)
 
     @property
     def t(self) -> float:
@@ -85,26 +127,39 @@ class Simulator:
         """Body wrench [X, Y, N] of the thrust held now (the sim enforces the thruster limits)."""
         return self.B @ np.clip(self.thrust, self.lower, self.upper)
 
-    def port_pressures(self, V: np.ndarray, dWy: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
+    def static_pressure(self, roll: float, pitch: float) -> np.ndarray:
+        """p_atm + rho g depth at the 18 ports and (last) the reference port for this attitude [Pa]."""
+        veh = self.vehicle
+        if roll == 0.0 and pitch == 0.0:
+            z = veh.radius * np.sin(self._port_alpha)
+        else:
+            z = self._port_body @ up_in_body(roll, pitch)
+        return veh.p_atm + veh.rho * veh.g * (veh.depth - z)
+
+    def port_pressures(
+        self, V: np.ndarray, dWy: np.ndarray, nu_dot: np.ndarray, attitude: tuple[float, float] = (0.0, 0.0)
+    ) -> np.ndarray:
         """Absolute pressure at the 18 ports and (last) the reference port [Pa] (eq. 17 + hydrostatic),
-        from section_flow's (V, dWy) at the port stations and the vehicle's acceleration."""
+        from section_flow's (V, dWy) at the port stations, the vehicle's acceleration and attitude."""
         dVdt = dWy - nu_dot[1] - nu_dot[2] * self._port_xi
         veh = self.vehicle
         a1, a2 = pressure_modes(
             V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
         )
-        return self._p_static + dynamic_pressure(self._port_alpha, a1, a2)
+        static = self._p_static if attitude == (0.0, 0.0) else self.static_pressure(*attitude)
+        return static + dynamic_pressure(self._port_alpha, a1, a2)
 
     def sample(self) -> Sample:
         t = self.t
         forces, (V, dWy) = self.dynamics.state_forces(t, self.state, self._port_xi)
         self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
         d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
-        p = self.port_pressures(V, dWy, d.nu_dot)
+        att, rate = self.config.attitude(t) if not self.config.attitude.level else ((0.0, 0.0), (0.0, 0.0))
+        p = self.port_pressures(V, dWy, d.nu_dot, att)
         diff = p[:-1] - p[-1]
         X, Y, N = d.tau_hyd
         wrench = np.array([X, Y, 0.0, 0.0, 0.0, N])
-        return Sample(self.t_ns, self.state.copy(), d.nu_dot, diff, self.sensors.measure(diff), wrench)
+        return Sample(self.t_ns, self.state.copy(), d.nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
 
     def set_thrust(self, thrust: np.ndarray) -> None:
         u = np.asarray(thrust, dtype=float)

@@ -1,5 +1,5 @@
 """sim_node: the simulated CephaloBot. Publishes /clock, the 18 differential pressures, the vehicle
-state and the true hydrodynamic wrench; applies thrusters/command.
+state (odom, and its attitude on imu/data) and the true hydrodynamic wrench; applies thrusters/command.
 
 lockstep (default): sample k is published, then the sim waits (command_timeout, wall time) for the
 thrusters/command stamped with sample k, and (fusion_timeout) for the fusion's lateral_line/wrench of
@@ -22,7 +22,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from rclpy.node import Node
-from sensor_msgs.msg import JointState, PointCloud2
+from sensor_msgs.msg import Imu, JointState, PointCloud2
 
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
@@ -38,6 +38,7 @@ from ll_common.ros_util import (
     Diagnostics,
     main_for,
     ns_stamp,
+    imu_msg,
     odometry_msg,
     Param,
     ParameterError,
@@ -47,7 +48,7 @@ from ll_common.ros_util import (
 )
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
-from ll_sim.core.simulator import SimConfig, Simulator
+from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -114,6 +115,27 @@ PARAMS = [
         "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness)",
     ),
     Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
+    *[
+        Param(
+            f"{axis}_{what}",
+            0.0,
+            f"prescribed {axis}(t) = {axis}_amplitude sin(2 pi {axis}_frequency t): {doc}",
+            lo=lo,
+            hi=hi,
+        )
+        for axis in ("roll", "pitch")
+        for what, doc, lo, hi in (
+            ("amplitude", "amplitude [rad]", -1.5, 1.5),
+            ("frequency", "frequency [Hz]", 0.0, 50.0),
+        )
+    ],
+    Param(
+        "imu_variance",
+        1e-8,
+        "orientation and angular-velocity variance written into imu/data [rad^2, (rad/s)^2] (the sim's are exact)",
+        lo=0.0,
+        hi=1.0,
+    ),
     Param("odom_frame", "odom", "frame of the pose"),
     Param("base_frame", "base_link", "frame of the twist, the pressure ports and the wrench"),
 ]
@@ -144,12 +166,14 @@ class SimNode(Node):
                 seed=p.seed,
                 initial_state=tuple(p.initial_state),
                 dynamics=DynamicsOptions(n_sections=p.n_sections),
+                attitude=AttitudeMotion(p.roll_amplitude, p.roll_frequency, p.pitch_amplitude, p.pitch_frequency),
             ),
         )
         self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
         self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_imu = self.create_publisher(Imu, "imu/data", DATA_QOS)
         self.pub_cloud = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
         self.pub_odom = self.create_publisher(Odometry, "odom", DATA_QOS)
         self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
@@ -196,13 +220,19 @@ class SimNode(Node):
         self.pub_clock.publish(Clock(clock=stamp))
         p = self.p
         m = smp.measurement
+        # imu/data before the cloud, so that the fusion has the sample's attitude when the cloud comes
+        self.pub_imu.publish(
+            imu_msg(stamp, p.base_frame, smp.attitude, smp.attitude_rate, smp.state[2], smp.state[5], p.imu_variance)
+        )
         self.pub_cloud.publish(
             pressure_cloud_msg(
                 stamp, p.base_frame, self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status
             )
         )
         self.pub_odom.publish(
-            odometry_msg(stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:], -self.vehicle.depth)
+            odometry_msg(
+                stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:], -self.vehicle.depth, smp.attitude
+            )
         )
         self.pub_true.publish(wrench_msg(stamp, p.base_frame, smp.true_wrench))
         return smp.t_ns
@@ -305,7 +335,7 @@ class SimNode(Node):
         level = OK if self.misses == 0 else WARN
         self.diag.set(level, f"finished: {self.k} samples, {self.misses} missed command(s)", force=True)
         self.get_logger().info(f"finished: {self.k} samples, {self.misses} missed command(s)")
-        pubs = [self.pub_clock, self.pub_cloud, self.pub_odom, self.pub_true, self.diag.pub]
+        pubs = [self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true, self.diag.pub]
         left = drain(pubs, self.p.drain_timeout)
         if left:
             msg = f"exiting with samples not acknowledged by every reader on {', '.join(left)}"
