@@ -258,6 +258,20 @@ def test_realtime_mode_paces_the_sim_to_the_wall_clock(tmp_path):
     assert int(m.group(2)) < 100  # deadline misses are counted (a busy 2-core machine misses some)
 
 
+def test_realtime_mode_counts_every_period_without_a_command_as_a_miss(tmp_path):
+    """No controller at all: each of the 101 periods of a 1 s run is a deadline miss, counted, and
+    the thrust held (zero); a sim that counted nothing would say 0."""
+    import re
+
+    d = new_domain_id()
+    with Graph(d, tmp_path) as g:
+        sim = g.start("ll_sim", "sim_node", {"mode": "realtime", "duration": 1.0, "settle_time": 0.0, "wait_for": [""]})
+        assert sim.wait(60) == 0
+        log = (g.log_dir / "sim_node.log").read_text()
+    m = re.search(r"finished: (\d+) samples, (\d+) missed command\(s\)", log)
+    assert m and (int(m.group(1)), int(m.group(2))) == (101, 101), log[-400:]
+
+
 def _odom(stamp_ns_, q=(0.0, 0.0, 0.0, 1.0), frame="odom", child="base_link"):
     o = Odometry()
     o.header.stamp, o.header.frame_id, o.child_frame_id = ns_stamp(stamp_ns_), frame, child
@@ -343,3 +357,52 @@ def test_a_second_clock_publisher_is_an_error(tmp_path):
             10,
         )
         del a, b
+
+
+def test_sim_waits_for_live_publishers_a_sigkilled_controller_does_not_count(tmp_path):
+    """wait_for counts live publishers only: a controller SIGKILLed while the sim waits for the rest
+    of the graph leaves its endpoint in the discovery graph (until the DDS participant lease runs
+    out) but loses its liveliness within a second; the sim keeps waiting, says so, and starts when a
+    new controller is there."""
+    import os
+
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    d = new_domain_id()
+    ctrl = {"use_sim_time": True}
+    with Graph(d, tmp_path) as g, Listener(d, {"/clock": Clock}) as lis:
+        g.start("ll_control", "controller_node", ctrl, name="controller_1")
+        assert lis.wait_until(lambda: lis.node.count_publishers("/thrusters/command") == 1)
+        g.start(
+            "ll_sim",
+            "sim_node",
+            {
+                "wait_for": ["thrusters/command:1:0", "go:1:0"],
+                "settle_time": 0.2,
+                "duration": 0.5,
+                "wait_for_fusion": False,
+            },
+        )
+        log = g.log_dir / "sim_node.log"
+        assert lis.wait_until(lambda: "waiting for the graph: go (0/1" in log.read_text(), 30)  # controller seen
+        os.killpg(g.procs["controller_1"].pid, signal.SIGKILL)
+        g.procs["controller_1"].wait(5)
+        time.sleep(2.0)  # the liveliness lease (1 s) has run out; the endpoint is still discovered
+        assert lis.node.count_publishers("/thrusters/command") == 1
+        go = lis.publisher(String, "/go")
+        import re
+
+        only_ctrl = re.compile(
+            r"waiting for the graph: thrusters/command \(0/1 live publishers, \d+/0 subscribers\)\n$"
+        )
+        assert lis.wait_until(lambda: only_ctrl.search(log.read_text()), 15), log.read_text()[-500:]
+        time.sleep(3.0)  # the sim would have started by now (settle 0.2 s + the lease)
+        assert lis.got("/clock") == [], "the sim started without a live controller"
+        assert g.alive("sim_node")
+        g.start("ll_control", "controller_node", ctrl, name="controller_2")
+        assert lis.wait_until(lambda: not g.alive("sim_node"), 60)
+        assert g.procs["sim_node"].returncode == 0
+        assert len(lis.got("/clock")) == 51  # every sample of the 0.5 s run, answered by the new controller
+        assert "Traceback" not in log.read_text()
+        del go

@@ -29,7 +29,6 @@ def test_position_errors_within_a_factor_of_two_of_the_letter(records):
         "rise_ll.mean_error_m",
         "rise_baseline.mean_error_m",
         "pd_ll.mean_error_m",
-        "lateral_line.max_abs_error_N",
     ):
         assert ok[key], key
     # The relative lateral-line error is the one figure outside 2x (1.8 % against 5.2 %): our peak
@@ -38,9 +37,29 @@ def test_position_errors_within_a_factor_of_two_of_the_letter(records):
     assert 0.01 < rel < LETTER["lateral_line"]["max_rel_error"]
 
 
-def test_lateral_line_tracks_the_true_sway_force(records):
-    ll = lateral_line_metrics(records["rise_ll"])
-    assert ll["peak_force_N"] > 10.0 and ll["max_abs_error_N"] < 0.05 * ll["peak_force_N"]
+def test_lateral_line_error_is_the_fits_own_error_plus_the_sensors_noise(records):
+    """The lateral line's error on the letter's run, bounded from both sides by what it is made of:
+    at least the fit's own error (the same run with perfect sensors: the sensors cannot make the
+    fit better than that), at most that plus six standard deviations of the sensor part (the
+    published covariance, noise and residual bias). Sway force and yaw moment both: the yaw moment
+    against the truth too. A 1 % better figure passes; a 4x worse one, or a yaw moment of the
+    wrong sign, fails."""
+    import numpy as np
+
+    from ll_fusion.core.fusion import LateralLineFusion
+
+    noisy = records["rise_ll"]
+    sc = Scenario()
+    perfect = run_offline("rise_ll", sc.with_(sensor_overrides={"noise_std": 0.0, "bias_std": 0.0, "resolution": 0.0}))
+    cov = LateralLineFusion(sc.vehicle(), model_error=False).estimate(noisy["readings"][0]).covariance
+    for i, name in ((1, "sway force"), (5, "yaw moment")):
+        err = np.abs(noisy["ll_wrench"][:, i] - noisy["true_wrench"][:, i]).max()
+        own = np.abs(perfect["ll_wrench"][:, i] - perfect["true_wrench"][:, i]).max()
+        sigma = float(np.sqrt(cov[i, i]))
+        assert own <= err <= own + 6 * sigma, (name, own, err, sigma)
+    # Sway: the error is small against the signal. Yaw: the gyre's peak yaw moment (0.08 N m) is
+    # of the order of the sensors' sigma (0.018 N m), so no such claim there (README).
+    assert lateral_line_metrics(noisy)["peak_force_N"] > 20 * lateral_line_metrics(noisy)["max_abs_error_N"]
 
 
 def test_thrusters_never_exceed_10_N(records):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 
@@ -10,6 +11,7 @@ from lltools.experiment import Scenario, run_offline
 from lltools.graph import Graph, run_graph
 from lltools.report import summarize
 from lltools.report_cli import compare, main as report_main
+from ll_common.ros_util import DATA_QOS
 from rosutil import new_domain_id
 
 pytestmark = pytest.mark.ros
@@ -48,16 +50,20 @@ def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wren
 
 
 def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
+    """rate 4 from 1 s on: the payload stamps are the recorded ones, /clock is the recorded time,
+    and the 1 s of data arrive over a quarter of a second of wall time: not dumped at once (paced),
+    not at rate 1 (the rate is applied)."""
+    from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from rosutil import Listener
 
     dom = new_domain_id()
     with (
         Graph(dom, tmp_path) as g,
-        Listener(
-            dom, {"/odom_replayed": __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, "/clock": Clock}
-        ) as lis,
+        Listener(dom, {"/odom_replayed": Odometry, "/clock": Clock}) as lis,
     ):
+        arrivals = []
+        lis.node.create_subscription(Odometry, "/odom_replayed", lambda _m: arrivals.append(time.monotonic()), DATA_QOS)
         rp = g.start(
             "ll_recording",
             "replay",
@@ -76,6 +82,8 @@ def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
     stamps = [o.header.stamp.sec * 10**9 + o.header.stamp.nanosec for o in odom]
     assert stamps == [1_000_000_000 + k * 10_000_000 for k in range(101)]
     assert clock and clock[0].clock.sec == 1
+    span = arrivals[-1] - arrivals[0]
+    assert 0.2 <= span <= 0.7, span  # 1 s of data at rate 4 is 0.25 s of wall time
 
 
 def test_report_from_a_bag_gives_the_summary_of_the_run(recorded, tmp_path):

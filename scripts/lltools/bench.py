@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -259,10 +260,103 @@ def bench_driver(tmp: Path) -> None:
     node.destroy_node()
 
 
+def bench_vehicle(tmp: Path, seconds: float) -> None:
+    """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
+    bus time), module_driver -> fusion_node -> controller_node (input_sync latest). A navigation stub
+    here publishes odom the moment each wrench arrives, so every frame is answered by one
+    thrusters/command; latency = command received - frame written. A deadline miss: a frame whose
+    command did not come within one period (10 ms), or never."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+
+    from .graph import Graph, share
+    from ll_bringup.launch_xml import load_launch
+    from ll_common.ros_util import DATA_QOS, ns_stamp, odometry_msg
+
+    dom = _domain()
+    os.environ["ROS_DOMAIN_ID"] = str(dom)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not rclpy.ok():
+        rclpy.init()
+    node = rclpy.create_node("bench_vehicle")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    odom_pub = node.create_publisher(__import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, "/odom", DATA_QOS)
+    frame_of: dict[int, int] = {}  # odom stamp -> frame stamp
+    got: dict[int, float] = {}  # frame stamp -> command arrival (wall, s)
+    frames: list[int] = []
+    to_wrench: list[float] = []  # frame written -> wrench received [s]
+    odom_to_cmd: list[float] = []  # odom published -> command received [s]
+
+    def on_wrench(m: WrenchStamped) -> None:
+        t_frame = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        frames.append(t_frame)
+        now = time.time_ns()
+        to_wrench.append((now - t_frame) * 1e-9)
+        frame_of[now] = t_frame
+        odom_pub.publish(
+            odometry_msg(ns_stamp(now), "odom", "base_link", [0.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0], -1.0)
+        )
+
+    def on_command(m: JointState) -> None:
+        arrival = time.time()
+        t_odom = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        t_frame = frame_of.pop(t_odom, None)
+        if t_frame is not None:
+            got[t_frame] = arrival
+            odom_to_cmd.append(arrival - t_odom * 1e-9)
+
+    node.create_subscription(WrenchStamped, "/lateral_line/wrench", on_wrench, DATA_QOS)
+    node.create_subscription(JointState, "/thrusters/command", on_command, DATA_QOS)
+    link = tmp / "ttyLLv"
+    desc = load_launch(share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link)})
+    with Graph(dom, tmp / "vehicle") as g:
+        for spec in desc.nodes:
+            g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
+        while node.count_subscribers("/odom") < 1 or node.count_publishers("/thrusters/command") < 1:
+            ex.spin_once(timeout_sec=0.05)
+        g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=["--link", str(link), "--seconds", str(seconds), "--start-delay", "2", "--wall-clock"],
+        )
+        end = time.monotonic() + seconds + 120
+        while time.monotonic() < end and g.alive("module_emulator"):
+            ex.spin_once(timeout_sec=0.05)
+        stop = time.monotonic() + 2
+        while time.monotonic() < stop:
+            ex.spin_once(timeout_sec=0.05)
+        sent = (g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0]
+    lat = np.array([got[f] - f * 1e-9 for f in frames if f in got]) * 1e3
+    misses = sum(1 for f in frames if f not in got) + int(np.sum(lat > 10.0))
+    warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
+    print(
+        f"vehicle       {seconds:.0f} s at 100 Hz, {sent} frames written, {len(frames)} wrenches, {lat.size} commands; "
+        f"frame -> thrusters/command: median {np.median(warm):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms, "
+        f"max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
+        flush=True,
+    )
+    for label, xs in (
+        ("frame -> lateral_line/wrench (driver, fusion)", to_wrench),
+        ("odom -> thrusters/command (controller)", odom_to_cmd),
+    ):
+        a = np.array(xs[100:] if len(xs) > 200 else xs) * 1e3
+        print(f"vehicle         {label}: median {np.median(a):.2f} ms, p99 {np.percentile(a, 99):.2f} ms", flush=True)
+    node.destroy_node()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
-    ap.add_argument("--only", choices=["offline", "cores", "graph", "latency", "driver"], help="run one group only")
+    ap.add_argument(
+        "--only", choices=["offline", "cores", "graph", "latency", "driver", "vehicle"], help="run one group only"
+    )
+    ap.add_argument(
+        "--vehicle-seconds", type=float, default=600.0, help="length of the real-time vehicle loop (10 minutes)"
+    )
     args = ap.parse_args(argv)
     print(f"bench: {time.strftime('%Y-%m-%d %H:%M')}, python {sys.version.split()[0]}, numpy {np.__version__}")
     if args.only in (None, "cores"):
@@ -276,6 +370,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_latency_and_recorder(Path(tmp))
         if args.only in (None, "driver"):
             bench_driver(Path(tmp))
+        if args.only in (None, "vehicle"):
+            bench_vehicle(Path(tmp), args.vehicle_seconds)
     return 0
 
 

@@ -21,7 +21,8 @@ from sensor_msgs.msg import Imu
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from ll_description.core.frames import body_rates, rpy_to_quaternion
 
@@ -39,7 +40,20 @@ DATA_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-CLOCK_QOS = DATA_QOS
+# Our writers also offer liveliness (AUTOMATIC, lease LIVELINESS_LEASE): a process that dies
+# without saying goodbye (SIGKILL) is seen as not alive within the lease, long before its endpoints
+# leave the discovery graph. Readers keep DATA_QOS (no liveliness requested), so writers that offer
+# none (other tools) still match them.
+LIVELINESS_LEASE = 1.0  # s
+PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
+CLOCK_QOS = PUB_QOS
 DIAG_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     depth=100,
@@ -271,6 +285,14 @@ def imu_msg(stamp: Time, frame: str, attitude, attitude_rate, yaw: float, yaw_ra
     m.angular_velocity_covariance = diag
     m.linear_acceleration_covariance = [-1.0] + [0.0] * 8
     return m
+
+
+def message_class(msgtype: str):
+    """The Python class of 'pkg/msg/Type'."""
+    import importlib
+
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def stamp_ns(stamp: Time) -> int:

@@ -43,6 +43,7 @@ from ll_common.ros_util import (
     stamp_check,
     watch_clock,
     DATA_QOS,
+    PUB_QOS,
     ERROR,
     OK,
     VEHICLE_CONFIG,
@@ -140,9 +141,9 @@ class ControllerNode(Node):
         law, backup = self.sup.law, self.sup.fallback
         self.alloc = ThrusterAllocator(self.vehicle.thruster_matrix(), *self.vehicle.thruster_limits())
         self.names = self.vehicle.thruster_names
-        self.pub_cmd = self.create_publisher(JointState, "thrusters/command", DATA_QOS)
-        self.pub_wrench = self.create_publisher(WrenchStamped, "control/wrench", DATA_QOS)
-        self.pub_ref = self.create_publisher(Odometry, "reference", DATA_QOS)
+        self.pub_cmd = self.create_publisher(JointState, "thrusters/command", PUB_QOS)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "control/wrench", PUB_QOS)
+        self.pub_ref = self.create_publisher(Odometry, "reference", PUB_QOS)
         self.create_subscription(Odometry, "odom", self.on_odom, DATA_QOS)
         if law.uses_lateral_line:
             self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)

@@ -34,6 +34,7 @@ from ll_common.ros_util import (
     stamp_check,
     watch_clock,
     DATA_QOS,
+    PUB_QOS,
     ERROR,
     OK,
     VEHICLE_CONFIG,
@@ -107,12 +108,10 @@ class FusionNode(Node):
         self.vehicle = vehicle_from_param(p.vehicle_config)
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit, p.fallback_tilt_std)
         self.ports = self.vehicle.port_positions()
-        self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", DATA_QOS)
+        self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", PUB_QOS)
         # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
         # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
-        self.pub_cov = self.create_publisher(
-            AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", DATA_QOS
-        )
+        self.pub_cov = self.create_publisher(AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", PUB_QOS)
         # imu/data first: when both have a message, the executor takes the attitude before the cloud
         self.attitudes = AttitudeBuffer()
         self.create_subscription(Imu, p.imu_topic, self.on_imu, DATA_QOS)

@@ -8,7 +8,6 @@ timeline; other messages get the node's clock. Killed, the bag keeps every writt
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 from rclpy.clock import Clock, ClockType
@@ -16,7 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
-from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for
+from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, message_class
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),
@@ -47,11 +46,6 @@ PARAMS = [
     Param("custom_data", [""], "'key=value' pairs stored in metadata.yaml (e.g. controller=rise_ll)"),
     Param("metadata_period", 2.0, "rewrite metadata.yaml this often while recording [s, wall]", lo=0.1, hi=3600.0),
 ]
-
-
-def message_class(msgtype: str):
-    pkg, kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def qos_dict(q) -> dict:

@@ -19,7 +19,6 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ll_recording.bag import iter_raw
-from ll_recording.nodes.recorder import message_class
 from ll_common.ros_util import (
     drain,
     CLOCK_QOS,
@@ -31,6 +30,7 @@ from ll_common.ros_util import (
     ParameterError,
     declare,
     main_for,
+    message_class,
     ns_stamp,
 )
 

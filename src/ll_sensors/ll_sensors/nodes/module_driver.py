@@ -27,7 +27,7 @@ from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATUR
 from ll_sensors.core.wire import FrameDecoder
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
-    DATA_QOS,
+    PUB_QOS,
     ERROR,
     OK,
     VEHICLE_CONFIG,
@@ -77,7 +77,7 @@ class ModuleDriver(Node):
         self.ports = v.port_positions()
         q = self.cal.resolution[np.argsort(self.cal.module_index)]
         self.variance = sensor_variance(v.sensor, q)
-        self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
+        self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", PUB_QOS)
         self.serial = None
         self.offset_ns: int | None = None
         self.last_open_try = 0.0

@@ -21,7 +21,10 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
 from sensor_msgs.msg import Imu, JointState, PointCloud2
 
 from ll_sensors.cloud_msg import pressure_cloud_msg
@@ -30,6 +33,7 @@ from ll_common.ros_util import (
     watch_clock,
     CLOCK_QOS,
     DATA_QOS,
+    PUB_QOS,
     ERROR,
     OK,
     VEHICLE_CONFIG,
@@ -39,6 +43,8 @@ from ll_common.ros_util import (
     main_for,
     ns_stamp,
     imu_msg,
+    LIVELINESS_LEASE,
+    message_class,
     odometry_msg,
     Param,
     ParameterError,
@@ -49,6 +55,30 @@ from ll_common.ros_util import (
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
+
+# The liveliness probe (wait_for): best effort and one deep, so it matches any writer and holds
+# nothing; it requests the lease our writers offer, so writers that offer none are not matched
+# (and are counted as discovered, as before).
+PROBE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
+
+# The graph's topics whose publishers (other nodes) the sim waits for, typed, so that their probes
+# exist from the start (a probe created after its writer died would never see it alive or dead).
+# Other wait_for topics count discovered publishers; the sim's own are not probed (a reader does not
+# see the liveliness of a writer of its own participant).
+KNOWN_TYPES = {
+    "thrusters/command": "sensor_msgs/msg/JointState",
+    "lateral_line/wrench": "geometry_msgs/msg/WrenchStamped",
+    "lateral_line/wrench_with_covariance": "geometry_msgs/msg/AccelWithCovarianceStamped",
+    "control/wrench": "geometry_msgs/msg/WrenchStamped",
+    "reference": "nav_msgs/msg/Odometry",
+}
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -112,7 +142,8 @@ PARAMS = [
     Param(
         "wait_for",
         ["thrusters/command:1:0"],
-        "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness)",
+        "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness; "
+        "publishers of the graph's own topics count while alive); ['']: wait for nothing",
     ),
     Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
     *[
@@ -152,6 +183,8 @@ class SimNode(Node):
         self.vehicle = vehicle_from_param(p.vehicle_config)
         self.wait_for = []
         for item in p.wait_for:
+            if not item:  # [''] (ROS has no empty string array on the command line): nothing to wait for
+                continue
             parts = item.split(":")
             if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
                 raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
@@ -173,10 +206,10 @@ class SimNode(Node):
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
         self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.pub_imu = self.create_publisher(Imu, "imu/data", DATA_QOS)
-        self.pub_cloud = self.create_publisher(PointCloud2, "lateral_line/pressure", DATA_QOS)
-        self.pub_odom = self.create_publisher(Odometry, "odom", DATA_QOS)
-        self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", DATA_QOS)
+        self.pub_imu = self.create_publisher(Imu, "imu/data", PUB_QOS)
+        self.pub_cloud = self.create_publisher(PointCloud2, "lateral_line/pressure", PUB_QOS)
+        self.pub_odom = self.create_publisher(Odometry, "odom", PUB_QOS)
+        self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", PUB_QOS)
         self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
         self._wrench_ns: int | None = None
         watch_clock(self, self.diag, own=1)  # a second sim (or a replay) on this domain: ERROR
@@ -186,6 +219,10 @@ class SimNode(Node):
         self._cmd: np.ndarray | None = None
         self.k = 0
         self.misses = 0
+        self._probes: dict[str, tuple] = {}
+        for t, np_, _ in self.wait_for:
+            if np_ > 0 and t in KNOWN_TYPES:
+                self._probe(t)
 
     # --- commands -------------------------------------------------------------------------
     def on_command(self, msg: JointState) -> None:
@@ -248,25 +285,79 @@ class SimNode(Node):
         return False
 
     # --- run loops ------------------------------------------------------------------------
+    def _probe(self, topic: str) -> None:
+        """A liveliness probe of topic's publishers (a topic of KNOWN_TYPES): our writers offer
+        liveliness (PUB_QOS), so a SIGKILLed publisher stops being alive within LIVELINESS_LEASE,
+        while its endpoint stays in the graph until the DDS participant lease runs out."""
+        if topic in self._probes:
+            return
+        state = {"alive": 0, "matched": 0}
+
+        def on_liveliness(info, state=state) -> None:
+            state["alive"] = info.alive_count
+
+        def on_matched(info, state=state) -> None:
+            state["matched"] = info.current_count
+
+        sub = self.create_subscription(
+            message_class(KNOWN_TYPES[topic]),
+            topic,
+            lambda _msg: None,
+            PROBE_QOS,
+            # writers that offer no liveliness do not match the probe: expected, not worth a WARN
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=on_liveliness, matched=on_matched, incompatible_qos=lambda _info: None
+            ),
+        )
+        self._probes[topic] = (sub, state)
+
+    def live_publishers(self, topic: str) -> int:
+        """Publishers in the graph, of which those that offer liveliness (they match the probe)
+        count only while alive: one killed (SIGKILL) or stalled, even before it ever asserted its
+        liveliness, is left out, though its endpoint stays in the graph."""
+        n = self.count_publishers(topic)
+        probe = self._probes.get(topic)
+        if probe is None:
+            return n
+        return n - probe[1]["matched"] + probe[1]["alive"]
+
+    def _missing(self) -> list[str]:
+        out = []
+        for t, np_, ns in self.wait_for:
+            pubs, subs = self.live_publishers(t), self.count_subscribers(t)
+            if pubs < np_ or subs < ns:
+                out.append(f"{t} ({pubs}/{np_} live publishers, {subs}/{ns} subscribers)")
+        return out
+
     def wait_for_graph(self, executor) -> bool:
+        """Wait until wait_for holds with live publishers, let the endpoints match (settle_time),
+        and check once more when the run starts: a publisher that died meanwhile is waited for
+        again. The probes are removed before the first sample."""
         deadline = time.monotonic() + self.p.startup_timeout
+        said = None
         while True:
-            missing = [
-                f"{t} ({self.count_publishers(t)}/{np_} publishers, {self.count_subscribers(t)}/{ns} subscribers)"
-                for t, np_, ns in self.wait_for
-                if self.count_publishers(t) < np_ or self.count_subscribers(t) < ns
-            ]
+            missing = self._missing()
             if not missing:
-                break
+                end = time.monotonic() + max(self.p.settle_time, LIVELINESS_LEASE + 0.2 if self._probes else 0.0)
+                while time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.02)
+                missing = self._missing()  # the re-check at the start: a publisher lost meanwhile
+                if not missing:
+                    break
+                self.get_logger().warning("graph lost " + "; ".join(missing) + " before the run started: waiting again")
+                self.diag.count("lost_before_start")
             if time.monotonic() > deadline:
                 msg = "graph not ready: " + "; ".join(missing)
                 self.get_logger().error(msg)
                 self.diag.set(ERROR, msg, force=True)
                 return False
+            if missing != said:  # one line whenever what is missing changes
+                said = missing
+                self.get_logger().info("waiting for the graph: " + "; ".join(missing))
             executor.spin_once(timeout_sec=0.05)
-        end = time.monotonic() + self.p.settle_time
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
+        for sub, _ in self._probes.values():
+            self.destroy_subscription(sub)
+        self._probes.clear()
         return True
 
     def run(self, executor) -> int:

@@ -1,0 +1,210 @@
+"""scripts/mutation: mutation testing of the pure cores with cosmic-ray (README, "Mutation score").
+
+    scripts/mutation [--paths FILE ...] [--jobs 2] [--timeout S] [--out DIR]
+
+Each core file is mutated in a copy of the repository (src, scripts, test, pyproject.toml), never in
+the working tree, and its pure-core tests run against every mutant (TESTS below: the tests that
+exercise that file, no ROS). A mutant is killed when a test fails or times out; it survives when
+they all pass. Operators: cosmic-ray's, less those that only repeat another on the same node
+(EXCLUDED), so the score counts distinct faults. Prints per file the score and every survivor
+(line, operator, the mutated line), and as its last line `mutation score: K/N killed (P %)`.
+Exit 0 when it ran (whatever the score), 2 on bad arguments, 1 when the unmutated tests fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from .paths import REPO
+
+# The pure-core tests that exercise each core file (fast, no ROS); a file not listed gets CORE_SUITE.
+TESTS = {
+    "src/ll_sim/ll_sim/core/dynamics.py": ["test/test_dynamics.py", "test/test_hydro.py"],
+    "src/ll_fusion/ll_fusion/core/fusion.py": ["test/test_fusion.py", "test/test_attitude.py"],
+    "src/ll_control/ll_control/core/controllers.py": ["test/test_controllers.py", "test/test_supervision.py"],
+    "src/ll_control/ll_control/core/allocation.py": ["test/test_allocation.py"],
+}
+DEFAULT_PATHS = list(TESTS)
+CORE_SUITE = [
+    "test/test_allocation.py",
+    "test/test_attitude.py",
+    "test/test_controllers.py",
+    "test/test_dynamics.py",
+    "test/test_flow.py",
+    "test/test_fusion.py",
+    "test/test_hydro.py",
+    "test/test_supervision.py",
+    "test/test_vehicle_and_sensors.py",
+    "test/test_wire.py",
+]
+# Operators that only repeat another one on the same node (x * y -> x // y, x % y, x ** y ... after
+# x * y -> x / y; -x -> ~x, not x after -x -> x; bitwise and shift swaps on float code).
+EXCLUDED = [
+    r"core/ReplaceBinaryOperator_.*_(FloorDiv|Mod|Pow|LShift|RShift|BitOr|BitXor|BitAnd|MatMult)$",
+    r"core/ReplaceBinaryOperator_(FloorDiv|Mod|LShift|RShift|BitOr|BitXor|BitAnd|MatMult)_.*",
+    r"core/ReplaceUnaryOperator_.*_(Invert|Not|UAdd)$",
+    r"core/ReplaceUnaryOperator_(Invert|Not|UAdd)_.*",
+]
+COPY = ("src", "scripts", "test", "pyproject.toml")
+
+
+def _copy_repo(dst: Path) -> None:
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", "mutants")
+    for name in COPY:
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dst / name, ignore=ignore, symlinks=True)
+        else:
+            shutil.copy2(src, dst / name)
+
+
+def _config(path: str, tests: list[str], timeout: float) -> str:
+    cmd = f"{sys.executable} -m pytest -x -q -p no:cacheprovider --timeout={int(timeout)} " + " ".join(tests)
+    excluded = ", ".join(f"'{e}'" for e in EXCLUDED)
+    return (
+        "[cosmic-ray]\n"
+        f'module-path = "{path}"\n'
+        f"timeout = {timeout}\n"
+        "excluded-modules = []\n"
+        f'test-command = "{cmd}"\n\n'
+        "[cosmic-ray.distributor]\n"
+        'name = "local"\n\n'
+        "[cosmic-ray.filters.operators-filter]\n"
+        f"exclude-operators = [{excluded}]\n"
+    )
+
+
+def _bin(name: str) -> str:
+    return str(Path(sys.executable).with_name(name))
+
+
+def run_file(path: str, timeout: float, out: Path, log) -> dict:
+    """Mutate one core file in a copy of the repo; returns its results."""
+    from cosmic_ray.work_db import use_db
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+    tests = TESTS.get(path, CORE_SUITE)
+    name = Path(path).stem
+    with tempfile.TemporaryDirectory(prefix=f"ll_mutation_{name}_") as tmp:
+        root = Path(tmp)
+        _copy_repo(root)
+        cfg, db = root / "cosmic-ray.toml", out / f"{name}.sqlite"
+        cfg.write_text(_config(path, tests, timeout))
+        db.unlink(missing_ok=True)
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+        base = subprocess.run(
+            cfg_cmd := [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
+            cwd=root,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        if base.returncode != 0:
+            raise RuntimeError(f"{path}: the unmutated tests fail ({' '.join(cfg_cmd)}):\n{base.stdout[-2000:]}")
+        for cmd in (
+            [_bin("cosmic-ray"), "init", str(cfg), str(db)],
+            [_bin("cr-filter-operators"), str(db), str(cfg)],
+        ):
+            subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
+        with use_db(str(db)) as w:
+            total = sum(1 for _ in w.pending_work_items)
+        log(f"{path}: {total} mutants, tests {' '.join(tests)}")
+        proc = subprocess.Popen(
+            [_bin("cosmic-ray"), "exec", str(cfg), str(db)],
+            cwd=root,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        last = time.monotonic()
+        while proc.poll() is None:
+            time.sleep(2.0)
+            if time.monotonic() - last > 30:
+                last = time.monotonic()
+                with use_db(str(db)) as w:
+                    done = sum(1 for _ in w.completed_work_items) - (w.num_work_items - total)
+                log(f"{path}: {max(done, 0)}/{total}")
+        if proc.returncode != 0:
+            raise RuntimeError(f"{path}: cosmic-ray exec failed: {proc.stderr.read()[-2000:]}")
+        killed, survived, incompetent = 0, [], 0
+        with use_db(str(db)) as w:
+            for item, result in w.completed_work_items:
+                if result.worker_outcome == WorkerOutcome.SKIPPED:
+                    continue
+                if result.test_outcome == TestOutcome.SURVIVED:
+                    m = item.mutations[0]
+                    line = m.start_pos[0]
+                    src_line = (REPO / path).read_text().splitlines()[line - 1].strip()
+                    new = [
+                        d[1:].strip()
+                        for d in (result.diff or "").splitlines()
+                        if d.startswith("+") and not d.startswith("+++")
+                    ]
+                    survived.append(
+                        (line, m.operator_name.split("/")[-1], m.occurrence, src_line, new[0] if new else "")
+                    )
+                elif result.test_outcome == TestOutcome.INCOMPETENT:
+                    incompetent += 1
+                else:
+                    killed += 1
+    return {"path": path, "killed": killed, "survived": sorted(survived), "incompetent": incompetent}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="scripts/mutation", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--paths", nargs="+", default=DEFAULT_PATHS, metavar="FILE", help="core files (repo-relative)")
+    ap.add_argument("--jobs", type=int, default=2, help="files mutated at once, each in its own copy")
+    ap.add_argument("--timeout", type=float, default=120.0, help="seconds per mutant's test run (then: killed)")
+    ap.add_argument("--out", type=Path, default=REPO / "mutation", help="where the session databases go")
+    args = ap.parse_args(argv)
+    paths = []
+    for p in args.paths:
+        rel = os.path.relpath(Path(p).resolve(), REPO) if Path(p).is_absolute() or Path(p).exists() else p
+        if not (REPO / rel).is_file() or not rel.endswith(".py") or rel.startswith(".."):
+            ap.error(f"--paths: {p} is not a Python file of this repository")
+        paths.append(rel)
+    if args.jobs < 1:
+        ap.error("--jobs must be >= 1")
+    args.out.mkdir(parents=True, exist_ok=True)
+    lock = threading.Lock()
+
+    def log(text: str) -> None:
+        with lock:
+            print(text, flush=True)
+
+    results = []
+    try:
+        with ThreadPoolExecutor(args.jobs) as pool:
+            for r in pool.map(lambda p: run_file(p, args.timeout, args.out, log), paths):
+                results.append(r)
+    except RuntimeError as exc:
+        print(f"mutation: {exc}", file=sys.stderr)
+        return 1
+    K = N = 0
+    for r in results:
+        n = r["killed"] + len(r["survived"])
+        K, N = K + r["killed"], N + n
+        print(
+            f"{r['path']}: {r['killed']}/{n} killed ({100 * r['killed'] / max(n, 1):.1f} %)"
+            + (f", {r['incompetent']} incompetent (not counted)" if r["incompetent"] else "")
+        )
+        for line, op, occ, old, new in r["survived"]:
+            print(f"  survived: line {line}, {op} #{occ}: {old}  ->  {new}")
+    print(f"mutation score: {K}/{N} killed ({100 * K / max(N, 1):.1f} %)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""Modes the letter's run does not exercise: the vehicle's input_sync latest (through the node), and
+the recorder's default of recording every topic it discovers (the README's by-hand commands)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from lltools.graph import Graph
+from ll_common.ros_util import ns_stamp, odometry_msg, wrench_msg
+from rosutil import Listener, diagnostics_text, new_domain_id
+
+pytestmark = pytest.mark.ros
+
+
+def test_latest_sync_takes_the_newest_fresh_wrench_and_falls_back_when_it_is_stale(tmp_path, vehicle):
+    """pd_ll with input_sync latest on wall time: each odom sample is answered at once with the
+    newest wrench no older than wrench_timeout. A step of +5 N in the sway force steps the
+    requested sway force by -5 N (tau = tau_FB - tau_ll, eq. 7); a wrench older than wrench_timeout
+    is stale: the baseline law answers, says so, and the lateral-line law takes over again with the
+    next fresh wrench."""
+    d = new_domain_id()
+    topics = {"/control/wrench": WrenchStamped, "/thrusters/command": JointState, "/diagnostics": DiagnosticArray}
+    with Graph(d, tmp_path) as g, Listener(d, topics) as lis:
+        g.start(
+            "ll_control",
+            "controller_node",
+            {"controller": "pd_ll", "input_sync": "latest", "wrench_timeout": 0.1, "future_tolerance": 0.0},
+        )
+        odom = lis.publisher(Odometry, "/odom")
+        wrench = lis.publisher(WrenchStamped, "/lateral_line/wrench")
+        assert lis.wait_for_subscriber(odom) and lis.wait_for_subscriber(wrench)
+        time.sleep(0.5)
+
+        def step(fy: float | None, wrench_age: float = 0.0) -> None:
+            now = lis.node.get_clock().now().nanoseconds
+            if fy is not None:
+                w = np.array([0.0, fy, 0.0, 0.0, 0.0, 0.0])
+                wrench.publish(wrench_msg(ns_stamp(now - int(wrench_age * 1e9)), "base_link", w))
+                time.sleep(0.005)
+            odom.publish(odometry_msg(ns_stamp(now), "odom", "base_link", [0.0, 0.0, np.pi / 2], [0.0] * 3, -2.0))
+            n = len(lis.got("/control/wrench"))
+            assert lis.wait_until(lambda: len(lis.got("/control/wrench")) == n + 1, 10)
+
+        for _ in range(5):
+            step(0.0)
+        y0 = lis.got("/control/wrench")[-1].wrench.force.y
+        step(5.0)
+        y1 = lis.got("/control/wrench")[-1].wrench.force.y
+        assert y1 - y0 == pytest.approx(-5.0, abs=0.2)  # the newest wrench, subtracted
+        step(5.0, wrench_age=0.3)  # older than wrench_timeout: stale, the baseline law answers
+        assert lis.wait_until(
+            lambda: any("lateral line stale" in m and "rise_baseline" in m for _, _, m in diagnostics_text(lis))
+        )
+        step(5.0)  # fresh again: back to pd_ll
+        y3 = lis.got("/control/wrench")[-1].wrench.force.y
+        assert y3 == pytest.approx(y1, abs=0.6)  # the reference moves on meanwhile (about 0.1 N per step)
+        log = (g.log_dir / "controller_node.log").read_text()
+        assert "lateral line fresh again" in log and "Traceback" not in log
+        assert len(lis.got("/thrusters/command")) == len(lis.got("/control/wrench")) == 8
+
+
+def test_recorder_without_topics_records_every_topic_it_discovers(tmp_path):
+    """The default (topics ['']): every topic that appears is recorded, from its first message sent
+    after the recorder subscribed, message by message, with its type; /rosout is excluded."""
+    from ll_recording.bag import iter_raw
+
+    d = new_domain_id()
+    with Graph(d, tmp_path / "logs") as g, Listener(d) as lis:
+        g.start("ll_recording", "recorder", {"output": str(tmp_path / "bag"), "discovery_period": 0.1})
+        a = lis.publisher(String, "/notes")
+        b = lis.publisher(WrenchStamped, "/some/wrench")
+        assert lis.wait_for_subscriber(a) and lis.wait_for_subscriber(b)
+        time.sleep(0.3)
+        for k in range(20):
+            a.publish(String(data=f"note {k}"))
+            b.publish(wrench_msg(ns_stamp(k * 1_000_000), "base_link", np.full(6, float(k))))
+        time.sleep(1.0)
+        assert g.stop("recorder") == 0
+    got = {}
+    for topic, ty, _t, _data in iter_raw(tmp_path / "bag"):
+        got.setdefault(topic, [ty, 0])[1] += 1
+    assert got["/notes"] == ["std_msgs/msg/String", 20]
+    assert got["/some/wrench"] == ["geometry_msgs/msg/WrenchStamped", 20]
+    assert "/rosout" not in got
