@@ -19,3 +19,13 @@ from ll_description.core.vehicle import load_vehicle  # noqa: E402
 @pytest.fixture(scope="session")
 def vehicle():
     return load_vehicle(REPO / "src" / "ll_description" / "config" / "cephalobot.yaml")
+
+
+def pytest_collection_modifyitems(items):
+    """Mark the pure-core tests (lltools.mutation.CORE_SUITE) `core`: `pytest -m core` runs them."""
+    from lltools.mutation import CORE_SUITE
+
+    core = {Path(f).name for f in CORE_SUITE}
+    for item in items:
+        if item.path.name in core:
+            item.add_marker(pytest.mark.core)

@@ -61,3 +61,48 @@ def test_saturation_is_reported_and_bad_input_refused(alloc):
         alloc.solve(np.array([np.nan, 0.0, 0.0]))
     with pytest.raises(ValueError, match="3 finite"):
         alloc.solve(np.zeros(4))
+
+
+def test_warm_started_calls_equal_cold_ones(vehicle):
+    """The warm start (last call's active set) is a shortcut only: a long sequence of wrenches,
+    feasible and not, gives what a fresh allocator gives for each one alone."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    warm = ThrusterAllocator(B, lo, hi)
+    rng = np.random.default_rng(7)
+    taus = np.concatenate([rng.normal(0, 3, (100, 3)), rng.normal(0, 30, (100, 3))])
+    rng.shuffle(taus)
+    for tau in taus:
+        cold = ThrusterAllocator(B, lo, hi).solve(tau)
+        got = warm.solve(tau)
+        np.testing.assert_allclose(got.thrust, cold.thrust, atol=1e-9)
+        assert got.saturated == cold.saturated
+
+
+def test_weighted_allocation_is_the_weighted_least_squares_optimum(vehicle):
+    """Weights per wrench component: infeasible wrenches are traded off as scipy's weighted
+    bounded least squares does; a weight of 100 on yaw meets yaw first."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    w = np.array([1.0, 1.0, 100.0])
+    alloc = ThrusterAllocator(B, lo, hi, weights=w)
+    lam = 1e-9
+    A = np.vstack([w[:, None] * B, np.sqrt(lam) * np.eye(5)])
+    rng = np.random.default_rng(8)
+    for tau in rng.normal(0, 25, (100, 3)):
+        a = alloc.solve(tau)
+        ref = lsq_linear(A, np.concatenate([w * tau, np.zeros(5)]), bounds=(lo, hi), method="bvls", tol=1e-14)
+        cost = lambda u: np.sum((w * (B @ u - tau)) ** 2) + lam * np.sum(u**2)  # noqa: B023
+        assert cost(a.thrust) <= cost(ref.x) + 1e-9
+        assert cost(a.thrust) >= cost(ref.x) - 1e-6 * (1 + cost(ref.x))
+    tau = np.array([0.0, 30.0, 2.0])
+    a, plain = alloc.solve(tau), ThrusterAllocator(B, lo, hi).solve(tau)
+    assert a.saturated and abs(a.achieved[2] - 2.0) < 0.01 < abs(plain.achieved[2] - 2.0)
+
+
+def test_bad_limits_and_weights_are_refused(vehicle):
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    for bad_lo, bad_hi in ((hi, lo), (lo[:4], hi), (lo, hi[:4]), (lo, lo)):
+        with pytest.raises(ValueError, match="min < max"):
+            ThrusterAllocator(B, bad_lo, bad_hi)
+    for w in (np.array([1.0, 0.0, 1.0]), np.array([1.0, -1.0, 1.0]), np.ones(4)):
+        with pytest.raises(ValueError, match="weights"):
+            ThrusterAllocator(B, lo, hi, weights=w)

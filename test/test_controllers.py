@@ -41,9 +41,8 @@ def test_regressors_reproduce_the_model():
 
 
 def test_desired_body_velocity_matches_finite_difference():
-    traj = SineSway(heading=0.3)
-    ref = traj(2.0)
-    rot = Reference(ref.eta, ref.eta_dot + [0, 0, 0.4], ref.eta_ddot)
+    # a reference moving in x and y and turning (the letter's moves in x only)
+    rot = Reference(np.array([0.2, -0.1, 0.3]), np.array([0.3, -0.2, 0.4]), np.array([0.1, 0.05, -0.02]))
     nu, nud = desired_body_velocity(rot)
     h = 1e-6
     shift = lambda dt: Reference(rot.eta + dt * rot.eta_dot, rot.eta_dot + dt * rot.eta_ddot, rot.eta_ddot)
@@ -86,6 +85,22 @@ def test_invalid_settings_are_refused(vehicle):
         SineSway(half_period=0.0)
 
 
+def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
+    """pd and pd_ll differ by the lateral-line wrench exactly, and only pd_ll needs it."""
+    pd, pd_ll = make_controller("pd", vehicle, 0.01), make_controller("pd_ll", vehicle, 0.01)
+    assert not pd.uses_lateral_line and pd_ll.uses_lateral_line
+    ref, eta, nu, w = (
+        SineSway()(1.3),
+        np.array([0.2, 0.05, 1.4]),
+        np.array([0.1, -0.2, 0.05]),
+        np.array([1.0, -4.0, 0.3]),
+    )
+    np.testing.assert_array_equal(pd.update(ref, eta, nu, None).tau - w, pd_ll.update(ref, eta, nu, w).tau)
+    with pytest.raises(ValueError, match="lateral-line wrench"):
+        pd_ll.update(ref, eta, nu, None)
+
+
+# The closed-loop runs last (slowest; scripts/mutation stops at the first failing test).
 @pytest.mark.parametrize("name", ["rise_ll", "rise_baseline", "pd_ll"])
 def test_all_three_converge_to_a_setpoint_without_flow_or_noise(name):
     """Still water, perfect sensors, a setpoint 0.5 m away: every law regulates to it (the letter,
@@ -106,16 +121,81 @@ def test_robust_laws_track_the_sine_without_flow(name):
     assert e.max() < 5e-3
 
 
-def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
-    """pd and pd_ll differ by the lateral-line wrench exactly, and only pd_ll needs it."""
-    pd, pd_ll = make_controller("pd", vehicle, 0.01), make_controller("pd_ll", vehicle, 0.01)
-    assert not pd.uses_lateral_line and pd_ll.uses_lateral_line
-    ref, eta, nu, w = (
-        SineSway()(1.3),
-        np.array([0.2, 0.05, 1.4]),
-        np.array([0.1, -0.2, 0.05]),
-        np.array([1.0, -4.0, 0.3]),
-    )
-    np.testing.assert_array_equal(pd.update(ref, eta, nu, None).tau - w, pd_ll.update(ref, eta, nu, w).tau)
+def test_the_default_gains_are_the_letters_and_the_readmes(vehicle):
+    """RISE: K_s = 25, alpha = beta = Gamma = 1 (letter Sec. IV); PD: critically damped at
+    0.5 rad/s on the rigid body (README); the baseline's drag is linearised at the peak speed of
+    eta_d (pi/10 m/s)."""
+    from ll_control.core.controllers import ControllerSettings, pd_gains_for_bandwidth
+
+    assert RiseGains() == RiseGains(K_s=25.0, alpha=1.0, beta=1.0, Gamma=1.0)
+    np.testing.assert_allclose(PdGains().K_p, pd_gains_for_bandwidth(vehicle, 0.5).K_p, rtol=1e-3)
+    np.testing.assert_allclose(PdGains().K_d, pd_gains_for_bandwidth(vehicle, 0.5).K_d, rtol=1e-3)
+    m, Iz, w = vehicle.mass, vehicle.inertia_z, 1.3
+    g = pd_gains_for_bandwidth(vehicle, w, zeta=0.7)
+    np.testing.assert_allclose(g.K_p, [m * w**2, m * w**2, Iz * w**2])
+    np.testing.assert_allclose(g.K_d, [2 * 0.7 * m * w, 2 * 0.7 * m * w, 2 * 0.7 * Iz * w])
+    traj = SineSway()
+    peak = max(abs(traj(t).eta_dot[0]) for t in np.linspace(0, 20, 2001))
+    assert ControllerSettings().nominal_speed == pytest.approx(peak, rel=1e-9)
+
+
+def test_gains_and_periods_are_validated(vehicle):
+    from ll_control.core.controllers import pd_gains_for_bandwidth
+
+    for dt in (0.0, -0.01, math.nan):
+        with pytest.raises(ValueError, match="control period"):
+            make_controller("rise_ll", vehicle, dt)
+    for bad in ((-1.0, 4.0, 0.5), (4.0, math.inf, 0.5), (4.0, 4.0)):
+        with pytest.raises(ValueError, match="PD gain"):
+            make_controller(
+                "pd_ll",
+                vehicle,
+                0.01,
+                __import__("ll_control.core.controllers", fromlist=["x"]).ControllerSettings(pd=PdGains(K_p=bad)),
+            )
+    for w, z in ((0.0, 1.0), (-1.0, 1.0), (1.0, 0.0)):
+        with pytest.raises(ValueError, match="omega_n and zeta"):
+            pd_gains_for_bandwidth(vehicle, w, z)
+
+
+def test_pd_needs_no_lateral_line_and_pd_ll_needs_it(vehicle):
+    from ll_control.core.controllers import CONTROLLERS
+
+    assert not CONTROLLERS["pd"].uses_lateral_line and CONTROLLERS["pd_ll"].uses_lateral_line
+    ref = Reference(np.array([0.5, 0.0, math.pi / 2]), np.zeros(3), np.zeros(3))
+    eta, nu = np.array([0.0, 0.0, math.pi / 2]), np.zeros(3)
+    pd = make_controller("pd", vehicle, 0.01)
+    np.testing.assert_array_equal(pd.update(ref, eta, nu, None).tau, pd.update(ref, eta, nu, np.ones(3)).tau)
     with pytest.raises(ValueError, match="lateral-line wrench"):
-        pd_ll.update(ref, eta, nu, None)
+        make_controller("pd_ll", vehicle, 0.01).update(ref, eta, nu, None)
+
+
+def test_the_baselines_a_priori_model(vehicle):
+    """theta0: the letter's inertia and added mass, zero linear damping, and the textbook quadratic
+    drag: surge 1/2 rho C_x pi R^2, sway the cross-flow drag k 1/2 rho D L C_D(Re), yaw its strip
+    integral k 1/2 rho D C_D int |x|^3 dx (numerically here), C_D at Re = U D / nu (White)."""
+    from ll_control.core.controllers import ControllerSettings, nominal_damping
+    from ll_description.core.physics import white_drag_coefficient
+
+    U = 0.25
+    Re = U * vehicle.diameter / vehicle.nu_water
+    k = vehicle.crossflow_drag_factor * 0.5 * vehicle.rho * vehicle.diameter * float(white_drag_coefficient(Re))
+    x = np.linspace(-vehicle.length / 2, vehicle.length / 2, 200001)
+    strip = float(np.trapezoid(np.abs(x) ** 3, x))
+    expected = [
+        0.5 * vehicle.rho * vehicle.surge_drag_coefficient * math.pi * vehicle.radius**2,
+        k * vehicle.length,
+        k * strip,
+    ]
+    np.testing.assert_allclose(nominal_damping(vehicle, U), expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="nominal_speed"):
+        nominal_damping(vehicle, 0.0)
+    b = make_controller("rise_baseline", vehicle, 0.01)
+    s = ControllerSettings()
+    np.testing.assert_array_equal(
+        b.theta[:5], [vehicle.mass, vehicle.inertia_z, vehicle.X_udot, vehicle.Y_vdot, vehicle.N_rdot]
+    )
+    np.testing.assert_array_equal(b.theta[5:8], 0.0)
+    np.testing.assert_array_equal(b.theta[8:], nominal_damping(vehicle, s.nominal_speed))
+    zero = make_controller("rise_baseline", vehicle, 0.01, ControllerSettings(baseline_nominal_damping=False))
+    np.testing.assert_array_equal(zero.theta[8:], 0.0)

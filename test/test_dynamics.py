@@ -140,3 +140,93 @@ def test_a_free_body_in_an_ideal_fluid_keeps_its_linear_impulse(vehicle):
     c, sn = math.cos(0.3), math.sin(0.3)
     v_inertial = np.array([c * 0.4 + sn * 0.2, sn * 0.4 - c * 0.2])
     np.testing.assert_allclose(s[:2], 10.0 * v_inertial, atol=1e-8)
+
+
+@pytest.mark.parametrize("psi, r", [(0.7, 0.3), (-2.0, -0.5), (math.pi / 2, 0.0)])
+def test_galilean_invariance_in_a_uniform_current(vehicle, psi, r):
+    """A hull turning at r in place in a uniform current W feels what the same hull feels turning
+    at r while it translates at -W through still water: the thrust that keeps each on its path is
+    the same. (At rest in the current: nu_dot = 0. Translating: its body velocity -R^T W turns,
+    nu_dot = [r v, -r u, 0].) This holds only if the hull forces, the water's acceleration in the
+    rotating frame and the added-mass Coriolis and Munk terms all take relative velocities."""
+    from ll_sim.core.flow import StillWater
+
+    W = np.array([0.12, -0.2])
+    c, s = math.cos(psi), math.sin(psi)
+    u_rel, v_rel = -(c * W[0] + s * W[1]), -(-s * W[0] + c * W[1])
+    moving = VehicleDynamics(vehicle, StillWater())
+    at_rest = VehicleDynamics(vehicle, UniformFlow(*W))
+    rhs_moving = moving.state_forces(0.0, np.array([1.0, 2.0, psi, u_rel, v_rel, r]))[0]
+    rhs_at_rest = at_rest.state_forces(0.0, np.array([1.0, 2.0, psi, 0.0, 0.0, r]))[0]
+    tau_moving = moving.M @ np.array([r * v_rel, -r * u_rel, 0.0]) - rhs_moving
+    tau_at_rest = -rhs_at_rest
+    np.testing.assert_allclose(tau_moving, tau_at_rest, rtol=1e-12, atol=1e-12)
+    assert np.abs(tau_at_rest).max() > 0.1  # not a case where everything vanishes
+
+
+class _AcceleratingWater:
+    """Uniform water whose odom velocity grows as a t (a test flow with the interface of flow.py)."""
+
+    def __init__(self, ax: float, ay: float) -> None:
+        self.a = (ax, ay)
+
+    def along(self, x, y, xd, yd, t):
+        z = np.zeros_like(np.asarray(x, dtype=float))
+        return z + self.a[0] * t, z + self.a[1] * t, z + self.a[0], z + self.a[1]
+
+
+def test_a_hull_at_rest_in_uniformly_accelerating_water_feels_its_added_mass_times_the_acceleration(vehicle):
+    """At t = 0 the water is still (no drag) and accelerating at a: the hull's hydrodynamic force
+    is the added mass times the water's acceleration in base_link, X_udot a_x' in surge and
+    Y_vdot a_y' in sway (eq. 17's added-mass term integrated over the hull), and no yaw moment on
+    the symmetric hull; the same as the hull accelerating at -a through still water."""
+    ax, ay, psi = 0.3, -0.2, 0.7
+    c, s = math.cos(psi), math.sin(psi)
+    dyn = VehicleDynamics(vehicle, _AcceleratingWater(ax, ay))
+    hyd = dyn.state_forces(0.0, np.array([0.0, 0.0, psi, 0.0, 0.0, 0.0]))[1]
+    a_body = np.array([c * ax + s * ay, -s * ax + c * ay])
+    np.testing.assert_allclose(hyd, [vehicle.X_udot * a_body[0], vehicle.Y_vdot * a_body[1], 0.0], atol=1e-12)
+    # the hull accelerating at -a_body in still water: the added-mass reaction -M_A nu_dot is the same
+    np.testing.assert_allclose(-dyn.M_A @ np.array([-a_body[0], -a_body[1], 0.0]), hyd, atol=1e-12)
+
+
+@pytest.mark.parametrize("u, current", [(0.5, 0.0), (-0.3, 0.0), (0.2, 0.5)])
+def test_surge_drag_is_the_axial_drag_of_the_relative_speed(vehicle, u, current):
+    """Heading along odom x in a current along x: the surge force is -(1/2) rho C_x pi R^2
+    u_r |u_r| with u_r = u - current (the axial model; C_x from the vehicle YAML)."""
+    dyn = VehicleDynamics(vehicle, UniformFlow(current, 0.0))
+    hyd = dyn.state_forces(0.0, np.array([0.0, 0.0, 0.0, u, 0.0, 0.0]))[1]
+    u_r = u - current
+    k = 0.5 * vehicle.rho * vehicle.surge_drag_coefficient * math.pi * vehicle.radius**2
+    assert hyd[0] == pytest.approx(-k * u_r * abs(u_r), rel=1e-12, abs=1e-15)
+    assert hyd[1] == pytest.approx(0.0, abs=1e-12) and hyd[2] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_default_quadrature_is_the_documented_20_point_rule():
+    assert DynamicsOptions().n_sections == 20  # README, "Hull integrals"
+
+
+def test_the_added_mass_coriolis_and_munk_terms_do_no_work_in_still_water(vehicle):
+    """In still water the inertial (Coriolis, added-mass Coriolis and Munk) part of the forces,
+    rhs minus the hull's hydrodynamic forces, is perpendicular to nu for every state: it does no
+    work. Any other Munk coefficient than Y_vdot - X_udot, or the wrong sign, would."""
+    from ll_sim.core.flow import StillWater
+
+    dyn = VehicleDynamics(vehicle, StillWater())
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        state = np.concatenate([rng.normal(size=3), rng.normal(0, 0.5, 3)])
+        rhs, hyd = dyn.state_forces(0.0, state)
+        nu = state[3:]
+        inertial = rhs - hyd
+        assert abs(nu @ inertial) < 1e-12 * (1 + np.abs(inertial).max())
+        assert np.abs(inertial).max() > 1e-3
+
+
+def test_kinetic_energy_is_half_nu_m_nu(vehicle):
+    dyn = VehicleDynamics(vehicle, UniformFlow())
+    u = 0.4
+    assert dyn.kinetic_energy(np.array([0, 0, 0, u, 0, 0])) == pytest.approx(
+        0.5 * (vehicle.mass + vehicle.X_udot) * u * u
+    )
+    assert dyn.kinetic_energy(np.array([0, 0, 0, 0, 0, 0.3])) == pytest.approx(0.5 * dyn.M[2, 2] * 0.09)

@@ -240,3 +240,159 @@ def test_nees_of_the_published_covariance_is_inside_its_95_percent_band(vehicle)
     without = nees_of_noisy_runs(vehicle, diffs, truth, N, model_error=False)
     assert np.mean((without.mean(axis=0) >= lo) & (without.mean(axis=0) <= hi)) < 0.75
     assert without.mean() > nees.mean()
+
+
+def test_fourier_basis_takes_as_many_independent_modes_as_ports():
+    """Six ports: modes 0-2 and cos 3 alpha; four ports at 60, 120, 240, 300 deg: cos 2 alpha is
+    -1/2 there (a0 again), so sin 2 alpha takes its place; a port/starboard pair: a0 and a1."""
+    from ll_fusion.core.fusion import _fourier_columns
+
+    six = np.radians(np.arange(6) * 60.0)
+    B, names = _fourier_columns(six)
+    assert names == ["a0", "a1", "b1", "a2", "b2", "a3"] and np.linalg.matrix_rank(B) == 6
+    B, names = _fourier_columns(np.radians([60.0, 120.0, 240.0, 300.0]))
+    assert names == ["a0", "a1", "b1", "b2"] and np.linalg.matrix_rank(B) == 4
+    assert _fourier_columns(np.radians([0.0, 180.0]))[1] == ["a0", "a1"]
+
+
+@pytest.mark.parametrize("fit, degree", [("linear", 1), ("quadratic", 2), ("cubic", 3), ("quartic", 4)])
+def test_each_axial_fit_is_exact_up_to_its_degree_and_not_beyond(vehicle, fit, degree):
+    """a1(x) = x^k: eq. 12 analytically. The quadratic, cubic and quartic fits through the five
+    stations are exact for k <= their degree and not for k = degree + 1 (the linear fit uses the
+    two rings only); the degree used is reported."""
+    f = LateralLineFusion(vehicle, fit)
+    for k in range(degree + 2):
+        if k > 4:
+            break
+        coef = [0.0] * k + [40.0 / 0.35**k]
+        p = f.hydrostatic + synthetic(
+            vehicle, lambda x: 0 * x, lambda x, c=coef: np.polyval(c[::-1], x), lambda x: 0 * x
+        )
+        r = f.estimate(p)
+        assert r.degree == degree
+        exact = exact_wrench(vehicle, coef, [0.0])
+        if k <= degree:
+            np.testing.assert_allclose(r.wrench[[1, 5]], exact[[1, 5]], atol=1e-9)
+        else:
+            assert np.abs(r.wrench[[1, 5]] - exact[[1, 5]]).max() > 1e-3, k
+
+
+def test_two_stations_give_a_straight_line_and_one_is_refused(vehicle):
+    """Only the two rings valid: a1(x) is the straight line through them (degree 1, whatever the
+    fit asked for), exact for a linear a1(x); one ring alone is refused."""
+    f = LateralLineFusion(vehicle, "quadratic")
+    rings = np.zeros(18, bool)
+    rings[:12] = True
+    coef = [10.0, 30.0]
+    p = f.hydrostatic + synthetic(vehicle, lambda x: 0 * x, lambda x: coef[0] + coef[1] * x, lambda x: 0 * x)
+    r = f.estimate(np.where(rings, p, np.nan), valid=rings)
+    assert r.degree == 1 and r.n_valid == 12
+    assert r.model_variance is None  # two stations: no fit of a higher degree to compare with
+    np.testing.assert_allclose(r.wrench[[1, 5]], exact_wrench(vehicle, coef, [0.0])[[1, 5]], atol=1e-9)
+
+
+def test_the_axial_fit_is_weighted_by_each_stations_variance(vehicle):
+    """A station whose modules are a million times noisier than the rest counts as if it were not
+    there: the weighted fit tends to the fit through the other four stations."""
+    f = LateralLineFusion(vehicle, "quadratic", model_error=False)
+    p = f.hydrostatic + synthetic(vehicle, lambda x: 0 * x, lambda x: 20 * np.cos(6 * x), lambda x: 0 * x)
+    var = np.ones(18)
+    var[[14, 15]] = 1e12  # the pair at x = 0
+    without = np.ones(18, bool)
+    without[[14, 15]] = False
+    weighted = f.estimate(p, variance=var).wrench
+    dropped = f.estimate(np.where(without, p, np.nan), valid=without).wrench
+    equal = f.estimate(p).wrench
+    np.testing.assert_allclose(weighted[[1, 5]], dropped[[1, 5]], rtol=1e-6, atol=1e-9)
+    assert abs(weighted[1] - equal[1]) > 1e-3  # and it is not the unweighted fit
+
+
+@pytest.mark.parametrize(
+    "fit, coef", [("linear", [5.0, -20.0, 30.0, 400.0]), ("quadratic", [5.0, -20.0, 30.0, 400.0, 3000.0])]
+)
+def test_the_truncation_estimate_is_the_fits_actual_error_when_the_reference_is_exact(vehicle, fit, coef):
+    """a1(x) of the reference fit's degree (two more than this fit's, through all five stations:
+    cubic for the linear fit, quartic for the quadratic): the reference is exact, so the model
+    variance of F_y and M_z is the square of this fit's actual error (noise-free readings; the
+    noise part, here 1e-12 Pa^2 per module, is negligible)."""
+    f = LateralLineFusion(vehicle, fit)
+    p = f.hydrostatic + synthetic(vehicle, lambda x: 0 * x, lambda x: np.polyval(coef[::-1], x), lambda x: 0 * x)
+    r = f.estimate(p, variance=np.full(18, 1e-12))
+    err = r.wrench - exact_wrench(vehicle, coef, [0.0])
+    assert abs(err[1]) > 1e-3 and abs(err[5]) > 1e-4
+    np.testing.assert_allclose(r.model_variance[[1, 5]], err[[1, 5]] ** 2, rtol=1e-6)
+    assert r.covariance[1, 1] == pytest.approx(err[1] ** 2, rel=1e-6)
+    np.testing.assert_array_equal(r.model_variance[[0, 2, 3, 4]], 0.0)
+
+
+def test_weights_are_the_matrix_the_estimate_applies(vehicle):
+    f = LateralLineFusion(vehicle)
+    rng = np.random.default_rng(3)
+    p = f.hydrostatic + rng.normal(0, 30, 18)
+    W, degree = f.weights()
+    r = f.estimate(p)
+    np.testing.assert_allclose(W @ (p - f.hydrostatic), r.wrench, rtol=1e-12, atol=1e-12)
+    assert degree == r.degree == 2
+    var = np.linspace(0.5, 3.0, 18)
+    Wv, _ = f.weights(variance=var)
+    np.testing.assert_allclose(Wv @ (p - f.hydrostatic), f.estimate(p, variance=var).wrench, rtol=1e-12, atol=1e-12)
+
+
+def test_the_head_defaults_to_level_and_follows_any_attitude(vehicle):
+    from ll_description.core.frames import up_in_body
+
+    f = LateralLineFusion(vehicle)
+    np.testing.assert_array_equal(f.hydrostatic_head(), f.hydrostatic)
+    ports, ref = vehicle.port_positions(), vehicle.reference_position()
+    for roll, pitch in ((0.0, 1.0), (1.0, 0.0), (0.3, -0.2)):
+        expected = vehicle.rho * vehicle.g * ((ref - ports) @ up_in_body(roll, pitch))
+        np.testing.assert_allclose(f.hydrostatic_head(roll, pitch), expected, rtol=1e-12)
+        assert np.abs(f.hydrostatic_head(roll, pitch) - f.hydrostatic).max() > 10.0
+
+
+def test_variances_are_validated(vehicle):
+    f = LateralLineFusion(vehicle)
+    p = f.hydrostatic.copy()
+    valid = np.ones(18, bool)
+    valid[3] = False
+    bad = np.ones(18)
+    bad[5] = -1.0
+    with pytest.raises(ValueError, match=r"variance: not a finite value >= 0 at module index \[5\]"):
+        f.estimate(p, valid=valid, variance=bad)
+    with pytest.raises(ValueError, match="variance"):
+        f.estimate(p, variance=bad)
+    ok = np.zeros(18)  # perfect sensors; the dead module's variance may be anything
+    ok[3] = np.nan
+    r = f.estimate(np.where(valid, p, np.nan), valid=valid, variance=ok)
+    assert np.isfinite(r.covariance[1, 1]) and r.covariance[1, 1] >= 0.0
+    with pytest.raises(ValueError, match="variance: expected 18"):
+        f.estimate(p, variance=np.ones(17))
+    for bad_tilt in (-0.1, 1.6, math.nan):
+        with pytest.raises(ValueError, match="tilt_std"):
+            LateralLineFusion(vehicle, tilt_std=bad_tilt)
+
+
+def test_malformed_inputs_are_refused(vehicle):
+    f = LateralLineFusion(vehicle)
+    with pytest.raises(ValueError, match="expected 18 modules"):
+        f.estimate(np.zeros((1, 18)))
+    with pytest.raises(ValueError, match="expected 18 modules"):
+        f.estimate(np.zeros((18, 1)))
+    with pytest.raises(ValueError, match="valid: expected 18 flags"):
+        f.estimate(np.zeros(18), valid=np.ones(17, bool))
+    with pytest.raises(ValueError, match="valid: expected 18 flags"):
+        f.estimate(np.zeros(18), valid=np.ones((18, 1), bool))
+
+
+def test_the_fallback_tilt_is_10_degrees_by_default_and_0_trusts_level(vehicle):
+    """README: without attitude the head's error for +-10 deg is added; tilt_std 0 adds nothing."""
+    B = vehicle.rho * vehicle.g * math.pi * vehicle.radius**2 * vehicle.length
+    f = LateralLineFusion(vehicle, model_error=False)
+    noise = f.estimate(f.hydrostatic).covariance[1, 1]
+    assert f.estimate(f.hydrostatic, attitude=None).covariance[1, 1] - noise == pytest.approx(
+        (B * math.sin(math.radians(10.0))) ** 2, rel=1e-9
+    )
+    zero = LateralLineFusion(vehicle, tilt_std=0.0, model_error=False)
+    np.testing.assert_array_equal(
+        zero.estimate(zero.hydrostatic, attitude=None).covariance, zero.estimate(zero.hydrostatic).covariance
+    )

@@ -155,6 +155,18 @@ def test_a_rolling_and_pitching_vehicle_flies_as_the_level_one(tmp_path):
         assert 0.9 <= ratio <= 1.1, (key, ratio)
 
 
+@pytest.mark.parametrize("period", [0.02, 0.005])
+def test_graph_equals_offline_loop_at_other_control_periods(tmp_path, period):
+    """The sim's and the controller's control_period other than the letter's 10 ms: still one
+    message per sample and bit for bit the offline loop of the same period."""
+    sc = Scenario(duration=1.0, control_period=period)
+    graph = records_from_bag(run_graph("rise_ll", sc, tmp_path, new_domain_id(), timeout=300))
+    offline = run_offline("rise_ll", sc)
+    assert graph["t"].shape == offline["t"].shape == (int(round(1.0 / period)) + 1,)
+    assert np.diff(graph["t"]) == pytest.approx(period, abs=1e-12)
+    assert differences(graph, offline) == {k: 0.0 for k in FIELDS}
+
+
 def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
     from lltools.graph import Graph
     from rosutil import Listener
@@ -273,6 +285,65 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     rec = records_from_bag(bag)
     assert np.isfinite(rec["thrust"]).all()
     assert position_metrics(rec)["max_error_m"] < 0.2  # the fallback law kept tracking
+
+
+def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_resumes(tmp_path):
+    """SIGKILL the controller about 1 s into a lockstep run, start a new one 2 s (wall) later: every
+    period without a command is counted by the sim (command_timeout 0.3 s) with the last thrust
+    held, the new controller answers from the next sample it sees to the end, and the vehicle
+    keeps tracking."""
+    import os
+    import re
+    import signal as sg
+
+    from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
+
+    from lltools.graph import Graph, TOPICS, scenario_params, wait_for_list, wait_recorded
+    from ll_recording.bag import iter_raw
+    from rosutil import Listener
+
+    dom = new_domain_id()
+    sc = Scenario(duration=8.0)
+    n = 801
+    params = scenario_params(sc, "rise_ll")
+    params["sim"]["wait_for"] = wait_for_list("rise_ll")
+    params["sim"]["command_timeout"] = 0.3
+    bag = tmp_path / "bag"
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom) as lis:
+        lis.subscribe("/clock", Clock, QoSProfile(depth=1))
+        g.start(
+            "ll_recording",
+            "recorder",
+            {
+                "output": str(bag),
+                "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
+                "metadata_period": 0.2,
+                "use_sim_time": True,
+            },
+        )
+        g.start("ll_fusion", "fusion_node", params["fusion"])
+        g.start("ll_control", "controller_node", params["controller"])
+        sim = g.start("ll_sim", "sim_node", params["sim"])
+        assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-1:]), 120, period=0.01)
+        os.killpg(g.procs["controller_node"].pid, sg.SIGKILL)
+        g.procs["controller_node"].wait(10)
+        time.sleep(2.0)
+        g.start("ll_control", "controller_node", params["controller"], name="controller_node_2")
+        assert sim.wait(300) == 0
+        wait_recorded(bag, {"/odom": n}, 30)
+        g.stop_all(["controller_node_2", "fusion_node", "recorder"])
+    log = (tmp_path / "logs" / "sim_node.log").read_text()
+    missed = int(re.search(r"finished: 801 samples, (\d+) missed", log).group(1))
+    cmd_t = sorted(t for topic, _, t, _ in iter_raw(bag) if topic == "/thrusters/command")
+    assert topic_counts(bag)["/odom"] == n
+    # 2 s of wall time without a controller at 0.3 s per period: at least 6 periods held, each counted
+    assert missed >= 6 and len(cmd_t) <= n - missed + 1
+    assert max(cmd_t) == int(sc.duration * 1e9)  # the new controller answered to the end
+    gap = max(b - a for a, b in zip(cmd_t, cmd_t[1:]))
+    assert gap >= 6 * 10_000_000  # the recorded commands have the hole the sim counted
+    rec = records_from_bag(bag)
+    assert position_metrics(rec)["max_error_m"] < 0.3  # held thrust, then a fresh law: still on track
 
 
 def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):

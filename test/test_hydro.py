@@ -98,7 +98,7 @@ def test_sim_wrench_is_the_surface_integral_of_the_pressure_the_modules_see(vehi
 
     def p(A, X):
         shape = X.shape
-        V, dWy, _, _ = dyn.section_flow(smp.t, smp.state, X.ravel())
+        V, dWy = dyn.section_flow(smp.t, smp.state, X.ravel())
         dVdt = dWy - smp.nu_dot[1] - smp.nu_dot[2] * X.ravel()
         a1, a2 = pressure_modes(V, dVdt, vehicle.rho, vehicle.diameter, vehicle.nu_water, dyn.mu)
         return dynamic_pressure(A, a1.reshape(shape), a2.reshape(shape))

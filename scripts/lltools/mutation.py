@@ -28,12 +28,12 @@ from .paths import REPO
 
 # The pure-core tests that exercise each core file (fast, no ROS); a file not listed gets CORE_SUITE.
 TESTS = {
+    "src/ll_fusion/ll_fusion/core/fusion.py": ["test/test_attitude.py", "test/test_fusion.py"],  # NEES (5 s) last
     "src/ll_sim/ll_sim/core/dynamics.py": ["test/test_dynamics.py", "test/test_hydro.py"],
-    "src/ll_fusion/ll_fusion/core/fusion.py": ["test/test_fusion.py", "test/test_attitude.py"],
     "src/ll_control/ll_control/core/controllers.py": ["test/test_controllers.py", "test/test_supervision.py"],
     "src/ll_control/ll_control/core/allocation.py": ["test/test_allocation.py"],
 }
-DEFAULT_PATHS = list(TESTS)
+DEFAULT_PATHS = list(TESTS)  # the longest first: with --jobs 2, fusion on one worker, the rest on the other
 CORE_SUITE = [
     "test/test_allocation.py",
     "test/test_attitude.py",
@@ -87,8 +87,17 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).with_name(name))
 
 
-def run_file(path: str, timeout: float, out: Path, log) -> dict:
-    """Mutate one core file in a copy of the repo; returns its results."""
+def _digest(path: str) -> str:
+    import hashlib
+
+    return hashlib.sha256((REPO / path).read_bytes()).hexdigest()
+
+
+def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, recheck: bool = False) -> dict:
+    """Mutate one core file in a copy of the repo; returns its results. resume: test the mutants
+    not yet tested; recheck: test the survivors again with today's tests (both only while the core
+    file is the one the session was made from)."""
+    from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
@@ -98,8 +107,12 @@ def run_file(path: str, timeout: float, out: Path, log) -> dict:
         root = Path(tmp)
         _copy_repo(root)
         cfg, db = root / "cosmic-ray.toml", out / f"{name}.sqlite"
+        stamp = out / f"{name}.sha256"
         cfg.write_text(_config(path, tests, timeout))
-        db.unlink(missing_ok=True)
+        if (resume or recheck) and db.exists() and (not stamp.exists() or stamp.read_text() != _digest(path)):
+            raise RuntimeError(f"{path} changed since its session in {db} was made: run without --resume/--recheck")
+        if not (resume or recheck):
+            db.unlink(missing_ok=True)
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
         base = subprocess.run(
             cfg_cmd := [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
@@ -110,11 +123,27 @@ def run_file(path: str, timeout: float, out: Path, log) -> dict:
         )
         if base.returncode != 0:
             raise RuntimeError(f"{path}: the unmutated tests fail ({' '.join(cfg_cmd)}):\n{base.stdout[-2000:]}")
-        for cmd in (
-            [_bin("cosmic-ray"), "init", str(cfg), str(db)],
-            [_bin("cr-filter-operators"), str(db), str(cfg)],
-        ):
-            subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
+        if not db.exists():  # else: --resume, the mutants not yet tested
+            for cmd in (
+                [_bin("cosmic-ray"), "init", str(cfg), str(db)],
+                [_bin("cr-filter-operators"), str(db), str(cfg)],
+            ):
+                subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
+            stamp.write_text(_digest(path))
+        if recheck:
+            with use_db(str(db)) as w:
+                again = [i for i, r in w.completed_work_items if r.test_outcome == TestOutcome.SURVIVED]
+            log(f"{path}: {len(again)} survivors tested again")
+            cmd = _config(path, tests, timeout).split('test-command = "')[1].split('"')[0]
+            here = os.getcwd()
+            os.chdir(root)  # cosmic-ray mutates module_path relative to the working directory
+            try:
+                for item in again:
+                    result = mutate_and_test(item.mutations, cmd, timeout)
+                    with use_db(str(db)) as w:
+                        w.set_result(item.job_id, result)
+            finally:
+                os.chdir(here)
         with use_db(str(db)) as w:
             total = sum(1 for _ in w.pending_work_items)
         log(f"{path}: {total} mutants, tests {' '.join(tests)}")
@@ -168,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="files mutated at once, each in its own copy")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per mutant's test run (then: killed)")
     ap.add_argument("--out", type=Path, default=REPO / "mutation", help="where the session databases go")
+    ap.add_argument("--resume", action="store_true", help="go on with the sessions in --out (same source)")
+    ap.add_argument("--recheck", action="store_true", help="test the sessions' survivors again (same source)")
     args = ap.parse_args(argv)
     paths = []
     for p in args.paths:
@@ -186,8 +217,8 @@ def main(argv: list[str] | None = None) -> int:
 
     results = []
     try:
-        with ThreadPoolExecutor(args.jobs) as pool:
-            for r in pool.map(lambda p: run_file(p, args.timeout, args.out, log), paths):
+        with ThreadPoolExecutor(1 if args.recheck else args.jobs) as pool:  # recheck changes directory: one at a time
+            for r in pool.map(lambda p: run_file(p, args.timeout, args.out, log, args.resume, args.recheck), paths):
                 results.append(r)
     except RuntimeError as exc:
         print(f"mutation: {exc}", file=sys.stderr)

@@ -170,7 +170,7 @@ class LateralLineFusion:
             if len(ring) < 2:
                 ring = [0, len(a1_x) - 1]
             sel = [ring[0], ring[-1]]
-            A_rows, A_x, degree = [a1_rows[j] for j in sel], [a1_x[j] for j in sel], 1
+            A_rows, A_x, degree = [a1_rows[j] for j in sel], [a1_x[j] for j in sel], AXIAL_FITS["linear"]
         else:
             A_rows, A_x = a1_rows, a1_x
             degree = min(AXIAL_FITS[self.axial_fit], len(a1_x) - 1)
@@ -178,14 +178,13 @@ class LateralLineFusion:
         var_a1 = (P * P) @ var_m  # each station's a1 variance (stations share no module)
         w_a1 = 1.0 / var_a1 if np.all(var_a1 > 0) else None  # noise-free sensors: unweighted
         int_a1, int_xa1 = self._axial_functionals(np.array(A_x), degree, half, w_a1)
-        # The embedded truncation estimate: a fit of two degrees more through all a1 stations.
+        # The embedded truncation estimate: a fit of two degrees more through all a1 stations
+        # (unweighted: with at most degree + 3 stations it interpolates them, weights or not).
         P_all = np.array(a1_rows)
-        var_all = (P_all * P_all) @ var_m
         ref_degree = min(degree + 2, len(a1_x) - 1)
         D = None
-        if ref_degree > degree or len(A_x) < len(a1_x):
-            w_all = 1.0 / var_all if np.all(var_all > 0) else None
-            g, h = self._axial_functionals(np.array(a1_x), ref_degree, half, w_all)
+        if ref_degree > degree:
+            g, h = self._axial_functionals(np.array(a1_x), ref_degree, half)
             D = np.zeros((6, self.n))
             D[1] = -math.pi * v.radius * (g @ P_all)
             D[5] = -math.pi * v.radius * (h @ P_all)
@@ -257,10 +256,11 @@ class LateralLineFusion:
             var = np.asarray(variance, dtype=float)
             if var.shape != (self.n,):
                 raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
-            ok = np.isfinite(var) & (var >= 0) if mask is None else mask & np.isfinite(var) & (var >= 0)
-            if not np.all(ok if mask is None else ok[mask]):
-                raise ValueError(f"variance: not a finite value >= 0 at module index {np.flatnonzero(~ok).tolist()}")
-            var = np.where(ok, var, 0.0)
+            ok = np.isfinite(var) & (var >= 0)  # a dead module's (mask False) may be anything
+            bad = ~ok if mask is None else mask & ~ok
+            if bad.any():
+                raise ValueError(f"variance: not a finite value >= 0 at module index {np.flatnonzero(bad).tolist()}")
+            var = np.where(ok, var, 0.0)  # dead modules: their W columns are 0; any finite value does
         W, degree, unobserved, D = self._weights_and_unobserved(mask, var)
         if hydrostatic is not None:
             head = hydrostatic

@@ -25,8 +25,6 @@ from ll_description.core.vehicle import Vehicle
 from .flow import Flow
 from .hydro import gauss_sections
 
-STATE_SIZE = 6  # [x, y, psi, u, v, r]
-
 
 class Derivative(NamedTuple):
     state_dot: np.ndarray  # (6,)
@@ -38,6 +36,14 @@ class Derivative(NamedTuple):
 class DynamicsOptions:
     n_sections: int = 20  # Gauss points along the hull for the eq. 12/14 integrals
     hydrodynamics: bool = True  # False: a rigid body in vacuum (eq. 1)
+
+
+def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
+    """Relative sway flow V = W_y - v - r xi and the rate dWy of the water's sway component along
+    the section's path, in base_link (rotating at r), from the water's odom velocity (uf, vf) and
+    its rate (du, dv) along that path (flow.along)."""
+    Wx = c * uf + s * vf
+    return (c * vf - s * uf) - (v + r * xi), c * dv - s * du - r * Wx
 
 
 class VehicleDynamics:
@@ -65,20 +71,15 @@ class VehicleDynamics:
         self.M_A = M - np.diag([m, m, v.inertia_z])
         self.M_inv = np.linalg.inv(M)
 
-    def section_flow(self, t: float, state: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Water velocity relative to the hull at stations xi, in base_link, and the rate of change
-        of the water's part as the section moves through the field:
-        (V, dWy, Wx, dWx): V = W_y - v - r xi; dV/dt = dWy - v_dot - r_dot xi."""
+    def section_flow(self, t: float, state: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(V, dWy) at stations xi: V = W_y - v - r xi, the water's sway velocity relative to the
+        hull section, and dWy, the rate of change of the water's sway component as the section moves
+        through the field (in the rotating base_link), so that dV/dt = dWy - v_dot - r_dot xi."""
         x, y, psi, u, v, r = state
         c, s = math.cos(psi), math.sin(psi)
         xd, yd = c * u - s * v, s * u + c * v
         xic, xis = xi * c, xi * s
-        uf, vf, du, dv = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
-        Wx = c * uf + s * vf
-        Wy = c * vf - s * uf
-        dWx = c * du + s * dv + r * Wy
-        dWy = c * dv - s * du - r * Wx
-        return Wy - (v + r * xi), dWy, Wx, dWx
+        return _sway_flow(c, s, v, r, xi, *self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t))
 
     def state_forces(self, t: float, state: np.ndarray, extra_xi: np.ndarray | None = None):
         """The right-hand side of M nu_dot = tau_c + rhs that depends on (t, state) only, and the
@@ -98,7 +99,7 @@ class VehicleDynamics:
         xi = self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi))
         xic, xis = xi * c, xi * s
         uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
-        V_all = (c * vf_all - s * uf_all) - (v + r * xi)  # relative sway flow (as section_flow)
+        V_all, dWy_all = _sway_flow(c, s, v, r, xi, uf_all, vf_all, du_all, dv_all)  # section_flow's
         uf, vf, du, dv, V = uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], V_all[:n]
         drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
         # All hull integrals at once: rows . [w, w*xi] (Gauss quadrature over -L/2..L/2).
@@ -116,21 +117,21 @@ class VehicleDynamics:
         dWx_mean = (c * Idu + s * Idv + r * Wy_int) * inv_L
         U_rel = wx_mean - u
         X_s = self.axial_drag * U_rel * abs(U_rel) + veh.X_udot * dWx_mean
-        # tau_dist: added-mass Coriolis of the letter's C(nu), with Fossen's relative velocities.
+        # tau_dist: added-mass Coriolis of the letter's C(nu), C_A(nu_r) nu_r with Fossen's relative
+        # velocities (so that the hull feels only its motion relative to the water: Galilean
+        # invariance in a uniform current, test_dynamics); the rigid-body part uses nu itself.
         u_r, v_r = u - wx_mean, v - wy_mean
         rhs = np.array(
             [
                 X_s + m * v * r + veh.Y_vdot * v_r * r,
                 Y_s - m * u * r - veh.X_udot * u_r * r,
-                N_s - (veh.Y_vdot * v_r * u - veh.X_udot * u_r * v),
+                N_s - (veh.Y_vdot - veh.X_udot) * u_r * v_r,
             ]
         )
         forces = rhs, np.array([X_s, Y_s, N_s])
         if extra_xi is None:
             return forces
-        Wx_e = c * uf_all[n:] + s * vf_all[n:]
-        dWy_e = c * dv_all[n:] - s * du_all[n:] - r * Wx_e
-        return forces, (V_all[n:], dWy_e)
+        return forces, (V_all[n:], dWy_all[n:])
 
     def derivative(
         self, t: float, state: np.ndarray, tau_c: np.ndarray, forces: tuple[np.ndarray, np.ndarray] | None = None
