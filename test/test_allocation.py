@@ -106,3 +106,90 @@ def test_bad_limits_and_weights_are_refused(vehicle):
     for w in (np.array([1.0, 0.0, 1.0]), np.array([1.0, -1.0, 1.0]), np.ones(4)):
         with pytest.raises(ValueError, match="weights"):
             ThrusterAllocator(B, lo, hi, weights=w)
+
+
+def test_optimal_where_a_saturated_thruster_couples_to_a_free_one(vehicle):
+    """Sway and yaw beyond what one pair can give: one VRT at its upper limit while another one
+    stays free (their columns couple through yaw); every wrench of a grid over that corner against
+    scipy's bounded least squares, as cost and as thrust."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    lam = 1e-9
+    A = np.vstack([B, np.sqrt(lam) * np.eye(5)])
+    coupled = 0
+    for Y in np.linspace(-24.0, 24.0, 13):
+        for N in np.linspace(-5.0, 5.0, 11):
+            tau = np.array([3.0, Y, N])
+            a = alloc.solve(tau)
+            ref = lsq_linear(A, np.concatenate([tau, np.zeros(5)]), bounds=(lo, hi), method="bvls", tol=1e-14)
+            np.testing.assert_allclose(a.thrust, ref.x, atol=1e-6)
+            vrt = ref.x[1:]
+            coupled += bool((vrt > 10.0 - 1e-9).any() and ((vrt > 1e-6) & (vrt < 10.0 - 1e-6)).any())
+    assert coupled >= 10  # the grid does reach that corner
+
+
+def test_the_warm_start_is_used_and_a_wrong_one_is_caught(vehicle, monkeypatch):
+    """A wrench like the last one reuses its active set (no active-set iterations); a wrench whose
+    active set differs is detected (bounds or KKT) and solved afresh."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    calls = []
+    real = alloc._active_set
+    monkeypatch.setattr(alloc, "_active_set", lambda at, g: calls.append(1) or real(at, g))
+    alloc.solve(np.array([2.0, 15.0, 2.5]))  # cold: active-set iterations
+    n = len(calls)
+    assert n == 1
+    for k in range(5):  # nearby wrenches, the same active set: no iterations
+        alloc.solve(np.array([2.0, 15.0 + 0.1 * k, 2.5]))
+    assert len(calls) == n
+    alloc.solve(np.array([-2.0, -15.0, -2.5]))  # other thrusters saturate: solved afresh
+    assert len(calls) == n + 1
+    alloc.solve(np.array([0.5, 1.0, 0.1]))  # nothing saturated: the warm start's bounds fail
+    assert len(calls) == n + 2
+
+
+def test_wrong_sizes_are_refused_and_a_tiny_wrench_is_not_saturation(vehicle):
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    for bad_lo, bad_hi in ((np.append(lo, -1.0), hi), (lo, np.append(hi, 1.0))):
+        with pytest.raises(ValueError, match="min < max"):
+            ThrusterAllocator(B, bad_lo, bad_hi)
+    with pytest.raises(ValueError, match="weights"):
+        ThrusterAllocator(B, lo, hi, weights=np.ones(2))
+    alloc = ThrusterAllocator(B, lo, hi)
+    for n in (2, 4):
+        with pytest.raises(ValueError, match="3 finite"):
+            alloc.solve(np.zeros(n))
+    for tau in (np.zeros(3), np.array([1e-4, -2e-4, 1e-5]), np.array([5.0, 8.0, 1.0])):
+        a = alloc.solve(tau)
+        assert not a.saturated and np.abs(a.achieved - tau).max() < 1e-6
+
+
+def test_the_active_set_method_takes_a_few_iterations(vehicle):
+    """The docstring's claim, counted: from the clipped unconstrained minimiser, 600 cold solves
+    (300 feasible-sized, 300 beyond the limits) take one to five iterations, 1097 in all (as
+    measured when written; a start or a step rule made worse takes more); a warm start that holds
+    takes none."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    rng = np.random.default_rng(0)
+    its = []
+    for tau in np.concatenate([rng.normal(0, 3, (300, 3)), rng.normal(0, 25, (300, 3))]):
+        a = ThrusterAllocator(B, lo, hi)
+        a.solve(tau)
+        its.append(a.iterations)
+    assert 1 <= min(its) and max(its) <= 5 and sum(its) <= 1097, (min(its), max(its), sum(its))
+    a = ThrusterAllocator(B, lo, hi)
+    a.solve(np.array([2.0, 15.0, 2.5]))
+    a.solve(np.array([2.0, 15.1, 2.5]))
+    assert a.iterations == 0
+
+
+def test_saturation_means_missing_the_wrench_by_more_than_rounding(vehicle):
+    """Two VRTs give at most 20 N of sway. A wrench beyond that by less than 1e-6 (1 + |tau|)
+    counts as met (rounding of a feasible one); by more, as saturated."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    tol = lambda Y: 1e-6 * (1.0 + Y)  # noqa: E731
+    under = 20.0 + 0.97 * tol(20.0)
+    over = 20.0 + 1.03 * tol(20.0)
+    assert not alloc.solve(np.array([0.0, under, 0.0])).saturated
+    assert alloc.solve(np.array([0.0, over, 0.0])).saturated

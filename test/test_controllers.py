@@ -145,7 +145,8 @@ def test_gains_and_periods_are_validated(vehicle):
     for dt in (0.0, -0.01, math.nan):
         with pytest.raises(ValueError, match="control period"):
             make_controller("rise_ll", vehicle, dt)
-    for bad in ((-1.0, 4.0, 0.5), (4.0, math.inf, 0.5), (4.0, 4.0)):
+    PdGains(K_p=(0.0, 0.0, 0.0), K_d=(0.0, 0.0, 0.0)).validate()  # zero gains are allowed
+    for bad in ((-1.0, 4.0, 0.5), (4.0, math.inf, 0.5), (4.0, 4.0), (4.0, 4.0, 0.5, 1.0)):
         with pytest.raises(ValueError, match="PD gain"):
             make_controller(
                 "pd_ll",
@@ -153,7 +154,7 @@ def test_gains_and_periods_are_validated(vehicle):
                 0.01,
                 __import__("ll_control.core.controllers", fromlist=["x"]).ControllerSettings(pd=PdGains(K_p=bad)),
             )
-    for w, z in ((0.0, 1.0), (-1.0, 1.0), (1.0, 0.0)):
+    for w, z in ((0.0, 1.0), (-1.0, 1.0), (1.0, 0.0), (1.0, -0.5)):
         with pytest.raises(ValueError, match="omega_n and zeta"):
             pd_gains_for_bandwidth(vehicle, w, z)
 
@@ -188,8 +189,9 @@ def test_the_baselines_a_priori_model(vehicle):
         k * strip,
     ]
     np.testing.assert_allclose(nominal_damping(vehicle, U), expected, rtol=1e-6)
-    with pytest.raises(ValueError, match="nominal_speed"):
-        nominal_damping(vehicle, 0.0)
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ValueError, match="nominal_speed"):
+            nominal_damping(vehicle, bad)
     b = make_controller("rise_baseline", vehicle, 0.01)
     s = ControllerSettings()
     np.testing.assert_array_equal(
@@ -199,3 +201,46 @@ def test_the_baselines_a_priori_model(vehicle):
     np.testing.assert_array_equal(b.theta[8:], nominal_damping(vehicle, s.nominal_speed))
     zero = make_controller("rise_baseline", vehicle, 0.01, ControllerSettings(baseline_nominal_damping=False))
     np.testing.assert_array_equal(zero.theta[8:], 0.0)
+
+
+def test_rise_gains_are_validated():
+    for bad in (
+        {"beta": -1.0},
+        {"Gamma": -0.1},
+        {"K_s": 0.0},
+        {"alpha": 0.0},
+        {"K_s": -3.0},
+        {"alpha": math.nan},
+        {"beta": math.inf},
+    ):
+        with pytest.raises(ValueError, match="RISE gain"):
+            RiseGains(**bad).validate()
+    RiseGains(K_s=0.5, alpha=0.5, beta=0.0, Gamma=0.0).validate()  # beta, Gamma may be 0; K_s, alpha small
+
+
+def test_two_rise_steps_are_eq_8_and_9(vehicle):
+    """tau = Y theta + J^T (K_s s + integral) - tau_ll (eq. 7/8), then the integral grows by
+    dt (K_s s + beta sgn s) and theta by dt Gamma Y^T J^T s (eq. 9, forward Euler); PD's output s is 0."""
+    from ll_control.core.controllers import ControllerSettings, tracking_error
+    from ll_description.core.frames import J
+
+    g = RiseGains(K_s=20.0, alpha=2.0, beta=3.0, Gamma=0.5)
+    dt = 0.02
+    c = make_controller("rise_ll", vehicle, dt, ControllerSettings(rise=g))
+    ref = Reference(np.array([0.3, -0.2, 1.2]), np.array([0.1, 0.05, 0.02]), np.array([0.01, -0.02, 0.0]))
+    eta, nu, tau_ll = np.array([0.25, -0.1, 1.0]), np.array([0.05, -0.02, 0.01]), np.array([1.0, -2.0, 0.3])
+    theta, integral = np.array([vehicle.mass, vehicle.inertia_z]), np.zeros(3)
+    Y = rigid_body_regressor(*desired_body_velocity(ref))
+    for _ in range(2):
+        e, e_dot = tracking_error(ref, eta, nu)
+        s = e_dot + g.alpha * e
+        Jt = J(float(eta[2])).T
+        out = c.update(ref, eta, nu, tau_ll)
+        np.testing.assert_allclose(out.tau, Y @ theta + Jt @ (g.K_s * s + integral) - tau_ll, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out.s, s, rtol=1e-12)
+        integral = integral + dt * (g.K_s * s + g.beta * np.sign(s))
+        theta = theta + dt * g.Gamma * (Y.T @ (Jt @ s))
+        np.testing.assert_allclose(c.integral, integral, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(c.theta, theta, rtol=1e-12)
+    pd = make_controller("pd", vehicle, dt).update(ref, eta, nu, None)
+    np.testing.assert_array_equal(pd.s, np.zeros(3))

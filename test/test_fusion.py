@@ -344,7 +344,7 @@ def test_the_head_defaults_to_level_and_follows_any_attitude(vehicle):
     f = LateralLineFusion(vehicle)
     np.testing.assert_array_equal(f.hydrostatic_head(), f.hydrostatic)
     ports, ref = vehicle.port_positions(), vehicle.reference_position()
-    for roll, pitch in ((0.0, 1.0), (1.0, 0.0), (0.3, -0.2)):
+    for roll, pitch in ((0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (0.3, -0.2)):
         expected = vehicle.rho * vehicle.g * ((ref - ports) @ up_in_body(roll, pitch))
         np.testing.assert_allclose(f.hydrostatic_head(roll, pitch), expected, rtol=1e-12)
         assert np.abs(f.hydrostatic_head(roll, pitch) - f.hydrostatic).max() > 10.0
@@ -365,9 +365,10 @@ def test_variances_are_validated(vehicle):
     ok[3] = np.nan
     r = f.estimate(np.where(valid, p, np.nan), valid=valid, variance=ok)
     assert np.isfinite(r.covariance[1, 1]) and r.covariance[1, 1] >= 0.0
-    with pytest.raises(ValueError, match="variance: expected 18"):
-        f.estimate(p, variance=np.ones(17))
-    for bad_tilt in (-0.1, 1.6, math.nan):
+    for n in (17, 19):
+        with pytest.raises(ValueError, match="variance: expected 18"):
+            f.estimate(p, variance=np.ones(n))
+    for bad_tilt in (-0.1, 1.6, 0.5 * math.pi, math.nan):
         with pytest.raises(ValueError, match="tilt_std"):
             LateralLineFusion(vehicle, tilt_std=bad_tilt)
 
@@ -378,6 +379,9 @@ def test_malformed_inputs_are_refused(vehicle):
         f.estimate(np.zeros((1, 18)))
     with pytest.raises(ValueError, match="expected 18 modules"):
         f.estimate(np.zeros((18, 1)))
+    for bad in (np.zeros(12), np.zeros(19), np.zeros((1, 18)), np.zeros(()) + 1.0):  # with a valid mask too
+        with pytest.raises(ValueError, match="expected 18 modules"):
+            f.estimate(bad, valid=np.ones(18, bool))
     with pytest.raises(ValueError, match="valid: expected 18 flags"):
         f.estimate(np.zeros(18), valid=np.ones(17, bool))
     with pytest.raises(ValueError, match="valid: expected 18 flags"):
@@ -396,3 +400,45 @@ def test_the_fallback_tilt_is_10_degrees_by_default_and_0_trusts_level(vehicle):
     np.testing.assert_array_equal(
         zero.estimate(zero.hydrostatic, attitude=None).covariance, zero.estimate(zero.hydrostatic).covariance
     )
+
+
+def test_linear_fit_with_a_ring_dead_takes_the_outermost_stations(vehicle):
+    """[39]'s line goes through the two rings; with the bow ring dead it goes through the outermost
+    stations left (the stern ring at -0.35 m and the pair at +0.175 m): for a1(x) = c x^2 its
+    integral is that of the straight line through a1(-0.35) and a1(0.175)."""
+    f = LateralLineFusion(vehicle, "linear")
+    c = 200.0
+    p = f.hydrostatic + synthetic(vehicle, lambda x: 0 * x, lambda x: c * x**2, lambda x: 0 * x)
+    valid = np.ones(18, bool)
+    valid[:6] = False  # the bow ring (x = +0.35 m)
+    r = f.estimate(np.where(valid, p, np.nan), valid=valid)
+    x0, x1 = -0.35, 0.175
+    slope = (c * x1**2 - c * x0**2) / (x1 - x0)
+    line = [c * x0**2 - slope * x0, slope]  # a1(x) = line[0] + line[1] x
+    np.testing.assert_allclose(r.wrench[[1, 5]], exact_wrench(vehicle, line, [0.0])[[1, 5]], atol=1e-9)
+    assert r.degree == 1
+
+
+def test_one_ring_gives_heave_from_its_b1_and_unobserved_rows_are_zero(vehicle):
+    """One ring valid: b1 is taken as constant along the hull (heave exact for a constant b1, pitch
+    unobserved); an unobserved component's row and column are 0 but for its infinite variance."""
+    f = LateralLineFusion(vehicle)
+    b = 15.0
+    p = f.hydrostatic + synthetic(vehicle, lambda x: 0 * x, lambda x: 10.0 + 0 * x, lambda x: b + 0 * x)
+    valid = np.ones(18, bool)
+    valid[:6] = False
+    r = f.estimate(np.where(valid, p, np.nan), valid=valid, variance=np.ones(18))
+    assert r.wrench[2] == pytest.approx(-math.pi * vehicle.radius * vehicle.length * b, rel=1e-9)
+    for i in (0, 3, 4):
+        assert math.isinf(r.covariance[i, i])
+        off = np.delete(r.covariance[i], i)
+        np.testing.assert_array_equal(off, 0.0)
+        np.testing.assert_array_equal(np.delete(r.covariance[:, i], i), 0.0)
+
+
+def test_results_are_immutable(vehicle):
+    import dataclasses
+
+    r = LateralLineFusion(vehicle).estimate(LateralLineFusion(vehicle).hydrostatic)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.n_valid = 3

@@ -43,6 +43,7 @@ class ThrusterAllocator:
         self.w = w
         self.H = self.WB.T @ self.WB + regularization * np.eye(n)
         self.max_iter = 10 * n + 10
+        self.iterations = 0  # active-set iterations of the last solve (0: the warm start held)
         self._active = np.zeros(n, dtype=np.int8)
         self._affine: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -55,6 +56,7 @@ class ThrusterAllocator:
         # Warm start: the active set of the last call is usually still the right one.
         at = self._active.copy()
         u = self._solve_free(at, g)
+        self.iterations = 0
         if not ((u >= lo - 1e-12).all() and (u <= hi + 1e-12).all() and self._kkt_ok(at, u, g)):
             at = np.zeros(g.size, dtype=np.int8)
             u = self._active_set(at, g)
@@ -93,7 +95,8 @@ class ThrusterAllocator:
         u = np.clip(np.linalg.solve(self.H, -g), lo, hi)
         at[u <= lo] = -1
         at[u >= hi] = 1
-        for _ in range(self.max_iter):
+        for k in range(self.max_iter):
+            self.iterations = k + 1
             target = self._solve_free(at, g)
             target[at != 0] = u[at != 0]
             step = target - u
