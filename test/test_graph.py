@@ -269,9 +269,10 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     stale_t = float(re.search(r"stale at t = ([0-9.]+) s", log).group(1))
     fresh_t = float(re.search(r"fresh again at t = ([0-9.]+) s", log).group(1))
     # The new fusion rejoins once the sim and the controller have discovered it: wall-clock DDS
-    # discovery, during which the sim runs on at full speed (it waits only for fusions it knows of).
-    # Seen: 0.1 to 1.7 s of sim time; 5 s is a quarter of the run.
-    assert 0.0 < fresh_t - stale_t < 5.0, (stale_t, fresh_t)
+    # start-up and discovery (about 2 s after its start), during which the sim runs on at full
+    # speed (it waits only for a fusion it knows of). Seen: 0.1 to 5.0 s of sim time; the claim
+    # is that it rejoins, well before the end of the 20 s run, and answers to the end (above).
+    assert 0.0 < fresh_t - stale_t < 12.0, (stale_t, fresh_t)
     # the fallback and the return are on /diagnostics (read from the recording of the run)
     from rosbags.highlevel import AnyReader
 
