@@ -205,28 +205,23 @@ def test_graph_agrees_with_offline_on_a_loaded_machine(tmp_path):
     assert position_metrics(graph)["rms_error_m"] == pytest.approx(position_metrics(offline)["rms_error_m"], abs=1e-12)
 
 
-def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resumes(tmp_path):
-    """SIGKILL the fusion node about 1 s into a lockstep run, start a new one 2 s (wall) later: the
-    controller answers every sample (baseline law while the lateral line is gone), reports it, and
-    goes back to the lateral-line law; the recording holds every command."""
+def run_with_a_node_killed_and_restarted(tmp_path, params, victim: str, topic: str, n: int):
+    """A lockstep run of recorder, fusion, controller and sim (scenario_params `params`): SIGKILL
+    `victim` once the run is 1 s of sim time in, start a new one (`<victim>_2`) 2 s (wall) later,
+    wait for the sim to finish and for `n` messages of `topic` in the bag, stop everything.
+    Returns the bag; the logs are in tmp_path/logs."""
     import os
     import signal as sg
-    from lltools.graph import Graph, scenario_params, wait_for_list, TOPICS, wait_recorded
-    from rosutil import Listener
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    dom = new_domain_id()
-    sc = Scenario(duration=20.0)
-    n = 2001
-    params = scenario_params(sc, "rise_ll")
-    params["sim"]["wait_for"] = wait_for_list("rise_ll")
-    params["controller"]["pair_timeout"] = 0.3
-    bag = tmp_path / "bag"
-    from rosgraph_msgs.msg import Clock
 
     from rclpy.qos import QoSProfile
+    from rosgraph_msgs.msg import Clock
 
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom, {"/diagnostics": DiagnosticArray}) as lis:
+    from lltools.graph import TOPICS, Graph, wait_recorded
+    from rosutil import Listener
+
+    bag = tmp_path / "bag"
+    pkg = {"fusion_node": ("ll_fusion", "fusion"), "controller_node": ("ll_control", "controller")}
+    with Graph(new_domain_id(), tmp_path / "logs") as g, Listener(g.domain_id) as lis:
         # the newest tick only (depth 1): a listener that falls behind must not see old sim time
         lis.subscribe("/clock", Clock, QoSProfile(depth=1))
         g.start(
@@ -242,21 +237,36 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
         sim = g.start("ll_sim", "sim_node", params["sim"])
-        # kill the fusion once the run is 1 s of sim time in, and start a new one at once
         assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-1:]), 120, period=0.01)
-        os.killpg(g.procs["fusion_node"].pid, sg.SIGKILL)
-        g.procs["fusion_node"].wait(10)
+        os.killpg(g.procs[victim].pid, sg.SIGKILL)
+        g.procs[victim].wait(10)
         time.sleep(2.0)
-        g.start("ll_fusion", "fusion_node", params["fusion"], name="fusion_node_2")
+        name, key = pkg[victim]
+        g.start(name, victim, params[key], name=f"{victim}_2")
         assert sim.wait(300) == 0
-        wait_recorded(bag, {"/thrusters/command": n}, 30)
-        g.stop_all(["controller_node", "fusion_node_2", "recorder"])
+        wait_recorded(bag, {topic: n}, 30)
+        others = [x for x in ("controller_node", "fusion_node") if x != victim]
+        g.stop_all([*others, f"{victim}_2", "recorder"])
+    return bag
+
+
+def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resumes(tmp_path):
+    """SIGKILL the fusion node about 1 s into a lockstep run, start a new one 2 s (wall) later: the
+    controller answers every sample (baseline law while the lateral line is gone), reports it, and
+    goes back to the lateral-line law; the recording holds every command."""
+    from lltools.graph import scenario_params, wait_for_list
+
+    sc = Scenario(duration=20.0)
+    n = 2001
+    params = scenario_params(sc, "rise_ll")
+    params["sim"]["wait_for"] = wait_for_list("rise_ll")
+    params["controller"]["pair_timeout"] = 0.3
+    bag = run_with_a_node_killed_and_restarted(tmp_path, params, "fusion_node", "/thrusters/command", n)
     counts = topic_counts(bag)
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
-    # A gap while no fusion ran, and the new fusion's wrenches to the end. The controller takes the
-    # new one within a few samples (the lockstep sim waits, fusion_timeout, while a fusion publisher
-    # is listed); the recorder may match the new writer seconds later (seen: 4 to 450 samples), so
-    # how many of its first wrenches the bag holds is not promised (README, scripts/faults).
+    # A gap while no fusion ran, and the new fusion's wrenches to the end. The recorder may match
+    # the new writer seconds later (seen: 4 to 450 samples), so how many of its first wrenches the
+    # bag holds is not promised (README, scripts/faults).
     assert counts["/lateral_line/wrench"] < n
     from ll_recording.bag import iter_raw
 
@@ -296,47 +306,17 @@ def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_re
     period without a command is counted by the sim (command_timeout 0.3 s) with the last thrust
     held, the new controller answers from the next sample it sees to the end, and the vehicle
     keeps tracking."""
-    import os
     import re
-    import signal as sg
 
-    from rclpy.qos import QoSProfile
-    from rosgraph_msgs.msg import Clock
-
-    from lltools.graph import Graph, TOPICS, scenario_params, wait_for_list, wait_recorded
+    from lltools.graph import scenario_params, wait_for_list
     from ll_recording.bag import iter_raw
-    from rosutil import Listener
 
-    dom = new_domain_id()
     sc = Scenario(duration=8.0)
     n = 801
     params = scenario_params(sc, "rise_ll")
     params["sim"]["wait_for"] = wait_for_list("rise_ll")
     params["sim"]["command_timeout"] = 0.3
-    bag = tmp_path / "bag"
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom) as lis:
-        lis.subscribe("/clock", Clock, QoSProfile(depth=1))
-        g.start(
-            "ll_recording",
-            "recorder",
-            {
-                "output": str(bag),
-                "topics": [f"{k}:{v}" for k, v in TOPICS.items()],
-                "metadata_period": 0.2,
-                "use_sim_time": True,
-            },
-        )
-        g.start("ll_fusion", "fusion_node", params["fusion"])
-        g.start("ll_control", "controller_node", params["controller"])
-        sim = g.start("ll_sim", "sim_node", params["sim"])
-        assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-1:]), 120, period=0.01)
-        os.killpg(g.procs["controller_node"].pid, sg.SIGKILL)
-        g.procs["controller_node"].wait(10)
-        time.sleep(2.0)
-        g.start("ll_control", "controller_node", params["controller"], name="controller_node_2")
-        assert sim.wait(300) == 0
-        wait_recorded(bag, {"/odom": n}, 30)
-        g.stop_all(["controller_node_2", "fusion_node", "recorder"])
+    bag = run_with_a_node_killed_and_restarted(tmp_path, params, "controller_node", "/odom", n)
     log = (tmp_path / "logs" / "sim_node.log").read_text()
     missed = int(re.search(r"finished: 801 samples, (\d+) missed", log).group(1))
     cmd_t = sorted(t for topic, _, t, _ in iter_raw(bag) if topic == "/thrusters/command")

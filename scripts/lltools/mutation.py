@@ -67,8 +67,12 @@ def _copy_repo(dst: Path) -> None:
             shutil.copy2(src, dst / name)
 
 
+def _test_command(tests: list[str], timeout: float) -> str:
+    return f"{sys.executable} -m pytest -x -q -p no:cacheprovider --timeout={int(timeout)} " + " ".join(tests)
+
+
 def _config(path: str, tests: list[str], timeout: float) -> str:
-    cmd = f"{sys.executable} -m pytest -x -q -p no:cacheprovider --timeout={int(timeout)} " + " ".join(tests)
+    cmd = _test_command(tests, timeout)
     excluded = ", ".join(f"'{e}'" for e in EXCLUDED)
     return (
         "[cosmic-ray]\n"
@@ -134,7 +138,7 @@ def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, re
             with use_db(str(db)) as w:
                 again = [i for i, r in w.completed_work_items if r.test_outcome == TestOutcome.SURVIVED]
             log(f"{path}: {len(again)} survivors tested again")
-            cmd = _config(path, tests, timeout).split('test-command = "')[1].split('"')[0]
+            cmd = _test_command(tests, timeout)
             here = os.getcwd()
             os.chdir(root)  # cosmic-ray mutates module_path relative to the working directory
             try:

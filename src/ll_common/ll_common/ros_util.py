@@ -54,6 +54,18 @@ PUB_QOS = QoSProfile(
     liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
 )
 CLOCK_QOS = PUB_QOS
+
+# The liveliness probe (sim_node's wait_for): best effort and one deep, so it matches any writer and holds
+# nothing; it requests the lease our writers offer, so writers that offer none are not matched
+# (and are counted as discovered, as before).
+PROBE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
 DIAG_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     depth=100,
@@ -238,8 +250,6 @@ def drain(publishers, timeout: float) -> list[str]:
     sample of these publishers; the topics still not acknowledged. A node that exits on its own
     (the sim at the end of its run, the replay) calls it first: a writer's history, which holds the
     samples a stalled reader (a stopped recorder) has not taken yet, dies with its process."""
-    from rclpy.duration import Duration
-
     end = time.monotonic() + timeout
     left = []
     for pub in publishers:

@@ -23,8 +23,6 @@ from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.duration import Duration
 from sensor_msgs.msg import Imu, JointState, PointCloud2
 
 from ll_sensors.cloud_msg import pressure_cloud_msg
@@ -44,6 +42,7 @@ from ll_common.ros_util import (
     ns_stamp,
     imu_msg,
     LIVELINESS_LEASE,
+    PROBE_QOS,
     message_class,
     odometry_msg,
     Param,
@@ -55,18 +54,6 @@ from ll_common.ros_util import (
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
-
-# The liveliness probe (wait_for): best effort and one deep, so it matches any writer and holds
-# nothing; it requests the lease our writers offer, so writers that offer none are not matched
-# (and are counted as discovered, as before).
-PROBE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
-)
 
 # The graph's topics whose publishers (other nodes) the sim waits for, typed, so that their probes
 # exist from the start (a probe created after its writer died would never see it alive or dead).
