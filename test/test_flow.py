@@ -116,7 +116,7 @@ def test_uniform_and_registry():
     assert np.all(f.u == 0.2) and np.all(f.v == -0.1) and not f.u_x.any()
     assert isinstance(make_flow("none"), StillWater) and not make_flow("none").sample(X, Y, 0.0).u.any()
     assert set(FLOWS) == {"double_gyre", "karman_street", "uniform", "none"}
-    assert [p[0] for p in flow_parameters("double_gyre")] == ["A", "epsilon", "omega"]
+    assert [p[0] for p in flow_parameters("double_gyre")] == ["A", "epsilon", "omega", "phase"]
     assert flow_parameters("none") == []
     assert make_flow("karman_street", Gamma=0.4).Gamma == 0.4
     with pytest.raises(ValueError, match="unknown flow"):

@@ -376,10 +376,12 @@ def test_variances_are_validated(vehicle):
 def test_malformed_inputs_are_refused(vehicle):
     f = LateralLineFusion(vehicle)
     with pytest.raises(ValueError, match="expected 18 modules"):
-        f.estimate(np.zeros((1, 18)))
+        f.estimate(np.zeros((1, 1, 18)))  # (N, 18) is a batch of N vehicles; more axes are not
     with pytest.raises(ValueError, match="expected 18 modules"):
         f.estimate(np.zeros((18, 1)))
-    for bad in (np.zeros(12), np.zeros(19), np.zeros((1, 18)), np.zeros(()) + 1.0):  # with a valid mask too
+    with pytest.raises(ValueError, match="valid: expected 18 flags"):
+        f.estimate(np.zeros((2, 18)), valid=np.ones(18, bool))  # a batch's mask is one row per vehicle
+    for bad in (np.zeros(12), np.zeros(19), np.zeros((1, 1, 18)), np.zeros(()) + 1.0):  # with a valid mask too
         with pytest.raises(ValueError, match="expected 18 modules"):
             f.estimate(bad, valid=np.ones(18, bool))
     with pytest.raises(ValueError, match="valid: expected 18 flags"):

@@ -1,11 +1,16 @@
 """The letter's experiment as one Python loop over the cores (no ROS): sim -> sensors -> fusion ->
-controller -> allocation -> sim, in the same order and with the same arithmetic as the node graph."""
+controller -> allocation -> sim, in the same order and with the same arithmetic as the node graph.
+
+One loop (_loop) for one run (run_offline: every series recorded, the shapes the nodes use) and for a
+batch of runs that advance together (run_batch: the Monte Carlo of scripts/study, each run's error
+figures accumulated as it goes)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from functools import lru_cache
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -13,12 +18,18 @@ from . import paths  # noqa: F401  (source paths for the cores)
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import CONTROLLERS, ControllerSettings, desired_body_velocity, make_controller
 from ll_control.core.trajectory import SineSway
-from ll_fusion.core.fusion import LateralLineFusion
+from ll_fusion.core.fusion import InsufficientModules, LateralLineFusion
 from ll_description.core.frames import through_attitude_message
 from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
+from ll_sensors.core.sensor_model import STATUS_OK
+
+
+@lru_cache(maxsize=8)
+def _load_vehicle(path: str | None) -> Vehicle:
+    return load_vehicle(path)  # frozen: one parse serves every run of a study
 
 
 @dataclass
@@ -41,12 +52,13 @@ class Scenario:
     vehicle_overrides: dict = field(default_factory=dict)  # e.g. {"crossflow_drag_factor": 0.5}
     initial_override: tuple[float, ...] | None = None  # [x, y, psi, u, v, r] instead of `start`
     attitude: AttitudeMotion = field(default_factory=AttitudeMotion)  # prescribed roll and pitch
+    dead_modules: tuple[int, ...] = ()  # indices (0..17, the YAML's order) of modules that give no reading
 
     def with_(self, **kw) -> Scenario:
         return replace(self, **kw)
 
     def vehicle(self) -> Vehicle:
-        v = load_vehicle(self.vehicle_path)
+        v = _load_vehicle(self.vehicle_path)
         if self.vehicle_overrides:
             v = replace(v, **self.vehicle_overrides)
         if self.sensor_overrides:
@@ -65,6 +77,14 @@ class Scenario:
             raise ValueError(f"start must be 'rest' or 'on_trajectory', got '{self.start}'")
         return (*map(float, ref.eta), *map(float, nu))
 
+    def dead_mask(self, n: int) -> np.ndarray:
+        mask = np.zeros(n, bool)
+        idx = list(self.dead_modules)
+        if any(not (0 <= i < n) for i in idx):
+            raise ValueError(f"dead_modules must be indices 0..{n - 1}, got {self.dead_modules}")
+        mask[idx] = True
+        return mask
+
     def sim_config(self) -> SimConfig:
         return SimConfig(
             control_period=self.control_period,
@@ -73,7 +93,31 @@ class Scenario:
             initial_state=self.initial_state(),
             dynamics=DynamicsOptions(n_sections=self.n_sections),
             attitude=self.attitude,
+            dead=self.dead_mask(18) if self.dead_modules else None,
         )
+
+
+# What a batch's runs may differ in (the rest is one value for the whole batch).
+PER_RUN = ("seed", "flow_params", "sensor_overrides", "initial_override", "dead_modules", "trajectory")
+
+
+def batch_key(sc: Scenario) -> tuple:
+    """The fields a batch shares: runs with equal keys can advance together."""
+    return (
+        sc.duration,
+        sc.control_period,
+        sc.substeps,
+        sc.axial_fit,
+        sc.start,
+        sc.flow,
+        repr(sc.controller),
+        sc.trajectory.half_period,
+        sc.trajectory.heading,
+        sc.n_sections,
+        sc.vehicle_path,
+        repr(sorted(sc.vehicle_overrides.items())),
+        sc.attitude,
+    )
 
 
 RECORD_FIELDS = (
@@ -96,54 +140,141 @@ def steps(scenario: Scenario) -> int:
     return int(round(scenario.duration / scenario.control_period))
 
 
+class Step(NamedTuple):
+    """One control period of _loop: the sample, what the law read, and what each stage gave."""
+
+    k: int
+    n: int
+    smp: object  # simulator.Sample
+    eta: np.ndarray
+    nu: np.ndarray
+    ll: np.ndarray
+    ref: object  # trajectory.Reference
+    out: object  # controllers.ControlOutput
+    a: object  # allocation.Allocation
+
+
+def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False):
+    """Build sim, fusion, law and allocator for the runs and yield one tuple per control period:
+    (k, n, smp, eta, nu, ll, ref, out, a). single: one run with the nodes' shapes ((6,) state);
+    else a batch, every array with a leading axis of len(scenarios). study: the fusion computes the
+    wrench alone, and a run whose modules cannot observe the sway mode gets a zero wrench."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller '{controller}' (expected one of {', '.join(CONTROLLERS)})")
+    sc = scenarios[0]
+    if single and len(scenarios) != 1:
+        raise ValueError("a single run takes one scenario")
+    if any(batch_key(o) != batch_key(sc) for o in scenarios):
+        raise ValueError(f"a batch's runs may differ only in {', '.join(PER_RUN)}")
+    vehicle = sc.vehicle()
+    n_mod = vehicle.n_modules
+    flows = [make_flow(o.flow, **o.flow_params) for o in scenarios]
+    if single:
+        sim = Simulator(vehicle, flows[0], sc.sim_config())
+        trajectory = sc.trajectory
+    else:
+        cfg = replace(
+            sc.sim_config(),
+            seed=tuple(o.seed for o in scenarios),
+            initial_state=np.array([o.initial_state() for o in scenarios]),
+            sensors=tuple(o.vehicle().sensor for o in scenarios),
+            dead=np.array([o.dead_mask(n_mod) for o in scenarios]),
+        )
+        sim = Simulator(vehicle, flows, cfg)
+        trajectory = replace(sc.trajectory, amplitude=np.array([o.trajectory.amplitude for o in scenarios]))
+    fusion = LateralLineFusion(vehicle, sc.axial_fit)
+    ctrl = make_controller(controller, vehicle, sc.control_period, sc.controller)
+    alloc = ThrusterAllocator(vehicle.thruster_matrix(), *vehicle.thruster_limits())
+    n = steps(sc)
+    for k in range(n + 1):
+        smp = sim.sample()
+        # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
+        roll, pitch, yaw = through_attitude_message(*smp.attitude, smp.state[..., 2])
+        eta = np.concatenate([smp.state[..., :2], np.asarray(yaw)[..., None]], -1)
+        nu = smp.state[..., 3:].copy()
+        m = smp.measurement
+        valid = m.status == STATUS_OK  # saturated or dead modules are left out, as by the fusion node
+        att = (roll, pitch) if single else np.broadcast_to(np.stack([roll, pitch], -1), (len(scenarios), 2))
+        ll = fusion.estimate(
+            m.readings, valid=valid, variance=m.variance, attitude=att, unobservable_ok=study, covariance=not study
+        ).wrench
+        ll_planar = ll[..., [0, 1, 5]]
+        ref = trajectory(smp.t)
+        out = ctrl.update(ref, eta, nu, ll_planar if ctrl.uses_lateral_line else None)
+        a = alloc.solve(out.tau)
+        yield Step(k, n, smp, eta, nu, ll, ref, out, a)
+        if k < n:
+            sim.set_thrust(a.thrust)
+            sim.step()
+
+
 def run_offline(
     controller: str, scenario: Scenario | None = None, progress: Callable[[int, int], None] | None = None
 ) -> dict[str, np.ndarray]:
     """Run one controller; returns the time series (one row per control period, t = 0 .. duration)."""
     sc = scenario or Scenario()
-    if controller not in CONTROLLERS:
-        raise ValueError(f"unknown controller '{controller}' (expected one of {', '.join(CONTROLLERS)})")
-    vehicle = sc.vehicle()
-    sim = Simulator(vehicle, make_flow(sc.flow, **sc.flow_params), sc.sim_config())
-    fusion = LateralLineFusion(vehicle, sc.axial_fit)
-    ctrl = make_controller(controller, vehicle, sc.control_period, sc.controller)
-    alloc = ThrusterAllocator(vehicle.thruster_matrix(), *vehicle.thruster_limits())
-    n = steps(sc)
     rec = {k: [] for k in RECORD_FIELDS}
-    for k in range(n + 1):
-        smp = sim.sample()
-        t = smp.t
-        # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
-        roll, pitch, yaw = through_attitude_message(*smp.attitude, float(smp.state[2]))
-        eta = np.array([float(smp.state[0]), float(smp.state[1]), yaw])
-        nu = smp.state[3:].copy()
-        m = smp.measurement
-        ll = fusion.estimate(m.readings, variance=m.variance, attitude=(roll, pitch)).wrench
-        ll_planar = np.array([ll[0], ll[1], ll[5]])
-        ref = sc.trajectory(t)
-        out = ctrl.update(ref, eta, nu, ll_planar if ctrl.uses_lateral_line else None)
-        a = alloc.solve(out.tau)
+    for st in _loop(controller, [sc], single=True):
+        smp = st.smp
         for key, val in (
-            ("t", t),
+            ("t", smp.t),
             ("eta", smp.state[:3]),
-            ("nu", nu),
-            ("eta_d", ref.eta),
-            ("nu_d", desired_body_velocity(ref)[0]),
+            ("nu", st.nu),
+            ("eta_d", st.ref.eta),
+            ("nu_d", desired_body_velocity(st.ref)[0]),
             ("true_wrench", smp.true_wrench),
-            ("ll_wrench", ll),
-            ("tau_request", out.tau),
-            ("tau_applied", a.achieved),
-            ("thrust", a.thrust),
+            ("ll_wrench", st.ll),
+            ("tau_request", st.out.tau),
+            ("tau_applied", st.a.achieved),
+            ("thrust", st.a.thrust),
             ("readings", smp.measurement.readings),
             ("attitude", smp.attitude),
         ):
             rec[key].append(val)
-        if k < n:
-            sim.set_thrust(a.thrust)
-            sim.step()
-        if progress is not None and (k % max(1, n // 4) == 0 or k == n):
-            progress(k, n)
+        if progress is not None and (st.k % max(1, st.n // 4) == 0 or st.k == st.n):
+            progress(st.k, st.n)
     return {k: np.asarray(v) for k, v in rec.items()}
+
+
+def run_batch(controller: str, scenarios: list[Scenario], progress: Callable[[int, int], None] | None = None) -> dict:
+    """Run one controller on a batch of scenarios together; returns per run (arrays of len(scenarios))
+    the figures of position_metrics (mean, RMS and max of the planar error norm) and, for the
+    lateral line, the RMS of the sway-force error. A run whose valid modules cannot observe the sway
+    mode gets no lateral-line wrench (zero, `ll_available` False), as a vehicle that lost it."""
+    N = len(scenarios)
+    s1, s2, mx, ll2 = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
+    available = np.array([lateral_line_available(o) for o in scenarios])
+    count = 0
+    for st in _loop(controller, scenarios, single=False, study=True):
+        smp, ll = st.smp, st.ll
+        e = st.ref.eta[:, :2] - smp.state[:, :2]
+        norm = np.hypot(e[:, 0], e[:, 1])
+        s1 += norm
+        s2 += norm * norm
+        np.maximum(mx, norm, out=mx)
+        ll2 += (smp.true_wrench[:, 1] - ll[:, 1]) ** 2
+        count += 1
+        if progress is not None:
+            progress(st.k, st.n)
+    return {
+        "mean_error_m": s1 / count,
+        "rms_error_m": np.sqrt(s2 / count),
+        "max_error_m": mx,
+        "ll_rms_error_N": np.where(available, np.sqrt(ll2 / count), np.nan),
+        "ll_available": available,
+    }
+
+
+def lateral_line_available(sc: Scenario) -> bool:
+    """Whether the modules left alive still observe the sway mode along the hull."""
+    if not sc.dead_modules:
+        return True
+    vehicle = sc.vehicle()
+    try:
+        LateralLineFusion(vehicle, sc.axial_fit).weights(valid=~sc.dead_mask(vehicle.n_modules))
+    except InsufficientModules:
+        return False
+    return True
 
 
 def position_metrics(rec: dict[str, np.ndarray]) -> dict[str, float | int | None]:

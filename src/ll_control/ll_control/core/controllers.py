@@ -18,6 +18,9 @@ The nodes, the graph runner, the report, the bench and the study iterate it.
 
 Y is the regression matrix evaluated on the desired trajectory (nu_d = J(psi_d)^T eta_d_dot and its
 derivative), as in RISE-based AUV control [12]: it needs no measured acceleration.
+
+One vehicle ((3,) vectors) or a batch of N ((N, 3), scripts/study) through the same lines: every
+law works on the last axis; a law's state (integral, theta) takes the batch's shape at its first update.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from ll_description.core.batch import matrix
 from ll_description.core.frames import J, wrap_angle
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_drag_coefficient
 from ll_description.core.vehicle import Vehicle
@@ -35,20 +39,31 @@ from ll_description.core.vehicle import Vehicle
 from .trajectory import Reference
 
 
+def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x over the last axes (batched)."""
+    return np.einsum("...ij,...j->...i", A, x)
+
+
+def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A^T x over the last axes (batched)."""
+    return np.einsum("...ji,...j->...i", A, x)
+
+
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
-    psi, r = float(ref.eta[2]), float(ref.eta_dot[2])
-    Jt = J(psi).T
-    c, s = math.cos(psi), math.sin(psi)
-    dJt = r * np.array([[-s, c, 0.0], [-c, -s, 0.0], [0.0, 0.0, 0.0]])
-    return Jt @ ref.eta_dot, Jt @ ref.eta_ddot + dJt @ ref.eta_dot
+    psi, r = ref.eta[..., 2], ref.eta_dot[..., 2]
+    Jm = J(psi)
+    c, s, z = np.cos(psi), np.sin(psi), np.zeros_like(psi)
+    dJt = r[..., None, None] * matrix([[-s, c, z], [-c, -s, z], [z, z, z]])
+    return _mtv(Jm, ref.eta_dot), _mtv(Jm, ref.eta_ddot) + _mv(dJt, ref.eta_dot)
 
 
 def rigid_body_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     """Y with Y theta = M_RB nu_dot + C_RB(nu) nu, theta = [m, I_z]."""
-    u, v, r = nu
-    ud, vd, rd = nu_dot
-    return np.array([[ud - v * r, 0.0], [vd + u * r, 0.0], [0.0, rd]])
+    u, v, r = (nu[..., k] for k in range(3))
+    ud, vd, rd = (nu_dot[..., k] for k in range(3))
+    z = np.zeros_like(u)
+    return matrix([[ud - v * r, z], [vd + u * r, z], [z, rd]])
 
 
 BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr")
@@ -57,13 +72,14 @@ BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "
 def baseline_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     """Y with Y theta = (M_RB + M_A) nu_dot + (C_RB + C_A)(nu) nu + D_l nu + D_q |nu| nu (eq. 3),
     theta = BASELINE_PARAMETERS; C_A with the letter's C(nu) and the vehicle's own velocity."""
-    u, v, r = nu
-    ud, vd, rd = nu_dot
-    return np.array(
+    u, v, r = (nu[..., k] for k in range(3))
+    ud, vd, rd = (nu_dot[..., k] for k in range(3))
+    z = np.zeros_like(u)
+    return matrix(
         [
-            [ud - v * r, 0.0, ud, -v * r, 0.0, u, 0.0, 0.0, abs(u) * u, 0.0, 0.0],
-            [vd + u * r, 0.0, u * r, vd, 0.0, 0.0, v, 0.0, 0.0, abs(v) * v, 0.0],
-            [0.0, rd, -u * v, u * v, rd, 0.0, 0.0, r, 0.0, 0.0, abs(r) * r],
+            [ud - v * r, z, ud, -v * r, z, u, z, z, np.abs(u) * u, z, z],
+            [vd + u * r, z, u * r, vd, z, z, v, z, z, np.abs(v) * v, z],
+            [z, rd, -u * v, u * v, rd, z, z, r, z, z, np.abs(r) * r],
         ]
     )
 
@@ -76,8 +92,8 @@ class ControlOutput(NamedTuple):
 
 def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e = ref.eta - eta
-    e[2] = wrap_angle(float(e[2]))
-    return e, ref.eta_dot - J(float(eta[2])) @ nu
+    e[..., 2] = wrap_angle(e[..., 2])
+    return e, ref.eta_dot - _mv(J(eta[..., 2]), nu)
 
 
 @dataclass
@@ -119,16 +135,16 @@ class RiseController:
         g = self.gains
         e, e_dot = tracking_error(ref, eta, nu)
         s = e_dot + g.alpha * e
-        Jt = J(float(eta[2])).T
+        Jm = J(eta[..., 2])
         Y = self.regressor(*desired_body_velocity(ref))
-        tau = Y @ self.theta + Jt @ (g.K_s * s + self.integral)
+        tau = _mv(Y, self.theta) + _mtv(Jm, g.K_s * s + self.integral)
         if self.uses_lateral_line:
             if tau_ll is None:
                 raise ValueError(f"{self.name} needs the lateral-line wrench")
             tau = tau - tau_ll
         # Advance the integral and the adaptation (forward Euler over this period).
         self.integral = self.integral + self.dt * (g.K_s * s + g.beta * np.sign(s))
-        self.theta = self.theta + self.dt * g.Gamma * (Y.T @ (Jt @ s))
+        self.theta = self.theta + self.dt * g.Gamma * _mtv(Y, _mtv(Jm, s))
         return ControlOutput(tau, e, s)
 
 
@@ -170,12 +186,12 @@ class PdController:
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
         e, e_dot = tracking_error(ref, eta, nu)
-        tau = J(float(eta[2])).T @ (self.K_p * e + self.K_d * e_dot)
+        tau = _mtv(J(eta[..., 2]), self.K_p * e + self.K_d * e_dot)
         if self.uses_lateral_line:
             if tau_ll is None:
                 raise ValueError(f"{self.name} needs the lateral-line wrench")
             tau = tau - tau_ll
-        return ControlOutput(tau, e, np.zeros(3))
+        return ControlOutput(tau, e, np.zeros_like(e))
 
     @classmethod
     def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdController:

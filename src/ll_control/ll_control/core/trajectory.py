@@ -1,4 +1,6 @@
-"""Reference trajectories eta_d(t) = [x_d, y_d, psi_d] in odom with two time derivatives."""
+"""Reference trajectories eta_d(t) = [x_d, y_d, psi_d] in odom with two time derivatives.
+
+A field may be an (N,) array (a batch of vehicles, scripts/study): the reference is then (N, 3)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from ll_description.core.batch import stack_last
 
 
 class Reference(NamedTuple):
@@ -25,16 +29,18 @@ class SineSway:
     heading: float = math.pi / 2
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.amplitude) and math.isfinite(self.heading)):
+        if not (np.all(np.isfinite(self.amplitude)) and np.all(np.isfinite(self.heading))):
             raise ValueError("trajectory amplitude and heading must be finite")
-        if not self.half_period > 0:
+        if not (np.ndim(self.half_period) == 0 and self.half_period > 0):
             raise ValueError(f"trajectory half_period must be > 0 s, got {self.half_period}")
 
     def __call__(self, t: float) -> Reference:
         w = math.pi / self.half_period
-        a = self.amplitude
+        a = np.asarray(self.amplitude, dtype=float)
+        z = np.zeros_like(a)
+        sw, cw = math.sin(w * t), math.cos(w * t)
         return Reference(
-            np.array([a * math.sin(w * t), 0.0, self.heading]),
-            np.array([a * w * math.cos(w * t), 0.0, 0.0]),
-            np.array([-a * w * w * math.sin(w * t), 0.0, 0.0]),
+            stack_last(a * sw, z, z + self.heading),
+            stack_last(a * w * cw, z, z),
+            stack_last(-a * w * w * sw, z, z),
         )

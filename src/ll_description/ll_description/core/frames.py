@@ -5,6 +5,9 @@ The letter writes eta = [x, y, psi] (inertial) and nu = [u, v, r] (body) with et
 nu, with psi counter-clockwise from odom x. Both are right-handed in the plane with psi turning x
 towards y, so eq. 1-9 hold unchanged; only the out-of-plane axes (z up, not down) differ from
 Fossen's NED/FRD, which matters for heave and pitch (see ll_fusion.core.fusion).
+
+Every function takes a scalar or an array of angles (a batch of vehicles, scripts/study) and
+broadcasts: one implementation for the nodes (one vehicle) and the batched loop.
 """
 
 from __future__ import annotations
@@ -13,26 +16,30 @@ import math
 
 import numpy as np
 
-
-def J(psi: float) -> np.ndarray:
-    """Velocity transformation body -> inertial for the planar case (letter eq. 1b)."""
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+from .batch import matrix, stack_last
 
 
-def wrap_angle(a: float) -> float:
+def J(psi: float | np.ndarray) -> np.ndarray:
+    """Velocity transformation body -> inertial for the planar case (letter eq. 1b); shape
+    psi.shape + (3, 3)."""
+    c, s = np.cos(psi), np.sin(psi)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return matrix([[c, -s, z], [s, c, z], [z, z, o]])
+
+
+def wrap_angle(a):
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def yaw_to_quaternion(psi: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation psi about z, as geometry_msgs/Quaternion orders them."""
-    return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
+    return (0.0, 0.0, np.sin(0.5 * psi), np.cos(0.5 * psi))
 
 
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """Yaw of a quaternion (ZYX convention); exact inverse of yaw_to_quaternion up to rounding."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def through_message(eta: np.ndarray) -> np.ndarray:
@@ -45,9 +52,9 @@ def through_message(eta: np.ndarray) -> np.ndarray:
 
 def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (ZYX, REP-103 fixed axes X-Y-Z)."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
+    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
     return (
         sr * cp * cy - cr * sp * sy,
         cr * sp * cy + sr * cp * sy,
@@ -59,26 +66,25 @@ def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, flo
 def quaternion_to_roll_pitch(x: float, y: float, z: float, w: float) -> tuple[float, float]:
     """Roll and pitch (ZYX) of a unit quaternion; independent of the world frame's yaw reference, so
     any z-up world frame of REP-145 gives the same two angles."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
     return roll, pitch
 
 
-def up_in_body(roll: float, pitch: float) -> np.ndarray:
-    """The world's z (up) axis expressed in base_link for a ZYX attitude (yaw does not enter)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    return np.array([-sp, sr * cp, cr * cp])
+def up_in_body(roll, pitch) -> np.ndarray:
+    """The world's z (up) axis expressed in base_link for a ZYX attitude (yaw does not enter);
+    shape roll.shape + (3,)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    return stack_last(-sp, sr * cp, cr * cp)
 
 
 def body_rates(roll: float, pitch: float, roll_rate: float, pitch_rate: float, yaw_rate: float) -> np.ndarray:
     """Angular velocity in base_link [p, q, r] from the ZYX Euler rates (what a gyro measures)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    return np.array(
-        [
-            roll_rate - yaw_rate * sp,
-            pitch_rate * cr + yaw_rate * cp * sr,
-            -pitch_rate * sr + yaw_rate * cp * cr,
-        ]
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    return stack_last(
+        roll_rate - yaw_rate * sp,
+        pitch_rate * cr + yaw_rate * cp * sr,
+        -pitch_rate * sr + yaw_rate * cp * cr,
     )
 
 

@@ -25,6 +25,10 @@
 
 Every step is linear in the readings, so the whole estimate is wrench = W (p - p_hydrostatic), with W
 built once per set of valid modules; its covariance is W diag(var) W^T.
+
+estimate() takes one sample (18,) or a batch (N, 18) of vehicles (scripts/study) through the same
+lines; each vehicle's W is kept from its last sample and rebuilt only when its valid set or
+variances change.
 """
 
 from __future__ import annotations
@@ -53,11 +57,14 @@ class InsufficientModules(ValueError):
 @dataclass(frozen=True)
 class FusionResult:
     wrench: np.ndarray  # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
-    covariance: np.ndarray  # (6, 6); inf on the diagonal where a component is not observed (Fx, Mx; Fz, My too
+    covariance: (
+        np.ndarray | None
+    )  # (6, 6) (None when not asked for); inf on the diagonal where a component is not observed (Fx, Mx; Fz, My too
     #                         when too few ring modules are valid)
     n_valid: int  # modules used
     degree: int  # degree of the a1(x) fit actually used
     model_variance: np.ndarray | None = None  # (6,) the axial fit's truncation estimate in the diagonal
+    #  In a batch every field has a leading axis N (model_variance zeros where no estimate exists).
 
 
 def _fourier_columns(alpha: np.ndarray) -> tuple[np.ndarray, list[str]]:
@@ -114,6 +121,7 @@ class LateralLineFusion:
             else:
                 self._stations.append(np.array([i]))
         self._weights = lru_cache(maxsize=64)(self._build)
+        self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
         # Head error of an unknown attitude: the level head minus the head at +-tilt_std per axis.
         self._head_errors = np.array(
@@ -123,13 +131,18 @@ class LateralLineFusion:
             ]
         )
 
-    def hydrostatic_head(self, roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
-        """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default)."""
-        if roll == 0.0 and pitch == 0.0:
-            return self.hydrostatic
+    def hydrostatic_head(self, roll=0.0, pitch=0.0) -> np.ndarray:
+        """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default);
+        roll and pitch may be (N,) arrays (a batch), giving (N, n)."""
+        level = (np.asarray(roll) == 0.0) & (np.asarray(pitch) == 0.0)
+        if np.all(level):
+            return (
+                np.broadcast_to(self.hydrostatic, np.shape(level) + (self.n,)) if np.ndim(level) else self.hydrostatic
+            )
         v = self.vehicle
         ports, ref = v.port_positions(), v.reference_position()
-        return v.rho * v.g * ((ref - ports) @ up_in_body(roll, pitch))
+        head = v.rho * v.g * (up_in_body(roll, pitch) @ (ref - ports).T)
+        return np.where(level[..., None], self.hydrostatic, head)
 
     def weights(self, valid: np.ndarray | None = None, variance: np.ndarray | None = None) -> tuple[np.ndarray, int]:
         """W (6 x n) with wrench = W @ (readings - hydrostatic) for this set of valid modules and
@@ -223,68 +236,118 @@ class LateralLineFusion:
         mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)  # int_{-1}^{1} s^(k+1) ds
         return half * (mom0 @ fit), half * half * (mom1 @ fit)
 
+    def _stacked_weights(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
+        """Per vehicle (rows of mask, var: (N, n)): W, D, degree, unobserved flags; rebuilt only for
+        the rows whose valid set or variances differ from the last call's."""
+        N, n = mask.shape
+        st = self._stack
+        if st is None or st["mask"].shape != mask.shape:
+            st = self._stack = {
+                "mask": np.zeros((N, n), bool),
+                "var": np.full((N, n), np.nan),
+                "W": np.zeros((N, 6, n)),
+                "D": np.zeros((N, 6, n)),
+                "has_D": np.zeros(N, bool),
+                "degree": np.zeros(N, int),
+                "unobserved": np.ones((N, 6), bool),
+            }
+        changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
+        for i in changed:
+            try:
+                W, degree, unobserved, D = self._weights_and_unobserved(mask[i], var[i])
+            except InsufficientModules:
+                if not unobservable_ok:
+                    raise
+                W, degree, unobserved, D = np.zeros((6, n)), -1, frozenset(range(6)), None
+            st["W"][i], st["degree"][i] = W, degree
+            st["D"][i] = 0.0 if D is None else D
+            st["has_D"][i] = D is not None
+            st["unobserved"][i] = [k in unobserved for k in range(6)]
+            st["mask"][i], st["var"][i] = mask[i], var[i]
+        return st
+
     def estimate(
         self,
         readings: np.ndarray,
         valid: np.ndarray | None = None,
         variance: np.ndarray | None = None,
         hydrostatic: np.ndarray | None = None,
-        attitude: tuple[float, float] | None = (0.0, 0.0),
+        attitude: tuple[float, float] | np.ndarray | None = (0.0, 0.0),
+        unobservable_ok: bool = False,
+        covariance: bool = True,
     ) -> FusionResult:
-        """Wrench from one sample of all modules. Invalid modules (valid False) are left out; their
-        readings may be NaN. attitude: (roll, pitch) [rad] of base_link, whose head is removed; None:
-        unknown, the level head is removed and its error for +-tilt_std is added to the covariance.
-        `hydrostatic` gives the head itself instead. variance: per module [Pa^2], the sensor model's
-        by default. Raises ValueError naming what is wrong with the input."""
+        """Wrench from one sample of all modules, (n,), or of a batch of vehicles, (N, n). Invalid
+        modules (valid False) are left out; their readings may be NaN. attitude: (roll, pitch) [rad]
+        of base_link ((N, 2) in a batch), whose head is removed; None: unknown, the level head is
+        removed and its error for +-tilt_std is added to the covariance. `hydrostatic` gives the head
+        itself instead. variance: per module [Pa^2], the sensor model's by default. Raises ValueError
+        naming what is wrong with the input; InsufficientModules when the valid modules cannot observe
+        the sway mode, unless unobservable_ok (a batch: that vehicle's wrench is zero and unobserved).
+        covariance False: the wrench alone (covariance None), what a Monte Carlo of the controllers needs."""
         p = np.asarray(readings, dtype=float)
-        if p.ndim != 1 or p.size != self.n:
+        if p.ndim not in (1, 2) or p.shape[-1] != self.n:
             raise ValueError(f"readings: expected {self.n} modules, got shape {p.shape}")
+        single, shape0 = p.ndim == 1, p.shape
+        p = p.reshape(-1, self.n)
         if valid is None:
-            check_readings(p, self.n)
-            mask = None
-            used = self.n
+            check_readings(p.ravel(), p.size)
+            mask = np.ones(p.shape, bool)
         else:
             mask = np.asarray(valid, dtype=bool)
-            if mask.shape != (self.n,):
-                raise ValueError(f"valid: expected {self.n} flags, got shape {mask.shape}")
+            if mask.shape != shape0:
+                raise ValueError(f"valid: expected {self.n} flags per sample, got shape {mask.shape}")
+            mask = mask.reshape(p.shape)
             check_readings(p[mask], int(mask.sum()), "readings of valid modules")
             p = np.where(mask, p, 0.0)
-            used = int(mask.sum())
         if variance is None:
-            var = self.default_variance
+            var = np.broadcast_to(self.default_variance, p.shape)
         else:
             var = np.asarray(variance, dtype=float)
-            if var.shape != (self.n,):
-                raise ValueError(f"variance: expected {self.n} values, got shape {var.shape}")
+            if var.shape != shape0:
+                raise ValueError(f"variance: expected {self.n} values per sample, got shape {var.shape}")
+            var = var.reshape(p.shape)
             ok = np.isfinite(var) & (var >= 0)  # a dead module's (mask False) may be anything
-            bad = ~ok if mask is None else mask & ~ok
+            bad = mask & ~ok
             if bad.any():
-                raise ValueError(f"variance: not a finite value >= 0 at module index {np.flatnonzero(bad).tolist()}")
-            var = np.where(ok, var, 0.0)  # dead modules: their W columns are 0; any finite value does
-        W, degree, unobserved, D = self._weights_and_unobserved(mask, var)
+                raise ValueError(
+                    f"variance: not a finite value >= 0 at module index {np.flatnonzero(bad.any(0)).tolist()}"
+                )
+            var = np.where(ok & mask, var, 0.0)  # dead modules: their W columns are 0; any finite value does
+        st = self._stacked_weights(mask, var, unobservable_ok)
+        W = st["W"]
         if hydrostatic is not None:
-            head = hydrostatic
+            head = np.asarray(hydrostatic, dtype=float)
         elif attitude is None:
             head = self.hydrostatic
         else:
-            roll, pitch = attitude
-            if not (math.isfinite(roll) and math.isfinite(pitch)):
+            att = np.asarray(attitude, dtype=float).reshape(-1, 2)
+            if not np.all(np.isfinite(att)):
                 raise ValueError(f"attitude: roll and pitch must be finite, got {attitude}")
-            head = self.hydrostatic_head(roll, pitch)
-        wrench = W @ (p - head)
-        cov = (W * var) @ W.T
+            head = self.hydrostatic_head(att[:, 0], att[:, 1])
+        x = p - head
+        wrench = np.einsum("nij,nj->ni", W, x)
+        used, degree = mask.sum(1), st["degree"].copy()
+        if not covariance:
+            if single:
+                return FusionResult(wrench[0], None, int(used[0]), int(degree[0]))
+            return FusionResult(wrench, None, used, degree)
+        cov = (W * var[:, None, :]) @ W.transpose(0, 2, 1)
         model_var = None
-        if self.model_error and D is not None:
-            d = D @ (p - head)
-            model_var = np.maximum(d * d - np.einsum("ij,j,ij->i", D, var, D), 0.0)
-            cov[np.diag_indices(6)] += model_var
+        if self.model_error and st["has_D"].any():
+            D = st["D"]
+            d = np.einsum("nij,nj->ni", D, x)
+            model_var = np.maximum(d * d - np.einsum("nij,nj,nij->ni", D, var, D), 0.0)
+            cov = cov + model_var[:, :, None] * np.eye(6)
         if attitude is None and hydrostatic is None:
-            e = self._head_errors @ W.T  # (4, 6): wrench error of the level head at +-tilt_std per axis
-            cov = cov + 0.5 * (e.T @ e)
+            e = np.einsum("kj,nij->nki", self._head_errors, W)  # wrench error of the level head at +-tilt_std per axis
+            cov = cov + 0.5 * (e.transpose(0, 2, 1) @ e)
         # surge force and roll moment (never sensed by a cylinder's pressure), and heave and pitch
         # when too few ring modules are valid: infinite variance, not a confident zero
-        for i in sorted(unobserved):
-            cov[i, :] = 0.0
-            cov[:, i] = 0.0
-            cov[i, i] = _UNOBSERVED
+        unobs = st["unobserved"]
+        seen = ~unobs
+        cov = np.where(seen[:, :, None] & seen[:, None, :], cov, 0.0)
+        cov = np.where(unobs[:, :, None] & np.eye(6, dtype=bool), _UNOBSERVED, cov)
+        if single:
+            mv = model_var[0] if model_var is not None and st["has_D"][0] else None
+            return FusionResult(wrench[0], cov[0], int(used[0]), int(degree[0]), mv)
         return FusionResult(wrench, cov, used, degree, model_var)

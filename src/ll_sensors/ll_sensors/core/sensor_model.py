@@ -8,6 +8,7 @@ full-scale range. Seeded: the same seed gives the same bias and noise sequence.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -38,24 +39,75 @@ class Measurement:
 
 
 class DifferentialPressureSensors:
-    """n differential-pressure modules with the spec of the vehicle YAML."""
+    """n differential-pressure modules with the spec of the vehicle YAML.
 
-    def __init__(self, spec: SensorSpec, n: int, seed: int = 0) -> None:
-        self.spec = spec
-        self.n = n
-        # Two independent streams: the biases do not change when the noise sequence length does.
-        bias_rng, self._noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-        self.bias = bias_rng.normal(0.0, spec.bias_std, n) if spec.bias_std > 0 else np.zeros(n)
-        self._variance = np.full(n, sensor_variance(spec))
+    One vehicle (seed an int: readings of shape (n,)) or a batch (seed a sequence of N ints, spec one
+    SensorSpec or N of them: readings (N, n)). Vehicle i's bias and noise come from its own seed
+    only, so a run reads the same alone or anywhere in a batch. The noise is drawn `block` samples
+    at a time from each vehicle's stream (a block of normals is the same sequence as the samples
+    drawn one by one). dead: (n,) or (N, n) flags of modules that give no reading (NaN, STATUS_INVALID)."""
+
+    def __init__(
+        self,
+        spec: SensorSpec | Sequence[SensorSpec],
+        n: int,
+        seed: int | Sequence[int] = 0,
+        dead: np.ndarray | None = None,
+        block: int = 256,
+    ) -> None:
+        self.single = np.ndim(seed) == 0
+        seeds = [int(seed)] if self.single else [int(x) for x in seed]
+        N = len(seeds)
+        specs = [spec] * N if isinstance(spec, SensorSpec) else list(spec)
+        if len(specs) != N:
+            raise ValueError(f"sensor specs: expected {N} (one per seed), got {len(specs)}")
+        self.spec = specs[0] if self.single else specs
+        self.n, self.batch, self.block = n, N, int(block)
+        col = lambda name: np.array([getattr(sp, name) for sp in specs], dtype=float)[:, None]  # noqa: E731
+        self._noise_std, self._q, self._fs = col("noise_std"), col("resolution"), col("full_scale")
+        # Two independent streams per vehicle: the biases do not change when the noise sequence length does.
+        self._noise_rng = []
+        bias = np.zeros((N, n))
+        for i, (sd, sp) in enumerate(zip(seeds, specs)):
+            bias_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(sd).spawn(2))
+            self._noise_rng.append(noise_rng)
+            if sp.bias_std > 0:
+                bias[i] = bias_rng.normal(0.0, sp.bias_std, n)
+        self._bias = bias
+        self._variance = np.repeat(np.array([sensor_variance(sp) for sp in specs], dtype=float)[:, None], n, 1)
+        self._dead = np.zeros((N, n), bool) if dead is None else np.broadcast_to(np.asarray(dead, bool), (N, n)).copy()
+        self._noise = np.empty((N, 0, n))
+        self._next = 0
+
+    @property
+    def bias(self) -> np.ndarray:
+        return self._bias[0] if self.single else self._bias
+
+    def _standard_noise(self) -> np.ndarray:
+        """The next (N, n) standard normals, vehicle i's from its own stream."""
+        if self._next == self._noise.shape[1]:
+            self._noise = np.stack([rng.standard_normal((self.block, self.n)) for rng in self._noise_rng])
+            self._next = 0
+        z = self._noise[:, self._next]
+        self._next += 1
+        return z
 
     def measure(self, true_differential: np.ndarray) -> Measurement:
-        """Readings for the true port-minus-reference pressures (Pa)."""
-        x = check_readings(true_differential, self.n, "true differential pressure") + self.bias
-        if self.spec.noise_std > 0:
-            x = x + self._noise_rng.normal(0.0, self.spec.noise_std, self.n)
-        q = self.spec.resolution
-        if q > 0:
-            x = np.round(x / q) * q
-        fs = self.spec.full_scale
+        """Readings for the true port-minus-reference pressures (Pa), (n,) or (N, n)."""
+        true = np.asarray(true_differential, dtype=float)
+        shape = (self.n,) if self.single else (self.batch, self.n)
+        if true.shape != shape:
+            raise ValueError(f"true differential pressure: expected shape {shape}, got {true.shape}")
+        check_readings(true.ravel(), true.size, "true differential pressure")
+        x = true.reshape(self.batch, self.n) + self._bias
+        x = x + self._noise_std * self._standard_noise()  # normal(0, noise_std), one stream per vehicle
+        q = self._q
+        x = np.where(q > 0, np.round(x / np.where(q > 0, q, 1.0)) * q, x)
+        fs = self._fs
         status = np.where(np.abs(x) >= fs, STATUS_SATURATED, STATUS_OK).astype(np.uint8)
-        return Measurement(np.clip(x, -fs, fs), self._variance.copy(), status)
+        readings = np.clip(x, -fs, fs)
+        if self._dead.any():
+            readings = np.where(self._dead, np.nan, readings)
+            status = np.where(self._dead, STATUS_INVALID, status).astype(np.uint8)
+        m = Measurement(readings, self._variance.copy(), status)
+        return Measurement(m.readings[0], m.variance[0], m.status[0]) if self.single else m

@@ -9,6 +9,9 @@ mass matrix becomes M = M_RB + M_A with M_A = diag(X_udot, Y_vdot, Y_vdot L^2 / 
 (the strip integral of eq. 17), and nu_dot is solved for, not iterated. tau_dist holds the
 added-mass Coriolis terms of the letter's C(nu) (with relative velocities), which no pressure
 term of eq. 17 represents.
+
+A state is (6,) for one vehicle or (N, 6) for a batch (scripts/study): every function works on the
+last axis and broadcasts over the leading ones, so one vehicle and a batch share each line.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ll_description.core.batch import stack_last
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v
 from ll_description.core.vehicle import Vehicle
 
@@ -46,6 +50,23 @@ def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
     return (c * vf - s * uf) - (v + r * xi), c * dv - s * du - r * Wx
 
 
+def _same(a):
+    return a
+
+
+def _column_to_row(a):
+    return a[..., 0]
+
+
+def _unpack(state: np.ndarray):
+    """(x, y, psi, u, v, r), the module for their trigonometry, and a function that turns a column
+    into one value per vehicle. One vehicle: Python floats and math (numpy's per-call overhead
+    would be most of the cost); a batch: (N, 1) columns, which broadcast against the stations, and np."""
+    if state.ndim == 1:
+        return state.tolist(), math, _same
+    return state.T[..., None], np, _column_to_row
+
+
 class VehicleDynamics:
     def __init__(self, vehicle: Vehicle, flow: Flow, options: DynamicsOptions | None = None) -> None:
         self.vehicle = vehicle
@@ -55,7 +76,6 @@ class VehicleDynamics:
         self.xi, self.w = gauss_sections(v.length, self.options.n_sections)
         self.w_xi = self.w * self.xi
         self._wq = np.column_stack((self.w, self.w_xi))
-        self._buf = np.empty((5, self.xi.size))
         self.mu = v.Y_vdot / v.length  # sway added mass per unit length [kg/m]
         # drag per length = k (1/2) rho D C_D V|V| (eq. 13/16; k = crossflow_drag_factor)
         self.rhoR = crossflow_drag_per_length(v)
@@ -75,37 +95,43 @@ class VehicleDynamics:
         """(V, dWy) at stations xi: V = W_y - v - r xi, the water's sway velocity relative to the
         hull section, and dWy, the rate of change of the water's sway component as the section moves
         through the field (in the rotating base_link), so that dV/dt = dWy - v_dot - r_dot xi."""
-        x, y, psi, u, v, r = state
-        c, s = math.cos(psi), math.sin(psi)
+        (x, y, psi, u, v, r), trig, _ = _unpack(state)
+        c, s = trig.cos(psi), trig.sin(psi)
         xd, yd = c * u - s * v, s * u + c * v
         xic, xis = xi * c, xi * s
         return _sway_flow(c, s, v, r, xi, *self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t))
 
     def state_forces(self, t: float, state: np.ndarray, extra_xi: np.ndarray | None = None):
         """The right-hand side of M nu_dot = tau_c + rhs that depends on (t, state) only, and the
-        acceleration-free part of the hydrodynamic wrench [X, Y, N] (the hull integrals).
-        With extra_xi, also section_flow's (V, dWy) at those stations, from the same flow call."""
-        x, y, psi, u, v, r = state
+        acceleration-free part of the hydrodynamic wrench [X, Y, N] (the hull integrals), each
+        state.shape[:-1] + (3,). With extra_xi, also section_flow's (V, dWy) at those stations, from
+        the same flow call."""
+        (x, y, psi, u, v, r), trig, row = _unpack(state)
         veh = self.vehicle
         m = veh.mass
         if not self.options.hydrodynamics:
-            forces = np.array([m * v * r, -m * u * r, 0.0]), np.zeros(3)
+            u, v, r = row(u), row(v), row(r)
+            rhs = stack_last(m * v * r, -m * u * r, 0.0 * u)
+            forces = rhs, np.zeros_like(rhs)
             if extra_xi is None:
                 return forces
-            return forces, (np.zeros_like(extra_xi), np.zeros_like(extra_xi))
-        c, s = math.cos(psi), math.sin(psi)
+            zero = np.zeros(state.shape[:-1] + extra_xi.shape)
+            return forces, (zero, zero)
+        c, s = trig.cos(psi), trig.sin(psi)
         xd, yd = c * u - s * v, s * u + c * v
         n = self.xi.size
         xi = self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi))
         xic, xis = xi * c, xi * s
         uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
         V_all, dWy_all = _sway_flow(c, s, v, r, xi, uf_all, vf_all, du_all, dv_all)  # section_flow's
-        uf, vf, du, dv, V = uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], V_all[:n]
+        V = V_all[..., :n]
         drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
         # All hull integrals at once: rows . [w, w*xi] (Gauss quadrature over -L/2..L/2).
-        buf = self._buf
-        buf[0], buf[1], buf[2], buf[3], buf[4] = uf, vf, du, dv, drag
-        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = buf @ self._wq
+        ints = np.array([uf_all[..., :n], vf_all[..., :n], du_all[..., :n], dv_all[..., :n], drag]) @ self._wq
+        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = (
+            (ints[k, ..., 0], ints[k, ..., 1]) for k in range(5)
+        )
+        c, s, u, v, r = row(c), row(s), row(u), row(v), row(r)
         Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
         Wy_int = c * Iv - s * Iu
         # Per length: rhoR C_D V|V| (eq. 14 with (1/2) rho D) + mu dWy/dt (added mass of the water's motion, eq. 17).
@@ -121,28 +147,27 @@ class VehicleDynamics:
         # velocities (so that the hull feels only its motion relative to the water: Galilean
         # invariance in a uniform current, test_dynamics); the rigid-body part uses nu itself.
         u_r, v_r = u - wx_mean, v - wy_mean
-        rhs = np.array(
-            [
-                X_s + m * v * r + veh.Y_vdot * v_r * r,
-                Y_s - m * u * r - veh.X_udot * u_r * r,
-                N_s - (veh.Y_vdot - veh.X_udot) * u_r * v_r,
-            ]
+        rhs = stack_last(
+            X_s + m * v * r + veh.Y_vdot * v_r * r,
+            Y_s - m * u * r - veh.X_udot * u_r * r,
+            N_s - (veh.Y_vdot - veh.X_udot) * u_r * v_r,
         )
-        forces = rhs, np.array([X_s, Y_s, N_s])
+        forces = rhs, stack_last(X_s, Y_s, N_s)
         if extra_xi is None:
             return forces
-        return forces, (V_all[n:], dWy_all[n:])
+        return forces, (V_all[..., n:], dWy_all[..., n:])
 
     def derivative(
         self, t: float, state: np.ndarray, tau_c: np.ndarray, forces: tuple[np.ndarray, np.ndarray] | None = None
     ) -> Derivative:
         """State derivative; `forces` may pass state_forces(t, state) when already computed."""
         rhs, hyd = forces if forces is not None else self.state_forces(t, state)
-        nu_dot = self.M_inv @ (rhs + tau_c)
-        c, s = math.cos(state[2]), math.sin(state[2])
-        u, v, r = state[3], state[4], state[5]
-        state_dot = np.array([c * u - s * v, s * u + c * v, r, nu_dot[0], nu_dot[1], nu_dot[2]])
-        return Derivative(state_dot, nu_dot, hyd - self.M_A @ nu_dot)
+        nu_dot = (rhs + tau_c) @ self.M_inv.T
+        (_, _, psi, u, v, r), trig, row = _unpack(state)
+        psi, u, v, r = row(psi), row(u), row(v), row(r)
+        c, s = trig.cos(psi), trig.sin(psi)
+        state_dot = np.concatenate([stack_last(c * u - s * v, s * u + c * v, r), nu_dot], -1)
+        return Derivative(state_dot, nu_dot, hyd - nu_dot @ self.M_A.T)
 
     def rk4_step(
         self,
@@ -161,6 +186,6 @@ class VehicleDynamics:
         k4 = f(t + h, state + h * k3, tau_c).state_dot
         return state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
-    def kinetic_energy(self, state: np.ndarray) -> float:
-        nu = state[3:]
-        return 0.5 * float(nu @ self.M @ nu)
+    def kinetic_energy(self, state: np.ndarray):
+        nu = state[..., 3:]
+        return 0.5 * np.einsum("...i,ij,...j->...", nu, self.M, nu)

@@ -4,7 +4,11 @@ and its first derivatives, which the hull model needs for the rate of change of 
 seen by a moving section (eq. 17).
 
 A flow is one frozen dataclass plus one FLOWS entry: its fields (with `flow_field` metadata: a
-description and a range) are its parameters, and the sim node declares `<flow>.<field>` from them."""
+description and a range) are its parameters, and the sim node declares `<flow>.<field>` from them.
+
+A batch of vehicles (scripts/study) evaluates points of shape (N, P). Vehicles whose flows differ
+only in their parameters share one flow whose fields are (N, 1) columns (stack_flows): the same
+arithmetic, broadcast, for a class marked `batchable`."""
 
 from __future__ import annotations
 
@@ -47,24 +51,31 @@ class Flow(Protocol):
 @dataclass(frozen=True)
 class DoubleGyre:
     """phi(x, y, t) = A sin(pi f(x, t)) sin(pi y), f = a(t) x^2 + b(t) x,
-    a = eps sin(omega t), b = 1 - 2 eps sin(omega t)   (eq. 18; A = 0.1 m/s, eps = 0.3, omega = 1 rad/s).
-    u_bg = -d phi / dy, v_bg = d phi / dx (letter, Sec. IV-A-3)."""
+    a = eps sin(omega t + phase), b = 1 - 2 a   (eq. 18; A = 0.1 m/s, eps = 0.3, omega = 1 rad/s;
+    the phase, 0 in the letter, is ours: the study draws it). u_bg = -d phi / dy, v_bg = d phi / dx
+    (letter, Sec. IV-A-3)."""
 
     A: float = flow_field(0.1, "amplitude A [m/s] (eq. 18)", 0.0, 10.0)
     epsilon: float = flow_field(0.3, "epsilon, the oscillation of the gyres' boundary (eq. 18)", 0.0, 10.0)
     omega: float = flow_field(1.0, "omega [rad/s] (eq. 18)", 0.0, 100.0)
+    phase: float = flow_field(0.0, "phase of the oscillation at t = 0 [rad] (0 in the letter)", -10.0, 10.0)
+
+    batchable: ClassVar[bool] = True
+
+    def _a(self, t: float):
+        """a(t) and its time derivative (eq. 18)."""
+        wt = self.omega * t + self.phase
+        return self.epsilon * np.sin(wt), self.epsilon * self.omega * np.cos(wt)
 
     def stream_function(self, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
-        a = self.epsilon * math.sin(self.omega * t)
+        a = self._a(t)[0]
         f = a * x * x + (1.0 - 2.0 * a) * x
         return self.A * np.sin(math.pi * f) * np.sin(math.pi * y)
 
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
         pi, A = math.pi, self.A
-        sw, cw = math.sin(self.omega * t), math.cos(self.omega * t)
-        a = self.epsilon * sw
+        a, a_t = self._a(t)
         b = 1.0 - 2.0 * a
-        a_t = self.epsilon * self.omega * cw
         b_t = -2.0 * a_t
         f = (a * x + b) * x
         f_x = 2.0 * a * x + b
@@ -87,10 +98,8 @@ class DoubleGyre:
     def along(self, x, y, xd, yd, t):
         # The same derivatives as sample(), fused for the RK4 hot path (about half the operations).
         pi = math.pi
-        sw, cw = math.sin(self.omega * t), math.cos(self.omega * t)
-        a = self.epsilon * sw
+        a, a_t = self._a(t)
         b = 1.0 - 2.0 * a
-        a_t = self.epsilon * self.omega * cw
         b_t = -2.0 * a_t
         f_x = 2.0 * a * x + b
         g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
@@ -246,6 +255,8 @@ class UniformFlow:
     u0: float = flow_field(0.0, "current towards odom x (east) [m/s]", -10.0, 10.0)
     v0: float = flow_field(0.0, "current towards odom y (north) [m/s]", -10.0, 10.0)
 
+    batchable: ClassVar[bool] = True
+
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
         z = np.zeros_like(np.asarray(x, dtype=float))
         return FlowSample(z + self.u0, z + self.v0, z, z, z, z, z, z)
@@ -270,6 +281,23 @@ FLOWS: dict[str, type] = {
     "uniform": UniformFlow,
     "none": StillWater,
 }
+
+
+def stack_flows(flows: list) -> Flow:
+    """One flow for a batch of vehicles: the flow itself when all are equal, else (a batchable
+    class) the same class with each parameter an (N, 1) column, row i vehicle i's."""
+    first = flows[0]
+    if all(f == first for f in flows):
+        return first
+    cls = type(first)
+    if not all(type(f) is cls for f in flows) or not getattr(cls, "batchable", False):
+        raise ValueError(
+            f"a batch's flows must be equal, or all one batchable class (got {sorted({type(f).__name__ for f in flows})})"
+        )
+    out = object.__new__(cls)
+    for f in fields(cls):
+        object.__setattr__(out, f.name, np.array([getattr(g, f.name) for g in flows], dtype=float)[:, None])
+    return out
 
 
 def flow_parameters(name: str) -> list[tuple[str, float, str, float | None, float | None]]:

@@ -3,7 +3,11 @@ nanosecond clock so that the offline loop and the node graph step through identi
 
 Roll and pitch are prescribed (AttitudeMotion, a sine per axis) on top of the planar dynamics, which
 stay as they are: the attitude moves the ports up and down, so their hydrostatic head follows it,
-and it is published (odom, imu/data); the hull's flow and forces are the planar model's."""
+and it is published (odom, imu/data); the hull's flow and forces are the planar model's.
+
+One vehicle (the sim node: an int seed, a (6,) state) or a batch of N (scripts/study: N seeds, an
+(N, 6) initial state, N flows that stack_flows can join, N sensor specs and dead-module patterns),
+through the same lines: every array gains a leading axis of N in a batch."""
 
 from __future__ import annotations
 
@@ -12,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ll_description.core.batch import stack_last
 from ll_description.core.frames import up_in_body
-from ll_description.core.vehicle import Vehicle
+from ll_description.core.vehicle import SensorSpec, Vehicle
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
 
 from .dynamics import DynamicsOptions, VehicleDynamics
-from .flow import Flow
+from .flow import Flow, stack_flows
 from .hydro import dynamic_pressure, pressure_modes
 
 NS = 1_000_000_000
@@ -25,7 +30,7 @@ NS = 1_000_000_000
 
 @dataclass
 class Sample:
-    """Everything the sim publishes at one instant t_ns."""
+    """Everything the sim publishes at one instant t_ns (arrays with a leading axis N in a batch)."""
 
     t_ns: int
     state: np.ndarray  # [x, y, psi, u, v, r] (odom pose, base_link twist)
@@ -77,10 +82,12 @@ class AttitudeMotion:
 class SimConfig:
     control_period: float = 0.01  # s; one step() advances this much
     substeps: int = 1  # RK4 steps per control period
-    seed: int = 1  # sensor bias and noise
-    initial_state: tuple[float, ...] = (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)
+    seed: int | tuple[int, ...] = 1  # sensor bias and noise; a tuple of N: a batch of N vehicles
+    initial_state: tuple = (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)  # (6,), or (N, 6) for a batch
     dynamics: DynamicsOptions = field(default_factory=DynamicsOptions)
-    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)
+    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)  # one for the whole batch
+    sensors: tuple[SensorSpec, ...] | None = None  # a batch's per-vehicle sensor specs (default: the YAML's)
+    dead: np.ndarray | None = None  # (n,) or (N, n) flags of modules that give no reading
 
 
 def period_ns(period: float) -> int:
@@ -91,27 +98,36 @@ def period_ns(period: float) -> int:
 
 
 class Simulator:
-    def __init__(self, vehicle: Vehicle, flow: Flow, config: SimConfig | None = None) -> None:
+    def __init__(self, vehicle: Vehicle, flow: Flow | list[Flow], config: SimConfig | None = None) -> None:
         self.vehicle = vehicle
-        self.config = config or SimConfig()
-        if self.config.substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {self.config.substeps}")
-        self.dynamics = VehicleDynamics(vehicle, flow, self.config.dynamics)
-        self.sensors = DifferentialPressureSensors(vehicle.sensor, vehicle.n_modules, self.config.seed)
+        self.config = cfg = config or SimConfig()
+        if cfg.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {cfg.substeps}")
+        self.batch = None if np.ndim(cfg.seed) == 0 else len(cfg.seed)  # None: one vehicle
+        lead = () if self.batch is None else (self.batch,)
+        if isinstance(flow, (list, tuple)):
+            if len(flow) != (self.batch or 1):
+                raise ValueError(f"flows: expected {self.batch or 1} (one per vehicle), got {len(flow)}")
+            flow = stack_flows(list(flow))
+        self.dynamics = VehicleDynamics(vehicle, flow, cfg.dynamics)
+        specs = vehicle.sensor if cfg.sensors is None else cfg.sensors
+        self.sensors = DifferentialPressureSensors(specs, vehicle.n_modules, cfg.seed, cfg.dead)
         self.B = vehicle.thruster_matrix()
         self.lower, self.upper = vehicle.thruster_limits()
-        self.period_ns = period_ns(self.config.control_period)
-        state0 = np.asarray(self.config.initial_state, dtype=float)
-        if state0.shape != (6,) or not np.all(np.isfinite(state0)):
+        self.period_ns = period_ns(cfg.control_period)
+        state0 = np.asarray(cfg.initial_state, dtype=float)
+        if state0.shape != lead + (6,) or not np.all(np.isfinite(state0)):
             raise ValueError(
-                f"initial_state must be 6 finite numbers [x, y, psi, u, v, r], got {self.config.initial_state}"
+                f"initial_state must be {lead + (6,)} finite numbers [x, y, psi, u, v, r], got {cfg.initial_state}"
             )
         self.state = state0.copy()
         self.t_ns = 0
-        self.thrust = np.zeros(self.B.shape[1])
+        self.thrust = np.zeros(lead + (self.B.shape[1],))
         self._forces: tuple[int, tuple[np.ndarray, np.ndarray]] | None = None
         # Lateral-line geometry: ports and reference as stations + azimuths.
         self._port_xi = np.append(vehicle.module_x, vehicle.reference_x)
+        # The ports sit at a few axial stations (5 here): the flow is evaluated there once each.
+        self._stations, self._port_station = np.unique(self._port_xi, return_inverse=True)
         self._port_alpha = np.append(vehicle.module_azimuth, vehicle.reference_azimuth)
         # Hydrostatic: p = p_atm + rho g (depth - z), z the port height above base_link's origin in
         # the water frame; for a level vehicle, its z in base_link.
@@ -125,7 +141,7 @@ class Simulator:
 
     def tau_c(self) -> np.ndarray:
         """Body wrench [X, Y, N] of the thrust held now (the sim enforces the thruster limits)."""
-        return self.B @ np.clip(self.thrust, self.lower, self.upper)
+        return np.clip(self.thrust, self.lower, self.upper) @ self.B.T
 
     def static_pressure(self, roll: float, pitch: float) -> np.ndarray:
         """p_atm + rho g depth at the 18 ports and (last) the reference port for this attitude [Pa]."""
@@ -141,7 +157,7 @@ class Simulator:
     ) -> np.ndarray:
         """Absolute pressure at the 18 ports and (last) the reference port [Pa] (eq. 17 + hydrostatic),
         from section_flow's (V, dWy) at the port stations, the vehicle's acceleration and attitude."""
-        dVdt = dWy - nu_dot[1] - nu_dot[2] * self._port_xi
+        dVdt = dWy - nu_dot[..., 1, None] - nu_dot[..., 2, None] * self._port_xi
         veh = self.vehicle
         a1, a2 = pressure_modes(
             V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
@@ -151,20 +167,22 @@ class Simulator:
 
     def sample(self) -> Sample:
         t = self.t
-        forces, (V, dWy) = self.dynamics.state_forces(t, self.state, self._port_xi)
+        forces, (V_s, dWy_s) = self.dynamics.state_forces(t, self.state, self._stations)
+        V, dWy = V_s[..., self._port_station], dWy_s[..., self._port_station]
         self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
         d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
         att, rate = self.config.attitude(t) if not self.config.attitude.level else ((0.0, 0.0), (0.0, 0.0))
         p = self.port_pressures(V, dWy, d.nu_dot, att)
-        diff = p[:-1] - p[-1]
-        X, Y, N = d.tau_hyd
-        wrench = np.array([X, Y, 0.0, 0.0, 0.0, N])
+        diff = p[..., :-1] - p[..., -1:]
+        X, Y, N = (d.tau_hyd[..., k] for k in range(3))
+        z = np.zeros_like(X)
+        wrench = stack_last(X, Y, z, z, z, N)
         return Sample(self.t_ns, self.state.copy(), d.nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
 
     def set_thrust(self, thrust: np.ndarray) -> None:
         u = np.asarray(thrust, dtype=float)
         if u.shape != self.thrust.shape or not np.all(np.isfinite(u)):
-            raise ValueError(f"thrust must be {self.thrust.size} finite values in N, got {thrust!r}")
+            raise ValueError(f"thrust must be {self.thrust.shape} finite values in N, got {thrust!r}")
         self.thrust = u.copy()
 
     def step(self) -> None:
