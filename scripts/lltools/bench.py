@@ -43,6 +43,44 @@ def bench_offline(duration: float) -> dict:
     return res
 
 
+def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
+    """The batched loop (scripts/study's): runs per second and simulated seconds per wall second
+    per batch size, rise_ll on the study's draws, one process (one core)."""
+    from .experiment import run_batch
+    from .montecarlo import draw, scenario
+
+    for n in sizes:
+        scs = [scenario(draw(2026, i), Scenario(duration=duration)) for i in range(n)]
+        t0 = time.perf_counter()
+        run_batch("rise_ll", scs)
+        wall = time.perf_counter() - t0
+        print(
+            f"batched loop  rise_ll batch {n:5d}, {duration:.0f} s each: {wall:7.2f} s wall, "
+            f"{n / wall:7.1f} runs per s, {n * duration / wall:8.0f} simulated s per wall s",
+            flush=True,
+        )
+
+
+def bench_study(draws: int, workers: int, tmp: Path) -> None:
+    """scripts/study --draws N (all registered controllers, the letter's 60 s) on a local Dask
+    cluster of `workers` processes, timed end to end (cluster start and figures included)."""
+    import subprocess
+
+    from ll_control.core.controllers import CONTROLLERS
+
+    cmd = [sys.executable, "-m", "lltools.montecarlo", "--draws", str(draws), "--out", str(tmp / "study")]
+    cmd += ["--workers", str(workers), "--no-progress"]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
+    wall = time.perf_counter() - t0
+    runs = draws * len(CONTROLLERS)
+    print(
+        f"study         --draws {draws} --workers {workers}, {len(CONTROLLERS)} controllers ({runs} runs of 60 s): "
+        f"{wall:6.1f} s wall, {runs / wall:6.1f} runs per s, {runs * 60.0 / wall:7.0f} simulated s per wall s",
+        flush=True,
+    )
+
+
 def bench_cores() -> None:
     from ll_control.core.allocation import ThrusterAllocator
     from ll_fusion.core.fusion import LateralLineFusion
@@ -352,8 +390,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
     ap.add_argument(
-        "--only", choices=["offline", "cores", "graph", "latency", "driver", "vehicle"], help="run one group only"
+        "--only",
+        choices=["offline", "cores", "batch", "study", "graph", "latency", "driver", "vehicle"],
+        help="run one group only",
     )
+    ap.add_argument("--batch-seconds", type=float, default=10.0, help="simulated seconds per run of the batch figures")
+    ap.add_argument("--study-draws", type=int, default=1000, help="draws of the timed scripts/study run")
+    ap.add_argument("--study-workers", type=int, default=2, help="local Dask workers of the timed scripts/study run")
     ap.add_argument(
         "--vehicle-seconds", type=float, default=600.0, help="length of the real-time vehicle loop (10 minutes)"
     )
@@ -363,7 +406,11 @@ def main(argv: list[str] | None = None) -> int:
         bench_cores()
     if args.only in (None, "offline"):
         bench_offline(args.duration)
+    if args.only in (None, "batch"):
+        bench_batch(args.batch_seconds)
     with tempfile.TemporaryDirectory(prefix="ll_bench_") as tmp:
+        if args.only in (None, "study"):
+            bench_study(args.study_draws, args.study_workers, Path(tmp))
         if args.only in (None, "graph"):
             bench_graph(args.duration, Path(tmp))
         if args.only in (None, "latency"):

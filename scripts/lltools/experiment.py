@@ -236,12 +236,19 @@ def run_offline(
     return {k: np.asarray(v) for k, v in rec.items()}
 
 
-def run_batch(controller: str, scenarios: list[Scenario], progress: Callable[[int, int], None] | None = None) -> dict:
+def run_batch(
+    controller: str,
+    scenarios: list[Scenario],
+    progress: Callable[[int, int], None] | None = None,
+    keep: tuple[int, ...] = (),
+) -> dict:
     """Run one controller on a batch of scenarios together; returns per run (arrays of len(scenarios))
     the figures of position_metrics (mean, RMS and max of the planar error norm) and, for the
     lateral line, the RMS of the sway-force error. A run whose valid modules cannot observe the sway
-    mode gets no lateral-line wrench (zero, `ll_available` False), as a vehicle that lost it."""
+    mode gets no lateral-line wrench (zero, `ll_available` False), as a vehicle that lost it.
+    keep: runs whose pose series ("eta", one row per period) is returned too, as {index: array}."""
     N = len(scenarios)
+    kept: dict[int, list] = {i: [] for i in keep}
     s1, s2, mx, ll2 = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
     available = np.array([lateral_line_available(o) for o in scenarios])
     count = 0
@@ -253,6 +260,8 @@ def run_batch(controller: str, scenarios: list[Scenario], progress: Callable[[in
         s2 += norm * norm
         np.maximum(mx, norm, out=mx)
         ll2 += (smp.true_wrench[:, 1] - ll[:, 1]) ** 2
+        for i, rows in kept.items():
+            rows.append(smp.state[i, :3].copy())
         count += 1
         if progress is not None:
             progress(st.k, st.n)
@@ -262,6 +271,7 @@ def run_batch(controller: str, scenarios: list[Scenario], progress: Callable[[in
         "max_error_m": mx,
         "ll_rms_error_N": np.where(available, np.sqrt(ll2 / count), np.nan),
         "ll_available": available,
+        **({"eta": {i: np.array(rows) for i, rows in kept.items()}} if keep else {}),
     }
 
 

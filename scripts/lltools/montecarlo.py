@@ -7,6 +7,10 @@ bias and noise. Draw i depends on (seed, i) only, so the first K draws of any st
 Every registered controller flies the same draws. The work is cut into units of at most `batch`
 runs that share a batch key (same controller, same control period); a unit is computed the same
 way wherever it runs, so a Dask cluster gives the in-process numbers bit for bit.
+
+The hull integrals use SECTIONS Gauss points (the letter-table runs 20): on the letter's run every
+controller's RMS error moves by at most 0.03 % between 8 and 20 points (README, "Monte Carlo"),
+against a spread between draws of a factor of three, and a step costs 40 % less.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from ll_control.core.controllers import CONTROLLERS
 from ll_control.core.trajectory import SineSway
 
 SCHEMA = "ll-study/1"
+SECTIONS = 8
 METRICS = ("rms_error_m", "mean_error_m", "max_error_m", "ll_rms_error_N")
 ORDER = ("rise_ll", "rise_baseline", "pd_ll")  # the letter's order, best first (Sec. IV-C)
 
@@ -106,9 +111,10 @@ class Unit:
     controller: str
     jobs: list[tuple[str, float | None, dict]]  # (sweep name or "draws", value, draw)
     duration: float
+    sections: int = SECTIONS
 
     def scenarios(self) -> list[Scenario]:
-        base = Scenario(duration=self.duration)
+        base = Scenario(duration=self.duration, n_sections=self.sections)
         return [scenario(d, base, **({} if s == "draws" else {s: v})) for s, v, d in self.jobs]
 
 
@@ -118,14 +124,16 @@ def run_unit(unit: Unit) -> dict[str, list]:
     return {k: np.asarray(v).tolist() for k, v in res.items()}
 
 
-def plan(draws: list[dict], sweep_draws: int, sweeps: list[str], batch: int, duration: float) -> list[Unit]:
+def plan(
+    draws: list[dict], sweep_draws: int, sweeps: list[str], batch: int, duration: float, sections: int = SECTIONS
+) -> list[Unit]:
     """The units of a study, in a fixed order (the order they are reported in, wherever they run)."""
     jobs: list[tuple[str, float | None, dict]] = [("draws", None, d) for d in draws]
     for s in sweeps:
         for v in SWEEPS[s][1]:
             jobs += [(s, v, d) for d in draws[:sweep_draws]]
     units = []
-    base = Scenario(duration=duration)
+    base = Scenario(duration=duration, n_sections=sections)
     for c in CONTROLLERS:
         groups: dict[tuple, list] = {}
         for j in jobs:
@@ -133,7 +141,7 @@ def plan(draws: list[dict], sweep_draws: int, sweeps: list[str], batch: int, dur
             groups.setdefault(batch_key(sc), []).append(j)
         for group in groups.values():
             for k in range(0, len(group), batch):
-                units.append(Unit(c, group[k : k + batch], duration))
+                units.append(Unit(c, group[k : k + batch], duration, sections))
     return units
 
 
@@ -268,8 +276,9 @@ def run_study(
     seed: int = 2026,
     sweeps: list[str] | None = None,
     sweep_draws: int = 100,
-    batch: int = 500,
+    batch: int = 1000,
     duration: float = 60.0,
+    sections: int = SECTIONS,
     client=None,
     progress: bool = True,
     figures: bool = True,
@@ -279,10 +288,10 @@ def run_study(
     for s in sweeps:
         if s not in SWEEPS:
             raise ValueError(f"unknown sweep '{s}' (expected one of {', '.join(SWEEPS)})")
-    if n_draws < 1 or batch < 1 or sweep_draws < 0 or not duration > 0:
-        raise ValueError("draws and batch must be >= 1, sweep draws >= 0, duration > 0")
+    if n_draws < 1 or batch < 1 or sweep_draws < 0 or not duration > 0 or sections < 2:
+        raise ValueError("draws and batch must be >= 1, sweep draws >= 0, duration > 0, sections >= 2")
     draws = [draw(seed, i) for i in range(n_draws)]
-    units = plan(draws, min(sweep_draws, n_draws), sweeps, batch, duration)
+    units = plan(draws, min(sweep_draws, n_draws), sweeps, batch, duration, sections)
     total = sum(len(u.jobs) for u in units)
     log(
         f"study: {n_draws} draws x {len(CONTROLLERS)} controllers"
@@ -302,6 +311,7 @@ def run_study(
         "seed": seed,
         "draws": n_draws,
         "duration_s": duration,
+        "hull_sections": sections,
         "batch": batch,
         "ranges": {k: {"low": lo, "high": hi, "what": what} for k, (lo, hi, what) in RANGES.items()}
         | {"sensor_seed": {"low": SEED_RANGE[0], "high": SEED_RANGE[1], "what": "sensors' bias and noise seed"}},
@@ -406,8 +416,11 @@ def main(argv: list[str] | None = None) -> int:
         help=f"comma-separated sweeps, or 'all' ({', '.join(SWEEPS)}); none by default",
     )
     ap.add_argument("--sweep-draws", type=int, default=100, help="draws per sweep point (the first K draws)")
-    ap.add_argument("--batch", type=int, default=500, help="runs per batch (a Dask task)")
+    ap.add_argument("--batch", type=int, default=1000, help="runs per batch (a Dask task; default 1000)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run (the letter's 60)")
+    ap.add_argument(
+        "--sections", type=int, default=SECTIONS, help=f"Gauss points of the hull integrals (default {SECTIONS})"
+    )
     where = ap.add_mutually_exclusive_group()
     where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786) to send the batches to")
     where.add_argument("--workers", type=int, help="start a local Dask cluster of K worker processes")
@@ -437,6 +450,7 @@ def main(argv: list[str] | None = None) -> int:
             sweep_draws=a.sweep_draws,
             batch=a.batch,
             duration=a.duration,
+            sections=a.sections,
             client=client,
             progress=not a.no_progress,
             figures=not a.no_figures,

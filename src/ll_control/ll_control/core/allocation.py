@@ -89,7 +89,8 @@ class ThrusterAllocator:
         """Minimiser over the free variables with the others fixed at their bounds, per row of at:
         u = G g + c, with G and c computed once per active set (at most 3^n of them, a handful in practice)."""
         codes = (at.astype(np.int64) + 1) @ self._pow3
-        for code in np.unique(codes[~self._known[codes]]):
+        new = ~self._known[codes]
+        for code in np.unique(codes[new]) if new.any() else ():
             row = at[np.flatnonzero(codes == code)[0]]
             n = row.size
             fixed_u = np.where(row < 0, self.lower, np.where(row > 0, self.upper, 0.0))
@@ -102,7 +103,7 @@ class ThrusterAllocator:
                 G[np.ix_(free, free)] = -inv
                 c[free] = -inv @ (H[np.ix_(free, ~free)] @ fixed_u[~free])
             self._G[code], self._c[code], self._known[code] = G, c, True
-        return np.einsum("nij,nj->ni", self._G[codes], g) + self._c[codes]
+        return (self._G[codes] @ g[:, :, None])[:, :, 0] + self._c[codes]
 
     def _violation(self, at: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
         grad = u @ self.H + g  # H is symmetric

@@ -40,13 +40,13 @@ from .trajectory import Reference
 
 
 def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x over the last axes (batched)."""
-    return np.einsum("...ij,...j->...i", A, x)
+    """A x over the last axes (batched; matmul, several times cheaper than einsum at one vehicle)."""
+    return (A @ x[..., None])[..., 0]
 
 
 def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A^T x over the last axes (batched)."""
-    return np.einsum("...ji,...j->...i", A, x)
+    return (x[..., None, :] @ A)[..., 0, :]
 
 
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:

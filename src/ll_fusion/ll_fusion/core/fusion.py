@@ -47,6 +47,7 @@ from ll_sensors.core.sensor_model import check_readings
 AXIAL_FITS = {"linear": 1, "quadratic": 2, "cubic": 3, "quartic": 4}
 _STATION_TOL = 1e-6  # m: ports closer than this axially share a station
 _UNOBSERVED = math.inf
+_DIAG = np.arange(6)
 DEFAULT_TILT_STD = math.radians(10.0)  # rad: attitude assumed when none is known (the letter's vehicle rolls +-10 deg)
 
 
@@ -250,6 +251,8 @@ class LateralLineFusion:
                 "has_D": np.zeros(N, bool),
                 "degree": np.zeros(N, int),
                 "unobserved": np.ones((N, 6), bool),
+                "seen": np.zeros((N, 6, 6), bool),  # covariance entries between observed components
+                "unseen_diag": np.zeros((N, 6, 6)),  # inf on the diagonal of unobserved ones, else 0
             }
         changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
         for i in changed:
@@ -262,7 +265,10 @@ class LateralLineFusion:
             st["W"][i], st["degree"][i] = W, degree
             st["D"][i] = 0.0 if D is None else D
             st["has_D"][i] = D is not None
-            st["unobserved"][i] = [k in unobserved for k in range(6)]
+            un = np.array([k in unobserved for k in range(6)])
+            st["unobserved"][i] = un
+            st["seen"][i] = ~un[:, None] & ~un[None, :]
+            st["unseen_diag"][i] = np.diag(np.where(un, _UNOBSERVED, 0.0))
             st["mask"][i], st["var"][i] = mask[i], var[i]
         return st
 
@@ -324,8 +330,8 @@ class LateralLineFusion:
             if not np.all(np.isfinite(att)):
                 raise ValueError(f"attitude: roll and pitch must be finite, got {attitude}")
             head = self.hydrostatic_head(att[:, 0], att[:, 1])
-        x = p - head
-        wrench = np.einsum("nij,nj->ni", W, x)
+        x = (p - head)[:, :, None]
+        wrench = (W @ x)[:, :, 0]
         used, degree = mask.sum(1), st["degree"].copy()
         if not covariance:
             if single:
@@ -335,18 +341,15 @@ class LateralLineFusion:
         model_var = None
         if self.model_error and st["has_D"].any():
             D = st["D"]
-            d = np.einsum("nij,nj->ni", D, x)
-            model_var = np.maximum(d * d - np.einsum("nij,nj,nij->ni", D, var, D), 0.0)
-            cov = cov + model_var[:, :, None] * np.eye(6)
+            d = (D @ x)[:, :, 0]
+            model_var = np.maximum(d * d - ((D * D) @ var[:, :, None])[:, :, 0], 0.0)
+            cov[:, _DIAG, _DIAG] += model_var
         if attitude is None and hydrostatic is None:
-            e = np.einsum("kj,nij->nki", self._head_errors, W)  # wrench error of the level head at +-tilt_std per axis
+            e = self._head_errors @ W.transpose(0, 2, 1)  # (N, 4, 6): wrench error of the level head at +-tilt_std
             cov = cov + 0.5 * (e.transpose(0, 2, 1) @ e)
         # surge force and roll moment (never sensed by a cylinder's pressure), and heave and pitch
         # when too few ring modules are valid: infinite variance, not a confident zero
-        unobs = st["unobserved"]
-        seen = ~unobs
-        cov = np.where(seen[:, :, None] & seen[:, None, :], cov, 0.0)
-        cov = np.where(unobs[:, :, None] & np.eye(6, dtype=bool), _UNOBSERVED, cov)
+        cov = np.where(st["seen"], cov, st["unseen_diag"])
         if single:
             mv = model_var[0] if model_var is not None and st["has_D"][0] else None
             return FusionResult(wrench[0], cov[0], int(used[0]), int(degree[0]), mv)

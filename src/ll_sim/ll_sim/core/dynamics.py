@@ -10,8 +10,8 @@ mass matrix becomes M = M_RB + M_A with M_A = diag(X_udot, Y_vdot, Y_vdot L^2 / 
 added-mass Coriolis terms of the letter's C(nu) (with relative velocities), which no pressure
 term of eq. 17 represents.
 
-A state is (6,) for one vehicle or (N, 6) for a batch (scripts/study): every function works on the
-last axis and broadcasts over the leading ones, so one vehicle and a batch share each line.
+A state is (6,) for one vehicle or (N, 6) for a batch (scripts/study); one vehicle and a batch share
+each line. Values at stations along the hull are (P,) for one vehicle, (P, N) for a batch.
 """
 
 from __future__ import annotations
@@ -54,17 +54,19 @@ def _same(a):
     return a
 
 
-def _column_to_row(a):
-    return a[..., 0]
+def _column(a):
+    return a[:, None]
 
 
 def _unpack(state: np.ndarray):
-    """(x, y, psi, u, v, r), the module for their trigonometry, and a function that turns a column
-    into one value per vehicle. One vehicle: Python floats and math (numpy's per-call overhead
-    would be most of the cost); a batch: (N, 1) columns, which broadcast against the stations, and np."""
+    """(x, y, psi, u, v, r), the module for their trigonometry, and what makes station values
+    broadcast against them. One vehicle: Python floats and math (numpy's per-call overhead would be
+    most of the cost), stations (P,). A batch: (N,) rows and np, stations as (P, 1) columns, so that
+    values at points are (P, N), the vehicles along the contiguous axis (numpy's inner loops then run
+    over N, not over a handful of stations)."""
     if state.ndim == 1:
         return state.tolist(), math, _same
-    return state.T[..., None], np, _column_to_row
+    return state.T, np, _column
 
 
 class VehicleDynamics:
@@ -91,13 +93,19 @@ class VehicleDynamics:
         self.M_A = M - np.diag([m, m, v.inertia_z])
         self.M_inv = np.linalg.inv(M)
 
+    @staticmethod
+    def at_stations(values: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Per-station values (P,) shaped to broadcast against values at points for this state."""
+        return _unpack(state)[2](values)
+
     def section_flow(self, t: float, state: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V, dWy) at stations xi: V = W_y - v - r xi, the water's sway velocity relative to the
         hull section, and dWy, the rate of change of the water's sway component as the section moves
         through the field (in the rotating base_link), so that dV/dt = dWy - v_dot - r_dot xi."""
-        (x, y, psi, u, v, r), trig, _ = _unpack(state)
+        (x, y, psi, u, v, r), trig, col = _unpack(state)
         c, s = trig.cos(psi), trig.sin(psi)
         xd, yd = c * u - s * v, s * u + c * v
+        xi = col(xi)
         xic, xis = xi * c, xi * s
         return _sway_flow(c, s, v, r, xi, *self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t))
 
@@ -106,32 +114,29 @@ class VehicleDynamics:
         acceleration-free part of the hydrodynamic wrench [X, Y, N] (the hull integrals), each
         state.shape[:-1] + (3,). With extra_xi, also section_flow's (V, dWy) at those stations, from
         the same flow call."""
-        (x, y, psi, u, v, r), trig, row = _unpack(state)
+        (x, y, psi, u, v, r), trig, col = _unpack(state)
         veh = self.vehicle
         m = veh.mass
         if not self.options.hydrodynamics:
-            u, v, r = row(u), row(v), row(r)
             rhs = stack_last(m * v * r, -m * u * r, 0.0 * u)
             forces = rhs, np.zeros_like(rhs)
             if extra_xi is None:
                 return forces
-            zero = np.zeros(state.shape[:-1] + extra_xi.shape)
+            zero = np.zeros(extra_xi.shape + state.shape[:-1])
             return forces, (zero, zero)
         c, s = trig.cos(psi), trig.sin(psi)
         xd, yd = c * u - s * v, s * u + c * v
         n = self.xi.size
-        xi = self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi))
+        xi = col(self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi)))
         xic, xis = xi * c, xi * s
         uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
         V_all, dWy_all = _sway_flow(c, s, v, r, xi, uf_all, vf_all, du_all, dv_all)  # section_flow's
-        V = V_all[..., :n]
+        V = V_all[:n]
         drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
-        # All hull integrals at once: rows . [w, w*xi] (Gauss quadrature over -L/2..L/2).
-        ints = np.array([uf_all[..., :n], vf_all[..., :n], du_all[..., :n], dv_all[..., :n], drag]) @ self._wq
-        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = (
-            (ints[k, ..., 0], ints[k, ..., 1]) for k in range(5)
-        )
-        c, s, u, v, r = row(c), row(s), row(u), row(v), row(r)
+        # All hull integrals at once: [w, w*xi] . rows (Gauss quadrature over -L/2..L/2).
+        rows = np.array([uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], drag])  # (5, n) or (5, n, N)
+        ints = (self._wq.T @ rows.reshape(5, n, -1)).reshape((5, 2) + rows.shape[2:])  # matmul: BLAS
+        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = ints
         Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
         Wy_int = c * Iv - s * Iu
         # Per length: rhoR C_D V|V| (eq. 14 with (1/2) rho D) + mu dWy/dt (added mass of the water's motion, eq. 17).
@@ -155,7 +160,7 @@ class VehicleDynamics:
         forces = rhs, stack_last(X_s, Y_s, N_s)
         if extra_xi is None:
             return forces
-        return forces, (V_all[..., n:], dWy_all[..., n:])
+        return forces, (V_all[n:], dWy_all[n:])
 
     def derivative(
         self, t: float, state: np.ndarray, tau_c: np.ndarray, forces: tuple[np.ndarray, np.ndarray] | None = None
@@ -163,8 +168,7 @@ class VehicleDynamics:
         """State derivative; `forces` may pass state_forces(t, state) when already computed."""
         rhs, hyd = forces if forces is not None else self.state_forces(t, state)
         nu_dot = (rhs + tau_c) @ self.M_inv.T
-        (_, _, psi, u, v, r), trig, row = _unpack(state)
-        psi, u, v, r = row(psi), row(u), row(v), row(r)
+        (_, _, psi, u, v, r), trig, _ = _unpack(state)
         c, s = trig.cos(psi), trig.sin(psi)
         state_dot = np.concatenate([stack_last(c * u - s * v, s * u + c * v, r), nu_dot], -1)
         return Derivative(state_dot, nu_dot, hyd - nu_dot @ self.M_A.T)

@@ -6,8 +6,8 @@ seen by a moving section (eq. 17).
 A flow is one frozen dataclass plus one FLOWS entry: its fields (with `flow_field` metadata: a
 description and a range) are its parameters, and the sim node declares `<flow>.<field>` from them.
 
-A batch of vehicles (scripts/study) evaluates points of shape (N, P). Vehicles whose flows differ
-only in their parameters share one flow whose fields are (N, 1) columns (stack_flows): the same
+A batch of N vehicles (scripts/study) evaluates points of shape (P, N). Vehicles whose flows differ
+only in their parameters share one flow whose fields are (N,) arrays (stack_flows): the same
 arithmetic, broadcast, for a class marked `batchable`."""
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
+
+from ll_description.core.batch import sin_cos
 
 
 class FlowSample(NamedTuple):
@@ -104,7 +106,7 @@ class DoubleGyre:
         f_x = 2.0 * a * x + b
         g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
         pf, py = pi * ((a * x + b) * x), pi * y
-        sf, cf, sy, cy = np.sin(pf), np.cos(pf), np.sin(py), np.cos(py)
+        (sf, cf), (sy, cy) = sin_cos(pf), sin_cos(py)
         piA = pi * self.A
         cfcy = cf * cy
         sfsy = sf * sy
@@ -285,7 +287,7 @@ FLOWS: dict[str, type] = {
 
 def stack_flows(flows: list) -> Flow:
     """One flow for a batch of vehicles: the flow itself when all are equal, else (a batchable
-    class) the same class with each parameter an (N, 1) column, row i vehicle i's."""
+    class) the same class with each parameter an (N,) array, entry i vehicle i's (points (P, N))."""
     first = flows[0]
     if all(f == first for f in flows):
         return first
@@ -296,7 +298,7 @@ def stack_flows(flows: list) -> Flow:
         )
     out = object.__new__(cls)
     for f in fields(cls):
-        object.__setattr__(out, f.name, np.array([getattr(g, f.name) for g in flows], dtype=float)[:, None])
+        object.__setattr__(out, f.name, np.array([getattr(g, f.name) for g in flows], dtype=float))
     return out
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -157,23 +158,24 @@ class Simulator:
     ) -> np.ndarray:
         """Absolute pressure at the 18 ports and (last) the reference port [Pa] (eq. 17 + hydrostatic),
         from section_flow's (V, dWy) at the port stations, the vehicle's acceleration and attitude."""
-        dVdt = dWy - nu_dot[..., 1, None] - nu_dot[..., 2, None] * self._port_xi
+        col = partial(self.dynamics.at_stations, state=nu_dot)
+        dVdt = dWy - nu_dot[..., 1] - nu_dot[..., 2] * col(self._port_xi)
         veh = self.vehicle
         a1, a2 = pressure_modes(
             V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
         )
         static = self._p_static if attitude == (0.0, 0.0) else self.static_pressure(*attitude)
-        return static + dynamic_pressure(self._port_alpha, a1, a2)
+        return col(static) + dynamic_pressure(col(self._port_alpha), a1, a2)
 
     def sample(self) -> Sample:
         t = self.t
         forces, (V_s, dWy_s) = self.dynamics.state_forces(t, self.state, self._stations)
-        V, dWy = V_s[..., self._port_station], dWy_s[..., self._port_station]
+        V, dWy = V_s[self._port_station], dWy_s[self._port_station]
         self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
         d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
         att, rate = self.config.attitude(t) if not self.config.attitude.level else ((0.0, 0.0), (0.0, 0.0))
         p = self.port_pressures(V, dWy, d.nu_dot, att)
-        diff = p[..., :-1] - p[..., -1:]
+        diff = (p[:-1] - p[-1]).T  # (18,) or, a batch, (N, 18)
         X, Y, N = (d.tau_hyd[..., k] for k in range(3))
         z = np.zeros_like(X)
         wrench = stack_last(X, Y, z, z, z, N)
