@@ -25,11 +25,6 @@ def white_cd_v_abs_v(V: np.ndarray, diameter: float, nu_water: float) -> np.ndar
     return V * (a + k * np.cbrt(a))
 
 
-def white_cd_v2(V: np.ndarray, diameter: float, nu_water: float) -> np.ndarray:
-    """C_D(Re) * V^2 (the unsigned magnitude of white_cd_v_abs_v)."""
-    return np.abs(white_cd_v_abs_v(V, diameter, nu_water))
-
-
 def crossflow_drag_per_length(vehicle: Vehicle) -> float:
     """k (1/2) rho D [kg/m^2]: times C_D V|V| the cross-flow drag per unit hull length (eq. 13/16;
     k = crossflow_drag_factor, 0.5 for eq. 14 as printed)."""

@@ -16,7 +16,7 @@ from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import SensorSpec
 
 STATUS_OK = 0
-STATUS_SATURATED = 1  # reading clipped at +-full_scale
+STATUS_SATURATED = 1  # reading clipped at +-full_scale (measure relies on OK = 0, SATURATED = 1)
 STATUS_INVALID = 2  # no valid reading (NaN/inf input, dead module)
 
 
@@ -65,6 +65,7 @@ class DifferentialPressureSensors:
         self.n, self.batch, self.block = n, N, int(block)
         col = lambda name: np.array([getattr(sp, name) for sp in specs], dtype=float)[:, None]  # noqa: E731
         self._noise_std, self._q, self._fs = col("noise_std"), col("resolution"), col("full_scale")
+        self._quantized = bool(np.all(self._q > 0))  # else per vehicle: those with a step of 0 are not
         # Two independent streams per vehicle: the biases do not change when the noise sequence length does.
         self._noise_rng = []
         bias = np.zeros((N, n))
@@ -76,8 +77,10 @@ class DifferentialPressureSensors:
         self._bias = bias
         self._variance = np.repeat(np.array([sensor_variance(sp) for sp in specs], dtype=float)[:, None], n, 1)
         self._dead = np.zeros((N, n), bool) if dead is None else np.broadcast_to(np.asarray(dead, bool), (N, n)).copy()
-        self._noise = np.empty((N, 0, n))
-        self._next = 0
+        self._any_dead = bool(self._dead.any())
+        self._variance.flags.writeable = False
+        self._noise = np.empty((N, self.block, n))  # refilled in place: no new memory per block
+        self._next = self.block
 
     @property
     def bias(self) -> np.ndarray:
@@ -85,8 +88,9 @@ class DifferentialPressureSensors:
 
     def _standard_noise(self) -> np.ndarray:
         """The next (N, n) standard normals, vehicle i's from its own stream."""
-        if self._next == self._noise.shape[1]:
-            self._noise = np.stack([rng.standard_normal((self.block, self.n)) for rng in self._noise_rng])
+        if self._next == self.block:
+            for rng, rows in zip(self._noise_rng, self._noise):
+                rng.standard_normal(out=rows)
             self._next = 0
         z = self._noise[:, self._next]
         self._next += 1
@@ -102,12 +106,15 @@ class DifferentialPressureSensors:
         x = true.reshape(self.batch, self.n) + self._bias
         x = x + self._noise_std * self._standard_noise()  # normal(0, noise_std), one stream per vehicle
         q = self._q
-        x = np.where(q > 0, np.round(x / np.where(q > 0, q, 1.0)) * q, x)
+        if self._quantized:
+            x = np.round(x / q) * q
+        else:
+            x = np.where(q > 0, np.round(x / np.where(q > 0, q, 1.0)) * q, x)
         fs = self._fs
-        status = np.where(np.abs(x) >= fs, STATUS_SATURATED, STATUS_OK).astype(np.uint8)
-        readings = np.clip(x, -fs, fs)
-        if self._dead.any():
-            readings = np.where(self._dead, np.nan, readings)
-            status = np.where(self._dead, STATUS_INVALID, status).astype(np.uint8)
-        m = Measurement(readings, self._variance.copy(), status)
+        status = (np.abs(x) >= fs).view(np.uint8)  # STATUS_SATURATED (1) or STATUS_OK (0)
+        readings = np.clip(x, -fs, fs, out=x)
+        if self._any_dead:
+            readings[self._dead] = np.nan
+            status[self._dead] = STATUS_INVALID
+        m = Measurement(readings, self._variance, status)  # read-only: the spec's, the same each sample
         return Measurement(m.readings[0], m.variance[0], m.status[0]) if self.single else m

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ll_description.core.physics import white_cd_v2, white_cd_v_abs_v
+from ll_description.core.physics import white_cd_v_abs_v
 
 
 def pressure_modes(
@@ -36,8 +36,9 @@ def pressure_modes(
     drag_factor k scales the drag terms (rho/pi) C_D (k = 1: eq. 16/17 as printed)."""
     R = 0.5 * diameter
     k = drag_factor * rho / math.pi
-    a1 = -(added_mass_per_length / (math.pi * R)) * dVdt - k * white_cd_v_abs_v(V, diameter, nu_water)
-    a2 = k * white_cd_v2(V, diameter, nu_water)
+    cd_v_abs_v = white_cd_v_abs_v(V, diameter, nu_water)
+    a1 = -(added_mass_per_length / (math.pi * R)) * dVdt - k * cd_v_abs_v
+    a2 = k * abs(cd_v_abs_v)  # C_D(Re) V^2, from the same product
     return a1, a2
 
 

@@ -157,24 +157,25 @@ class Simulator:
         self, V: np.ndarray, dWy: np.ndarray, nu_dot: np.ndarray, attitude: tuple[float, float] = (0.0, 0.0)
     ) -> np.ndarray:
         """Absolute pressure at the 18 ports and (last) the reference port [Pa] (eq. 17 + hydrostatic),
-        from section_flow's (V, dWy) at the port stations, the vehicle's acceleration and attitude."""
+        from section_flow's (V, dWy) at the ports' axial stations (self._stations), the vehicle's
+        acceleration and attitude. The modes a1, a2 belong to a station; each port takes its own's."""
         col = partial(self.dynamics.at_stations, state=nu_dot)
-        dVdt = dWy - nu_dot[..., 1] - nu_dot[..., 2] * col(self._port_xi)
+        dVdt = dWy - nu_dot[..., 1] - nu_dot[..., 2] * col(self._stations)
         veh = self.vehicle
         a1, a2 = pressure_modes(
             V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
         )
         static = self._p_static if attitude == (0.0, 0.0) else self.static_pressure(*attitude)
-        return col(static) + dynamic_pressure(col(self._port_alpha), a1, a2)
+        at_port = self._port_station
+        return col(static) + dynamic_pressure(col(self._port_alpha), a1[at_port], a2[at_port])
 
     def sample(self) -> Sample:
         t = self.t
         forces, (V_s, dWy_s) = self.dynamics.state_forces(t, self.state, self._stations)
-        V, dWy = V_s[self._port_station], dWy_s[self._port_station]
         self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
         d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
         att, rate = self.config.attitude(t) if not self.config.attitude.level else ((0.0, 0.0), (0.0, 0.0))
-        p = self.port_pressures(V, dWy, d.nu_dot, att)
+        p = self.port_pressures(V_s, dWy_s, d.nu_dot, att)
         diff = (p[:-1] - p[-1]).T  # (18,) or, a batch, (N, 18)
         X, Y, N = (d.tau_hyd[..., k] for k in range(3))
         z = np.zeros_like(X)
