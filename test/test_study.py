@@ -34,7 +34,7 @@ def test_study_json_holds_the_percentiles_of_its_own_draws(small):
     assert json.loads((out / "study.json").read_text()) == d
     assert d["complete"] and d["runs_finished"] == d["runs_planned"] == 4 * (6 + 2 * (6 + 7))
     assert set(d["controllers"]) == set(CONTROLLERS)
-    for c, v in d["controllers"].items():
+    for v in d["controllers"].values():
         for metric in ("rms_error_m", "mean_error_m"):
             x = np.array(v["per_draw"][metric])
             assert x.shape == (6,) and np.all(x > 0)
