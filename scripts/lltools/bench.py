@@ -45,20 +45,24 @@ def bench_offline(duration: float) -> dict:
 
 def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
     """The batched loop (scripts/study's): runs per second and simulated seconds per wall second
-    per batch size, rise_ll on the study's draws, one process (one core)."""
+    per batch size, rise_ll on the study's draws, one process (one core), set-up included; at the
+    study's hull sections and, for the largest batch, at the letter table's 20."""
     from .experiment import run_batch
-    from .montecarlo import draw, scenario
+    from .malloc import keep_freed_memory
+    from .montecarlo import SECTIONS, draw, scenario
 
-    for n in sizes:
-        scs = [scenario(draw(2026, i), Scenario(duration=duration)) for i in range(n)]
-        t0 = time.perf_counter()
-        run_batch("rise_ll", scs)
-        wall = time.perf_counter() - t0
-        print(
-            f"batched loop  rise_ll batch {n:5d}, {duration:.0f} s each: {wall:7.2f} s wall, "
-            f"{n / wall:7.1f} runs per s, {n * duration / wall:8.0f} simulated s per wall s",
-            flush=True,
-        )
+    keep_freed_memory()
+    for sections, ns in ((SECTIONS, sizes), (20, sizes[-1:])):
+        for n in ns:
+            scs = [scenario(draw(2026, i), Scenario(duration=duration, n_sections=sections)) for i in range(n)]
+            t0 = time.perf_counter()
+            run_batch("rise_ll", scs)
+            wall = time.perf_counter() - t0
+            print(
+                f"batched loop  rise_ll batch {n:5d}, {duration:.0f} s each, {sections:2d} hull sections: "
+                f"{wall:7.2f} s wall, {n / wall:7.1f} runs per s, {n * duration / wall:8.0f} simulated s per wall s",
+                flush=True,
+            )
 
 
 def bench_study(draws: int, workers: int, tmp: Path) -> None:

@@ -249,7 +249,7 @@ def run_batch(
     keep: runs whose pose series ("eta", one row per period) is returned too, as {index: array}."""
     N = len(scenarios)
     kept: dict[int, list] = {i: [] for i in keep}
-    s1, s2, mx, ll2 = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
+    s1, s2, mx, ll2, sat = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
     available = np.array([lateral_line_available(o) for o in scenarios])
     count = 0
     for st in _loop(controller, scenarios, single=False, study=True):
@@ -260,6 +260,7 @@ def run_batch(
         s2 += norm * norm
         np.maximum(mx, norm, out=mx)
         ll2 += (smp.true_wrench[:, 1] - ll[:, 1]) ** 2
+        sat += st.a.saturated
         for i, rows in kept.items():
             rows.append(smp.state[i, :3].copy())
         count += 1
@@ -270,6 +271,7 @@ def run_batch(
         "rms_error_m": np.sqrt(s2 / count),
         "max_error_m": mx,
         "ll_rms_error_N": np.where(available, np.sqrt(ll2 / count), np.nan),
+        "saturated_fraction": sat / count,  # of the periods in which the thrusters could not meet the request
         "ll_available": available,
         **({"eta": {i: np.array(rows) for i, rows in kept.items()}} if keep else {}),
     }

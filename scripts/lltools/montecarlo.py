@@ -33,7 +33,7 @@ from ll_control.core.trajectory import SineSway
 
 SCHEMA = "ll-study/1"
 SECTIONS = 8
-METRICS = ("rms_error_m", "mean_error_m", "max_error_m", "ll_rms_error_N")
+METRICS = ("rms_error_m", "mean_error_m", "max_error_m", "ll_rms_error_N", "saturated_fraction")
 ORDER = ("rise_ll", "rise_baseline", "pd_ll")  # the letter's order, best first (Sec. IV-C)
 
 # Uniform ranges of each draw: (low, high) and what it is. The letter gives one run: A, epsilon and
@@ -249,6 +249,7 @@ def summarise(draws: list[dict], units: list[Unit], results: list[dict | None], 
             rows = {v: [per[k] for k in per if k[0] == c and k[1] == s and k[2] == v] for v in values}
             sw["controllers"][c] = {
                 "rms_error_m": [percentiles([r["rms_error_m"] for r in rows[v]]) for v in values],
+                "saturated_fraction": [percentiles([r["saturated_fraction"] for r in rows[v]]) for v in values],
                 "ll_available_fraction": [
                     float(np.mean([r["ll_available"] for r in rows[v]])) if rows[v] else None for v in values
                 ],

@@ -237,10 +237,35 @@ class LateralLineFusion:
         mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)  # int_{-1}^{1} s^(k+1) ds
         return half * (mom0 @ fit), half * half * (mom1 @ fit)
 
+    @staticmethod
+    def _entry(W, degree, unobserved, D, n: int) -> dict:
+        """One vehicle's row of the stack (see _stacked_weights)."""
+        un = np.array([k in unobserved for k in range(6)])
+        return {
+            "W": W,
+            "D": np.zeros((6, n)) if D is None else D,
+            "has_D": D is not None,
+            "degree": degree,
+            "unobserved": un,
+            "seen": ~un[:, None] & ~un[None, :],  # covariance entries between observed components
+            "unseen_diag": np.diag(np.where(un, _UNOBSERVED, 0.0)),  # inf on unobserved diagonals, else 0
+        }
+
+    def _row(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
+        try:
+            return self._entry(*self._weights_and_unobserved(mask, var), self.n)
+        except InsufficientModules:
+            if not unobservable_ok:
+                raise
+            return self._entry(np.zeros((6, self.n)), -1, frozenset(range(6)), None, self.n)
+
     def _stacked_weights(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
-        """Per vehicle (rows of mask, var: (N, n)): W, D, degree, unobserved flags; rebuilt only for
-        the rows whose valid set or variances differ from the last call's."""
+        """Per vehicle (rows of mask, var: (N, n)): W, D, degree, unobserved flags. One vehicle: from
+        the cache of W per valid set; a batch: kept from the last call and rebuilt only for the rows
+        whose valid set or variances changed."""
         N, n = mask.shape
+        if N == 1:
+            return {k: np.asarray(v)[None] for k, v in self._row(mask[0], var[0], unobservable_ok).items()}
         st = self._stack
         if st is None or st["mask"].shape != mask.shape:
             st = self._stack = {
@@ -251,24 +276,13 @@ class LateralLineFusion:
                 "has_D": np.zeros(N, bool),
                 "degree": np.zeros(N, int),
                 "unobserved": np.ones((N, 6), bool),
-                "seen": np.zeros((N, 6, 6), bool),  # covariance entries between observed components
-                "unseen_diag": np.zeros((N, 6, 6)),  # inf on the diagonal of unobserved ones, else 0
+                "seen": np.zeros((N, 6, 6), bool),
+                "unseen_diag": np.zeros((N, 6, 6)),
             }
         changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
         for i in changed:
-            try:
-                W, degree, unobserved, D = self._weights_and_unobserved(mask[i], var[i])
-            except InsufficientModules:
-                if not unobservable_ok:
-                    raise
-                W, degree, unobserved, D = np.zeros((6, n)), -1, frozenset(range(6)), None
-            st["W"][i], st["degree"][i] = W, degree
-            st["D"][i] = 0.0 if D is None else D
-            st["has_D"][i] = D is not None
-            un = np.array([k in unobserved for k in range(6)])
-            st["unobserved"][i] = un
-            st["seen"][i] = ~un[:, None] & ~un[None, :]
-            st["unseen_diag"][i] = np.diag(np.where(un, _UNOBSERVED, 0.0))
+            for k, v in self._row(mask[i], var[i], unobservable_ok).items():
+                st[k][i] = v
             st["mask"][i], st["var"][i] = mask[i], var[i]
         return st
 
