@@ -27,16 +27,30 @@ from pathlib import Path
 from .paths import REPO
 
 # The pure-core tests that exercise each core file (fast, no ROS); a file not listed gets CORE_SUITE.
+_BATCH = "test/test_batch.py::test_"  # the batched core's row-by-row tests of each stage
 TESTS = {
-    "src/ll_fusion/ll_fusion/core/fusion.py": ["test/test_attitude.py", "test/test_fusion.py"],  # NEES (5 s) last
+    "src/ll_fusion/ll_fusion/core/fusion.py": [
+        "test/test_attitude.py",
+        _BATCH + "the_batched_fusion_is_each_vehicle_alone",
+        _BATCH + "a_batch_vehicle_that_cannot_see_the_sway_mode_is_unobserved_only_when_asked",
+        "test/test_fusion.py",  # NEES (5 s) last
+    ],
     "src/ll_sim/ll_sim/core/dynamics.py": ["test/test_dynamics.py", "test/test_hydro.py"],
-    "src/ll_control/ll_control/core/controllers.py": ["test/test_controllers.py", "test/test_supervision.py"],
-    "src/ll_control/ll_control/core/allocation.py": ["test/test_allocation.py"],
+    "src/ll_control/ll_control/core/controllers.py": [
+        "test/test_controllers.py",
+        "test/test_supervision.py",
+        _BATCH + "a_batched_law_is_each_vehicle_alone",
+    ],
+    "src/ll_control/ll_control/core/allocation.py": [
+        "test/test_allocation.py",
+        _BATCH + "the_batched_allocation_is_each_vehicle_alone_with_its_warm_start",
+    ],
 }
 DEFAULT_PATHS = list(TESTS)  # the longest first: with --jobs 2, fusion on one worker, the rest on the other
 CORE_SUITE = [
     "test/test_allocation.py",
     "test/test_attitude.py",
+    "test/test_batch.py",
     "test/test_controllers.py",
     "test/test_dynamics.py",
     "test/test_flow.py",
