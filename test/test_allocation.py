@@ -193,3 +193,25 @@ def test_saturation_means_missing_the_wrench_by_more_than_rounding(vehicle):
     over = 20.0 + 1.03 * tol(20.0)
     assert not alloc.solve(np.array([0.0, under, 0.0])).saturated
     assert alloc.solve(np.array([0.0, over, 0.0])).saturated
+
+
+def test_a_batch_of_wrenches_is_solved_row_by_row_and_any_batch_size_follows_another(vehicle):
+    """(N, 3) wrenches give (N, 5) thrusts, each the optimum of its row (scipy); the same allocator
+    then takes a smaller batch and one wrench (its warm starts reset to the new size)."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    A = np.vstack([B, np.sqrt(1e-9) * np.eye(5)])
+    rng = np.random.default_rng(12)
+    for n in (6, 2, 5, 1):
+        tau = rng.normal(0, [6, 12, 2], (n, 3))
+        a = alloc.solve(tau)
+        assert a.thrust.shape == (n, 5) and a.achieved.shape == (n, 3) and a.saturated.shape == (n,)
+        for i in range(n):
+            ref = lsq_linear(A, np.concatenate([tau[i], np.zeros(5)]), bounds=(lo, hi), method="bvls", tol=1e-14).x
+            cost = lambda u: np.sum((B @ u - tau[i]) ** 2) + 1e-9 * np.sum(u**2)  # noqa: B023 (used at once)
+            assert cost(a.thrust[i]) <= cost(ref) + 1e-9
+            assert (a.thrust[i] >= lo - 1e-12).all() and (a.thrust[i] <= hi + 1e-12).all()
+    one = alloc.solve(tau[0])
+    assert one.thrust.shape == (5,) and isinstance(one.saturated, bool)
+    with pytest.raises(ValueError, match="wrench must be 3 finite values"):
+        alloc.solve(np.zeros((2, 2, 3)))  # one axis of vehicles at most

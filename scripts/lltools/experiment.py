@@ -93,7 +93,7 @@ class Scenario:
             initial_state=self.initial_state(),
             dynamics=DynamicsOptions(n_sections=self.n_sections),
             attitude=self.attitude,
-            dead=self.dead_mask(18) if self.dead_modules else None,
+            dead=self.dead_mask(self.vehicle().n_modules) if self.dead_modules else None,
         )
 
 
@@ -155,8 +155,8 @@ class Step(NamedTuple):
 
 
 def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False):
-    """Build sim, fusion, law and allocator for the runs and yield one tuple per control period:
-    (k, n, smp, eta, nu, ll, ref, out, a). single: one run with the nodes' shapes ((6,) state);
+    """Build sim, fusion, law and allocator for the runs and yield one Step per control period.
+    single: one run with the nodes' shapes ((6,) state);
     else a batch, every array with a leading axis of len(scenarios). study: the fusion computes the
     wrench alone, and a run whose modules cannot observe the sway mode gets a zero wrench."""
     if controller not in CONTROLLERS:

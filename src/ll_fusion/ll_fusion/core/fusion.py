@@ -122,6 +122,7 @@ class LateralLineFusion:
             else:
                 self._stations.append(np.array([i]))
         self._weights = lru_cache(maxsize=64)(self._build)
+        self._entries = lru_cache(maxsize=64)(self._entry)
         self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
         # Head error of an unknown attitude: the level head minus the head at +-tilt_std per axis.
@@ -237,27 +238,30 @@ class LateralLineFusion:
         mom1 = np.where(k % 2 == 1, 2.0 / (k + 2), 0.0)  # int_{-1}^{1} s^(k+1) ds
         return half * (mom0 @ fit), half * half * (mom1 @ fit)
 
-    @staticmethod
-    def _entry(W, degree, unobserved, D, n: int) -> dict:
-        """One vehicle's row of the stack (see _stacked_weights)."""
+    def _entry(self, mask: tuple[bool, ...], var: tuple[float, ...], unobservable_ok: bool) -> dict:
+        """One vehicle's row of the stack (see _stacked_weights), each array with a leading axis 1;
+        cached per valid set and variances, as W is."""
+        try:
+            W, degree, unobserved, D = self._weights(mask, var)
+        except InsufficientModules:
+            if not unobservable_ok:
+                raise
+            W, degree, unobserved, D = np.zeros((6, self.n)), -1, frozenset(range(6)), None
         un = np.array([k in unobserved for k in range(6)])
-        return {
+        row = {
             "W": W,
-            "D": np.zeros((6, n)) if D is None else D,
+            "D": np.zeros((6, self.n)) if D is None else D,
             "has_D": D is not None,
             "degree": degree,
             "unobserved": un,
             "seen": ~un[:, None] & ~un[None, :],  # covariance entries between observed components
             "unseen_diag": np.diag(np.where(un, _UNOBSERVED, 0.0)),  # inf on unobserved diagonals, else 0
         }
+        return {k: np.asarray(v)[None] for k, v in row.items()}
 
     def _row(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
-        try:
-            return self._entry(*self._weights_and_unobserved(mask, var), self.n)
-        except InsufficientModules:
-            if not unobservable_ok:
-                raise
-            return self._entry(np.zeros((6, self.n)), -1, frozenset(range(6)), None, self.n)
+        key = tuple(bool(b) for b in mask)
+        return self._entries(key, tuple(float(x) if m else 0.0 for x, m in zip(var, key)), unobservable_ok)
 
     def _stacked_weights(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
         """Per vehicle (rows of mask, var: (N, n)): W, D, degree, unobserved flags. One vehicle: from
@@ -265,7 +269,7 @@ class LateralLineFusion:
         whose valid set or variances changed."""
         N, n = mask.shape
         if N == 1:
-            return {k: np.asarray(v)[None] for k, v in self._row(mask[0], var[0], unobservable_ok).items()}
+            return self._row(mask[0], var[0], unobservable_ok)
         st = self._stack
         if st is None or st["mask"].shape != mask.shape:
             st = self._stack = {
@@ -282,7 +286,7 @@ class LateralLineFusion:
         changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
         for i in changed:
             for k, v in self._row(mask[i], var[i], unobservable_ok).items():
-                st[k][i] = v
+                st[k][i] = v[0]
             st["mask"][i], st["var"][i] = mask[i], var[i]
         return st
 

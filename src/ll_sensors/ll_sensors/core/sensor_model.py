@@ -53,7 +53,7 @@ class DifferentialPressureSensors:
         n: int,
         seed: int | Sequence[int] = 0,
         dead: np.ndarray | None = None,
-        block: int = 256,
+        block: int = 64,
     ) -> None:
         self.single = np.ndim(seed) == 0
         seeds = [int(seed)] if self.single else [int(x) for x in seed]
