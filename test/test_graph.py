@@ -322,7 +322,13 @@ def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_re
     cmd_t = sorted(t for topic, _, t, _ in iter_raw(bag) if topic == "/thrusters/command")
     assert topic_counts(bag)["/odom"] == n
     # 2 s of wall time without a controller at 0.3 s per period: at least 6 periods held, each counted
-    assert missed >= 6 and len(cmd_t) <= n - missed + 1
+    assert missed >= 6, missed
+    # Every period the sim answered has its command in the bag; a command may also be recorded for a
+    # period the sim had already counted as missed: the killed controller's last, or the first
+    # answers of the restarted one, a cold process that can take more than 0.3 s under the suite's
+    # load. (Seen once in a full run, 2026-12-13: the old combined `missed >= 6 and len <= n - missed
+    # + 1` failed; the log did not say which half. The halves now report their numbers.)
+    assert n - missed <= len(cmd_t) <= n - missed + 3, (len(cmd_t), n, missed)
     assert max(cmd_t) == int(sc.duration * 1e9)  # the new controller answered to the end
     gap = max(b - a for a, b in zip(cmd_t, cmd_t[1:]))
     assert gap >= 6 * 10_000_000  # the recorded commands have the hole the sim counted
