@@ -48,8 +48,10 @@ def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
     per batch size, rise_ll on the study's draws, one process (one core), set-up included; at the
     study's hull sections and, for the largest batch, at the letter table's 20."""
     from .experiment import run_batch
+    from .malloc import keep_freed_memory
     from .montecarlo import SECTIONS, draw, scenario
 
+    keep_freed_memory()
     for sections, ns in ((SECTIONS, sizes), (20, sizes[-1:])):
         for n in ns:
             scs = [scenario(draw(2026, i), Scenario(duration=duration, n_sections=sections)) for i in range(n)]

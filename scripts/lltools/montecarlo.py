@@ -27,6 +27,7 @@ import numpy as np
 
 from . import paths  # noqa: F401
 from .experiment import Scenario, batch_key, run_batch
+from .malloc import keep_freed_memory
 from ll_control.core.controllers import CONTROLLERS
 from ll_control.core.trajectory import SineSway
 
@@ -120,6 +121,7 @@ class Unit:
 
 def run_unit(unit: Unit) -> dict[str, list]:
     """What a worker runs: the batch, its figures per run as plain lists."""
+    keep_freed_memory()  # this process (a Dask worker's too): see lltools.malloc
     res = run_batch(unit.controller, unit.scenarios())
     return {k: np.asarray(v).tolist() for k, v in res.items()}
 
