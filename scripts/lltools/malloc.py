@@ -2,10 +2,10 @@
 
 A batch of 1000 vehicles makes arrays of 40-300 KB at every numpy operation and frees them at the
 next. glibc's defaults give memory above 128 KB back to the kernel at once (mmap threshold, heap
-trim), so the next array of that size faults its pages in again. Measured here (scripts/bench,
-2026-12-13): `--only study` took 66.9 s with this and 103.5 s without; `--only batch`, batch 1000,
-5.02 s against 6.08 s. This sets both thresholds high for the calling process; elsewhere than glibc
-it does nothing."""
+trim), so the next array of that size faults its pages in again. Measured here, 2026-12-13, the
+two runs taken in turn three times: `scripts/study --draws 500 --batch 500 --workers 2` took 45.8 s
+with this and 52.2 s without (median; ratio 0.875, system time 1.0 s against 11.0 s). This sets both
+thresholds high for the calling process; elsewhere than glibc it does nothing."""
 
 from __future__ import annotations
 
