@@ -250,7 +250,8 @@ def run_batch(
     N = len(scenarios)
     kept: dict[int, list] = {i: [] for i in keep}
     s1, s2, mx, ll2, sat = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
-    available = np.array([lateral_line_available(o) for o in scenarios])
+    fusion = LateralLineFusion(scenarios[0].vehicle(), scenarios[0].axial_fit)  # one for all: a batch shares both
+    available = np.array([lateral_line_available(o, fusion) for o in scenarios])
     count = 0
     for st in _loop(controller, scenarios, single=False, study=True):
         smp, ll = st.smp, st.ll
@@ -277,13 +278,15 @@ def run_batch(
     }
 
 
-def lateral_line_available(sc: Scenario) -> bool:
-    """Whether the modules left alive still observe the sway mode along the hull."""
+def lateral_line_available(sc: Scenario, fusion: LateralLineFusion | None = None) -> bool:
+    """Whether the modules left alive still observe the sway mode along the hull (`fusion`: the
+    scenario's, to reuse its cache of weights across the runs of a batch)."""
     if not sc.dead_modules:
         return True
     vehicle = sc.vehicle()
+    fusion = fusion or LateralLineFusion(vehicle, sc.axial_fit)
     try:
-        LateralLineFusion(vehicle, sc.axial_fit).weights(valid=~sc.dead_mask(vehicle.n_modules))
+        fusion.weights(valid=~sc.dead_mask(vehicle.n_modules))
     except InsufficientModules:
         return False
     return True

@@ -116,7 +116,13 @@ class Unit:
 
     def scenarios(self) -> list[Scenario]:
         base = Scenario(duration=self.duration, n_sections=self.sections)
-        return [scenario(d, base, **({} if s == "draws" else {s: v})) for s, v, d in self.jobs]
+        return [job_scenario(j, base) for j in self.jobs]
+
+
+def job_scenario(job: tuple[str, float | None, dict], base: Scenario) -> Scenario:
+    """The Scenario of a job (sweep name or "draws", value, draw)."""
+    name, value, d = job
+    return scenario(d, base, **({} if name == "draws" else {name: value}))
 
 
 def run_unit(unit: Unit) -> dict[str, list]:
@@ -134,13 +140,12 @@ def plan(
     for s in sweeps:
         for v in SWEEPS[s][1]:
             jobs += [(s, v, d) for d in draws[:sweep_draws]]
-    units = []
     base = Scenario(duration=duration, n_sections=sections)
+    groups: dict[tuple, list] = {}  # the same for every controller: the law is not in the key
+    for j in jobs:
+        groups.setdefault(batch_key(job_scenario(j, base)), []).append(j)
+    units = []
     for c in CONTROLLERS:
-        groups: dict[tuple, list] = {}
-        for j in jobs:
-            sc = scenario(j[2], base, **({} if j[0] == "draws" else {j[0]: j[1]}))
-            groups.setdefault(batch_key(sc), []).append(j)
         for group in groups.values():
             for k in range(0, len(group), batch):
                 units.append(Unit(c, group[k : k + batch], duration, sections))
@@ -215,6 +220,9 @@ def summarise(draws: list[dict], units: list[Unit], results: list[dict | None], 
             per[(u.controller, s, v, d["index"])] = {k: r[k][j] for k in METRICS} | {
                 "ll_available": r["ll_available"][j]
             }
+    at_point: dict[tuple, list] = {}  # (controller, sweep, value) -> its runs' metrics
+    for (c, s, v, _), m in per.items():
+        at_point.setdefault((c, s, v), []).append(m)
     controllers = {}
     for c in CONTROLLERS:
         rows = [per.get((c, "draws", None, d["index"])) for d in draws]
@@ -246,7 +254,7 @@ def summarise(draws: list[dict], units: list[Unit], results: list[dict | None], 
         label, values = SWEEPS[s]
         sw = {"parameter": label, "values": values, "controllers": {}}
         for c in CONTROLLERS:
-            rows = {v: [per[k] for k in per if k[0] == c and k[1] == s and k[2] == v] for v in values}
+            rows = {v: at_point.get((c, s, v), []) for v in values}
             sw["controllers"][c] = {
                 "rms_error_m": [percentiles([r["rms_error_m"] for r in rows[v]]) for v in values],
                 "saturated_fraction": [percentiles([r["saturated_fraction"] for r in rows[v]]) for v in values],

@@ -152,8 +152,13 @@ class LateralLineFusion:
         return self._weights_and_unobserved(valid, self.default_variance if variance is None else variance)[:2]
 
     def _weights_and_unobserved(self, valid: np.ndarray | None, var: np.ndarray):
-        mask = tuple(bool(b) for b in (np.ones(self.n, bool) if valid is None else valid))
-        return self._weights(mask, tuple(float(x) if m else 0.0 for x, m in zip(var, mask)))
+        return self._weights(*self._key(np.ones(self.n, bool) if valid is None else valid, var))
+
+    @staticmethod
+    def _key(valid: np.ndarray, var: np.ndarray) -> tuple[tuple[bool, ...], tuple[float, ...]]:
+        """The cache key of a valid set and its variances (a dead module's variance does not enter)."""
+        mask = tuple(bool(b) for b in valid)
+        return mask, tuple(float(x) if m else 0.0 for x, m in zip(var, mask))
 
     def _build(self, mask: tuple[bool, ...], var: tuple[float, ...]):
         v = self.vehicle
@@ -253,18 +258,16 @@ class LateralLineFusion:
             "D": np.zeros((6, self.n)) if D is None else D,
             "has_D": D is not None,
             "degree": degree,
-            "unobserved": un,
             "seen": ~un[:, None] & ~un[None, :],  # covariance entries between observed components
             "unseen_diag": np.diag(np.where(un, _UNOBSERVED, 0.0)),  # inf on unobserved diagonals, else 0
         }
         return {k: np.asarray(v)[None] for k, v in row.items()}
 
     def _row(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
-        key = tuple(bool(b) for b in mask)
-        return self._entries(key, tuple(float(x) if m else 0.0 for x, m in zip(var, key)), unobservable_ok)
+        return self._entries(*self._key(mask, var), unobservable_ok)
 
     def _stacked_weights(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
-        """Per vehicle (rows of mask, var: (N, n)): W, D, degree, unobserved flags. One vehicle: from
+        """Per vehicle (rows of mask, var: (N, n)): _entry's arrays, stacked. One vehicle: from
         the cache of W per valid set; a batch: kept from the last call and rebuilt only for the rows
         whose valid set or variances changed."""
         N, n = mask.shape
@@ -272,17 +275,9 @@ class LateralLineFusion:
             return self._row(mask[0], var[0], unobservable_ok)
         st = self._stack
         if st is None or st["mask"].shape != mask.shape:
-            st = self._stack = {
-                "mask": np.zeros((N, n), bool),
-                "var": np.full((N, n), np.nan),
-                "W": np.zeros((N, 6, n)),
-                "D": np.zeros((N, 6, n)),
-                "has_D": np.zeros(N, bool),
-                "degree": np.zeros(N, int),
-                "unobserved": np.ones((N, 6), bool),
-                "seen": np.zeros((N, 6, 6), bool),
-                "unseen_diag": np.zeros((N, 6, 6)),
-            }
+            first = self._row(mask[0], var[0], unobservable_ok)  # the stack's fields, shapes and types
+            st = self._stack = {k: np.zeros((N,) + v.shape[1:], v.dtype) for k, v in first.items()}
+            st["mask"], st["var"] = np.zeros((N, n), bool), np.full((N, n), np.nan)  # every row built below
         changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
         for i in changed:
             for k, v in self._row(mask[i], var[i], unobservable_ok).items():
