@@ -96,3 +96,17 @@ def diagnostics_text(listener: Listener) -> list[tuple[int, str, str]]:
                 )
             )
     return out
+
+
+def recorder_statuses(bag) -> list[str]:
+    """The recorder's /diagnostics messages, as recorded in its own bag."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as r:
+        conns = [c for c in r.connections if c.topic == "/diagnostics"]
+        return [
+            st.message
+            for c, _, raw in r.messages(connections=conns)
+            for st in r.deserialize(raw, c.msgtype).status
+            if st.name == "recorder"
+        ]

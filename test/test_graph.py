@@ -16,7 +16,8 @@ from lltools.compare import FIELDS, differences
 from lltools.experiment import Scenario, position_metrics, run_offline
 from lltools.graph import TOPICS, run_graph
 from lltools.report import summarize
-from rosutil import new_domain_id
+from ll_recording.core.sequence import parse_counts as not_received
+from rosutil import new_domain_id, recorder_statuses
 
 pytestmark = pytest.mark.ros
 DURATION = 3.0
@@ -268,6 +269,10 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     # the new writer seconds later (seen: 4 to 450 samples), so how many of its first wrenches the
     # bag holds is not promised (README, scripts/faults).
     assert counts["/lateral_line/wrench"] < n
+    # what the recorder did not receive (the new fusion's first outputs, if it matched late) is
+    # said, per topic, and is the fusion's only
+    lost = not_received((tmp_path / "logs" / "recorder.log").read_text())
+    assert set(lost) <= {"/lateral_line/wrench", "/lateral_line/wrench_with_covariance", "/diagnostics"}, lost
     from ll_recording.bag import iter_raw
 
     wrench_t = [t for topic, _, t, _ in iter_raw(bag) if topic == "/lateral_line/wrench"]
@@ -323,12 +328,19 @@ def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_re
     assert topic_counts(bag)["/odom"] == n
     # 2 s of wall time without a controller at 0.3 s per period: at least 6 periods held, each counted
     assert missed >= 6, missed
-    # Every period the sim answered has its command in the bag; a command may also be recorded for a
-    # period the sim had already counted as missed: the killed controller's last, or the first
-    # answers of the restarted one, a cold process that can take more than 0.3 s under the suite's
-    # load. (Seen once in a full run, 2026-12-13: the old combined `missed >= 6 and len <= n - missed
-    # + 1` failed; the log did not say which half. The halves now report their numbers.)
-    assert n - missed <= len(cmd_t) <= n - missed + 3, (len(cmd_t), n, missed)
+    # Every period the sim answered has its command in the bag, or the recorder says it did not
+    # receive it: the recorder can match the new controller's writer after the sim has (seen in CI,
+    # 2026-12-13: 155 of its first commands), and counts what it missed from the writer's sequence
+    # numbers. A command may also be recorded for a period the sim had already counted as missed:
+    # the killed controller's last, or the first answers of the restarted one, a cold process that
+    # can take more than 0.3 s under the suite's load.
+    lost = not_received((tmp_path / "logs" / "recorder.log").read_text())
+    cmd_lost = lost.pop("/thrusters/command", 0)
+    assert n - missed <= len(cmd_t) + cmd_lost <= n - missed + 3, (len(cmd_t), cmd_lost, n, missed)
+    # what the recorder missed is the new controller's only: its command, wrench and reference
+    assert set(lost) <= {"/control/wrench", "/reference", "/diagnostics"}, lost
+    if cmd_lost:  # and the recording itself says so, on the recorder's /diagnostics
+        assert f"/thrusters/command {cmd_lost}" in recorder_statuses(bag)[-1]
     assert max(cmd_t) == int(sc.duration * 1e9)  # the new controller answered to the end
     gap = max(b - a for a, b in zip(cmd_t, cmd_t[1:]))
     assert gap >= 6 * 10_000_000  # the recorded commands have the hole the sim counted

@@ -15,7 +15,8 @@ from std_msgs.msg import String
 
 from lltools.graph import Graph
 from ll_common.ros_util import ns_stamp, odometry_msg, wrench_msg
-from rosutil import Listener, diagnostics_text, new_domain_id
+from ll_recording.core.sequence import parse_counts as not_received
+from rosutil import Listener, diagnostics_text, new_domain_id, recorder_statuses
 
 pytestmark = pytest.mark.ros
 
@@ -90,3 +91,81 @@ def test_recorder_without_topics_records_every_topic_it_discovers(tmp_path):
     assert got["/notes"] == ["std_msgs/msg/String", 20]
     assert got["/some/wrench"] == ["geometry_msgs/msg/WrenchStamped", 20]
     assert "/rosout" not in got
+
+
+def _ticks(bag) -> list[int]:
+    """The index k carried in each recorded /ticks Header (stamp k ns), in the bag's order."""
+    from ll_recording.bag import iter_raw, leading_stamp_ns
+
+    return [leading_stamp_ns(data) for topic, _ty, _t, data in iter_raw(bag) if topic == "/ticks"]
+
+
+RECORD_TICKS = ["/ticks:std_msgs/msg/Header", "/diagnostics:diagnostic_msgs/msg/DiagnosticArray"]
+
+
+def test_recorder_says_how_many_messages_a_writer_sent_before_it_matched(tmp_path):
+    """A writer publishes ticks 1..40 into a graph without a recorder (a volatile writer keeps
+    nothing for a reader that comes later), then a recorder starts and ticks 41..80 follow: the bag
+    holds 41..80, and the recorder says, in its log, on /diagnostics and in the bag, that 40
+    messages of /ticks were published and not received."""
+    from std_msgs.msg import Header
+
+    d = new_domain_id()
+    bag = tmp_path / "bag"
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        pub = lis.publisher(Header, "/ticks")
+        for k in range(1, 41):
+            pub.publish(Header(stamp=ns_stamp(k)))
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS})
+        assert lis.wait_for_subscriber(pub)
+        time.sleep(0.5)
+        for k in range(41, 81):
+            pub.publish(Header(stamp=ns_stamp(k)))
+            time.sleep(0.002)
+        assert lis.wait_until(lambda: any("not received: /ticks 40" in m for _, _, m in diagnostics_text(lis)), 10)
+        time.sleep(0.5)
+        assert g.stop("recorder") == 0
+        log = (g.log_dir / "recorder.log").read_text()
+    assert _ticks(bag) == list(range(41, 81))
+    assert "/ticks: 40 message(s) published before the first one received from a new writer" in log
+    assert not_received(log) == {"/ticks": 40}
+    assert any(m.endswith("not received: /ticks 40") for m in recorder_statuses(bag)), recorder_statuses(bag)
+
+
+def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_path):
+    """depth 1 (a KEEP_LAST(1) reader, not the default): SIGSTOP the recorder, publish 300 ticks,
+    SIGCONT it, publish 20 more. The reader drops its own backlog on waking; every tick the bag
+    lacks is counted as not received, exactly, and the ticks it holds are in order."""
+    import os
+    import signal as sg
+
+    from std_msgs.msg import Header
+
+    d = new_domain_id()
+    bag = tmp_path / "bag"
+    with Graph(d, tmp_path / "logs") as g, Listener(d) as lis:
+        pub = lis.publisher(Header, "/ticks")
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS, "depth": 1})
+        assert lis.wait_for_subscriber(pub)
+        time.sleep(0.5)
+        pid = g.procs["recorder"].pid
+        os.killpg(pid, sg.SIGSTOP)
+        try:
+            for k in range(1, 301):
+                pub.publish(Header(stamp=ns_stamp(k)))
+            time.sleep(0.5)
+        finally:
+            os.killpg(pid, sg.SIGCONT)
+        time.sleep(0.5)
+        for k in range(301, 321):
+            pub.publish(Header(stamp=ns_stamp(k)))
+            time.sleep(0.002)
+        time.sleep(1.0)
+        assert g.stop("recorder") == 0
+        log = (g.log_dir / "recorder.log").read_text()
+    got = _ticks(bag)
+    assert got == sorted(got) and got[-1] == 320
+    missing = 320 - len(got)
+    assert missing > 0  # the shallow reader did drop (else the test shows nothing)
+    assert not_received(log)["/ticks"] == missing
+    assert any(f"/ticks {missing}" in m for m in recorder_statuses(bag)), recorder_statuses(bag)

@@ -60,6 +60,16 @@ def _counts_row(name: str, bag: Path, n: int, promised: list[str], expected: str
     return Row(name, expected, observed, lost, lost == 0 and extra == 0)
 
 
+def _said(bag: Path) -> str:
+    """What the recorder said it did not receive (its log beside the bag), for a row's text."""
+    from ll_recording.core.sequence import format_counts, parse_counts
+
+    log = bag.parent / "logs" / "recorder.log"
+    counts = parse_counts(log.read_text()) if log.exists() else {}
+    counts.pop("/diagnostics", None)  # several writers: its first messages are not the fault's
+    return f"; recorder: not received {format_counts(counts)}" if counts else "; recorder: received all"
+
+
 class Stop:
     """SIGSTOP a node at `at` s (wall, from the sim's start) and SIGCONT it `hold` s later (on a
     timer of its own: the run may end meanwhile)."""
@@ -134,7 +144,7 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
                 n,
                 promised,
                 "every topic but the fusion's; its gap counted",
-                f"wrench gap {gap} samples",
+                f"wrench gap {gap} samples{_said(bag)}",
             )
         )
     if not only or "controller-kill" in only:
@@ -149,7 +159,7 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
                 n,
                 promised,
                 "every topic but the controller's; its gap counted",
-                f"command gap {gap} samples",
+                f"command gap {gap} samples{_said(bag)}",
             )
         )
     if not only or "recorder-kill" in only:

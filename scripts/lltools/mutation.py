@@ -56,6 +56,7 @@ CORE_SUITE = [
     "test/test_flow.py",
     "test/test_fusion.py",
     "test/test_hydro.py",
+    "test/test_sequence.py",
     "test/test_supervision.py",
     "test/test_vehicle_and_sensors.py",
     "test/test_wire.py",

@@ -3,7 +3,11 @@ chunked, zstd-compressed .mcap) that `ros2 bag info`, rosbags' AnyReader, Foxglo
 library's ROS 2 decoder read. Messages are kept serialized (no decode); the log time of a message
 that starts with a stamp (Header or Clock) is that stamp, so a sim-time run is recorded on its own
 timeline; other messages get the node's clock. Killed, the bag keeps every written chunk
-(`recover_bag` mends it); stopped with Ctrl-C it is closed properly.
+(`recover_bag` mends it); stopped with Ctrl-C it is closed properly. What it did not receive is
+said, not silent: the writers' sequence numbers show a writer's first samples sent before the
+recorder matched it and any gap (ll_recording.core.sequence); each is logged (WARN), counted on
+/diagnostics (`not_received`, `not_received:<topic>`; recorded in the bag when /diagnostics is) and
+in the closing line.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
+from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
 from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, message_class
 
 PARAMS = [
@@ -89,6 +94,7 @@ class Recorder(Node):
             raise ParameterError(f"parameter 'output': {exc}") from None
         self.subs = {}
         self.received: dict[str, int] = {}
+        self.ledger = SequenceLedger()
         for name, msgtype in self.wanted.items():
             if msgtype:
                 try:
@@ -135,23 +141,49 @@ class Recorder(Node):
         stamped = msgtype in STAMPED_FIRST
         clock = self.get_clock()
 
-        def on_message(data: bytes, name=name, stamped=stamped) -> None:
+        def on_message(data: bytes, info: dict, name=name, stamped=stamped) -> None:
             t = leading_stamp_ns(data) if stamped else None
             self.bag.write(name, data, t if t is not None else clock.now().nanoseconds)
             self.received[name] = self.received.get(name, 0) + 1
+            found = self.ledger.see(name, info.get("publication_sequence_number"), lambda: self.writers(name))
+            if found:
+                self.report(name, *found)
 
         self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+
+    def writers(self, name: str) -> list[bytes]:
+        return [bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(name)]
+
+    def report(self, name: str, kind: str, n: int) -> None:
+        if kind == "uncounted":
+            self.get_logger().info(f"{name}: several writers at a time; what it did not receive is not counted")
+            return
+        what = "before the first one received from a new writer" if kind == "before_match" else "skipped by a writer"
+        self.get_logger().warning(f"{name}: {n} message(s) published {what}: not received, not in the bag")
+        self.diag.counters[f"not_received:{name}"] = self.ledger.not_received[name]
+        self.diag.counters["not_received"] = self.ledger.total
+        self.diag.set(WARN, self.status())
+
+    def status(self) -> str:
+        text = f"recording: {self.bag.message_count} messages on {len(self.bag.topics)} topics"
+        if self.ledger.total:
+            text += f"; not received: {format_counts(self.ledger.not_received)}"
+        return text
 
     def flush_metadata(self) -> None:
         self.bag.write_metadata()
         self.diag.counters.update({"messages": self.bag.message_count, "topics": len(self.bag.topics)})
-        self.diag.set(OK, f"recording: {self.bag.message_count} messages on {len(self.bag.topics)} topics")
+        self.diag.set(WARN if self.ledger.total else OK, self.status())
 
     def close(self) -> None:
         self.bag.close()
         # stderr, not the ROS logger: after Ctrl-C the context (and /rosout) may be gone already
+        lost = format_counts(self.ledger.not_received)
         print(
-            f"[INFO] [recorder]: closed {self.p.output}: {self.bag.message_count} messages", file=sys.stderr, flush=True
+            f"[INFO] [recorder]: closed {self.p.output}: {self.bag.message_count} messages"
+            + (f"; {CLOSING}{lost}" if lost else ""),
+            file=sys.stderr,
+            flush=True,
         )
 
 
