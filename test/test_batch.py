@@ -132,6 +132,38 @@ def test_a_phase_shifts_the_gyres_oscillation_in_time():
     assert np.abs(g1.sample(x, y, 0.0).u - g0.sample(x, y, 0.0).u).max() > 1e-3
 
 
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_the_batched_dynamics_is_each_vehicle_alone(vehicle, hydrodynamics):
+    """Eq. 6 for N vehicles, each in its own gyre, at its own state and thrust: the derivative,
+    the hydrodynamic wrench, the section flow and one RK4 step of each row equal the one-vehicle
+    calls (math floats there, numpy arrays here: equal to rounding)."""
+    from ll_sim.core.dynamics import DynamicsOptions, VehicleDynamics
+
+    flows = [DoubleGyre(0.1, 0.3, 1.0, 0.0), DoubleGyre(0.05, 0.2, 0.7, 1.3), DoubleGyre(0.3, 0.45, 1.5, 6.0)]
+    opts = DynamicsOptions(n_sections=8, hydrodynamics=hydrodynamics)
+    batch = VehicleDynamics(vehicle, stack_flows(flows), opts)
+    alone = [VehicleDynamics(vehicle, f, opts) for f in flows]
+    rng = np.random.default_rng(7)
+    state = np.column_stack([rng.uniform(0.2, 1.8, 3), rng.uniform(0.1, 0.9, 3), rng.uniform(-3, 3, 3)])
+    state = np.column_stack([state, rng.normal(0, 0.3, (3, 3))])
+    tau = rng.normal(0, 5, (3, 3))
+    xi = np.array([-0.3, 0.0, 0.25])
+    for t in (0.0, 3.7):
+        d = batch.derivative(t, state, tau)
+        V, dWy = batch.section_flow(t, state, xi)
+        step = batch.rk4_step(t, state, tau, 0.01)
+        for i, dyn in enumerate(alone):
+            di = dyn.derivative(t, state[i], tau[i])
+            for got, want in zip(d, di):
+                np.testing.assert_allclose(got[i], want, rtol=1e-12, atol=1e-13)
+            Vi, dWyi = dyn.section_flow(t, state[i], xi)
+            np.testing.assert_allclose(V[:, i], Vi, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(dWy[:, i], dWyi, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(step[i], dyn.rk4_step(t, state[i], tau[i], 0.01), rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(batch.kinetic_energy(state)[i], dyn.kinetic_energy(state[i]), rtol=1e-14)
+    assert step.shape == (3, 6) and d.tau_hyd.shape == (3, 3)
+
+
 def test_the_batched_fusion_is_each_vehicle_alone(vehicle):
     rng = np.random.default_rng(2)
     f_b, f_1 = LateralLineFusion(vehicle), LateralLineFusion(vehicle)

@@ -24,7 +24,14 @@ CORE_FILES = sorted(REPO.glob("src/*/*/core/*.py"))
 
 
 def test_there_are_cores():
-    assert {p.parts[-4] for p in CORE_FILES} == {"ll_description", "ll_sensors", "ll_sim", "ll_fusion", "ll_control", "ll_recording"}
+    assert {p.parts[-4] for p in CORE_FILES} == {
+        "ll_description",
+        "ll_sensors",
+        "ll_sim",
+        "ll_fusion",
+        "ll_control",
+        "ll_recording",
+    }
 
 
 def test_no_ros_import_in_core_source():

@@ -35,7 +35,11 @@ TESTS = {
         _BATCH + "a_batch_vehicle_that_cannot_see_the_sway_mode_is_unobserved_only_when_asked",
         "test/test_fusion.py",  # NEES (5 s) last
     ],
-    "src/ll_sim/ll_sim/core/dynamics.py": ["test/test_dynamics.py", "test/test_hydro.py"],
+    "src/ll_sim/ll_sim/core/dynamics.py": [
+        "test/test_dynamics.py",
+        "test/test_hydro.py",
+        _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
+    ],
     "src/ll_control/ll_control/core/controllers.py": [
         "test/test_controllers.py",
         "test/test_supervision.py",
@@ -45,6 +49,7 @@ TESTS = {
         "test/test_allocation.py",
         _BATCH + "the_batched_allocation_is_each_vehicle_alone_with_its_warm_start",
     ],
+    "src/ll_recording/ll_recording/core/sequence.py": ["test/test_sequence.py"],
 }
 DEFAULT_PATHS = list(TESTS)  # the longest first: with --jobs 2, fusion on one worker, the rest on the other
 CORE_SUITE = [
