@@ -83,3 +83,27 @@ def test_the_closing_line_reads_back():
     log = f"[INFO] [recorder]: closed /tmp/bag: 812 messages; {CLOSING}{format_counts(counts)}\n"
     assert parse_counts(log) == counts
     assert parse_counts("[INFO] [recorder]: closed /tmp/bag: 812 messages\n") == {}
+
+
+def test_a_break_with_the_old_writer_still_listed_is_not_counted():
+    """After a restart the dead writer is still listed beside the new one: a later break in the
+    numbering cannot be told from a second live writer interleaving, so the topic is not counted."""
+    led = SequenceLedger()
+    feed(led, "/cmd", range(1, 11), {"old"})
+    assert feed(led, "/cmd", [*range(1, 5), 9, 10], {"old", "new"}) == [("uncounted", 0)]
+    assert led.total == 0 and "/cmd" in led.uncounted
+
+
+def test_no_writer_listed_yet_at_the_first_sample_still_counts():
+    """The graph may list a writer only after its first sample arrived: the first number counts."""
+    led = SequenceLedger()
+    assert feed(led, "/odom", [3, 4], set()) == [("before_match", 2)]
+    # and a break once its writer has left the list is a gap of the same stream
+    assert feed(led, "/odom", [8], set()) == [("gap", 3)]
+    assert led.total == 5
+
+
+def test_a_number_received_again_skips_nothing_and_keeps_the_stream():
+    led = SequenceLedger()
+    assert feed(led, "/odom", [1, 2, 3, 2, 4, 5], {"a"}) == []
+    assert led.total == 0 and led.streams["/odom"].last == 5

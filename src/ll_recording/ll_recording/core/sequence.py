@@ -23,9 +23,8 @@ from typing import Callable, Hashable, Iterable
 
 @dataclass
 class _Stream:
-    last: int
-    writers: frozenset
-    not_received: int = 0
+    last: int  # the highest number received from the stream's writer
+    writers: frozenset  # the topic's publisher ids listed when the stream began
 
 
 @dataclass
@@ -61,14 +60,18 @@ class SequenceLedger:
             self.streams[topic] = _Stream(seq, now)
             return self._lost(topic, "before_match", seq - 1)
         if len(now) > 1:
+            # a break with several writers listed and none new: a second live writer interleaving
+            # (or a dead one not yet gone from the list): not to be told apart
             self.uncounted.add(topic)
             return ("uncounted", 0)
+        if seq <= st.last:
+            return None  # a number already received (reliable DDS does not repeat one): nothing skipped
         skipped = seq - st.last - 1
         st.last = seq
-        return self._lost(topic, "gap", skipped) if skipped > 0 else None
+        return self._lost(topic, "gap", skipped)
 
     def _lost(self, topic: str, kind: str, n: int) -> tuple[str, int] | None:
-        if n <= 0:
+        if not n:
             return None
         self.not_received[topic] = self.not_received.get(topic, 0) + n
         return (kind, n)
@@ -89,5 +92,6 @@ def format_counts(counts: dict[str, int]) -> str:
 
 def parse_counts(log_text: str) -> dict[str, int]:
     """The counts of a recorder's closing line in a log ({} when it received everything)."""
-    m = re.search(re.escape(CLOSING) + "(.*)", log_text)
-    return {t: int(k) for t, k in re.findall(r"(/\S+) (\d+)", m.group(1))} if m else {}
+    _, found, tail = log_text.rpartition(CLOSING)
+    line = tail.split("\n", 1)[0] if found else ""
+    return {t: int(k) for t, k in re.findall(r"(/\S+) (\d+)", line)}
