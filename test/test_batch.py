@@ -161,6 +161,16 @@ def test_the_batched_dynamics_is_each_vehicle_alone(vehicle, hydrodynamics):
             np.testing.assert_allclose(dWy[:, i], dWyi, rtol=1e-12, atol=1e-14)
             np.testing.assert_allclose(step[i], dyn.rk4_step(t, state[i], tau[i], 0.01), rtol=1e-13, atol=1e-15)
             np.testing.assert_allclose(batch.kinetic_energy(state)[i], dyn.kinetic_energy(state[i]), rtol=1e-14)
+            # the forces with the flow at extra stations (the simulator's ports), from one flow call
+            (rhs, hyd), (Vx, dWx) = batch.state_forces(t, state, xi)
+            (rhs_i, hyd_i), (Vx_i, dWx_i) = dyn.state_forces(t, state[i], xi)
+            assert Vx.shape == dWx.shape == (3, 3) and Vx_i.shape == dWx_i.shape == (3,)
+            np.testing.assert_allclose(rhs[i], rhs_i, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(hyd[i], hyd_i, rtol=1e-12, atol=1e-13)
+            # (in vacuum no water acts: zero at the ports, as in the vacuum of the letter's claim)
+            want_V, want_dW = (Vi, dWyi) if hydrodynamics else (0.0 * Vi, 0.0 * dWyi)
+            np.testing.assert_allclose(Vx[:, i], want_V, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(dWx[:, i], want_dW, rtol=1e-12, atol=1e-14)
     assert step.shape == (3, 6) and d.tau_hyd.shape == (3, 3)
 
 

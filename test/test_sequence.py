@@ -83,6 +83,8 @@ def test_the_closing_line_reads_back():
     log = f"[INFO] [recorder]: closed /tmp/bag: 812 messages; {CLOSING}{format_counts(counts)}\n"
     assert parse_counts(log) == counts
     assert parse_counts("[INFO] [recorder]: closed /tmp/bag: 812 messages\n") == {}
+    # the line only: what a log says after it is not the recorder's count
+    assert parse_counts(log + "[INFO] [sim_node]: /odom 3 subscribers\n") == counts
 
 
 def test_a_break_with_the_old_writer_still_listed_is_not_counted():
@@ -106,4 +108,5 @@ def test_no_writer_listed_yet_at_the_first_sample_still_counts():
 def test_a_number_received_again_skips_nothing_and_keeps_the_stream():
     led = SequenceLedger()
     assert feed(led, "/odom", [1, 2, 3, 2, 4, 5], {"a"}) == []
-    assert led.total == 0 and led.streams["/odom"].last == 5
+    assert feed(led, "/odom", [5, 6], {"a"}) == []  # the last one again
+    assert led.total == 0 and led.streams["/odom"].last == 6
