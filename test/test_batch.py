@@ -203,6 +203,48 @@ def test_the_batched_fusion_is_each_vehicle_alone(vehicle):
     np.testing.assert_allclose(rb.wrench[0], r1.wrench, rtol=1e-12, atol=1e-12)
 
 
+def test_the_batched_fusion_follows_each_vehicles_changes_call_after_call(vehicle):
+    """The batch keeps each vehicle's W between calls and rebuilds a row only when its valid set or
+    variances change: variances up in one row and down in another, noise-free modules (variance 0)
+    of which one then dies (only the valid set changes), and a batch of another size and back.
+    After every call each row equals a fresh one-vehicle fusion."""
+    rng = np.random.default_rng(5)
+    f_b = LateralLineFusion(vehicle)
+    p = f_b.hydrostatic + rng.normal(0, 40, (3, 18))
+    var = np.full((3, 18), 4.0)
+    valid = np.ones((3, 18), bool)
+
+    def check(p, valid, var):
+        rb = f_b.estimate(np.where(valid, p, np.nan), valid=valid, variance=var)
+        for i in range(len(p)):
+            r1 = LateralLineFusion(vehicle).estimate(np.where(valid[i], p[i], np.nan), valid=valid[i], variance=var[i])
+            np.testing.assert_allclose(rb.wrench[i], r1.wrench, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(rb.covariance[i], r1.covariance, rtol=1e-12, atol=1e-12)
+
+    check(p, valid, var)
+    var[0, 3], var[2, 5] = 9.0, 1.0  # up in one row, down in another
+    check(p, valid, var)
+    var[0, 3] = 4.0  # and back down
+    check(p, valid, var)
+    var[1] = 0.0  # noise-free modules: an unweighted fit
+    check(p, valid, var)
+    valid[1, 7] = False  # one dies; its variance stays 0: only the valid set changed
+    check(p, valid, var)
+    valid[1, 7] = True  # and comes back
+    check(p, valid, var)
+    check(p[:2], valid[:2], var[:2])  # a smaller batch
+    check(p, valid, var)  # and the first size again
+
+
+def test_one_vehicle_without_covariance_is_the_wrench_of_the_full_estimate(vehicle):
+    f = LateralLineFusion(vehicle)
+    p = f.hydrostatic + np.random.default_rng(6).normal(0, 40, 18)
+    full, bare = f.estimate(p), f.estimate(p, covariance=False)
+    np.testing.assert_array_equal(bare.wrench, full.wrench)
+    assert bare.wrench.shape == (6,) and bare.covariance is None
+    assert (bare.n_valid, bare.degree) == (full.n_valid, full.degree) == (18, full.degree)
+
+
 def test_a_batch_vehicle_that_cannot_see_the_sway_mode_is_unobserved_only_when_asked(vehicle):
     f = LateralLineFusion(vehicle)
     p = np.tile(f.hydrostatic + 5.0, (2, 1))

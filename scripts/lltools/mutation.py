@@ -33,6 +33,8 @@ TESTS = {
         "test/test_attitude.py",
         _BATCH + "the_batched_fusion_is_each_vehicle_alone",
         _BATCH + "a_batch_vehicle_that_cannot_see_the_sway_mode_is_unobserved_only_when_asked",
+        _BATCH + "the_batched_fusion_follows_each_vehicles_changes_call_after_call",
+        _BATCH + "one_vehicle_without_covariance_is_the_wrench_of_the_full_estimate",
         "test/test_fusion.py",  # NEES (5 s) last
     ],
     "src/ll_sim/ll_sim/core/dynamics.py": [
