@@ -325,6 +325,28 @@ def test_the_truncation_estimate_is_the_fits_actual_error_when_the_reference_is_
     np.testing.assert_array_equal(r.model_variance[[0, 2, 3, 4]], 0.0)
 
 
+def test_the_truncation_estimate_takes_the_noises_share_out(vehicle):
+    """model variance = (D x)^2 - sum_j D_ij^2 var_j, clipped at 0: the square of the difference d
+    between the fit and the reference fit, less what the sensor noise alone puts into it. D is found
+    through the public API: with noise-free readings x = e_j (1 Pa at module j, no head) the model
+    variance is D_ij^2. With the same variance v on every module (the unweighted fit's D), the model
+    variance of readings x is then (D x)^2 - v sum_j D_ij^2."""
+    f = LateralLineFusion(vehicle, "linear")
+    zero_head, noise_free = np.zeros(18), np.zeros(18)
+    D2 = np.array(
+        [f.estimate(np.eye(18)[j], variance=noise_free, hydrostatic=zero_head).model_variance for j in range(18)]
+    )
+    x = synthetic(vehicle, lambda x: 0 * x, lambda x: np.polyval([400.0, 30.0, -20.0, 5.0], x), lambda x: 0 * x)
+    d2 = f.estimate(x, variance=noise_free, hydrostatic=zero_head).model_variance
+    assert d2[1] > 1e-6 and d2[5] > 1e-8
+    v = 0.2 * min(d2[1] / D2[:, 1].sum(), d2[5] / D2[:, 5].sum())
+    got = f.estimate(x, variance=np.full(18, v), hydrostatic=zero_head).model_variance
+    np.testing.assert_allclose(got[[1, 5]], (d2 - v * D2.sum(0))[[1, 5]], rtol=1e-9)
+    # more noise than the difference explains: zero, not a negative variance
+    big = f.estimate(x, variance=np.full(18, 100 * v), hydrostatic=zero_head).model_variance
+    np.testing.assert_array_equal(big[[1, 5]], 0.0)
+
+
 def test_weights_are_the_matrix_the_estimate_applies(vehicle):
     f = LateralLineFusion(vehicle)
     rng = np.random.default_rng(3)
