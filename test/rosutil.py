@@ -98,8 +98,8 @@ def diagnostics_text(listener: Listener) -> list[tuple[int, str, str]]:
     return out
 
 
-def recorder_statuses(bag) -> list[str]:
-    """The recorder's /diagnostics messages, as recorded in its own bag."""
+def node_statuses(bag, node: str) -> list[str]:
+    """A node's /diagnostics messages, in order, as recorded in a bag."""
     from rosbags.highlevel import AnyReader
 
     with AnyReader([bag]) as r:
@@ -108,5 +108,10 @@ def recorder_statuses(bag) -> list[str]:
             st.message
             for c, _, raw in r.messages(connections=conns)
             for st in r.deserialize(raw, c.msgtype).status
-            if st.name == "recorder"
+            if st.name == node
         ]
+
+
+def recorder_statuses(bag) -> list[str]:
+    """The recorder's /diagnostics messages, as recorded in its own bag."""
+    return node_statuses(bag, "recorder")

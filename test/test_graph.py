@@ -17,7 +17,7 @@ from lltools.experiment import Scenario, position_metrics, run_offline
 from lltools.graph import TOPICS, run_graph
 from lltools.report import summarize
 from ll_recording.core.sequence import parse_counts as not_received
-from rosutil import new_domain_id, recorder_statuses
+from rosutil import new_domain_id, node_statuses, recorder_statuses
 
 pytestmark = pytest.mark.ros
 DURATION = 3.0
@@ -289,16 +289,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     # is that it rejoins, well before the end of the 20 s run, and answers to the end (above).
     assert 0.0 < fresh_t - stale_t < 12.0, (stale_t, fresh_t)
     # the fallback and the return are on /diagnostics (read from the recording of the run)
-    from rosbags.highlevel import AnyReader
-
-    with AnyReader([bag]) as r:
-        conns = [c for c in r.connections if c.topic == "/diagnostics"]
-        ctrl = [
-            st.message
-            for c, _, raw in r.messages(connections=conns)
-            for st in r.deserialize(raw, c.msgtype).status
-            if st.name == "controller_node"
-        ]
+    ctrl = node_statuses(bag, "controller_node")
     first = next(i for i, m in enumerate(ctrl) if "fallback" in m)
     assert any(m == "ok" for m in ctrl[first:])
     rec = records_from_bag(bag)

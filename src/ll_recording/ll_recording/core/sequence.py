@@ -52,11 +52,9 @@ class SequenceLedger:
         if st is None and len(now) > 1:
             self.uncounted.add(topic)  # whose is the first? not to be told
             return ("uncounted", 0)
-        if st is None:
-            self.streams[topic] = _Stream(seq, now)
-            return self._lost(topic, "before_match", seq - 1)
-        if now - st.writers:
-            # a writer listed that was not there when this stream began: its stream starts here
+        if st is None or now - st.writers:
+            # the topic's first sample, or a writer listed that was not there when this stream
+            # began: its stream starts here
             self.streams[topic] = _Stream(seq, now)
             return self._lost(topic, "before_match", seq - 1)
         if len(now) > 1:
