@@ -13,6 +13,7 @@ in the closing line.
 from __future__ import annotations
 
 import sys
+from functools import partial
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -140,12 +141,13 @@ class Recorder(Node):
         self.bag.add_topic(name, msgtype, [qos_dict(q) for q in offered] if offered else None)
         stamped = msgtype in STAMPED_FIRST
         clock = self.get_clock()
+        writers = partial(self.writers, name)  # asked only on a break in a writer's numbering
 
         def on_message(data: bytes, info: dict, name=name, stamped=stamped) -> None:
             t = leading_stamp_ns(data) if stamped else None
             self.bag.write(name, data, t if t is not None else clock.now().nanoseconds)
             self.received[name] = self.received.get(name, 0) + 1
-            found = self.ledger.see(name, info.get("publication_sequence_number"), lambda: self.writers(name))
+            found = self.ledger.see(name, info.get("publication_sequence_number"), writers)
             if found:
                 self.report(name, *found)
 
@@ -158,8 +160,12 @@ class Recorder(Node):
         if kind == "uncounted":
             self.get_logger().info(f"{name}: several writers at a time; what it did not receive is not counted")
             return
-        what = "before the first one received from a new writer" if kind == "before_match" else "skipped by a writer"
-        self.get_logger().warning(f"{name}: {n} message(s) published {what}: not received, not in the bag")
+        what = (
+            "published before the first one received from a new writer"
+            if kind == "before_match"
+            else "skipped in a writer's numbering"
+        )
+        self.get_logger().warning(f"{name}: {n} message(s) {what}: not received, not in the bag")
         self.diag.counters[f"not_received:{name}"] = self.ledger.not_received[name]
         self.diag.counters["not_received"] = self.ledger.total
         self.diag.set(WARN, self.status())
