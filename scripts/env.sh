@@ -7,7 +7,7 @@ source "$_ll_repo/.venv/bin/activate"
 # shellcheck disable=SC1091
 source "$_ll_repo/ros2_ws/install/setup.bash"   # colcon-bash: also the venv's ament index (ll_description hook)
 [ -n "$_ll_nounset" ] && set -u
-export PYTHONPATH="$_ll_repo/scripts${PYTHONPATH:+:$PYTHONPATH}"
+export LL_REPO="$_ll_repo"   # the source tree the developer tools (ll_devtools) work on
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export MPLBACKEND=Agg
 unset _ll_repo _ll_nounset

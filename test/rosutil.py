@@ -1,5 +1,5 @@
 """Helpers for the tests that start real node processes: a listener node in the test process,
-on its own ROS_DOMAIN_ID with localhost-only discovery, and process management via lltools.graph."""
+on its own ROS_DOMAIN_ID with localhost-only discovery, and process management via ll_experiment.graph_runner."""
 
 from __future__ import annotations
 

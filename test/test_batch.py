@@ -9,14 +9,16 @@ import math
 import numpy as np
 import pytest
 
-from lltools.experiment import Scenario, position_metrics, run_batch, run_offline
-from lltools.montecarlo import RANGES, draw, scenario
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import CONTROLLERS, make_controller
 from ll_control.core.trajectory import SineSway
+from ll_experiment.loop import run_batch, run_offline
+from ll_experiment.metrics import position_metrics
+from ll_experiment.scenario import Scenario
 from ll_fusion.core.fusion import InsufficientModules, LateralLineFusion
 from ll_sensors.core.sensor_model import STATUS_INVALID, DifferentialPressureSensors
 from ll_sim.core.flow import DoubleGyre, KarmanStreet, UniformFlow, stack_flows
+from ll_study.monte_carlo import RANGES, draw, scenario
 
 pytestmark = pytest.mark.core
 

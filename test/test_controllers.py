@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from lltools.experiment import Scenario, run_offline
 from ll_control.core.controllers import (
     BASELINE_PARAMETERS,
     PdGains,
@@ -16,6 +15,8 @@ from ll_control.core.controllers import (
     rigid_body_regressor,
 )
 from ll_control.core.trajectory import Reference, SineSway
+from ll_experiment.loop import run_offline
+from ll_experiment.scenario import Scenario
 
 QUIET = dict(noise_std=0.0, bias_std=0.0, resolution=0.0)
 

@@ -70,9 +70,7 @@ def _imported_modules(path: Path) -> list[str]:
 
 
 def test_the_vehicle_description_is_imported_from_ll_description_only():
-    files = (
-        sorted(REPO.glob("src/**/*.py")) + sorted(REPO.glob("scripts/lltools/*.py")) + sorted(REPO.glob("test/*.py"))
-    )
+    files = sorted(REPO.glob("src/**/*.py")) + sorted(REPO.glob("scripts/*.py")) + sorted(REPO.glob("test/*.py"))
     offenders = [
         f"{p.relative_to(REPO)}: {m}"
         for p in files

@@ -10,9 +10,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import PointCloud2
 
-from lltools.bagio import read_messages
-from lltools.experiment import Scenario
-from lltools.graph import Graph, run_graph
+from ll_experiment.bag_series import read_messages
+from ll_experiment.graph_runner import Graph, run_graph
+from ll_experiment.scenario import Scenario
 from ll_fusion.core.fusion import LateralLineFusion
 from ll_sensors.core.calibration import load_calibration
 from rosutil import Listener, diagnostics_text, new_domain_id

@@ -12,7 +12,9 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_scripts_faults_keeps_every_promise():
-    r = subprocess.run([sys.executable, "-m", "lltools.faults"], cwd=REPO, capture_output=True, text=True, timeout=1500)
+    r = subprocess.run(
+        [sys.executable, "-m", "ll_devtools.faults"], cwd=REPO, capture_output=True, text=True, timeout=1500
+    )
     lines = r.stdout.splitlines()
     start = next((i for i, line in enumerate(lines) if line.startswith("| fault |")), len(lines))
     rows = [line for line in lines[start + 2 :] if line.startswith("| ")]

@@ -85,7 +85,8 @@ def test_tilted_hydrostatic_head(vehicle):
 
 def letter_run(duration=20.0, **sensor):
     """Samples of the letter's scenario (rise_ll) with the given sensor settings."""
-    from lltools.experiment import Scenario, run_offline
+    from ll_experiment.loop import run_offline
+    from ll_experiment.scenario import Scenario
 
     return run_offline("rise_ll", Scenario(duration=duration, sensor_overrides=sensor))
 
@@ -186,9 +187,10 @@ def _chi2_quantile(dof: int, q: float) -> float:
 
 def true_pressures_of_the_letters_run(vehicle, stride: int):
     """The true port pressures and wrench of the letter's 60 s rise_ll run (every stride-th sample)."""
+    from ll_experiment.loop import run_offline
+    from ll_experiment.scenario import Scenario
     from ll_sim.core.flow import make_flow
     from ll_sim.core.simulator import Simulator
-    from lltools.experiment import Scenario, run_offline
 
     sc = Scenario()
     rec = run_offline("rise_ll", sc)

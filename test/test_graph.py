@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 import yaml
 
-from lltools.bagio import records_from_bag, topic_counts
-from lltools.compare import FIELDS, differences
-from lltools.experiment import Scenario, position_metrics, run_offline
-from lltools.graph import TOPICS, run_graph
-from lltools.report import summarize
+from ll_experiment.bag_series import records_from_bag, topic_counts
+from ll_experiment.compare import FIELDS, differences
+from ll_experiment.graph_runner import TOPICS, run_graph
+from ll_experiment.loop import run_offline
+from ll_experiment.metrics import position_metrics
+from ll_experiment.scenario import Scenario
+from ll_experiment.summary import summarize
 from ll_recording.core.sequence import parse_counts as not_received
 from rosutil import new_domain_id, node_statuses, recorder_statuses
 
@@ -91,6 +93,7 @@ def test_bag_holds_every_message_and_is_readable_by_three_readers(runs):
 
 def test_topics_frames_stamps_and_units(runs, vehicle):
     from rosbags.highlevel import AnyReader
+
     from ll_sensors.core.cloud import unpack_msg
 
     bag = runs["pd_ll"]
@@ -136,8 +139,8 @@ def test_a_rolling_and_pitching_vehicle_flies_as_the_level_one(tmp_path):
     level run; and the rolling graph equals the rolling offline loop bit for bit."""
     import math
 
+    from ll_experiment.metrics import lateral_line_metrics
     from ll_sim.core.simulator import AttitudeMotion
-    from lltools.experiment import lateral_line_metrics
 
     att = AttitudeMotion(math.radians(10.0), 1.0, math.radians(5.0), 0.2)
     sc = Scenario(duration=6.0, attitude=att)
@@ -169,7 +172,7 @@ def test_graph_equals_offline_loop_at_other_control_periods(tmp_path, period):
 
 
 def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
-    from lltools.graph import Graph
+    from ll_experiment.graph_runner import Graph
     from rosutil import Listener
 
     d = new_domain_id()
@@ -217,7 +220,7 @@ def run_with_a_node_killed_and_restarted(tmp_path, params, victim: str, topic: s
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
 
-    from lltools.graph import TOPICS, Graph, wait_recorded
+    from ll_experiment.graph_runner import TOPICS, Graph, wait_recorded
     from rosutil import Listener
 
     bag = tmp_path / "bag"
@@ -255,7 +258,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     """SIGKILL the fusion node about 1 s into a lockstep run, start a new one 2 s (wall) later: the
     controller answers every sample (baseline law while the lateral line is gone), reports it, and
     goes back to the lateral-line law; the recording holds every command."""
-    from lltools.graph import scenario_params, wait_for_list
+    from ll_experiment.graph_runner import scenario_params, wait_for_list
 
     sc = Scenario(duration=20.0)
     n = 2001
@@ -304,7 +307,7 @@ def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_re
     keeps tracking."""
     import re
 
-    from lltools.graph import scenario_params, wait_for_list
+    from ll_experiment.graph_runner import scenario_params, wait_for_list
     from ll_recording.bag import iter_raw
 
     sc = Scenario(duration=8.0)
@@ -342,12 +345,13 @@ def test_controller_killed_and_restarted_mid_run_the_sim_holds_the_thrust_and_re
 def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     import os
     import signal as sg
-    from lltools.graph import Graph, TOPICS, executable, ros_env
+
+    from ll_experiment.graph_runner import TOPICS, Graph, executable, ros_env
     from ll_recording.bag import iter_raw
 
     dom = new_domain_id()
     sc = Scenario(duration=8.0)
-    from lltools.graph import scenario_params, wait_for_list
+    from ll_experiment.graph_runner import scenario_params, wait_for_list
 
     params = scenario_params(sc, "pd_ll")
     params["sim"]["wait_for"] = wait_for_list("pd_ll")

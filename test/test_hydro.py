@@ -6,10 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ll_sim.core.dynamics import VehicleDynamics
-from ll_sim.core.flow import DoubleGyre, UniformFlow
 from ll_description.core.physics import white_cd_v_abs_v
 from ll_description.core.physics import white_drag_coefficient as drag_coefficient
+from ll_sim.core.dynamics import VehicleDynamics
+from ll_sim.core.flow import DoubleGyre, UniformFlow
 from ll_sim.core.hydro import dynamic_pressure, gauss_sections, pressure_modes
 from ll_sim.core.simulator import SimConfig, Simulator
 

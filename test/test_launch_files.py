@@ -15,8 +15,10 @@ import yaml
 
 from conftest import REPO
 from ll_bringup.launch_xml import LaunchError, load_launch
-from lltools.graph import INSTALL, ros_env
+from ll_experiment.graph_runner import installed, ros_env
 from rosutil import new_domain_id
+
+INSTALL = installed("ll_bringup").parent  # ros2_ws/install
 
 LAUNCH_DIR = INSTALL / "ll_bringup" / "share" / "ll_bringup" / "launch"
 FILES = sorted(p.name for p in (REPO / "src" / "ll_bringup" / "launch").glob("*.launch.xml"))
@@ -126,7 +128,7 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     assert counts.get("/cephalobot/thrusters/command") == 101 and counts.get("/cephalobot/odom") == 101, counts
     assert counts.get("/clock") == 101, counts
     # the report reads such a recording without extra flags: the law from the bag, the namespace from its topics
-    from lltools.report_cli import main as report
+    from ll_experiment.report import main as report
 
     assert report([str(bag), "--out", str(tmp_path / "report")]) == 0
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())

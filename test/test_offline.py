@@ -2,8 +2,10 @@
 
 import pytest
 
-from lltools.experiment import Scenario, lateral_line_metrics, position_metrics, run_offline
-from lltools.report import LETTER, summarize, within_factor
+from ll_experiment.loop import run_offline
+from ll_experiment.metrics import lateral_line_metrics, position_metrics
+from ll_experiment.scenario import Scenario
+from ll_experiment.summary import LETTER, summarize, within_factor
 
 pytestmark = pytest.mark.slow
 

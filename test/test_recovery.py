@@ -15,8 +15,8 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
+from ll_experiment.graph_runner import executable
 from ll_recording.bag import BagWriter, DamagedBag, iter_raw, mcap_file, recover
-from lltools.graph import executable
 
 TOPICS = {
     "/clock": "rosgraph_msgs/msg/Clock",

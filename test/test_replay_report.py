@@ -7,11 +7,13 @@ import time
 
 import pytest
 
-from lltools.experiment import Scenario, run_offline
-from lltools.graph import Graph, run_graph
-from lltools.report import summarize
-from lltools.report_cli import compare, main as report_main
 from ll_common.ros_util import DATA_QOS
+from ll_experiment.graph_runner import Graph, run_graph
+from ll_experiment.loop import run_offline
+from ll_experiment.report import compare
+from ll_experiment.report import main as report_main
+from ll_experiment.scenario import Scenario
+from ll_experiment.summary import summarize
 from rosutil import new_domain_id
 
 pytestmark = pytest.mark.ros
@@ -55,6 +57,7 @@ def test_free_running_replay_keeps_the_timeline(recorded, tmp_path):
     not at rate 1 (the rate is applied)."""
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
+
     from rosutil import Listener
 
     dom = new_domain_id()

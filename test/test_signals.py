@@ -12,7 +12,7 @@ import time
 import pytest
 import yaml
 
-from lltools.graph import executable, ros_env
+from ll_experiment.graph_runner import executable, ros_env
 from rosutil import new_domain_id
 
 pytestmark = pytest.mark.ros

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lltools.montecarlo import ORDER, RANGES, SWEEPS, run_study
 from ll_control.core.controllers import CONTROLLERS
+from ll_study.monte_carlo import ORDER, RANGES, SWEEPS, run_study
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
@@ -76,7 +76,7 @@ def test_a_local_cluster_of_two_workers_equals_the_in_process_run_bit_for_bit(tm
     env = {**os.environ, "PYTHONPATH": str(SCRIPTS)}
     for name, extra in (("inproc", []), ("dask", ["--workers", "2"])):
         subprocess.run(
-            [sys.executable, "-m", "lltools.montecarlo", *args, *extra, "--out", str(tmp_path / name)],
+            [sys.executable, "-m", "ll_study.monte_carlo", *args, *extra, "--out", str(tmp_path / name)],
             check=True,
             cwd=SCRIPTS,
             env=env,
@@ -99,7 +99,7 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(SCRIPTS), "PYTHONUNBUFFERED": "1"}
     full = tmp_path / "full"
     subprocess.run(
-        [sys.executable, "-m", "lltools.montecarlo", *args, "--no-progress", "--out", str(full)],
+        [sys.executable, "-m", "ll_study.monte_carlo", *args, "--no-progress", "--out", str(full)],
         check=True,
         cwd=SCRIPTS,
         env=env,
@@ -108,7 +108,7 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     )
     cut = tmp_path / "cut"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lltools.montecarlo", *args, "--out", str(cut)],
+        [sys.executable, "-m", "ll_study.monte_carlo", *args, "--out", str(cut)],
         cwd=SCRIPTS,
         env=env,
         stdout=subprocess.DEVNULL,

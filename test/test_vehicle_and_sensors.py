@@ -9,8 +9,8 @@ import yaml
 
 from conftest import REPO
 from ll_description.core.frames import J, quaternion_to_yaw, through_message, wrap_angle, yaw_to_quaternion
-from ll_sensors.core.sensor_model import STATUS_OK, STATUS_SATURATED, DifferentialPressureSensors, check_readings
 from ll_description.core.vehicle import VehicleConfigError, load_vehicle, vehicle_from_dict
+from ll_sensors.core.sensor_model import STATUS_OK, STATUS_SATURATED, DifferentialPressureSensors, check_readings
 
 YAML = REPO / "src" / "ll_description" / "config" / "cephalobot.yaml"
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ll_sensors.core.calibration import load_calibration
 from ll_description.core.vehicle import VehicleConfigError
+from ll_sensors.core.calibration import load_calibration
 from ll_sensors.core.wire import FrameDecoder, crc16, crc16_ccitt, encode, frame_size
 from ll_sim.module_bus import BusEmulator, Faults
 

@@ -22,6 +22,10 @@ THIRD_PARTY = {
     "scipy": "python3-scipy",
     "mcap": "python3-mcap-pip",
     "rosbags": "python3-rosbags-pip",
+    "matplotlib": "python3-matplotlib",
+    "dask": "python3-dask",
+    "distributed": "python3-distributed",
+    "cosmic_ray": "python3-cosmic-ray-pip",
 }
 ROS = {
     "rclpy",
@@ -33,6 +37,7 @@ ROS = {
     "sensor_msgs",
     "rosgraph_msgs",
     "std_msgs",
+    "ament_index_python",
 }
 
 
@@ -80,3 +85,21 @@ def test_package_xml_declares_every_import(pkg):
         else:
             assert mod in sys.stdlib_module_names, f"{pkg} imports {mod}: add it to THIRD_PARTY and package.xml"
     assert needed <= deps, f"{pkg}/package.xml misses {sorted(needed - deps)}"
+
+
+def test_the_tests_import_every_package_from_its_sources():
+    """pytest.ini's pythonpath lists every package of src/, and no module edits the interpreter's
+    module search path (an installed package needs none)."""
+    import configparser
+
+    ini = configparser.ConfigParser()
+    ini.read(REPO / "pytest.ini")
+    assert ini["pytest"]["pythonpath"].split() == [f"src/{p}" for p in PACKAGES]
+    edits = [
+        f"{p.relative_to(REPO)}:{node.lineno}"
+        for top in ("src", "scripts", "test")
+        for p in (REPO / top).rglob("*.py")
+        for node in ast.walk(ast.parse(p.read_text()))
+        if isinstance(node, ast.Attribute) and node.attr == "path" and getattr(node.value, "id", None) == "sys"
+    ]
+    assert not edits, edits

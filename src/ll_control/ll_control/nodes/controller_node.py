@@ -25,6 +25,27 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from ll_common.ros_util import (
+    DATA_QOS,
+    ERROR,
+    OK,
+    PUB_QOS,
+    TIME_PARAMS,
+    VEHICLE_CONFIG,
+    WARN,
+    Diagnostics,
+    Param,
+    ParameterError,
+    declare,
+    main_for,
+    odometry_msg,
+    stamp_check,
+    stamp_ns,
+    vehicle_from_param,
+    wait_matched,
+    watch_clock,
+    wrench_msg,
+)
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (
     CONTROLLERS,
@@ -37,27 +58,6 @@ from ll_control.core.controllers import (
 from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
 from ll_control.core.trajectory import SineSway
 from ll_description.core.frames import quaternion_to_yaw
-from ll_common.ros_util import (
-    TIME_PARAMS,
-    wait_matched,
-    stamp_check,
-    watch_clock,
-    DATA_QOS,
-    PUB_QOS,
-    ERROR,
-    OK,
-    VEHICLE_CONFIG,
-    WARN,
-    declare,
-    Diagnostics,
-    main_for,
-    odometry_msg,
-    Param,
-    ParameterError,
-    stamp_ns,
-    vehicle_from_param,
-    wrench_msg,
-)
 
 PARAMS = [
     VEHICLE_CONFIG,

@@ -20,33 +20,33 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import AccelWithCovarianceStamped, WrenchStamped
-from rclpy.node import Node
 from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
+from ll_common.ros_util import (
+    DATA_QOS,
+    ERROR,
+    OK,
+    PUB_QOS,
+    TIME_PARAMS,
+    VEHICLE_CONFIG,
+    WARN,
+    Diagnostics,
+    Param,
+    declare,
+    main_for,
+    stamp_check,
+    stamp_ns,
+    vehicle_from_param,
+    wait_matched,
+    watch_clock,
+    wrench_msg,
+)
 from ll_description.core.frames import quaternion_to_roll_pitch
 from ll_fusion.core.attitude import AttitudeBuffer
 from ll_fusion.core.fusion import AXIAL_FITS, DEFAULT_TILT_STD, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
-from ll_common.ros_util import (
-    TIME_PARAMS,
-    wait_matched,
-    stamp_check,
-    watch_clock,
-    DATA_QOS,
-    PUB_QOS,
-    ERROR,
-    OK,
-    VEHICLE_CONFIG,
-    WARN,
-    declare,
-    Diagnostics,
-    main_for,
-    Param,
-    stamp_ns,
-    vehicle_from_param,
-    wrench_msg,
-)
 
 PARAMS = [
     VEHICLE_CONFIG,

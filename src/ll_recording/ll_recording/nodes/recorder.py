@@ -19,9 +19,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, message_class
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
-from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, message_class
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),

@@ -18,9 +18,7 @@ from pathlib import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from ll_recording.bag import iter_raw
 from ll_common.ros_util import (
-    drain,
     CLOCK_QOS,
     DATA_QOS,
     OK,
@@ -29,10 +27,12 @@ from ll_common.ros_util import (
     Param,
     ParameterError,
     declare,
+    drain,
     main_for,
     message_class,
     ns_stamp,
 )
+from ll_recording.bag import iter_raw
 
 PARAMS = [
     Param("bag", "", "rosbag2 directory (or .mcap) to replay"),

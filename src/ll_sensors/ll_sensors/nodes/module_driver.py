@@ -20,26 +20,26 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
-from ll_description.core.physics import sensor_variance
-from ll_sensors.core.calibration import load_calibration
-from ll_description.core.vehicle import VehicleConfigError
-from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
-from ll_sensors.core.wire import FrameDecoder
-from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
-    PUB_QOS,
     ERROR,
     OK,
+    PUB_QOS,
     VEHICLE_CONFIG,
     WARN,
-    declare,
     Diagnostics,
-    main_for,
-    ns_stamp,
     Param,
     ParameterError,
+    declare,
+    main_for,
+    ns_stamp,
     vehicle_from_param,
 )
+from ll_description.core.physics import sensor_variance
+from ll_description.core.vehicle import VehicleConfigError
+from ll_sensors.cloud_msg import pressure_cloud_msg
+from ll_sensors.core.calibration import load_calibration
+from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
+from ll_sensors.core.wire import FrameDecoder
 
 PARAMS = [
     Param("port", "", "serial device of the module bus (e.g. /dev/ttyUSB0, or module_emulator's --link)"),

@@ -18,17 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ll_sensors.core.calibration import load_calibration
 from ll_description.core.vehicle import load_vehicle
+from ll_sensors.core.calibration import load_calibration
 from ll_sim.core.flow import DoubleGyre
 from ll_sim.core.simulator import SimConfig, Simulator
 from ll_sim.module_bus import BusEmulator, Faults, samples_from_readings
 
 
 def readings_from_bag(bag: Path, vehicle):
+    from rosbags.typesys import Stores, get_typestore
+
     from ll_recording.bag import iter_raw
     from ll_sensors.core.cloud import match_modules, unpack_msg
-    from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     times, rows = [], []

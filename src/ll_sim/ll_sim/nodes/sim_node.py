@@ -20,37 +20,37 @@ import time
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rosgraph_msgs.msg import Clock
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, PointCloud2
 
-from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_common.ros_util import (
-    drain,
-    watch_clock,
     CLOCK_QOS,
     DATA_QOS,
-    PUB_QOS,
     ERROR,
+    LIVELINESS_LEASE,
     OK,
+    PROBE_QOS,
+    PUB_QOS,
     VEHICLE_CONFIG,
     WARN,
-    declare,
     Diagnostics,
-    main_for,
-    ns_stamp,
-    imu_msg,
-    LIVELINESS_LEASE,
-    PROBE_QOS,
-    message_class,
-    odometry_msg,
     Param,
     ParameterError,
+    declare,
+    drain,
+    imu_msg,
+    main_for,
+    message_class,
+    ns_stamp,
+    odometry_msg,
     stamp_ns,
     vehicle_from_param,
+    watch_clock,
     wrench_msg,
 )
+from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator

@@ -5,9 +5,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .experiment import Scenario, lateral_line_metrics, position_metrics, run_offline
-from ll_sim.core.simulator import AttitudeMotion
 from ll_control.core.controllers import CONTROLLERS, ControllerSettings, PdGains, pd_gains_for_bandwidth
+from ll_sim.core.simulator import AttitudeMotion
+
+from .loop import run_offline
+from .metrics import lateral_line_metrics, position_metrics
+from .scenario import Scenario
 
 
 @dataclass

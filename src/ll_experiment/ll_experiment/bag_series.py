@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .experiment import RECORD_FIELDS
-from ll_sensors.core.cloud import match_modules, unpack_msg
 from ll_description.core.frames import quaternion_to_roll_pitch, quaternion_to_yaw
 from ll_description.core.vehicle import Vehicle, load_vehicle
+from ll_sensors.core.cloud import match_modules, unpack_msg
+
+from .loop import RECORD_FIELDS
 
 
 def _stamp(msg) -> int:

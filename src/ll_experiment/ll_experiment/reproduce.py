@@ -18,14 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .bagio import records_from_bag
-from .experiment import Scenario, run_offline
-from .graph import run_graph
-from .report import plots, summarize, table, within_factor, write_summary
-from .study import run_variant, study_table, variants
 from ll_control.core.controllers import CONTROLLERS
 from ll_sim.core.flow import FLOWS, make_flow
+
+from .assumptions import run_variant, study_table, variants
+from .bag_series import records_from_bag
+from .figures import plots
+from .graph_runner import run_graph
+from .loop import run_offline
+from .scenario import Scenario
+from .summary import summarize, table, within_factor, write_summary
 
 
 def _progress(name: str):

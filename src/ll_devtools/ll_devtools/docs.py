@@ -1,7 +1,7 @@
 """The README's parameter tables from the nodes' own declarations.
 
-python -m lltools.docs                 print them
-python -m lltools.docs --write FILE    replace each table in FILE (a line "`pkg node`", then the table)
+python -m ll_devtools.docs                 print them
+python -m ll_devtools.docs --write FILE    replace each table in FILE (a line "`pkg node`", then the table)
 """
 
 from __future__ import annotations

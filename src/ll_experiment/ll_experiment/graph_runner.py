@@ -12,13 +12,12 @@ from pathlib import Path
 
 import yaml
 
-from .experiment import Scenario
 from ll_bringup.launch_runner import die_with_parent
 from ll_bringup.launch_xml import load_launch
 from ll_control.core.controllers import CONTROLLERS
-from .paths import REPO
+from ll_description.core.share import package_share
 
-INSTALL = REPO / "ros2_ws" / "install"
+from .scenario import Scenario
 
 # Every topic of the graph, typed, so the recorder subscribes before the sim starts.
 TOPICS = {
@@ -36,15 +35,24 @@ TOPICS = {
 }
 
 
+def installed(pkg: str) -> Path:
+    """The install prefix of a package on AMENT_PREFIX_PATH (ros2_ws/install/<pkg> here)."""
+    share = package_share(pkg)
+    if share.parent.name != "share":
+        raise FileNotFoundError(f"package '{pkg}' is not installed: run scripts/setup (colcon build) first")
+    return share.parent.parent
+
+
 def executable(pkg: str, node: str) -> Path:
-    path = INSTALL / pkg / "lib" / pkg / node
+    """The executable `ros2 run pkg node` starts."""
+    path = installed(pkg) / "lib" / pkg / node
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: run scripts/setup (colcon build) first")
     return path
 
 
 def share(pkg: str, rel: str) -> Path:
-    return INSTALL / pkg / "share" / pkg / rel
+    return installed(pkg) / "share" / pkg / rel
 
 
 def ros_env(domain_id: int) -> dict[str, str]:

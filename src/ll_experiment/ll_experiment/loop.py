@@ -7,118 +7,20 @@ figures accumulated as it goes)."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from dataclasses import replace
 from typing import Callable, NamedTuple
 
 import numpy as np
 
-from . import paths  # noqa: F401  (source paths for the cores)
 from ll_control.core.allocation import ThrusterAllocator
-from ll_control.core.controllers import CONTROLLERS, ControllerSettings, desired_body_velocity, make_controller
-from ll_control.core.trajectory import SineSway
-from ll_fusion.core.fusion import InsufficientModules, LateralLineFusion
+from ll_control.core.controllers import CONTROLLERS, desired_body_velocity, make_controller
 from ll_description.core.frames import through_attitude_message
-from ll_description.core.vehicle import Vehicle, load_vehicle
-from ll_sim.core.dynamics import DynamicsOptions
-from ll_sim.core.flow import make_flow
-from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
+from ll_fusion.core.fusion import InsufficientModules, LateralLineFusion
 from ll_sensors.core.sensor_model import STATUS_OK
+from ll_sim.core.flow import make_flow
+from ll_sim.core.simulator import Simulator
 
-
-@lru_cache(maxsize=8)
-def _load_vehicle(path: str | None) -> Vehicle:
-    return load_vehicle(path)  # frozen: one parse serves every run of a study
-
-
-@dataclass
-class Scenario:
-    """One run of the letter's scenario (Sec. IV); every default is the letter's or DESIGN.md's."""
-
-    duration: float = 60.0
-    control_period: float = 0.01
-    substeps: int = 1
-    seed: int = 1
-    axial_fit: str = "quadratic"
-    start: str = "rest"  # 'rest': at eta_d(0), at rest; 'on_trajectory': nu(0) = nu_d(0)
-    flow: str = "double_gyre"
-    flow_params: dict = field(default_factory=dict)
-    controller: ControllerSettings = field(default_factory=ControllerSettings)
-    trajectory: SineSway = field(default_factory=SineSway)
-    n_sections: int = 20
-    vehicle_path: str | None = None
-    sensor_overrides: dict = field(default_factory=dict)  # e.g. {"noise_std": 0.0}
-    vehicle_overrides: dict = field(default_factory=dict)  # e.g. {"crossflow_drag_factor": 0.5}
-    initial_override: tuple[float, ...] | None = None  # [x, y, psi, u, v, r] instead of `start`
-    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)  # prescribed roll and pitch
-    dead_modules: tuple[int, ...] = ()  # indices (0..17, the YAML's order) of modules that give no reading
-
-    def with_(self, **kw) -> Scenario:
-        return replace(self, **kw)
-
-    def vehicle(self) -> Vehicle:
-        v = _load_vehicle(self.vehicle_path)
-        if self.vehicle_overrides:
-            v = replace(v, **self.vehicle_overrides)
-        if self.sensor_overrides:
-            v = replace(v, sensor=replace(v.sensor, **self.sensor_overrides))
-        return v
-
-    def initial_state(self) -> tuple[float, ...]:
-        if self.initial_override is not None:
-            return tuple(float(x) for x in self.initial_override)
-        ref = self.trajectory(0.0)
-        if self.start == "rest":
-            nu = (0.0, 0.0, 0.0)
-        elif self.start == "on_trajectory":
-            nu = tuple(desired_body_velocity(ref)[0])
-        else:
-            raise ValueError(f"start must be 'rest' or 'on_trajectory', got '{self.start}'")
-        return (*map(float, ref.eta), *map(float, nu))
-
-    def dead_mask(self, n: int) -> np.ndarray:
-        mask = np.zeros(n, bool)
-        idx = list(self.dead_modules)
-        if any(not (0 <= i < n) for i in idx):
-            raise ValueError(f"dead_modules must be indices 0..{n - 1}, got {self.dead_modules}")
-        mask[idx] = True
-        return mask
-
-    def sim_config(self) -> SimConfig:
-        return SimConfig(
-            control_period=self.control_period,
-            substeps=self.substeps,
-            seed=self.seed,
-            initial_state=self.initial_state(),
-            dynamics=DynamicsOptions(n_sections=self.n_sections),
-            attitude=self.attitude,
-            dead=self.dead_mask(self.vehicle().n_modules) if self.dead_modules else None,
-        )
-
-
-# What a batch's runs may differ in (the rest is one value for the whole batch).
-PER_RUN = ("seed", "flow_params", "sensor_overrides", "initial_override", "dead_modules", "trajectory")
-
-
-def batch_key(sc: Scenario) -> tuple:
-    """The fields a batch shares: runs with equal keys can advance together."""
-    return (
-        sc.duration,
-        sc.control_period,
-        sc.substeps,
-        sc.axial_fit,
-        sc.start,
-        sc.flow,
-        repr(sc.controller),
-        sc.trajectory.half_period,
-        sc.trajectory.heading,
-        sc.n_sections,
-        sc.vehicle_path,
-        repr(sorted(sc.vehicle_overrides.items())),
-        sc.attitude,
-    )
-
+from .scenario import PER_RUN, Scenario, batch_key, steps
 
 RECORD_FIELDS = (
     "t",
@@ -134,10 +36,6 @@ RECORD_FIELDS = (
     "readings",
     "attitude",
 )
-
-
-def steps(scenario: Scenario) -> int:
-    return int(round(scenario.duration / scenario.control_period))
 
 
 class Step(NamedTuple):
@@ -290,65 +188,3 @@ def lateral_line_available(sc: Scenario, fusion: LateralLineFusion | None = None
     except InsufficientModules:
         return False
     return True
-
-
-def position_metrics(rec: dict[str, np.ndarray]) -> dict[str, float | int | None]:
-    """The letter's "mean position error" is undefined there: we report the mean and RMS of the
-    planar error norm |eta_d - eta|_xy and the signed mean of the x error (DESIGN.md). Over the
-    samples that have both a pose and a reference (a partial recording: `coverage` says how many);
-    a figure with no sample to stand on is None, with the `reason`."""
-    e = rec["eta_d"][:, :2] - rec["eta"][:, :2]
-    norm = np.hypot(e[:, 0], e[:, 1])
-    ok = np.isfinite(norm)
-    n, used = int(norm.size), int(ok.sum())
-    out: dict = {"samples": used, "coverage": used / n if n else 0.0}
-    keys = ("mean_error_m", "rms_error_m", "signed_mean_x_error_m", "max_error_m")
-    if used == 0:
-        out.update({k: None for k in keys}, reason="no sample has both a pose and a reference")
-    else:
-        nm, ex = norm[ok], e[ok, 0]
-        out.update(
-            mean_error_m=float(nm.mean()),
-            rms_error_m=float(math.sqrt(np.mean(nm**2))),
-            signed_mean_x_error_m=float(ex.mean()),
-            max_error_m=float(nm.max()),
-        )
-    th = rec["thrust"]
-    with_thrust = np.isfinite(th).all(axis=1)
-    out["max_abs_thrust_N"] = float(np.abs(th[with_thrust]).max()) if with_thrust.any() else None
-    d = np.abs(rec["tau_request"] - rec["tau_applied"])
-    with_both = np.isfinite(d).all(axis=1)
-    out["saturated_fraction"] = float(np.mean(d[with_both].max(axis=1) > 1e-6)) if with_both.any() else None
-    return out
-
-
-def lateral_line_metrics(rec: dict[str, np.ndarray]) -> dict[str, float | int | None]:
-    """Sway force of the lateral line against the truth (letter Fig. 5). The relative error is
-    max|F_y - F_y_hat| / max|F_y| (the letter's 0.78 N and 5.2 % imply a peak |F_y| of 15 N).
-    Over the samples that have both (a baseline run's bag, a partial recording: `coverage`)."""
-    F, Fh = rec["true_wrench"][:, 1], rec["ll_wrench"][:, 1]
-    ok = np.isfinite(F) & np.isfinite(Fh)
-    n, used = int(F.size), int(ok.sum())
-    out: dict = {"samples": used, "coverage": used / n if n else 0.0}
-    if used == 0:
-        return {
-            **out,
-            "max_abs_error_N": None,
-            "rms_error_N": None,
-            "max_rel_error": None,
-            "peak_force_N": None,
-            "max_abs_yaw_error_Nm": None,
-            "reason": "no sample has both the true and the measured wrench",
-        }
-    err = F[ok] - Fh[ok]
-    peak = float(np.abs(F[ok]).max())
-    out.update(
-        max_abs_error_N=float(np.abs(err).max()),
-        rms_error_N=float(math.sqrt(np.mean(err**2))),
-        max_rel_error=float(np.abs(err).max() / peak) if peak > 0 else None,
-        peak_force_N=peak,
-        max_abs_yaw_error_Nm=float(np.abs(rec["true_wrench"][ok, 5] - rec["ll_wrench"][ok, 5]).max()),
-    )
-    if peak == 0:
-        out["reason"] = "the true sway force is zero throughout: no relative error"
-    return out

@@ -24,7 +24,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from .paths import REPO
+from .source_tree import REPO
 
 # The pure-core tests that exercise each core file (fast, no ROS); a file not listed gets CORE_SUITE.
 _BATCH = "test/test_batch.py::test_"  # the batched core's row-by-row tests of each stage
@@ -76,7 +76,7 @@ EXCLUDED = [
     r"core/ReplaceUnaryOperator_.*_(Invert|Not|UAdd)$",
     r"core/ReplaceUnaryOperator_(Invert|Not|UAdd)_.*",
 ]
-COPY = ("src", "scripts", "test", "pyproject.toml")
+COPY = ("src", "scripts", "test", "pyproject.toml", "pytest.ini")
 
 
 def _copy_repo(dst: Path) -> None:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .experiment import Scenario, run_offline
+from ll_experiment.loop import run_offline
+from ll_experiment.scenario import Scenario
 
 
 def _time_per_call(fn, n: int) -> list[float]:
@@ -47,9 +47,9 @@ def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
     """The batched loop (scripts/study's): runs per second and simulated seconds per wall second
     per batch size, rise_ll on the study's draws, one process (one core), set-up included; at the
     study's hull sections and, for the largest batch, at the letter table's 20."""
-    from .experiment import run_batch
-    from .malloc import keep_freed_memory
-    from .montecarlo import SECTIONS, draw, scenario
+    from ll_experiment.loop import run_batch
+    from ll_study.malloc import keep_freed_memory
+    from ll_study.monte_carlo import SECTIONS, draw, scenario
 
     keep_freed_memory()
     for sections, ns in ((SECTIONS, sizes), (20, sizes[-1:])):
@@ -72,7 +72,7 @@ def bench_study(draws: int, workers: int, tmp: Path) -> None:
 
     from ll_control.core.controllers import CONTROLLERS
 
-    cmd = [sys.executable, "-m", "lltools.montecarlo", "--draws", str(draws), "--out", str(tmp / "study")]
+    cmd = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", str(draws), "--out", str(tmp / "study")]
     cmd += ["--workers", str(workers), "--no-progress"]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
@@ -87,8 +87,8 @@ def bench_study(draws: int, workers: int, tmp: Path) -> None:
 
 def bench_cores() -> None:
     from ll_control.core.allocation import ThrusterAllocator
-    from ll_fusion.core.fusion import LateralLineFusion
     from ll_description.core.vehicle import load_vehicle
+    from ll_fusion.core.fusion import LateralLineFusion
 
     v = load_vehicle()
     fusion = LateralLineFusion(v)
@@ -119,7 +119,7 @@ def bench_cores() -> None:
 
 def bench_graph(duration: float, tmp: Path) -> None:
     """The 60 s scenario through the node graph in lockstep, against the offline loop in the same run."""
-    from .graph import run_graph
+    from ll_experiment.graph_runner import run_graph
 
     t0 = time.perf_counter()
     run_offline("rise_ll", Scenario(duration=duration))
@@ -160,16 +160,16 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     """Pressure sample -> wrench latency through fusion_node (wall clock, one machine), and the
     recorder's dropped messages at 1 kHz."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
-    from .graph import Graph
+    from ll_common.ros_util import DATA_QOS, ns_stamp
+    from ll_description.core.vehicle import load_vehicle
+    from ll_experiment.graph_runner import Graph
     from ll_fusion.core.fusion import LateralLineFusion
     from ll_recording.bag import iter_raw
-    from ll_description.core.vehicle import load_vehicle
     from ll_sensors.cloud_msg import pressure_cloud_msg
-    from ll_common.ros_util import DATA_QOS, ns_stamp
 
     v = load_vehicle()
     dom = _domain()
@@ -247,9 +247,9 @@ def bench_driver(tmp: Path) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
-    from .graph import Graph
-    from ll_sensors.core.wire import FrameDecoder, encode
     from ll_common.ros_util import DATA_QOS
+    from ll_experiment.graph_runner import Graph
+    from ll_sensors.core.wire import FrameDecoder, encode
 
     rng = np.random.default_rng(0)
     data = b"".join(encode(k, k * 10_000, rng.integers(1638, 14746, 18)) for k in range(20000))
@@ -309,13 +309,13 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
     thrusters/command; latency = command received - frame written. A deadline miss: a frame whose
     command did not come within one period (10 ms), or never."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from .graph import Graph, share
     from ll_bringup.launch_xml import load_launch
     from ll_common.ros_util import DATA_QOS, ns_stamp, odometry_msg
+    from ll_experiment.graph_runner import Graph, share
 
     dom = _domain()
     os.environ["ROS_DOMAIN_ID"] = str(dom)

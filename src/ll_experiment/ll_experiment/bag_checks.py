@@ -1,6 +1,6 @@
 """Check the recordings of a scripts/reproduce run, each bag by two readers:
 
-    python -m lltools.checkbags OUT
+    python -m ll_experiment.bag_checks OUT
 
 Per bag: messages per data topic read by the mcap library with CRC validation and by rosbags
 (both must be one per sample), and metadata.yaml's span against the /clock span (within one
@@ -14,8 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from . import paths  # noqa: F401
-from .graph import TOPICS
+from .graph_runner import TOPICS
 
 
 def check(bag: Path, period_ns: int = 10_000_000) -> tuple[bool, str]:

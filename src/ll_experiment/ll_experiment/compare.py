@@ -1,6 +1,6 @@
 """Graph against offline loop, field by field and bit for bit:
 
-    python -m lltools.compare GRAPH_OUT OFFLINE_OUT     (two scripts/reproduce --out directories)
+    python -m ll_experiment.compare GRAPH_OUT OFFLINE_OUT     (two scripts/reproduce --out directories)
 
 A graph run's record comes from its bag; the offline run's from offline.npz. The headings of the
 graph's poses (odom, reference) went through a quaternion, so the offline headings are compared after
@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .bagio import records_from_bag
-from .experiment import RECORD_FIELDS
 from ll_description.core.frames import through_attitude_message, through_message
+
+from .bag_series import records_from_bag
+from .loop import RECORD_FIELDS
 
 FIELDS = RECORD_FIELDS
 

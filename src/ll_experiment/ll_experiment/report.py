@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .bagio import BagError, bag_namespace, check_bag, controller_of, read_messages, records_from_bag, wrench6
-from .report import plots, summarize, table, within_factor, write_summary
+from .bag_series import BagError, bag_namespace, check_bag, controller_of, read_messages, records_from_bag, wrench6
+from .figures import plots
+from .summary import summarize, table, within_factor, write_summary
 
 
 def compare(bag_a: Path, bag_b: Path, topic: str) -> dict:

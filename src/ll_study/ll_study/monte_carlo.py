@@ -25,11 +25,12 @@ from typing import Callable
 
 import numpy as np
 
-from . import paths  # noqa: F401
-from .experiment import Scenario, batch_key, run_batch
-from .malloc import keep_freed_memory
 from ll_control.core.controllers import CONTROLLERS
 from ll_control.core.trajectory import SineSway
+from ll_experiment.loop import run_batch
+from ll_experiment.scenario import Scenario, batch_key
+
+from .malloc import keep_freed_memory
 
 SCHEMA = "ll-study/1"
 SECTIONS = 8
@@ -127,7 +128,7 @@ def job_scenario(job: tuple[str, float | None, dict], base: Scenario) -> Scenari
 
 def run_unit(unit: Unit) -> dict[str, list]:
     """What a worker runs: the batch, its figures per run as plain lists."""
-    keep_freed_memory()  # this process (a Dask worker's too): see lltools.malloc
+    keep_freed_memory()  # this process (a Dask worker's too): see ll_study.malloc
     res = run_batch(unit.controller, unit.scenarios())
     return {k: np.asarray(v).tolist() for k, v in res.items()}
 

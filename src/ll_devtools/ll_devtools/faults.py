@@ -26,9 +26,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import paths  # noqa: F401
-from .experiment import Scenario
-from .graph import TOPICS, executable, namespaced, recorded_counts, ros_env, run_graph
+from ll_experiment.graph_runner import TOPICS, executable, namespaced, recorded_counts, ros_env, run_graph
+from ll_experiment.scenario import Scenario
 
 STEP_TOPICS = [t for t in TOPICS if t != "/diagnostics"]
 
@@ -169,9 +168,9 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         row = _counts_row(
             "namespaced run (cephalobot)", bag, n, list(namespaced({t: "" for t in STEP_TOPICS}, "cephalobot")), every
         )
-        from .report_cli import main as report
-
         import contextlib
+
+        from ll_experiment.report import main as report
 
         with contextlib.redirect_stdout(io.StringIO()):
             rc = report([str(bag), "--out", str(bag.parent / "report")])
@@ -200,7 +199,7 @@ def recorder_kill_row(run, n: int) -> Row:
     odom = [t for topic, _, t, _ in before if topic == "/odom"]
     prefix_ok = odom == [k * 10_000_000 for k in range(len(odom))]
     r = recover(bag)
-    from .bagio import topic_counts
+    from ll_experiment.bag_series import topic_counts
 
     after = topic_counts(bag)  # rosbags reads the mended bag
     lost = abs(sum(after.values()) - len(before)) + (0 if prefix_ok else 1)
@@ -221,7 +220,7 @@ def runner_kill_row(tmp: Path, duration: float) -> Row:
         [
             sys.executable,
             "-m",
-            "lltools.reproduce",
+            "ll_experiment.reproduce",
             "--duration",
             str(duration),
             "--controllers",
