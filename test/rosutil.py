@@ -15,7 +15,7 @@ import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
-from ll_common.ros_util import DATA_QOS  # noqa: E402
+from ll_common.qos import DATA_QOS  # noqa: E402
 
 _ids = itertools.count()
 

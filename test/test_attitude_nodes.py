@@ -12,7 +12,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelWithCovarianceStamped, WrenchStamped
 from sensor_msgs.msg import Imu, PointCloud2
 
-from ll_common.ros_util import imu_msg, ns_stamp
+from ll_common.messages import imu_msg
+from ll_common.time_checks import ns_stamp
 from ll_experiment.graph_runner import Graph
 from ll_fusion.core.fusion import LateralLineFusion
 from ll_sensors.cloud_msg import pressure_cloud_msg

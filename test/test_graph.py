@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
+from ll_common.interfaces import typed_topics
 from ll_experiment.bag_series import records_from_bag, topic_counts
 from ll_experiment.compare import FIELDS, differences
-from ll_experiment.graph_runner import TOPICS, run_graph
+from ll_experiment.graph_runner import run_graph
 from ll_experiment.loop import run_offline
 from ll_experiment.metrics import position_metrics
 from ll_experiment.scenario import Scenario
@@ -22,6 +23,7 @@ from ll_recording.core.sequence import parse_counts as not_received
 from rosutil import new_domain_id, node_statuses, recorder_statuses
 
 pytestmark = pytest.mark.ros
+TOPICS = typed_topics()
 DURATION = 3.0
 N = int(round(DURATION / 0.01)) + 1
 PER_STEP = [t for t in TOPICS if t != "/diagnostics"]
@@ -220,7 +222,7 @@ def run_with_a_node_killed_and_restarted(tmp_path, params, victim: str, topic: s
     from rclpy.qos import QoSProfile
     from rosgraph_msgs.msg import Clock
 
-    from ll_experiment.graph_runner import TOPICS, Graph, wait_recorded
+    from ll_experiment.graph_runner import Graph, wait_recorded
     from rosutil import Listener
 
     bag = tmp_path / "bag"
@@ -346,7 +348,7 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     import os
     import signal as sg
 
-    from ll_experiment.graph_runner import TOPICS, Graph, executable, ros_env
+    from ll_experiment.graph_runner import Graph, executable, ros_env
     from ll_recording.bag import iter_raw
 
     dom = new_domain_id()

@@ -13,7 +13,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ll_common.ros_util import ns_stamp, odometry_msg, wrench_msg
+from ll_common.messages import odometry_msg, wrench_msg
+from ll_common.time_checks import ns_stamp
 from ll_experiment.graph_runner import Graph
 from ll_recording.core.sequence import parse_counts as not_received
 from rosutil import Listener, diagnostics_text, new_domain_id, recorder_statuses

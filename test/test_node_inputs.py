@@ -13,7 +13,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState, PointCloud2
 
-from ll_common.ros_util import ns_stamp
+from ll_common.time_checks import ns_stamp
 from ll_experiment.graph_runner import Graph
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sensors.core import cloud

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from ll_common.ros_util import DATA_QOS
+from ll_common.qos import DATA_QOS
 from ll_experiment.graph_runner import Graph, run_graph
 from ll_experiment.loop import run_offline
 from ll_experiment.report import compare

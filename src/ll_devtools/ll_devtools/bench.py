@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ll_common.interfaces import COMMAND, LL_WRENCH, ODOM, PRESSURE
 from ll_experiment.loop import run_offline
 from ll_experiment.scenario import Scenario
 
@@ -164,7 +165,8 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
-    from ll_common.ros_util import DATA_QOS, ns_stamp
+    from ll_common.qos import DATA_QOS
+    from ll_common.time_checks import ns_stamp
     from ll_description.core.vehicle import load_vehicle
     from ll_experiment.graph_runner import Graph
     from ll_fusion.core.fusion import LateralLineFusion
@@ -183,13 +185,13 @@ def bench_latency_and_recorder(tmp: Path) -> None:
     lat: list[float] = []
     node.create_subscription(
         WrenchStamped,
-        "/lateral_line/wrench",
+        LL_WRENCH.resolved(),
         lambda m: lat.append(
             time.perf_counter() - sent.pop(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, np.nan)
         ),
         DATA_QOS,
     )
-    pub = node.create_publisher(PointCloud2, "/lateral_line/pressure", DATA_QOS)
+    pub = node.create_publisher(PointCloud2, PRESSURE.resolved(), DATA_QOS)
     pc = pressure_cloud_msg(
         ns_stamp(0),
         "base_link",
@@ -247,7 +249,7 @@ def bench_driver(tmp: Path) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import PointCloud2
 
-    from ll_common.ros_util import DATA_QOS
+    from ll_common.qos import DATA_QOS
     from ll_experiment.graph_runner import Graph
     from ll_sensors.core.wire import FrameDecoder, encode
 
@@ -272,7 +274,7 @@ def bench_driver(tmp: Path) -> None:
     arrivals: list[tuple[int, float]] = []
     node.create_subscription(
         PointCloud2,
-        "/lateral_line/pressure",
+        PRESSURE.resolved(),
         lambda m: arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.time())),
         DATA_QOS,
     )
@@ -314,7 +316,9 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
     from sensor_msgs.msg import JointState
 
     from ll_bringup.launch_xml import load_launch
-    from ll_common.ros_util import DATA_QOS, ns_stamp, odometry_msg
+    from ll_common.messages import odometry_msg
+    from ll_common.qos import DATA_QOS
+    from ll_common.time_checks import ns_stamp
     from ll_experiment.graph_runner import Graph, share
 
     dom = _domain()
@@ -325,7 +329,9 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
     node = rclpy.create_node("bench_vehicle")
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    odom_pub = node.create_publisher(__import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, "/odom", DATA_QOS)
+    odom_pub = node.create_publisher(
+        __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, ODOM.resolved(), DATA_QOS
+    )
     frame_of: dict[int, int] = {}  # odom stamp -> frame stamp
     got: dict[int, float] = {}  # frame stamp -> command arrival (wall, s)
     frames: list[int] = []
@@ -350,14 +356,14 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
             got[t_frame] = arrival
             odom_to_cmd.append(arrival - t_odom * 1e-9)
 
-    node.create_subscription(WrenchStamped, "/lateral_line/wrench", on_wrench, DATA_QOS)
-    node.create_subscription(JointState, "/thrusters/command", on_command, DATA_QOS)
+    node.create_subscription(WrenchStamped, LL_WRENCH.resolved(), on_wrench, DATA_QOS)
+    node.create_subscription(JointState, COMMAND.resolved(), on_command, DATA_QOS)
     link = tmp / "ttyLLv"
     desc = load_launch(share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link)})
     with Graph(dom, tmp / "vehicle") as g:
         for spec in desc.nodes:
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
-        while node.count_subscribers("/odom") < 1 or node.count_publishers("/thrusters/command") < 1:
+        while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
             ex.spin_once(timeout_sec=0.05)
         g.start(
             "ll_sim",

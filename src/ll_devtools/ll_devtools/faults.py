@@ -26,10 +26,21 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ll_experiment.graph_runner import TOPICS, executable, namespaced, recorded_counts, ros_env, run_graph
+from ll_common.interfaces import (
+    COMMAND,
+    CONTROL_WRENCH,
+    DIAGNOSTICS,
+    LL_WRENCH,
+    LL_WRENCH_COV,
+    ODOM,
+    REFERENCE,
+    TOPICS,
+    typed_topics,
+)
+from ll_experiment.graph_runner import executable, recorded_counts, ros_env, run_graph
 from ll_experiment.scenario import Scenario
 
-STEP_TOPICS = [t for t in TOPICS if t != "/diagnostics"]
+STEP_TOPICS = [t.resolved() for t in TOPICS if t is not DIAGNOSTICS]
 
 
 @dataclass
@@ -65,7 +76,7 @@ def _said(bag: Path) -> str:
 
     log = bag.parent / "logs" / "recorder.log"
     counts = parse_counts(log.read_text()) if log.exists() else {}
-    counts.pop("/diagnostics", None)  # several writers: its first messages are not the fault's
+    counts.pop(DIAGNOSTICS.name, None)  # several writers: its first messages are not the fault's
     return f"; recorder: not received {format_counts(counts)}" if counts else "; recorder: received all"
 
 
@@ -134,8 +145,9 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         )
     if not only or "fusion-kill" in only:
         bag = run("fusion kill", KillRestart("fusion_node"), complete=False)
-        promised = [t for t in STEP_TOPICS if not t.startswith("/lateral_line/wrench")]
-        gap = n - recorded_counts(bag).get("/lateral_line/wrench", 0)
+        fusion = (LL_WRENCH.resolved(), LL_WRENCH_COV.resolved())
+        promised = [t for t in STEP_TOPICS if t not in fusion]
+        gap = n - recorded_counts(bag).get(LL_WRENCH.resolved(), 0)
         rows.append(
             _counts_row(
                 "fusion SIGKILL, restarted 2 s later",
@@ -148,9 +160,9 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         )
     if not only or "controller-kill" in only:
         bag = run("controller kill", KillRestart("controller_node"), complete=False)
-        ctrl = ("/thrusters/command", "/control/wrench", "/reference")
+        ctrl = (COMMAND.resolved(), CONTROL_WRENCH.resolved(), REFERENCE.resolved())
         promised = [t for t in STEP_TOPICS if t not in ctrl]
-        gap = n - recorded_counts(bag).get("/thrusters/command", 0)
+        gap = n - recorded_counts(bag).get(COMMAND.resolved(), 0)
         rows.append(
             _counts_row(
                 "controller SIGKILL, restarted 2 s later",
@@ -166,7 +178,11 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
     if not only or "namespace" in only:
         bag = run("namespaced", namespace="cephalobot")
         row = _counts_row(
-            "namespaced run (cephalobot)", bag, n, list(namespaced({t: "" for t in STEP_TOPICS}, "cephalobot")), every
+            "namespaced run (cephalobot)",
+            bag,
+            n,
+            [t for t in typed_topics("cephalobot") if t != DIAGNOSTICS.name],
+            every,
         )
         import contextlib
 
@@ -196,7 +212,7 @@ def recorder_kill_row(run, n: int) -> Row:
 
     bag = run("recorder kill", fault, complete=False)
     before = list(iter_raw(bag, allow_partial=True))  # what the intact chunks hold
-    odom = [t for topic, _, t, _ in before if topic == "/odom"]
+    odom = [t for topic, _, t, _ in before if topic == ODOM.resolved()]
     prefix_ok = odom == [k * 10_000_000 for k in range(len(odom))]
     r = recover(bag)
     from ll_experiment.bag_series import topic_counts

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from .graph_runner import TOPICS
+from ll_common.interfaces import CLOCK, DIAGNOSTICS, TOPICS
 
 
 def check(bag: Path, period_ns: int = 10_000_000) -> tuple[bool, str]:
@@ -28,11 +28,11 @@ def check(bag: Path, period_ns: int = 10_000_000) -> tuple[bool, str]:
     by_mcap = Counter(t for t, _ in msgs)
     with AnyReader([bag]) as r:
         by_rosbags = {c.topic: c.msgcount for c in r.connections}
-    clock = sorted(t for topic, t in msgs if topic == "/clock")
+    clock = sorted(t for topic, t in msgs if topic == CLOCK.name)
     n = len(clock)
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     start, span = meta["starting_time"]["nanoseconds_since_epoch"], meta["duration"]["nanoseconds"]
-    data = [t for t in TOPICS if t != "/diagnostics"]
+    data = [t.resolved() for t in TOPICS if t is not DIAGNOSTICS]
     short = {t: (by_mcap.get(t, 0), by_rosbags.get(t, 0)) for t in data if not by_mcap.get(t) == by_rosbags.get(t) == n}
     span_ok = abs(start - clock[0]) <= period_ns and abs(start + span - clock[-1]) <= period_ns
     ok = not short and span_ok

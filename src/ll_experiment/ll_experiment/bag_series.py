@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ll_common.interfaces import COMMAND, CONTROL_WRENCH, DIAGNOSTICS, LL_WRENCH, ODOM, PRESSURE, REFERENCE, TRUE_WRENCH
 from ll_description.core.frames import quaternion_to_roll_pitch, quaternion_to_yaw
 from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_sensors.core.cloud import match_modules, unpack_msg
@@ -41,22 +42,11 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
     """The offline loop's record fields, one row per odom sample of the bag."""
     v = vehicle or load_vehicle()
     ns = namespace.rstrip("/")
-    names = {
-        k: f"{ns}/{k}"
-        for k in (
-            "odom",
-            "reference",
-            "sim/true_wrench",
-            "lateral_line/wrench",
-            "control/wrench",
-            "thrusters/command",
-            "lateral_line/pressure",
-        )
-    }
+    names = {t: t.resolved(ns) for t in (ODOM, REFERENCE, TRUE_WRENCH, LL_WRENCH, CONTROL_WRENCH, COMMAND, PRESSURE)}
     m = read_messages(bag, set(names.values()))
-    odom = m[names["odom"]]
+    odom = m[names[ODOM]]
     if not odom:
-        raise ValueError(f"{bag}: no messages on {names['odom']}")
+        raise ValueError(f"{bag}: no messages on {names[ODOM]}")
     B = v.thruster_matrix()
     ports = v.port_positions()
     nan3, nan6 = np.full(3, np.nan), np.full(6, np.nan)
@@ -68,7 +58,7 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
         rec["eta"].append([p.x, p.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         rec["attitude"].append(quaternion_to_roll_pitch(q.x, q.y, q.z, q.w))
         rec["nu"].append([tw.linear.x, tw.linear.y, tw.angular.z])
-        r = m[names["reference"]].get(t)
+        r = m[names[REFERENCE]].get(t)
         if r is None:
             rec["eta_d"].append(nan3)
             rec["nu_d"].append(nan3)
@@ -76,16 +66,16 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
             rp, rq, rt = r.pose.pose.position, r.pose.pose.orientation, r.twist.twist
             rec["eta_d"].append([rp.x, rp.y, quaternion_to_yaw(rq.x, rq.y, rq.z, rq.w)])
             rec["nu_d"].append([rt.linear.x, rt.linear.y, rt.angular.z])
-        for key, topic in (("true_wrench", "sim/true_wrench"), ("ll_wrench", "lateral_line/wrench")):
+        for key, topic in (("true_wrench", TRUE_WRENCH), ("ll_wrench", LL_WRENCH)):
             w = m[names[topic]].get(t)
             rec[key].append(nan6 if w is None else wrench6(w))
-        cw = m[names["control/wrench"]].get(t)
+        cw = m[names[CONTROL_WRENCH]].get(t)
         rec["tau_request"].append(nan3 if cw is None else wrench6(cw)[[0, 1, 5]])
-        cmd = m[names["thrusters/command"]].get(t)
+        cmd = m[names[COMMAND]].get(t)
         u = np.full(B.shape[1], np.nan) if cmd is None else np.array(cmd.effort, dtype=float)
         rec["thrust"].append(u)
         rec["tau_applied"].append(B @ u)
-        pc = m[names["lateral_line/pressure"]].get(t)
+        pc = m[names[PRESSURE]].get(t)
         if pc is None:
             rec["readings"].append(np.full(v.n_modules, np.nan))
         else:
@@ -135,12 +125,13 @@ def bag_topics(bag: Path) -> dict[str, str]:
 
 def bag_namespace(bag: Path) -> str:
     """The namespace the run's graph was pushed into ('' for the root), from where its odom is."""
-    odoms = sorted(t for t, ty in bag_topics(bag).items() if t.endswith("/odom") and ty == "nav_msgs/msg/Odometry")
-    if "/odom" in odoms or not odoms:
+    tail = "/" + ODOM.name
+    odoms = sorted(t for t, ty in bag_topics(bag).items() if t.endswith(tail) and ty == ODOM.type)
+    if tail in odoms or not odoms:
         return ""
     if len(odoms) > 1:
         raise ValueError(f"{bag}: several runs in one bag ({', '.join(odoms)}): give the namespace")
-    return odoms[0][: -len("/odom")]
+    return odoms[0][: -len(tail)]
 
 
 def controller_of(bag: Path) -> str | None:
@@ -155,7 +146,7 @@ def controller_of(bag: Path) -> str | None:
     from rosbags.typesys import Stores, get_typestore
 
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic == "/diagnostics"]
+        conns = [c for c in reader.connections if c.topic == DIAGNOSTICS.name]
         for conn, _, raw in reader.messages(connections=conns):
             for st in reader.deserialize(raw, conn.msgtype).status:
                 if st.name.endswith("controller_node"):

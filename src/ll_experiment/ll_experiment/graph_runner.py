@@ -14,25 +14,24 @@ import yaml
 
 from ll_bringup.launch_runner import die_with_parent
 from ll_bringup.launch_xml import load_launch
+from ll_common.interfaces import (
+    CLOCK,
+    COMMAND,
+    CONTROL_WRENCH,
+    DIAGNOSTICS,
+    IMU,
+    LL_WRENCH,
+    LL_WRENCH_COV,
+    ODOM,
+    PRESSURE,
+    REFERENCE,
+    TRUE_WRENCH,
+    typed_topics,
+)
 from ll_control.core.controllers import CONTROLLERS
 from ll_description.core.share import package_share
 
 from .scenario import Scenario
-
-# Every topic of the graph, typed, so the recorder subscribes before the sim starts.
-TOPICS = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/imu/data": "sensor_msgs/msg/Imu",
-    "/lateral_line/pressure": "sensor_msgs/msg/PointCloud2",
-    "/odom": "nav_msgs/msg/Odometry",
-    "/sim/true_wrench": "geometry_msgs/msg/WrenchStamped",
-    "/lateral_line/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/lateral_line/wrench_with_covariance": "geometry_msgs/msg/AccelWithCovarianceStamped",
-    "/thrusters/command": "sensor_msgs/msg/JointState",
-    "/control/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/reference": "nav_msgs/msg/Odometry",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
 
 
 def installed(pkg: str) -> Path:
@@ -202,18 +201,19 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
 def wait_for_list(controller: str) -> list[str]:
     """Graph readiness the sim waits for: every subscriber of the run matched, so nothing is lost."""
     ll = CONTROLLERS[controller].uses_lateral_line
-    return [
-        "thrusters/command:1:2",
-        "imu/data:1:2",
-        "lateral_line/pressure:1:2",
-        f"lateral_line/wrench:1:{2 if ll else 1}",
-        "lateral_line/wrench_with_covariance:1:1",
-        "odom:1:2",
-        "sim/true_wrench:1:1",
-        "control/wrench:1:1",
-        "reference:1:1",
-        "/clock:1:3",
-    ]
+    subscribers = {  # at least: the recorder, and the nodes of the run that read the topic
+        COMMAND: 2,
+        IMU: 2,
+        PRESSURE: 2,
+        LL_WRENCH: 2 if ll else 1,
+        LL_WRENCH_COV: 1,
+        ODOM: 2,
+        TRUE_WRENCH: 1,
+        CONTROL_WRENCH: 1,
+        REFERENCE: 1,
+        CLOCK: 3,
+    }
+    return [f"{t.name}:1:{n}" for t, n in subscribers.items()]
 
 
 def run_graph(
@@ -252,7 +252,7 @@ def run_graph(
             "namespace": namespace,
         },
     )
-    topics = namespaced(TOPICS, namespace)
+    topics = typed_topics(namespace)  # the recorder subscribes to each, typed, before the sim starts
     overrides = {
         "sim_node": params["sim"],
         "fusion_node": params["fusion"],
@@ -291,7 +291,7 @@ def run_graph(
         # Stop only when the recorder holds every sample of every topic (its metadata.yaml is
         # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
         expected = int(round(scenario.duration / scenario.control_period)) + 1
-        want = {t: expected for t in topics if t != "/diagnostics"}
+        want = {t: expected for t in topics if t != DIAGNOSTICS.name}
         if not wait_recorded(bag, want, timeout=30.0) and require_complete:
             counts = recorded_counts(bag)
             short = [f"{t} {counts.get(t, 0)} of {n}" for t, n in want.items() if counts.get(t, 0) < n]
@@ -299,12 +299,6 @@ def run_graph(
         time.sleep(0.3)
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag
-
-
-def namespaced(topics: dict[str, str], namespace: str) -> dict[str, str]:
-    """The graph's topics under a pushed namespace (/clock and /diagnostics stay global)."""
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    return {(t if t in ("/clock", "/diagnostics") else ns + t): ty for t, ty in topics.items()}
 
 
 def recorded_counts(bag: Path) -> dict[str, int]:

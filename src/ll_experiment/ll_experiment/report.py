@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ll_common.interfaces import LL_WRENCH
+
 from .bag_series import BagError, bag_namespace, check_bag, controller_of, read_messages, records_from_bag, wrench6
 from .figures import plots
 from .summary import summarize, table, within_factor, write_summary
@@ -45,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("bags", nargs="+", type=Path, help="rosbag2 directories")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--compare", type=Path, help="a second bag to compare the first with")
-    ap.add_argument("--topic", default="/lateral_line/wrench", help="topic for --compare")
+    ap.add_argument("--topic", default=LL_WRENCH.resolved(), help="topic for --compare")
     ap.add_argument("--controller", help="name of the run when the bag does not say")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)

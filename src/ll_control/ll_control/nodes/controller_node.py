@@ -25,27 +25,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ll_common.ros_util import (
-    DATA_QOS,
-    ERROR,
-    OK,
-    PUB_QOS,
-    TIME_PARAMS,
-    VEHICLE_CONFIG,
-    WARN,
-    Diagnostics,
-    Param,
-    ParameterError,
-    declare,
-    main_for,
-    odometry_msg,
-    stamp_check,
-    stamp_ns,
-    vehicle_from_param,
-    wait_matched,
-    watch_clock,
-    wrench_msg,
-)
+from ll_common.delivery import wait_matched
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.endpoints import publisher, subscription
+from ll_common.interfaces import COMMAND, CONTROL_WRENCH, LL_WRENCH, ODOM, REFERENCE
+from ll_common.messages import odometry_msg, wrench_msg
+from ll_common.node_main import main_for
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
+from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (
     CONTROLLERS,
@@ -141,12 +128,12 @@ class ControllerNode(Node):
         law, backup = self.sup.law, self.sup.fallback
         self.alloc = ThrusterAllocator(self.vehicle.thruster_matrix(), *self.vehicle.thruster_limits())
         self.names = self.vehicle.thruster_names
-        self.pub_cmd = self.create_publisher(JointState, "thrusters/command", PUB_QOS)
-        self.pub_wrench = self.create_publisher(WrenchStamped, "control/wrench", PUB_QOS)
-        self.pub_ref = self.create_publisher(Odometry, "reference", PUB_QOS)
-        self.create_subscription(Odometry, "odom", self.on_odom, DATA_QOS)
+        self.pub_cmd = publisher(self, COMMAND)
+        self.pub_wrench = publisher(self, CONTROL_WRENCH)
+        self.pub_ref = publisher(self, REFERENCE)
+        subscription(self, ODOM, self.on_odom)
         if law.uses_lateral_line:
-            self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
+            subscription(self, LL_WRENCH, self.on_wrench)
             if backup is not None and p.input_sync == "exact":
                 self.create_timer(
                     0.02,
@@ -167,7 +154,7 @@ class ControllerNode(Node):
             )
             return self.publish([])
         t_ns = stamp_ns(msg.header.stamp)
-        if not self.time_ok(t_ns, "lateral_line/wrench"):
+        if not self.time_ok(t_ns, LL_WRENCH.name):
             return
         before = self.sup.counters["invalid_wrenches"]
         steps = self.sup.on_wrench(t_ns, np.array([f.x, f.y, m.z]))
@@ -217,7 +204,7 @@ class ControllerNode(Node):
                 "bad_orientation", f"odom refused: orientation is not a unit quaternion (norm {norm:.6g})"
             )
         t_ns = stamp_ns(msg.header.stamp)
-        if not self.time_ok(t_ns, "odom"):
+        if not self.time_ok(t_ns, ODOM.name):
             return
         eta = np.array([pose.position.x, pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])

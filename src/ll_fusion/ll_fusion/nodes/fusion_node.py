@@ -19,30 +19,19 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import AccelWithCovarianceStamped, WrenchStamped
+from geometry_msgs.msg import AccelWithCovarianceStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
-from ll_common.ros_util import (
-    DATA_QOS,
-    ERROR,
-    OK,
-    PUB_QOS,
-    TIME_PARAMS,
-    VEHICLE_CONFIG,
-    WARN,
-    Diagnostics,
-    Param,
-    declare,
-    main_for,
-    stamp_check,
-    stamp_ns,
-    vehicle_from_param,
-    wait_matched,
-    watch_clock,
-    wrench_msg,
-)
+from ll_common.delivery import wait_matched
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.endpoints import publisher, subscription
+from ll_common.interfaces import IMU, LL_WRENCH, LL_WRENCH_COV, PRESSURE
+from ll_common.messages import wrench_msg
+from ll_common.node_main import main_for
+from ll_common.parameters import VEHICLE_CONFIG, Param, declare, vehicle_from_param
+from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
 from ll_description.core.frames import quaternion_to_roll_pitch
 from ll_fusion.core.attitude import AttitudeBuffer
 from ll_fusion.core.fusion import AXIAL_FITS, DEFAULT_TILT_STD, InsufficientModules, LateralLineFusion
@@ -59,7 +48,7 @@ PARAMS = [
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds and imu/data must be in, and of the wrench"),
-    Param("imu_topic", "imu/data", "sensor_msgs/Imu with the attitude of base_link (REP-145)"),
+    Param("imu_topic", IMU.name, "sensor_msgs/Imu with the attitude of base_link (REP-145)"),
     Param(
         "attitude_tolerance",
         0.02,
@@ -108,14 +97,14 @@ class FusionNode(Node):
         self.vehicle = vehicle_from_param(p.vehicle_config)
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit, p.fallback_tilt_std)
         self.ports = self.vehicle.port_positions()
-        self.pub = self.create_publisher(WrenchStamped, "lateral_line/wrench", PUB_QOS)
+        self.pub = publisher(self, LL_WRENCH)
         # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
         # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
-        self.pub_cov = self.create_publisher(AccelWithCovarianceStamped, "lateral_line/wrench_with_covariance", PUB_QOS)
+        self.pub_cov = publisher(self, LL_WRENCH_COV)
         # imu/data first: when both have a message, the executor takes the attitude before the cloud
         self.attitudes = AttitudeBuffer()
-        self.create_subscription(Imu, p.imu_topic, self.on_imu, DATA_QOS)
-        self.create_subscription(PointCloud2, "lateral_line/pressure", self.on_cloud, DATA_QOS)
+        subscription(self, IMU, self.on_imu, name=p.imu_topic)
+        subscription(self, PRESSURE, self.on_cloud)
         self._pending: tuple[PointCloud2, float] | None = None  # a cloud held for its attitude
         if p.attitude_wait > 0:
             period = min(0.01, p.attitude_wait / 2)

@@ -19,7 +19,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ll_common.ros_util import OK, WARN, Diagnostics, Param, ParameterError, declare, main_for, message_class
+from ll_common.diagnostics import OK, WARN, Diagnostics
+from ll_common.messages import message_class
+from ll_common.node_main import main_for
+from ll_common.parameters import Param, ParameterError, declare
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
 

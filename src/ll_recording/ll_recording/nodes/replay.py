@@ -18,20 +18,15 @@ from pathlib import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from ll_common.ros_util import (
-    CLOCK_QOS,
-    DATA_QOS,
-    OK,
-    WARN,
-    Diagnostics,
-    Param,
-    ParameterError,
-    declare,
-    drain,
-    main_for,
-    message_class,
-    ns_stamp,
-)
+from ll_common.delivery import drain
+from ll_common.diagnostics import OK, WARN, Diagnostics
+from ll_common.endpoints import publisher
+from ll_common.interfaces import CLOCK, PRESSURE
+from ll_common.messages import message_class
+from ll_common.node_main import main_for
+from ll_common.parameters import Param, ParameterError, declare
+from ll_common.qos import CLOCK_QOS, DATA_QOS
+from ll_common.time_checks import ns_stamp
 from ll_recording.bag import iter_raw
 
 PARAMS = [
@@ -41,7 +36,7 @@ PARAMS = [
     Param("rate", 1.0, "replay speed as a multiple of real time (free-running mode)", lo=1e-3, hi=1e4),
     Param("start_offset", 0.0, "skip this many seconds from the bag's first message", lo=0.0, hi=1e7),
     Param("publish_clock", True, "publish /clock from the messages' log times"),
-    Param("trigger_topic", "/lateral_line/pressure", "lockstep: after each message on this (input) topic ..."),
+    Param("trigger_topic", PRESSURE.resolved(), "lockstep: after each message on this (input) topic ..."),
     Param("wait_topic", "", "... wait for one message on this (output) topic; empty: free-running"),
     Param(
         "wait_timeout", 5.0, "lockstep: wall seconds to wait before going on (counted as a miss)", lo=1e-3, hi=3600.0
@@ -73,7 +68,7 @@ class Replay(Node):
             raise ParameterError(f"parameter 'bag': {exc}") from None
         wanted = {t for t in p.topics if t}
         self.messages = [
-            (topic, ty, t, data) for topic, ty, t, data in msgs if (topic in wanted if wanted else topic != "/clock")
+            (topic, ty, t, data) for topic, ty, t, data in msgs if (topic in wanted if wanted else topic != CLOCK.name)
         ]
         if not self.messages:
             raise ParameterError(
@@ -85,11 +80,9 @@ class Replay(Node):
         self.pubs = {}
         for topic, ty, _, _ in self.messages:
             if topic not in self.pubs:
-                qos = CLOCK_QOS if topic == "/clock" else DATA_QOS
+                qos = CLOCK_QOS if topic == CLOCK.name else DATA_QOS
                 self.pubs[topic] = self.create_publisher(message_class(ty), self.remap.get(topic, topic), qos)
-        self.clock_pub = (
-            self.create_publisher(Clock, "/clock", CLOCK_QOS) if p.publish_clock and "/clock" not in self.pubs else None
-        )
+        self.clock_pub = publisher(self, CLOCK) if p.publish_clock and CLOCK.name not in self.pubs else None
         self.got = 0
         self.misses = 0
 

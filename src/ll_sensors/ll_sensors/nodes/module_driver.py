@@ -18,22 +18,13 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
 
-from ll_common.ros_util import (
-    ERROR,
-    OK,
-    PUB_QOS,
-    VEHICLE_CONFIG,
-    WARN,
-    Diagnostics,
-    Param,
-    ParameterError,
-    declare,
-    main_for,
-    ns_stamp,
-    vehicle_from_param,
-)
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.endpoints import publisher
+from ll_common.interfaces import PRESSURE
+from ll_common.node_main import main_for
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
+from ll_common.time_checks import ns_stamp
 from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.cloud_msg import pressure_cloud_msg
@@ -77,7 +68,7 @@ class ModuleDriver(Node):
         self.ports = v.port_positions()
         q = self.cal.resolution[np.argsort(self.cal.module_index)]
         self.variance = sensor_variance(v.sensor, q)
-        self.pub = self.create_publisher(PointCloud2, "lateral_line/pressure", PUB_QOS)
+        self.pub = publisher(self, PRESSURE)
         self.serial = None
         self.offset_ns: int | None = None
         self.last_open_try = 0.0

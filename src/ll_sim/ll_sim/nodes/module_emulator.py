@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ll_common.interfaces import PRESSURE
 from ll_description.core.vehicle import load_vehicle
 from ll_sensors.core.calibration import load_calibration
 from ll_sim.core.flow import DoubleGyre
@@ -34,7 +35,7 @@ def readings_from_bag(bag: Path, vehicle):
     ts = get_typestore(Stores.ROS2_JAZZY)
     times, rows = [], []
     for topic, ty, _, data in iter_raw(bag):
-        if not topic.endswith("lateral_line/pressure"):
+        if not topic.endswith(PRESSURE.name):
             continue
         m = ts.deserialize_cdr(data, ty)
         c = unpack_msg(m)

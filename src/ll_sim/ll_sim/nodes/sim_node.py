@@ -19,37 +19,20 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState, PointCloud2
+from sensor_msgs.msg import JointState
 
-from ll_common.ros_util import (
-    CLOCK_QOS,
-    DATA_QOS,
-    ERROR,
-    LIVELINESS_LEASE,
-    OK,
-    PROBE_QOS,
-    PUB_QOS,
-    VEHICLE_CONFIG,
-    WARN,
-    Diagnostics,
-    Param,
-    ParameterError,
-    declare,
-    drain,
-    imu_msg,
-    main_for,
-    message_class,
-    ns_stamp,
-    odometry_msg,
-    stamp_ns,
-    vehicle_from_param,
-    watch_clock,
-    wrench_msg,
-)
+from ll_common.delivery import drain
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.endpoints import publisher, subscription
+from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, TOPICS, TRUE_WRENCH
+from ll_common.messages import imu_msg, message_class, odometry_msg, wrench_msg
+from ll_common.node_main import main_for
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
+from ll_common.qos import LIVELINESS_LEASE, PROBE_QOS
+from ll_common.time_checks import ns_stamp, stamp_ns, watch_clock
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
@@ -59,13 +42,7 @@ from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
 # exist from the start (a probe created after its writer died would never see it alive or dead).
 # Other wait_for topics count discovered publishers; the sim's own are not probed (a reader does not
 # see the liveliness of a writer of its own participant).
-KNOWN_TYPES = {
-    "thrusters/command": "sensor_msgs/msg/JointState",
-    "lateral_line/wrench": "geometry_msgs/msg/WrenchStamped",
-    "lateral_line/wrench_with_covariance": "geometry_msgs/msg/AccelWithCovarianceStamped",
-    "control/wrench": "geometry_msgs/msg/WrenchStamped",
-    "reference": "nav_msgs/msg/Odometry",
-}
+KNOWN_TYPES = {t.name: t.type for t in TOPICS if t.qos == "data" and not t.publishers[0].startswith("sim_node")}
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -128,7 +105,7 @@ PARAMS = [
     ),
     Param(
         "wait_for",
-        ["thrusters/command:1:0"],
+        [f"{COMMAND.name}:1:0"],
         "before starting, wait until each 'topic:min_publishers:min_subscribers' holds (graph readiness; "
         "publishers of the graph's own topics count while alive); ['']: wait for nothing",
     ),
@@ -192,16 +169,16 @@ class SimNode(Node):
         self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
-        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.pub_imu = self.create_publisher(Imu, "imu/data", PUB_QOS)
-        self.pub_cloud = self.create_publisher(PointCloud2, "lateral_line/pressure", PUB_QOS)
-        self.pub_odom = self.create_publisher(Odometry, "odom", PUB_QOS)
-        self.pub_true = self.create_publisher(WrenchStamped, "sim/true_wrench", PUB_QOS)
-        self.create_subscription(JointState, "thrusters/command", self.on_command, DATA_QOS)
+        self.pub_clock = publisher(self, CLOCK)
+        self.pub_imu = publisher(self, IMU)
+        self.pub_cloud = publisher(self, PRESSURE)
+        self.pub_odom = publisher(self, ODOM)
+        self.pub_true = publisher(self, TRUE_WRENCH)
+        subscription(self, COMMAND, self.on_command)
         self._wrench_ns: int | None = None
         watch_clock(self, self.diag, own=1)  # a second sim (or a replay) on this domain: ERROR
         if p.wait_for_fusion and p.mode == "lockstep":
-            self.create_subscription(WrenchStamped, "lateral_line/wrench", self.on_wrench, DATA_QOS)
+            subscription(self, LL_WRENCH, self.on_wrench)
         self._cmd_ns: int | None = None
         self._cmd: np.ndarray | None = None
         self.k = 0
@@ -234,7 +211,7 @@ class SimNode(Node):
         return (
             self.p.wait_for_fusion
             and (self._wrench_ns is None or self._wrench_ns < t_ns)
-            and self.count_publishers("lateral_line/wrench") > 0
+            and self.count_publishers(LL_WRENCH.name) > 0
         )
 
     # --- publishing -----------------------------------------------------------------------

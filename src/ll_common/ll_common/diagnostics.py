@@ -1,0 +1,52 @@
+"""/diagnostics: one DiagnosticStatus per node (level, message, counters) and the levels."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from .interfaces import DIAGNOSTICS
+from .qos import DIAG_QOS
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
+
+
+class Diagnostics:
+    """One DiagnosticStatus per node on /diagnostics: level, message and counters, published on
+    every change of level or message and otherwise at most once per `period` of wall time."""
+
+    def __init__(self, node: Node, hardware_id: str = "cephalobot", period: float = 1.0) -> None:
+        self.node = node
+        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAG_QOS)
+        self.name = f"{node.get_name()}"
+        self.hardware_id = hardware_id
+        self.period = period
+        self.counters: dict[str, Any] = {}
+        self.level, self.message = OK, "starting"
+        self._last_pub = 0.0
+        # The stamp of a status without one of its own: the node's clock. A node that is the clock
+        # (the sim, the replay) passes its own time here, so that a sim-time recording holds no
+        # wall-clock stamp (a bag would otherwise span decades).
+        self.now = lambda: node.get_clock().now().to_msg()
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    def set(self, level: int, message: str, stamp: Time | None = None, force: bool = False) -> None:
+        changed = (level, message) != (self.level, self.message)
+        self.level, self.message = level, message
+        if changed or force or time.monotonic() - self._last_pub >= self.period:
+            self.publish(stamp)
+
+    def publish(self, stamp: Time | None = None) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp if stamp is not None else self.now()
+        st = DiagnosticStatus(level=self.level, name=self.name, message=self.message, hardware_id=self.hardware_id)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        msg.status = [st]
+        self.pub.publish(msg)
+        self._last_pub = time.monotonic()

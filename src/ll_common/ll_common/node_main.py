@@ -1,0 +1,119 @@
+"""main() of every node: parameters validated (exit 2 with one line and an ERROR on /diagnostics),
+the node spun until Ctrl-C, SIGTERM or the end of its job, and a clean shutdown without a traceback."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from .diagnostics import ERROR, Diagnostics
+from .parameters import ParameterError
+
+
+def make_executor():
+    """The single-threaded executor. LL_EXECUTOR=events tries rclpy's experimental EventsExecutor,
+    which is faster per hop but here spun without delivering callbacks (README, "Known issues")."""
+    import os
+
+    if os.environ.get("LL_EXECUTOR", "single") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except Exception:  # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
+def report_parameter_error(node: Node | None, name: str, exc: ParameterError) -> None:
+    """A clear log line, and an ERROR on /diagnostics for whoever watches it, before exiting."""
+    text = f"{name}: invalid parameters: {exc}"
+    if node is None:
+        print(f"[ERROR] {text}", file=sys.stderr, flush=True)
+        return
+    node.get_logger().error(text)
+    try:
+        diag = Diagnostics(node)
+        deadline = time.monotonic() + 1.0
+        while diag.pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        diag.set(ERROR, text, force=True)
+        time.sleep(0.2)
+    except Exception:  # pragma: no cover - diagnostics are best effort here
+        pass
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _ignore_further_signals() -> None:
+    """During shutdown: a second Ctrl-C (ros2 launch sends SIGINT again a few ms after the
+    terminal's) or a SIGTERM must not interrupt the clean-up."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def _shutdown(node: Node | None) -> None:
+    """Close the node's resources (a recorder's bag), destroy it and shut rclpy down, once,
+    whatever signal or error comes in between; never a traceback."""
+    steps = []
+    if node is not None:
+        close = getattr(node, "close", None)
+        if close is not None:
+            steps.append(close)
+        steps.append(node.destroy_node)
+    steps.append(rclpy.try_shutdown)
+    for step in steps:
+        while True:
+            try:
+                _ignore_further_signals()
+                step()
+                break
+            except KeyboardInterrupt:
+                continue  # a signal before the ignore took hold: do the step again
+            except Exception as exc:  # e.g. a context already invalid: nothing left to release
+                print(f"[WARN] shutdown: {getattr(step, '__name__', step)}: {exc}", file=sys.stderr, flush=True)
+                break
+    _ignore_further_signals()  # rclpy's shutdown restores the previous handlers
+
+
+def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C,
+    SIGTERM or the end of its job, and shut down cleanly: exit 0 on one or two SIGINTs or a SIGTERM,
+    without a traceback. Exit code 2 for invalid parameters."""
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
+    node = None
+    rc = 0
+    try:
+        try:
+            rclpy.init(args=args)
+        except Exception as exc:  # e.g. an unreadable --params-file: rcl refuses to start
+            print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
+            return 2
+        try:
+            node = factory()
+        except ParameterError as exc:
+            probe = rclpy.create_node(name + "_parameter_error")
+            report_parameter_error(probe, name, exc)
+            probe.destroy_node()
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        run = getattr(node, "run", None)
+        if run is not None:
+            rc = int(run(executor) or 0)
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        _shutdown(node)
+    return rc

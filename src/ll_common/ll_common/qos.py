@@ -1,0 +1,56 @@
+"""The QoS profiles of the graph: data and /clock (reliable, KEEP_ALL), our writers' liveliness,
+the liveliness probe, /diagnostics."""
+
+from __future__ import annotations
+
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+
+# Data topics and /clock: reliable and KEEP_ALL, on writers and readers, so that nothing recorded is
+# ever overwritten. A KEEP_LAST(depth) writer drops the oldest sample for a reader that has fallen
+# `depth` behind, and a KEEP_LAST reader drops its own backlog when it wakes up: a recorder stopped
+# for 5 s lost a quarter of its samples that way (measured; KEEP_ALL on both ends lost none). The
+# history grows while a reader stalls (about 1 kB a sample) and shrinks as it catches up. A
+# KEEP_LAST reader of ours (any tool) stays compatible: history is not a requested/offered policy.
+DATA_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# Our writers also offer liveliness (AUTOMATIC, lease LIVELINESS_LEASE): a process that dies
+# without saying goodbye (SIGKILL) is seen as not alive within the lease, long before its endpoints
+# leave the discovery graph. Readers keep DATA_QOS (no liveliness requested), so writers that offer
+# none (other tools) still match them.
+LIVELINESS_LEASE = 1.0  # s
+PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
+CLOCK_QOS = PUB_QOS
+
+# The liveliness probe (sim_node's wait_for): best effort and one deep, so it matches any writer and holds
+# nothing; it requests the lease our writers offer, so writers that offer none are not matched
+# (and are counted as discovered, as before).
+PROBE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+    liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
+)
+DIAG_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+# The profiles the topic table names (ll_common.interfaces.Topic.qos), for our writers and readers.
+PUBLISHER_QOS = {"data": PUB_QOS, "clock": CLOCK_QOS, "diagnostics": DIAG_QOS}
+SUBSCRIBER_QOS = {"data": DATA_QOS, "clock": DATA_QOS, "diagnostics": DIAG_QOS}
