@@ -145,7 +145,7 @@ def test_a_rolling_and_pitching_vehicle_flies_as_the_level_one(tmp_path):
     from ll_sim.core.simulator import AttitudeMotion
 
     att = AttitudeMotion(math.radians(10.0), 1.0, math.radians(5.0), 0.2)
-    sc = Scenario(duration=6.0, attitude=att)
+    sc = Scenario(duration=6.0).with_(attitude=att)
     graph = records_from_bag(run_graph("rise_ll", sc, tmp_path, new_domain_id(), timeout=300))
     rolled = run_offline("rise_ll", sc)
     assert differences(graph, rolled) == {k: 0.0 for k in FIELDS}
@@ -165,7 +165,7 @@ def test_a_rolling_and_pitching_vehicle_flies_as_the_level_one(tmp_path):
 def test_graph_equals_offline_loop_at_other_control_periods(tmp_path, period):
     """The sim's and the controller's control_period other than the letter's 10 ms: still one
     message per sample and bit for bit the offline loop of the same period."""
-    sc = Scenario(duration=1.0, control_period=period)
+    sc = Scenario(duration=1.0).with_(control_period=period)
     graph = records_from_bag(run_graph("rise_ll", sc, tmp_path, new_domain_id(), timeout=300))
     offline = run_offline("rise_ll", sc)
     assert graph["t"].shape == offline["t"].shape == (int(round(1.0 / period)) + 1,)

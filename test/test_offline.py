@@ -71,7 +71,7 @@ def test_thrusters_never_exceed_10_N(records):
 
 def test_halving_the_time_step_changes_errors_by_less_than_one_percent(records):
     for c, rec in records.items():
-        fine = position_metrics(run_offline(c, Scenario(substeps=2)))
+        fine = position_metrics(run_offline(c, Scenario().with_(substeps=2)))
         base = position_metrics(rec)
         for k in ("mean_error_m", "rms_error_m"):
             assert fine[k] == pytest.approx(base[k], rel=0.01), (c, k)
@@ -81,5 +81,5 @@ def test_same_seed_same_run():
     a = run_offline("rise_ll", Scenario(duration=3.0))
     b = run_offline("rise_ll", Scenario(duration=3.0))
     assert (a["eta"] == b["eta"]).all() and (a["readings"] == b["readings"]).all()
-    c = run_offline("rise_ll", Scenario(duration=3.0, seed=2))
+    c = run_offline("rise_ll", Scenario(duration=3.0).with_(seed=2))
     assert (a["readings"] != c["readings"]).any()

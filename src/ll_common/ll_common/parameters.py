@@ -12,6 +12,17 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 
 
+def params_of(cls, prefix: str = "") -> list[Param]:
+    """The node parameters of a core settings dataclass (ll_description.core.settings): each
+    setting's name, default, description with its unit, and bounds, as the dataclass declares them."""
+    from ll_description.core.settings import specs
+
+    return [
+        Param(s.name, s.default, s.description, s.setting.lo, s.setting.hi, s.setting.choices, s.setting.length)
+        for s in specs(cls, prefix)
+    ]
+
+
 class ParameterError(ValueError):
     """A parameter value the node refuses; the message names the parameter."""
 

@@ -55,7 +55,7 @@ def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
     keep_freed_memory()
     for sections, ns in ((SECTIONS, sizes), (20, sizes[-1:])):
         for n in ns:
-            scs = [scenario(draw(2026, i), Scenario(duration=duration, n_sections=sections)) for i in range(n)]
+            scs = [scenario(draw(2026, i), Scenario(duration=duration).with_(n_sections=sections)) for i in range(n)]
             t0 = time.perf_counter()
             run_batch("rise_ll", scs)
             wall = time.perf_counter() - t0

@@ -31,7 +31,7 @@ from ll_common.interfaces import (
 from ll_control.core.controllers import CONTROLLERS
 from ll_description.core.share import package_share
 
-from .scenario import Scenario
+from .scenario import Scenario, run_configuration
 
 
 def installed(pkg: str) -> Path:
@@ -153,49 +153,19 @@ class Graph:
 
 
 def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
-    """The node parameters that give the offline loop's run of this scenario."""
-    if sc.sensor_overrides or sc.vehicle_overrides:
-        raise ValueError("graph runs take the scenario's vehicle from the YAML: no sensor/vehicle overrides")
-    g, pd, tr = sc.controller.rise, sc.controller.pd, sc.trajectory
+    """The node parameters that give the offline loop's run of this scenario: its run configuration
+    (scenario.run_configuration), in lockstep, on sim time, with the vehicle it names."""
+    if sc.sensor_overrides or sc.vehicle_overrides or sc.dead_modules:
+        raise ValueError(
+            "graph runs take the scenario's vehicle from the YAML: no sensor/vehicle overrides, no dead modules"
+        )
     common = {"vehicle_config": sc.vehicle_path or ""}
-    sim = dict(
-        common,
-        flow=sc.flow,
-        control_period=sc.control_period,
-        substeps=sc.substeps,
-        seed=sc.seed,
-        duration=sc.duration,
-        initial_state=[float(x) for x in sc.initial_state()],
-        n_sections=sc.n_sections,
-        mode="lockstep",
-        roll_amplitude=sc.attitude.roll_amplitude,
-        roll_frequency=sc.attitude.roll_frequency,
-        pitch_amplitude=sc.attitude.pitch_amplitude,
-        pitch_frequency=sc.attitude.pitch_frequency,
-    )
-    if sc.flow_params:
-        sim[sc.flow] = {k: float(v) for k, v in sc.flow_params.items()}
-    ctrl = dict(
-        common,
-        controller=controller,
-        control_period=sc.control_period,
-        K_s=g.K_s,
-        alpha=g.alpha,
-        beta=g.beta,
-        Gamma=g.Gamma,
-        pd_kp=[float(x) for x in pd.K_p],
-        pd_kd=[float(x) for x in pd.K_d],
-        baseline_nominal_damping=sc.controller.baseline_nominal_damping,
-        nominal_speed=sc.controller.nominal_speed,
-        trajectory_amplitude=tr.amplitude,
-        trajectory_half_period=tr.half_period,
-        trajectory_heading=tr.heading,
-        input_sync="exact",
-        pair_timeout=2.0,
-        use_sim_time=True,
-    )
-    fusion = dict(common, axial_fit=sc.axial_fit, use_sim_time=True)
-    return {"sim": sim, "controller": ctrl, "fusion": fusion}
+    cfg = run_configuration(sc, controller)
+    return {
+        "sim": dict(common, **cfg["sim_node"], mode="lockstep"),
+        "controller": dict(common, **cfg["controller_node"], input_sync="exact", pair_timeout=2.0, use_sim_time=True),
+        "fusion": dict(common, **cfg["fusion_node"], use_sim_time=True),
+    }
 
 
 def wait_for_list(controller: str) -> list[str]:

@@ -116,7 +116,7 @@ class Unit:
     sections: int = SECTIONS
 
     def scenarios(self) -> list[Scenario]:
-        base = Scenario(duration=self.duration, n_sections=self.sections)
+        base = Scenario(duration=self.duration).with_(n_sections=self.sections)
         return [job_scenario(j, base) for j in self.jobs]
 
 
@@ -141,7 +141,7 @@ def plan(
     for s in sweeps:
         for v in SWEEPS[s][1]:
             jobs += [(s, v, d) for d in draws[:sweep_draws]]
-    base = Scenario(duration=duration, n_sections=sections)
+    base = Scenario(duration=duration).with_(n_sections=sections)
     groups: dict[tuple, list] = {}  # the same for every controller: the law is not in the key
     for j in jobs:
         groups.setdefault(batch_key(job_scenario(j, base)), []).append(j)

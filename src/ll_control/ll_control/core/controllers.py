@@ -26,7 +26,7 @@ law works on the last axis; a law's state (integral, theta) takes the batch's sh
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -34,6 +34,7 @@ import numpy as np
 from ll_description.core.batch import matrix
 from ll_description.core.frames import J, wrap_angle
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_drag_coefficient
+from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
@@ -98,10 +99,10 @@ def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.
 
 @dataclass
 class RiseGains:
-    K_s: float = 25.0
-    alpha: float = 1.0
-    beta: float = 1.0
-    Gamma: float = 1.0
+    K_s: float = setting(25.0, "RISE gain K_s (eq. 8)", lo=1e-6, hi=1e6)
+    alpha: float = setting(1.0, "RISE filtered-error gain alpha (s = e_dot + alpha e)", lo=1e-6, hi=1e6)
+    beta: float = setting(1.0, "RISE sign gain beta (eq. 8)", lo=0.0, hi=1e6)
+    Gamma: float = setting(1.0, "adaptation gain Gamma (eq. 9)", lo=0.0, hi=1e6)
 
     def validate(self) -> None:
         for name in ("K_s", "alpha", "beta", "Gamma"):
@@ -154,8 +155,24 @@ class PdGains:
     frequency of 0.5 rad/s on the rigid body (K_p = M_RB w^2, K_d = 2 M_RB w), a station keeper's
     bandwidth; see pd_gains_for_bandwidth and the README study of how the result moves with w."""
 
-    K_p: tuple[float, float, float] = (4.0, 4.0, 0.5675)
-    K_d: tuple[float, float, float] = (16.0, 16.0, 2.27)
+    K_p: tuple[float, float, float] = setting(
+        (4.0, 4.0, 0.5675),
+        "PD proportional gains [x, y, psi]",
+        "N/m, N/m, N m/rad",
+        lo=0.0,
+        hi=1e6,
+        length=3,
+        param="kp",
+    )
+    K_d: tuple[float, float, float] = setting(
+        (16.0, 16.0, 2.27),
+        "PD derivative gains [x, y, psi]",
+        "N s/m, N s/m, N m s/rad",
+        lo=0.0,
+        hi=1e6,
+        length=3,
+        param="kd",
+    )
 
     def validate(self) -> None:
         for name in ("K_p", "K_d"):
@@ -200,10 +217,17 @@ class PdController:
 
 @dataclass
 class ControllerSettings:
-    rise: RiseGains = field(default_factory=RiseGains)
-    pd: PdGains = field(default_factory=PdGains)
-    nominal_speed: float = math.pi / 10  # m/s, where the baseline's a-priori drag is linearised (peak of eta_d)
-    baseline_nominal_damping: bool = True  # False: the baseline's damping estimates start at zero
+    """The control laws' settings (controller_node's parameters, the run configuration's keys)."""
+
+    control_period: float = CONTROL_PERIOD.field(0.01)  # the discrete law's dt
+    rise: RiseGains = group(RiseGains)
+    pd: PdGains = group(PdGains, "pd_")
+    baseline_nominal_damping: bool = setting(
+        True, "baseline: start the quadratic damping estimates at the textbook drag (false: at zero)"
+    )
+    nominal_speed: float = setting(
+        math.pi / 10, "baseline: speed for the a-priori drag coefficient (the peak of eta_d)", "m/s", lo=1e-3, hi=10.0
+    )
 
 
 def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:

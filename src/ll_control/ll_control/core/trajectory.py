@@ -11,6 +11,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ll_description.core.batch import stack_last
+from ll_description.core.settings import setting
+
+TRAJECTORY = "trajectory_"  # the prefix of the reference's settings among the controller's parameters
 
 
 class Reference(NamedTuple):
@@ -24,9 +27,9 @@ class SineSway:
     """The letter's eta_d = [A sin(pi t / T), 0, psi_d] with A = 1 m, T = 10 s, psi_d = pi/2 (Sec. IV-B):
     heading north while moving east-west, so the motion is pure sway and so is the flow's push."""
 
-    amplitude: float = 1.0
-    half_period: float = 10.0
-    heading: float = math.pi / 2
+    amplitude: float = setting(1.0, "eta_d = [A sin(pi t / T), 0, heading]: A", "m", lo=0.0, hi=1e4)
+    half_period: float = setting(10.0, "T", "s", lo=1e-3, hi=1e6)
+    heading: float = setting(math.pi / 2, "heading psi_d", "rad", lo=-math.pi, hi=math.pi)
 
     def __post_init__(self) -> None:
         if not (np.all(np.isfinite(self.amplitude)) and np.all(np.isfinite(self.heading))):

@@ -31,38 +31,25 @@ from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import COMMAND, CONTROL_WRENCH, LL_WRENCH, ODOM, REFERENCE
 from ll_common.messages import odometry_msg, wrench_msg
 from ll_common.node_main import main_for
-from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, params_of, vehicle_from_param
 from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (
     CONTROLLERS,
     ControllerSettings,
-    PdGains,
-    RiseGains,
     desired_body_velocity,
     make_controller,
 )
 from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
-from ll_control.core.trajectory import SineSway
+from ll_control.core.trajectory import TRAJECTORY, SineSway
 from ll_description.core.frames import quaternion_to_yaw
+from ll_description.core.settings import build
 
 PARAMS = [
     VEHICLE_CONFIG,
     Param("controller", "rise_ll", "control law (ll_control.core.controllers.CONTROLLERS)", choices=tuple(CONTROLLERS)),
-    Param("control_period", 0.01, "period of the discrete control law [s] (= the sim's)", lo=1e-4, hi=1.0),
-    Param("K_s", 25.0, "RISE gain K_s (eq. 8)", lo=1e-6, hi=1e6),
-    Param("alpha", 1.0, "RISE filtered-error gain alpha (s = e_dot + alpha e)", lo=1e-6, hi=1e6),
-    Param("beta", 1.0, "RISE sign gain beta (eq. 8)", lo=0.0, hi=1e6),
-    Param("Gamma", 1.0, "adaptation gain Gamma (eq. 9)", lo=0.0, hi=1e6),
-    Param(
-        "pd_kp", list(PdGains().K_p), "PD proportional gains [x, y, psi] (N/m, N/m, N m/rad)", lo=0.0, hi=1e6, length=3
-    ),
-    Param("pd_kd", list(PdGains().K_d), "PD derivative gains [x, y, psi]", lo=0.0, hi=1e6, length=3),
-    Param("baseline_nominal_damping", True, "baseline: start the quadratic damping estimates at the textbook drag"),
-    Param("nominal_speed", math.pi / 10, "baseline: speed for the a-priori drag coefficient [m/s]", lo=1e-3, hi=10.0),
-    Param("trajectory_amplitude", 1.0, "eta_d = [A sin(pi t / T), 0, heading]: A [m]", lo=0.0, hi=1e4),
-    Param("trajectory_half_period", 10.0, "T [s]", lo=1e-3, hi=1e6),
-    Param("trajectory_heading", math.pi / 2, "heading psi_d [rad]", lo=-math.pi, hi=math.pi),
+    *params_of(ControllerSettings),
+    *params_of(SineSway, TRAJECTORY),
     Param(
         "input_sync",
         "exact",
@@ -96,12 +83,11 @@ class ControllerNode(Node):
         self.diag = Diagnostics(self)
         p = self.p = declare(self, PARAMS)
         self.vehicle = vehicle_from_param(p.vehicle_config)
-        settings = ControllerSettings(
-            rise=RiseGains(p.K_s, p.alpha, p.beta, p.Gamma),
-            pd=PdGains(tuple(p.pd_kp), tuple(p.pd_kd)),
-            nominal_speed=p.nominal_speed,
-            baseline_nominal_damping=p.baseline_nominal_damping,
-        )
+        try:
+            settings = build(ControllerSettings, vars(p))
+            trajectory = build(SineSway, vars(p), TRAJECTORY)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
 
         def supervisor() -> Supervisor:
             """A fresh supervisor and laws (at start, and when time restarts)."""
@@ -113,7 +99,7 @@ class ControllerNode(Node):
             )
             return Supervisor(
                 law,
-                SineSway(p.trajectory_amplitude, p.trajectory_half_period, p.trajectory_heading),
+                trajectory,
                 backup,
                 SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending),
             )

@@ -41,10 +41,22 @@ import numpy as np
 
 from ll_description.core.frames import up_in_body
 from ll_description.core.physics import sensor_variance
+from ll_description.core.settings import setting
 from ll_description.core.vehicle import Vehicle
 from ll_sensors.core.sensor_model import check_readings
 
 AXIAL_FITS = {"linear": 1, "quadratic": 2, "cubic": 3, "quartic": 4}
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    """The fusion's settings (fusion_node's parameters, the run configuration's fusion keys)."""
+
+    axial_fit: str = setting(
+        "quadratic", "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)", choices=tuple(AXIAL_FITS)
+    )
+
+
 _STATION_TOL = 1e-6  # m: ports closer than this axially share a station
 _UNOBSERVED = math.inf
 _DIAG = np.arange(6)

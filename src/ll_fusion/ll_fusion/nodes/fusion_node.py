@@ -30,21 +30,16 @@ from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import IMU, LL_WRENCH, LL_WRENCH_COV, PRESSURE
 from ll_common.messages import wrench_msg
 from ll_common.node_main import main_for
-from ll_common.parameters import VEHICLE_CONFIG, Param, declare, vehicle_from_param
+from ll_common.parameters import VEHICLE_CONFIG, Param, declare, params_of, vehicle_from_param
 from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
 from ll_description.core.frames import quaternion_to_roll_pitch
 from ll_fusion.core.attitude import AttitudeBuffer
-from ll_fusion.core.fusion import AXIAL_FITS, DEFAULT_TILT_STD, InsufficientModules, LateralLineFusion
+from ll_fusion.core.fusion import DEFAULT_TILT_STD, FusionSettings, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
 
 PARAMS = [
     VEHICLE_CONFIG,
-    Param(
-        "axial_fit",
-        "quadratic",
-        "fit of a1(x) along the hull ('linear': [39]'s ring-to-ring line)",
-        choices=tuple(AXIAL_FITS),
-    ),
+    *params_of(FusionSettings),
     Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds and imu/data must be in, and of the wrench"),

@@ -24,6 +24,7 @@ import numpy as np
 
 from ll_description.core.batch import stack_last
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v
+from ll_description.core.settings import setting
 from ll_description.core.vehicle import Vehicle
 
 from .flow import Flow
@@ -38,7 +39,7 @@ class Derivative(NamedTuple):
 
 @dataclass
 class DynamicsOptions:
-    n_sections: int = 20  # Gauss points along the hull for the eq. 12/14 integrals
+    n_sections: int = setting(20, "Gauss points along the hull for the force integrals (eq. 12/14)", lo=2, hi=400)
     hydrodynamics: bool = True  # False: a rigid body in vacuum (eq. 1)
 
 

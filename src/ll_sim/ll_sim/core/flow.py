@@ -13,12 +13,13 @@ arithmetic, broadcast, for a class marked `batchable`."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 
 from ll_description.core.batch import sin_cos
+from ll_description.core.settings import setting, specs
 
 
 class FlowSample(NamedTuple):
@@ -35,8 +36,9 @@ class FlowSample(NamedTuple):
 
 
 def flow_field(default: float, doc: str, lo: float | None = None, hi: float | None = None) -> Any:
-    """A flow parameter: its default, what it means (with its unit) and its inclusive range."""
-    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi})
+    """A flow parameter: a setting (ll_description.core.settings) with its default, what it means
+    (with its unit) and its inclusive range."""
+    return setting(default, doc, lo=lo, hi=hi)
 
 
 class Flow(Protocol):
@@ -304,10 +306,7 @@ def stack_flows(flows: list) -> Flow:
 
 def flow_parameters(name: str) -> list[tuple[str, float, str, float | None, float | None]]:
     """(field, default, description, lo, hi) of each parameter of a registered flow."""
-    return [
-        (f.name, f.default, f.metadata.get("doc", f.name), f.metadata.get("lo"), f.metadata.get("hi"))
-        for f in fields(FLOWS[name])
-    ]
+    return [(s.name, s.default, s.setting.description, s.setting.lo, s.setting.hi) for s in specs(FLOWS[name])]
 
 
 def make_flow(name: str, **params: float) -> Flow:

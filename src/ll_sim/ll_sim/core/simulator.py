@@ -12,13 +12,14 @@ through the same lines: every array gains a leading axis of N in a batch."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
 from ll_description.core.batch import stack_last
 from ll_description.core.frames import up_in_body
+from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import SensorSpec, Vehicle
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
 
@@ -51,10 +52,14 @@ class Sample:
 class AttitudeMotion:
     """Prescribed roll(t) = roll_amplitude sin(2 pi roll_frequency t), pitch(t) likewise [rad, Hz]."""
 
-    roll_amplitude: float = 0.0
-    roll_frequency: float = 0.0
-    pitch_amplitude: float = 0.0
-    pitch_frequency: float = 0.0
+    roll_amplitude: float = setting(
+        0.0, "prescribed roll(t) = roll_amplitude sin(2 pi roll_frequency t): amplitude", "rad", lo=-1.5, hi=1.5
+    )
+    roll_frequency: float = setting(0.0, "prescribed roll(t): frequency", "Hz", lo=0.0, hi=50.0)
+    pitch_amplitude: float = setting(
+        0.0, "prescribed pitch(t) = pitch_amplitude sin(2 pi pitch_frequency t): amplitude", "rad", lo=-1.5, hi=1.5
+    )
+    pitch_frequency: float = setting(0.0, "prescribed pitch(t): frequency", "Hz", lo=0.0, hi=50.0)
 
     def __post_init__(self) -> None:
         for name in ("roll_amplitude", "pitch_amplitude"):
@@ -81,12 +86,21 @@ class AttitudeMotion:
 
 @dataclass
 class SimConfig:
-    control_period: float = 0.01  # s; one step() advances this much
-    substeps: int = 1  # RK4 steps per control period
-    seed: int | tuple[int, ...] = 1  # sensor bias and noise; a tuple of N: a batch of N vehicles
-    initial_state: tuple = (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)  # (6,), or (N, 6) for a batch
-    dynamics: DynamicsOptions = field(default_factory=DynamicsOptions)
-    attitude: AttitudeMotion = field(default_factory=AttitudeMotion)  # one for the whole batch
+    """The simulator's settings (sim_node's parameters, the run configuration's sim keys). The
+    batched study gives seed and initial_state one value per vehicle."""
+
+    control_period: float = CONTROL_PERIOD.field(0.01)  # one step() advances this much
+    substeps: int = setting(1, "RK4 steps per control period", lo=1, hi=1000)
+    seed: int | tuple[int, ...] = setting(1, "sensor bias and noise seed", lo=0, hi=2**31 - 1)  # a tuple of N: a batch
+    initial_state: tuple = setting(
+        (0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0),
+        "[x, y, psi, u, v, r] at t = 0 (odom pose, base_link twist)",
+        lo=-1e6,
+        hi=1e6,
+        length=6,
+    )  # (6,), or (N, 6) for a batch
+    dynamics: DynamicsOptions = group(DynamicsOptions)
+    attitude: AttitudeMotion = group(AttitudeMotion)  # one for the whole batch
     sensors: tuple[SensorSpec, ...] | None = None  # a batch's per-vehicle sensor specs (default: the YAML's)
     dead: np.ndarray | None = None  # (n,) or (N, n) flags of modules that give no reading
 

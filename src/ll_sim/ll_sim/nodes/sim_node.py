@@ -13,7 +13,6 @@ by then is a deadline miss (counted; the last thrust is held).
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -30,13 +29,13 @@ from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, TOPICS, TRUE_WRENCH
 from ll_common.messages import imu_msg, message_class, odometry_msg, wrench_msg
 from ll_common.node_main import main_for
-from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, params_of, vehicle_from_param
 from ll_common.qos import LIVELINESS_LEASE, PROBE_QOS
 from ll_common.time_checks import ns_stamp, stamp_ns, watch_clock
+from ll_description.core.settings import build
 from ll_sensors.cloud_msg import pressure_cloud_msg
-from ll_sim.core.dynamics import DynamicsOptions
 from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
-from ll_sim.core.simulator import AttitudeMotion, SimConfig, Simulator
+from ll_sim.core.simulator import SimConfig, Simulator
 
 # The graph's topics whose publishers (other nodes) the sim waits for, typed, so that their probes
 # exist from the start (a probe created after its writer died would never see it alive or dead).
@@ -53,19 +52,8 @@ PARAMS = [
         for name in FLOWS
         for field, default, doc, lo, hi in flow_parameters(name)
     ],
-    Param("control_period", 0.01, "one sim step = one control period [s]", lo=1e-4, hi=1.0),
-    Param("substeps", 1, "RK4 steps per control period", lo=1, hi=1000),
-    Param("n_sections", 20, "Gauss points along the hull for the force integrals", lo=2, hi=400),
-    Param("seed", 1, "sensor bias and noise seed", lo=0, hi=2**31 - 1),
+    *params_of(SimConfig),
     Param("duration", 60.0, "simulated seconds, then the node exits; 0: run until stopped", lo=0.0, hi=1e7),
-    Param(
-        "initial_state",
-        [0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0],
-        "[x, y, psi, u, v, r] at t = 0 (odom pose, base_link twist)",
-        lo=-1e6,
-        hi=1e6,
-        length=6,
-    ),
     Param(
         "mode",
         "lockstep",
@@ -110,20 +98,6 @@ PARAMS = [
         "publishers of the graph's own topics count while alive); ['']: wait for nothing",
     ),
     Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
-    *[
-        Param(
-            f"{axis}_{what}",
-            0.0,
-            f"prescribed {axis}(t) = {axis}_amplitude sin(2 pi {axis}_frequency t): {doc}",
-            lo=lo,
-            hi=hi,
-        )
-        for axis in ("roll", "pitch")
-        for what, doc, lo, hi in (
-            ("amplitude", "amplitude [rad]", -1.5, 1.5),
-            ("frequency", "frequency [Hz]", 0.0, 50.0),
-        )
-    ],
     Param(
         "imu_variance",
         1e-8,
@@ -154,18 +128,11 @@ class SimNode(Node):
                 raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
             self.wait_for.append((parts[0], int(parts[1]), int(parts[2])))
         flow = make_flow(p.flow, **{f: vars(p)[f"{p.flow}.{f}"] for f, *_ in flow_parameters(p.flow)})
-        self.sim = Simulator(
-            self.vehicle,
-            flow,
-            SimConfig(
-                control_period=p.control_period,
-                substeps=p.substeps,
-                seed=p.seed,
-                initial_state=tuple(p.initial_state),
-                dynamics=DynamicsOptions(n_sections=p.n_sections),
-                attitude=AttitudeMotion(p.roll_amplitude, p.roll_frequency, p.pitch_amplitude, p.pitch_frequency),
-            ),
-        )
+        try:
+            config = build(SimConfig, vars(p))
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.sim = Simulator(self.vehicle, flow, config)
         self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
