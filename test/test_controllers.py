@@ -124,7 +124,7 @@ def test_robust_laws_track_the_sine_without_flow(name):
 
 def test_the_default_gains_are_the_letters_and_the_readmes(vehicle):
     """RISE: K_s = 25, alpha = beta = Gamma = 1 (letter Sec. IV); PD: critically damped at
-    0.5 rad/s on the rigid body (README); the baseline's drag is linearised at the peak speed of
+    0.5 rad/s on the rigid body (docs/decisions.md); the baseline's drag is linearised at the peak speed of
     eta_d (pi/10 m/s)."""
     from ll_control.core.controllers import ControllerSettings, pd_gains_for_bandwidth
 

@@ -203,7 +203,7 @@ def test_surge_drag_is_the_axial_drag_of_the_relative_speed(vehicle, u, current)
 
 
 def test_the_default_quadrature_is_the_documented_20_point_rule():
-    assert DynamicsOptions().n_sections == 20  # README, "Hull integrals"
+    assert DynamicsOptions().n_sections == 20  # docs/study.md, "Hull sections"
 
 
 def test_the_added_mass_coriolis_and_munk_terms_do_no_work_in_still_water(vehicle):

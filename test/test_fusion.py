@@ -415,7 +415,7 @@ def test_malformed_inputs_are_refused(vehicle):
 
 
 def test_the_fallback_tilt_is_10_degrees_by_default_and_0_trusts_level(vehicle):
-    """README: without attitude the head's error for +-10 deg is added; tilt_std 0 adds nothing."""
+    """docs/hardware.md: without attitude the head's error for +-10 deg is added; tilt_std 0 adds nothing."""
     B = vehicle.rho * vehicle.g * math.pi * vehicle.radius**2 * vehicle.length
     f = LateralLineFusion(vehicle, model_error=False)
     noise = f.estimate(f.hydrostatic).covariance[1, 1]

@@ -272,7 +272,7 @@ def test_fusion_killed_and_restarted_mid_run_the_controller_falls_back_and_resum
     assert counts["/thrusters/command"] == n and counts["/odom"] == n
     # A gap while no fusion ran, and the new fusion's wrenches to the end. The recorder may match
     # the new writer seconds later (seen: 4 to 450 samples), so how many of its first wrenches the
-    # bag holds is not promised (README, scripts/faults).
+    # bag holds is not promised (docs/faults.md).
     assert counts["/lateral_line/wrench"] < n
     # what the recorder did not receive (the new fusion's first outputs, if it matched late) is
     # said, per topic, and is the fusion's only

@@ -1,5 +1,5 @@
 """Modes the letter's run does not exercise: the vehicle's input_sync latest (through the node), and
-the recorder's default of recording every topic it discovers (the README's by-hand commands)."""
+the recorder's default of recording every topic it discovers (the by-hand commands of docs/graph.md)."""
 
 from __future__ import annotations
 

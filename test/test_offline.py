@@ -34,7 +34,7 @@ def test_position_errors_within_a_factor_of_two_of_the_letter(records):
     ):
         assert ok[key], key
     # The relative lateral-line error is the one figure outside 2x (1.8 % against 5.2 %): our peak
-    # force is larger and our sensors quieter; README, "Reproduction", and the study say why.
+    # force is larger and our sensors quieter; docs/reproduction.md and the study say why.
     rel = summarize(records)["lateral_line"]["max_rel_error"]
     assert 0.01 < rel < LETTER["lateral_line"]["max_rel_error"]
 
@@ -60,7 +60,7 @@ def test_lateral_line_error_is_the_fits_own_error_plus_the_sensors_noise(records
         sigma = float(np.sqrt(cov[i, i]))
         assert own <= err <= own + 6 * sigma, (name, own, err, sigma)
     # Sway: the error is small against the signal. Yaw: the gyre's peak yaw moment (0.08 N m) is
-    # of the order of the sensors' sigma (0.018 N m), so no such claim there (README).
+    # of the order of the sensors' sigma (0.018 N m), so no such claim there (docs/reproduction.md).
     assert lateral_line_metrics(noisy)["peak_force_N"] > 20 * lateral_line_metrics(noisy)["max_abs_error_N"]
 
 

@@ -18,7 +18,7 @@ from .parameters import ParameterError
 
 def make_executor():
     """The single-threaded executor. LL_EXECUTOR=events tries rclpy's experimental EventsExecutor,
-    which is faster per hop but here spun without delivering callbacks (README, "Known issues")."""
+    which is faster per hop but here spun without delivering callbacks (docs/benchmarks.md)."""
     import os
 
     if os.environ.get("LL_EXECUTOR", "single") == "events":

@@ -1,4 +1,4 @@
-"""scripts/bench: timings that print, never assert (README, "Benchmarks")."""
+"""scripts/bench: timings that print, never assert (docs/benchmarks.md)."""
 
 from __future__ import annotations
 

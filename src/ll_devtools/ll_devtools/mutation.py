@@ -1,4 +1,4 @@
-"""scripts/mutation: mutation testing of the pure cores with cosmic-ray (README, "Mutation score").
+"""scripts/mutation: mutation testing of the pure cores with cosmic-ray (docs/testing.md).
 
     scripts/mutation [--paths FILE ...] [--jobs 2] [--timeout S] [--out DIR]
 

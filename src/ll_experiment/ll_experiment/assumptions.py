@@ -1,4 +1,4 @@
-"""The small study that says which assumption moves each figure (README, "Reproduction")."""
+"""The small study that says which assumption moves each figure (docs/reproduction.md)."""
 
 from __future__ import annotations
 

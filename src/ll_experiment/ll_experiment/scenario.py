@@ -14,6 +14,7 @@ from ll_control.core.trajectory import TRAJECTORY, SineSway
 from ll_description.core import settings
 from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_fusion.core.fusion import FusionSettings
+from ll_sim.core.flow import flow_parameters
 from ll_sim.core.simulator import SimConfig
 
 
@@ -127,8 +128,9 @@ def run_configuration(sc: Scenario, controller: str) -> dict[str, dict]:
     sim's initial state as the scenario starts it), the flow, the duration and the control law."""
     out: dict[str, dict] = {"sim_node": {}, "fusion_node": {}, "controller_node": {"controller": controller}}
     out["sim_node"].update(flow=sc.flow, duration=float(sc.duration))
-    if sc.flow_params:
-        out["sim_node"][sc.flow] = {k: float(v) for k, v in sc.flow_params.items()}
+    flow = {name: float(sc.flow_params.get(name, default)) for name, default, *_ in flow_parameters(sc.flow)}
+    if flow:
+        out["sim_node"][sc.flow] = flow
     for name, prefix in GROUPS.items():
         obj = sc.sim_config() if name == "sim" else getattr(sc, name)
         out[NODES[name]].update(settings.flatten(obj, prefix))

@@ -9,7 +9,7 @@ runs that share a batch key (same controller, same control period); a unit is co
 way wherever it runs, so a Dask cluster gives the in-process numbers bit for bit.
 
 The hull integrals use SECTIONS Gauss points (the letter-table runs 20): on the letter's run every
-controller's RMS error moves by at most 0.03 % between 8 and 20 points (README, "Monte Carlo"),
+controller's RMS error moves by at most 0.03 % between 8 and 20 points (docs/study.md),
 against a spread between draws of a factor of three, and a step costs 40 % less.
 """
 
@@ -38,7 +38,7 @@ METRICS = ("rms_error_m", "mean_error_m", "max_error_m", "ll_rms_error_N", "satu
 ORDER = ("rise_ll", "rise_baseline", "pd_ll")  # the letter's order, best first (Sec. IV-C)
 
 # Uniform ranges of each draw: (low, high) and what it is. The letter gives one run: A, epsilon and
-# omega as in eq. 18's caption, at rest on eta_d(0), no phase; the ranges are ours (README).
+# omega as in eq. 18's caption, at rest on eta_d(0), no phase; the ranges are ours (docs/study.md).
 RANGES = {
     "dx": (-0.1, 0.1, "initial offset from eta_d(0) along odom x [m]"),
     "dy": (-0.1, 0.1, "initial offset along odom y [m]"),
@@ -399,7 +399,7 @@ def plot(data: dict, out: Path) -> list[str]:
 
 
 def table(data: dict) -> str:
-    """The README's percentile table."""
+    """The percentile table of docs/study.md."""
     rows = [
         "| controller | RMS error median (cm) | p5 | p95 | mean error median (cm) | p5 | p95 |",
         "|---|---|---|---|---|---|---|",

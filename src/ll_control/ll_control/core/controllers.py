@@ -153,7 +153,7 @@ class RiseController:
 class PdGains:
     """The gains of [39] are not known here. Default: critically damped at a closed-loop natural
     frequency of 0.5 rad/s on the rigid body (K_p = M_RB w^2, K_d = 2 M_RB w), a station keeper's
-    bandwidth; see pd_gains_for_bandwidth and the README study of how the result moves with w."""
+    bandwidth; see pd_gains_for_bandwidth and the assumption study (docs/reproduction.md) of how the result moves with w."""
 
     K_p: tuple[float, float, float] = setting(
         (4.0, 4.0, 0.5675),

@@ -28,7 +28,7 @@ class SineSway:
     heading north while moving east-west, so the motion is pure sway and so is the flow's push."""
 
     amplitude: float = setting(1.0, "eta_d = [A sin(pi t / T), 0, heading]: A", "m", lo=0.0, hi=1e4)
-    half_period: float = setting(10.0, "T", "s", lo=1e-3, hi=1e6)
+    half_period: float = setting(10.0, "T (the half period)", "s", lo=1e-3, hi=1e6)
     heading: float = setting(math.pi / 2, "heading psi_d", "rad", lo=-math.pi, hi=math.pi)
 
     def __post_init__(self) -> None:

@@ -1,4 +1,4 @@
-"""The physical formulas that more than one package uses, each written once (DESIGN.md, README
+"""The physical formulas that more than one package uses, each written once (DESIGN.md, docs/decisions.md
 "Assumptions"): White's cross-flow drag law, the hull's drag constants and the variance of one
 lateral-line reading. The sim integrates them, the baseline controller linearises them, the sensor
 model and the module driver report them."""
