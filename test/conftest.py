@@ -14,6 +14,14 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.parent.name for p in (REPO / "src").glob("*/package.xml"))
 
 
+def source_env(**extra: str) -> dict[str, str]:
+    """The environment for a Python subprocess that imports the packages from src/, as the tests do."""
+    import os
+
+    paths = [str(REPO / "src" / p) for p in PACKAGES] + [os.environ.get("PYTHONPATH", "")]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, paths)), **extra}
+
+
 @pytest.fixture(scope="session")
 def vehicle():
     return load_vehicle(REPO / "src" / "ll_description" / "config" / "cephalobot.yaml")

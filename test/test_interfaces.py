@@ -4,11 +4,10 @@ the nodes, the recorder's list, the graph runner and the bag readers; no other f
 from __future__ import annotations
 
 import ast
-import os
 import subprocess
 import sys
 
-from conftest import REPO
+from conftest import REPO, source_env
 from ll_common.interfaces import TOPICS, by_name, topic_table, typed_topics
 from rosutil import new_domain_id
 
@@ -37,10 +36,7 @@ ROS_OWN = {"/rosout", "/parameter_events"}
 
 
 def test_renaming_a_topic_in_the_table_renames_it_in_the_nodes_the_recorder_list_and_the_runner():
-    env = dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO / "src" / p.name) for p in (REPO / "src").iterdir()] + [env.get("PYTHONPATH", "")]
-    )
+    env = source_env(ROS_DOMAIN_ID=str(new_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     r = subprocess.run([sys.executable, "-c", RENAME], env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     lines = [line.split() for line in r.stdout.splitlines()]

@@ -4,20 +4,17 @@ workers equal to the in-process run bit for bit, and Ctrl-C keeping every finish
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import REPO, source_env
 from ll_control.core.controllers import CONTROLLERS
 from ll_study.monte_carlo import ORDER, RANGES, SWEEPS, run_study
-
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
 @pytest.fixture(scope="module")
@@ -73,12 +70,12 @@ def test_sweeps_report_every_point_and_calm_water_gives_the_lateral_line_nothing
 def test_a_local_cluster_of_two_workers_equals_the_in_process_run_bit_for_bit(tmp_path):
     args = ["--draws", "5", "--duration", "2", "--batch", "3", "--sweeps", "sensor_noise", "--sweep-draws", "2"]
     args += ["--seed", "9", "--no-progress", "--no-figures"]
-    env = {**os.environ, "PYTHONPATH": str(SCRIPTS)}
+    env = source_env()
     for name, extra in (("inproc", []), ("dask", ["--workers", "2"])):
         subprocess.run(
             [sys.executable, "-m", "ll_study.monte_carlo", *args, *extra, "--out", str(tmp_path / name)],
             check=True,
-            cwd=SCRIPTS,
+            cwd=REPO,
             env=env,
             stdout=subprocess.DEVNULL,
             timeout=300,
@@ -96,12 +93,12 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     """SIGINT mid-study: study.json is written with the batches that finished, each equal to the
     complete study's, and the others absent (None), never half a batch."""
     args = ["--draws", "6", "--duration", "3", "--batch", "2", "--seed", "4", "--no-figures"]
-    env = {**os.environ, "PYTHONPATH": str(SCRIPTS), "PYTHONUNBUFFERED": "1"}
+    env = source_env(PYTHONUNBUFFERED="1")
     full = tmp_path / "full"
     subprocess.run(
         [sys.executable, "-m", "ll_study.monte_carlo", *args, "--no-progress", "--out", str(full)],
         check=True,
-        cwd=SCRIPTS,
+        cwd=REPO,
         env=env,
         stdout=subprocess.DEVNULL,
         timeout=300,
@@ -109,7 +106,7 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     cut = tmp_path / "cut"
     proc = subprocess.Popen(
         [sys.executable, "-m", "ll_study.monte_carlo", *args, "--out", str(cut)],
-        cwd=SCRIPTS,
+        cwd=REPO,
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

@@ -139,24 +139,25 @@ def run_configuration(sc: Scenario, controller: str) -> dict[str, dict]:
 
 # What a batch's runs may differ in (the rest is one value for the whole batch).
 PER_RUN = ("seed", "flow_params", "sensor_overrides", "initial_override", "dead_modules", "trajectory")
+BATCHED_SETTINGS = ("seed", "initial_state", TRAJECTORY + "amplitude")  # the settings of PER_RUN
 
 
 def batch_key(sc: Scenario) -> tuple:
-    """The fields a batch shares: runs with equal keys can advance together."""
+    """The fields a batch shares: runs with equal keys can advance together. Every setting of the
+    groups counts but those a batch gives each run (its seed, initial state, trajectory amplitude),
+    so a setting added to a core dataclass separates batches by itself."""
+    shared = {}
+    for name, prefix in GROUPS.items():
+        shared.update(settings.flatten(getattr(sc, name), prefix))
+    for key in BATCHED_SETTINGS:
+        del shared[key]
     return (
         sc.duration,
-        sc.control_period,
-        sc.substeps,
-        sc.axial_fit,
         sc.start,
         sc.flow,
-        repr(sc.controller),
-        sc.trajectory.half_period,
-        sc.trajectory.heading,
-        sc.n_sections,
         sc.vehicle_path,
         repr(sorted(sc.vehicle_overrides.items())),
-        sc.attitude,
+        repr(sorted(shared.items())),
     )
 
 

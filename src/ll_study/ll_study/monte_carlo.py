@@ -19,14 +19,13 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from ll_control.core.controllers import CONTROLLERS
-from ll_control.core.trajectory import SineSway
 from ll_experiment.loop import run_batch
 from ll_experiment.scenario import Scenario, batch_key
 
@@ -89,7 +88,7 @@ def scenario(d: dict, base: Scenario | None = None, **sweep) -> Scenario:
         elif name == "control_period":
             period = float(value) * 1e-3
         elif name == "trajectory_amplitude":
-            traj = SineSway(float(value), traj.half_period, traj.heading)
+            traj = replace(traj, amplitude=float(value))
         else:
             raise ValueError(f"unknown sweep '{name}' (expected one of {', '.join(SWEEPS)})")
     ref = traj(0.0)
