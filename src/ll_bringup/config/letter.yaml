@@ -43,3 +43,4 @@
     trajectory_amplitude: 1.0
     trajectory_half_period: 10.0
     trajectory_heading: 1.5707963267948966
+    trajectory_y_offset: 0.0

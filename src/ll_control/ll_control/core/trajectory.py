@@ -27,9 +27,12 @@ class SineSway:
     """The letter's eta_d = [A sin(pi t / T), 0, psi_d] with A = 1 m, T = 10 s, psi_d = pi/2 (Sec. IV-B):
     heading north while moving east-west, so the motion is pure sway and so is the flow's push."""
 
-    amplitude: float = setting(1.0, "eta_d = [A sin(pi t / T), 0, heading]: A", "m", lo=0.0, hi=1e4)
+    amplitude: float = setting(1.0, "eta_d = [A sin(pi t / T), y_offset, heading]: A", "m", lo=0.0, hi=1e4)
     half_period: float = setting(10.0, "T (the half period)", "s", lo=1e-3, hi=1e6)
     heading: float = setting(math.pi / 2, "heading psi_d", "rad", lo=-math.pi, hi=math.pi)
+    y_offset: float = setting(
+        0.0, "y_d: the odom y of the line the sway runs along (0 in the letter)", "m", lo=-1e4, hi=1e4
+    )
 
     def __post_init__(self) -> None:
         if not (np.all(np.isfinite(self.amplitude)) and np.all(np.isfinite(self.heading))):
@@ -43,7 +46,7 @@ class SineSway:
         z = np.zeros_like(a)
         sw, cw = math.sin(w * t), math.cos(w * t)
         return Reference(
-            stack_last(a * sw, z, z + self.heading),
+            stack_last(a * sw, z + self.y_offset, z + self.heading),
             stack_last(a * w * cw, z, z),
             stack_last(-a * w * w * sw, z, z),
         )
