@@ -173,6 +173,18 @@ def test_graph_equals_offline_loop_at_other_control_periods(tmp_path, period):
     assert differences(graph, offline) == {k: 0.0 for k in FIELDS}
 
 
+def test_settings_changed_in_the_scenario_reach_every_node(tmp_path):
+    """A setting of each node's core dataclass set by name in the offline scenario reaches the node
+    through the run configuration: the graph equals the offline loop of the same scenario, and
+    differs from the default run."""
+    sc = Scenario(duration=1.0).with_(trajectory_y_offset=0.25, K_s=30.0, substeps=2, axial_fit="cubic")
+    graph = records_from_bag(run_graph("rise_ll", sc, tmp_path, new_domain_id(), timeout=300))
+    assert differences(graph, run_offline("rise_ll", sc)) == {k: 0.0 for k in FIELDS}
+    default = run_offline("rise_ll", Scenario(duration=1.0))
+    assert graph["eta_d"][0, 1] == 0.25 and default["eta_d"][0, 1] == 0.0
+    assert not np.array_equal(graph["ll_wrench"], default["ll_wrench"])  # the fusion's fit changed
+
+
 def test_baseline_does_not_subscribe_to_the_lateral_line(tmp_path):
     from ll_experiment.graph_runner import Graph
     from rosutil import Listener
