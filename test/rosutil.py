@@ -98,6 +98,19 @@ def diagnostics_text(listener: Listener) -> list[tuple[int, str, str]]:
     return out
 
 
+def counter_of(listener: Listener, node: str, key: str) -> str | None:
+    """The last value of a node's /diagnostics counter the listener received (None: never said)."""
+    vals = [
+        kv.value
+        for a in listener.got("/diagnostics")
+        for st in a.status
+        if st.name == node
+        for kv in st.values
+        if kv.key == key
+    ]
+    return vals[-1] if vals else None
+
+
 def node_statuses(bag, node: str) -> list[str]:
     """A node's /diagnostics messages, in order, as recorded in a bag."""
     from rosbags.highlevel import AnyReader

@@ -17,7 +17,7 @@ from ll_common.time_checks import ns_stamp
 from ll_experiment.graph_runner import Graph
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sensors.core import cloud
-from rosutil import Listener, diagnostics_text, new_domain_id
+from rosutil import Listener, counter_of, diagnostics_text, new_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -194,9 +194,10 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
         odom_pub = lis.publisher(Odometry, "/odom")
         wrench_pub = lis.publisher(WrenchStamped, "/lateral_line/wrench")
         assert lis.wait_for_subscriber(odom_pub) and lis.wait_for_subscriber(wrench_pub)
+        now = now_ns(lis)
         for k, x in enumerate([0.1, float("nan"), 0.2]):
             o = Odometry()
-            o.header.stamp, o.header.frame_id = ns_stamp((k + 1) * 10_000_000), "odom"
+            o.header.stamp, o.header.frame_id = ns_stamp(now + (k + 1) * 10_000_000), "odom"
             o.child_frame_id = "base_link"
             o.pose.pose.position.x, o.pose.pose.orientation.w = x, 1.0
             w = WrenchStamped()
@@ -204,7 +205,7 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
             wrench_pub.publish(w)
             odom_pub.publish(o)
         assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 2)
-        assert lis.wait_until(lambda: any("non-finite" in m for _, _, m in diagnostics_text(lis)))
+        assert lis.wait_until(lambda: any("not 3 + 3 finite values" in m for _, _, m in diagnostics_text(lis)))
         time.sleep(0.3)
         for cmd in lis.got("/thrusters/command"):
             assert all(math.isfinite(e) for e in cmd.effort) and list(cmd.name) == vehicle.thruster_names
@@ -272,6 +273,13 @@ def test_realtime_mode_counts_every_period_without_a_command_as_a_miss(tmp_path)
     assert m and (int(m.group(1)), int(m.group(2))) == (101, 101), log[-400:]
 
 
+def _wrench(stamp_ns_, fy):
+    w = WrenchStamped()
+    w.header.stamp, w.header.frame_id = ns_stamp(stamp_ns_), "base_link"
+    w.wrench.force.y = fy
+    return w
+
+
 def _odom(stamp_ns_, q=(0.0, 0.0, 0.0, 1.0), frame="odom", child="base_link"):
     o = Odometry()
     o.header.stamp, o.header.frame_id, o.child_frame_id = ns_stamp(stamp_ns_), frame, child
@@ -279,9 +287,10 @@ def _odom(stamp_ns_, q=(0.0, 0.0, 0.0, 1.0), frame="odom", child="base_link"):
     return o
 
 
-def test_controller_refuses_future_stamps_bad_quaternions_and_frames_and_resets_on_a_time_jump(tmp_path):
+def test_controller_refuses_future_and_stale_stamps_bad_quaternions_and_frames(tmp_path):
     """A stamp a day ahead is refused and blocks nothing; a zero quaternion and wrong frames are
-    refused with a log line; time jumping back (a new run) resets the law and is answered."""
+    refused with a log line; an odom 30 s old, while the node clock went on, is stale: refused,
+    no command, and the law is not reset (the next sample is answered as if it never came)."""
     d = new_domain_id()
     with (
         Graph(d, tmp_path) as g,
@@ -297,29 +306,77 @@ def test_controller_refuses_future_stamps_bad_quaternions_and_frames_and_resets_
         pub.publish(_odom(now + 20_000_000, q=(0.0, 0.0, 0.0, 0.0)))
         pub.publish(_odom(now + 30_000_000, frame="map"))
         pub.publish(_odom(now + 40_000_000, child="imu_link"))
-        pub.publish(_odom(now - 30 * 10**9))  # time restarted 30 s earlier
+        pub.publish(_odom(now - 30 * 10**9))  # 30 s old, the node clock did not go back: stale
+        pub.publish(_odom(now + 50_000_000))
         assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 2)
         time.sleep(0.5)
         cmds = lis.got("/thrusters/command")
-        assert len(cmds) == 2 and stamp_ns_of(cmds[1]) == now - 30 * 10**9
+        assert [stamp_ns_of(c) for c in cmds] == [now + 10_000_000, now + 50_000_000]
 
         def counter(key):
-            vals = [
-                kv.value
-                for a in lis.got("/diagnostics")
-                for st in a.status
-                if st.name == "controller_node"
-                for kv in st.values
-                if kv.key == key
-            ]
-            return vals[-1] if vals else None
+            return counter_of(lis, "controller_node", key)
 
         assert lis.wait_until(lambda: counter("wrong_frames") == "2" and counter("future_stamps") == "1", 5)
-        assert counter("bad_orientation") == "1" and counter("time_resets") == "1"
+        assert lis.wait_until(lambda: counter("stale_stamps") == "1", 5)
+        assert counter("bad_orientation") == "1" and counter("time_resets") is None
     log = (tmp_path / "controller_node.log").read_text()
     assert "ahead of the node clock: refused" in log and "not a unit quaternion (norm 0)" in log
     assert "frames 'map' -> 'base_link'" in log  # the second wrong frame within 1 s: counted, not logged again
-    assert "time jumped back" in log and "Traceback" not in log
+    assert "is stale: refused" in log and "time jumped back" not in log and "Traceback" not in log
+
+
+def test_a_stale_wrench_is_refused_without_resetting_the_law(tmp_path):
+    """rise_ll fed odom/wrench pairs; a wrench stamped a day behind is refused and counted, and
+    resets nothing: the law's integral is not cleared (time_resets stays absent)."""
+    d = new_domain_id()
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/thrusters/command": JointState, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_control", "controller_node", {"controller": "rise_ll"})
+        po, pw = lis.publisher(Odometry, "/odom"), lis.publisher(WrenchStamped, "/lateral_line/wrench")
+        assert lis.wait_for_subscriber(po) and lis.wait_for_subscriber(pw)
+        now = now_ns(lis)
+        for k in range(1, 6):
+            pw.publish(_wrench(now + k * 10_000_000, 2.0))
+            po.publish(_odom(now + k * 10_000_000))
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 5)
+        pw.publish(_wrench(now - 86_400 * 10**9, 2.0))  # a day behind
+        for k in range(6, 8):
+            pw.publish(_wrench(now + k * 10_000_000, 2.0))
+            po.publish(_odom(now + k * 10_000_000))
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 7)
+
+        def counter(key):
+            return counter_of(lis, "controller_node", key)
+
+        assert lis.wait_until(lambda: counter("stale_stamps") == "1", 5)
+        assert counter("time_resets") is None
+
+
+def test_the_controller_resets_when_its_clock_went_back(tmp_path):
+    """On sim time: /clock itself jumping back 30 s (a new run) confirms the jump: the law resets
+    and the new run's first odom is answered."""
+    from rosgraph_msgs.msg import Clock
+
+    d = new_domain_id()
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/thrusters/command": JointState, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_control", "controller_node", {"controller": "rise_baseline", "use_sim_time": True})
+        clock, pub = lis.publisher(Clock, "/clock"), lis.publisher(Odometry, "/odom")
+        assert lis.wait_for_subscriber(pub) and lis.wait_for_subscriber(clock)
+        t0 = 100 * 10**9
+        clock.publish(Clock(clock=ns_stamp(t0)))
+        time.sleep(0.3)
+        pub.publish(_odom(t0))
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 1)
+        clock.publish(Clock(clock=ns_stamp(t0 - 30 * 10**9)))  # the sim restarted
+        time.sleep(0.3)
+        pub.publish(_odom(t0 - 30 * 10**9))
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 2)
+    assert "time jumped back" in (tmp_path / "controller_node.log").read_text()
 
 
 def stamp_ns_of(msg) -> int:
@@ -337,6 +394,23 @@ def test_fusion_refuses_a_future_stamp_and_resets_on_a_time_jump(fusion, vehicle
     assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 1)
     assert stamp_ns_of(lis.got("/lateral_line/wrench")[0]) < now + 10**9
     assert lis.wait_until(lambda: any("ahead of the node clock" in m for _, _, m in diagnostics_text(lis)))
+
+
+def test_a_stale_cloud_is_refused_without_resetting_the_fusion(fusion, vehicle):
+    """A cloud stamped a day behind the last one, while the node clock went on: refused as stale,
+    not a time reset."""
+    g, lis, pub = fusion
+    from ll_fusion.core.fusion import LateralLineFusion
+
+    good = LateralLineFusion(vehicle).hydrostatic + 20.0 * np.cos(vehicle.module_azimuth)
+    pub.publish(make_cloud(vehicle, now_ns(lis), good))
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 1)
+    pub.publish(make_cloud(vehicle, now_ns(lis) - 86_400 * 10**9, good))
+    pub.publish(make_cloud(vehicle, now_ns(lis), good))
+    assert lis.wait_until(lambda: len(lis.got("/lateral_line/wrench")) == 2)
+    time.sleep(1.2)
+    assert counter_of(lis, "fusion_node", "stale") == "1"
+    assert counter_of(lis, "fusion_node", "time_resets") is None
 
 
 def test_a_second_clock_publisher_is_an_error(tmp_path):

@@ -139,3 +139,123 @@ def test_invalid_configuration_is_refused(vehicle):
         make(vehicle, input_sync="newest")
     with pytest.raises(ValueError, match="max_pending"):
         make(vehicle, max_pending=0)
+
+
+# --- input gates and transactions (issue: one bad message must not disable the vehicle) ----------
+
+
+def _letter_samples(n=120):
+    """n consecutive (stamp, eta, nu, planar wrench) samples of the letter's offline run."""
+    from ll_experiment.loop import run_offline
+    from ll_experiment.scenario import Scenario
+
+    rec = run_offline("rise_ll", Scenario(duration=(n - 1) * 0.01))
+    ll = rec["ll_wrench"][:, [0, 1, 5]]
+    return [(round(t * 1e9), rec["eta"][k], rec["nu"][k], ll[k]) for k, t in enumerate(rec["t"])]
+
+
+def gated(vehicle, controller="rise_ll"):
+    """A supervisor with the vehicle description's input limits."""
+    sup = make(vehicle, controller)
+    if hasattr(vehicle, "limits"):
+        sup.limits = vehicle.limits
+    return sup
+
+
+def _feed(vehicle, samples, bad_at=None, bad_odom=None, bad_wrench=None):
+    """Commands (by stamp) of a supervisor fed each sample's odom, then its wrench; at sample
+    bad_at the odom (or the wrench) is replaced by bad_odom(eta) (bad_wrench(w)), or left out
+    when that is 'absent'."""
+    sup = gated(vehicle)
+    out = {}
+    for k, (t, eta, nu, w) in enumerate(samples):
+        steps = []
+        if k != bad_at or bad_odom is None:
+            steps += sup.on_odom(t, eta, nu, 0.0)
+        elif bad_odom != "absent":
+            steps += sup.on_odom(t, bad_odom(eta), nu, 0.0)
+        if k != bad_at or bad_wrench is None:
+            steps += sup.on_wrench(t, w)
+        elif bad_wrench != "absent":
+            steps += sup.on_wrench(t, bad_wrench(w))
+        for st in steps:
+            out[st.t_ns] = st.out.tau
+    return out, sup
+
+
+@pytest.mark.parametrize(
+    "what, bad",
+    [
+        ("odom y = -1e308", {"bad_odom": lambda eta: eta + [0.0, -1e308, 0.0]}),
+        ("odom jumps 100 m for one sample", {"bad_odom": lambda eta: eta + [0.0, 100.0, 0.0]}),
+    ],
+)
+def test_one_implausible_odom_leaves_every_later_command_as_if_it_never_came(vehicle, what, bad):
+    samples = _letter_samples()
+    ref, _ = _feed(vehicle, samples, bad_at=20, bad_odom="absent")
+    got, sup = _feed(vehicle, samples, bad_at=20, **bad)
+    later = [t for t, *_ in samples[21:]]
+    assert all(t in got for t in later), f"{what}: commands missing after the bad sample"
+    worst = max(float(np.abs(got[t] - ref[t]).max()) for t in later)
+    assert worst <= 1e-9, (what, worst)
+    assert sup.counters["implausible_odom"] == 1
+
+
+def test_a_speed_or_yaw_rate_beyond_the_vehicle_is_refused(vehicle):
+    samples = _letter_samples(60)
+    for nu_bad in ([1e300, 0.0, 0.0], [0.0, 1e200, 0.0], [0.0, 0.0, 50.0]):
+        sup, ref = gated(vehicle), gated(vehicle)
+        for k, (t, eta, nu, w) in enumerate(samples):
+            if k == 20:
+                assert sup.on_odom(t, eta, np.array(nu_bad), 0.0) == []
+                sup.on_wrench(t, w)
+                ref.on_wrench(t, w)
+                continue
+            a = sup.on_odom(t, eta, nu, 0.0) + sup.on_wrench(t, w)
+            b = ref.on_odom(t, eta, nu, 0.0) + ref.on_wrench(t, w)
+            if k > 20:
+                np.testing.assert_allclose(a[0].out.tau, b[0].out.tau, atol=1e-9, rtol=0)
+        assert sup.counters["implausible_odom"] == 1, nu_bad
+
+
+def test_one_implausible_wrench_leaves_every_later_command_as_if_it_never_came(vehicle):
+    samples = _letter_samples()
+    ref, _ = _feed(vehicle, samples, bad_at=20, bad_wrench="absent")
+    got, sup = _feed(vehicle, samples, bad_at=20, bad_wrench=lambda w: w + [0.0, 1e300, 0.0])
+    later = [t for t, *_ in samples[21:]]
+    assert all(t in got for t in later)
+    assert max(float(np.abs(got[t] - ref[t]).max()) for t in later) <= 1e-9
+    assert sup.counters["implausible_wrenches"] == 1
+    assert max(abs(got[t][1]) for t in later) < 50.0  # not saturated ever after
+
+
+def test_a_real_position_jump_is_accepted_again_once_the_vehicle_could_have_made_it(vehicle):
+    """The gate widens with the time since the last accepted odom: a 3 m navigation reset is
+    refused for 3 m / max_speed, then accepted (and the refusals counted in a row)."""
+    sup = gated(vehicle, "rise_baseline")
+    L = vehicle.limits
+    assert len(sup.on_odom(0, ETA, NU, 0.0)) == 1
+    moved = ETA + [0.0, 3.0, 0.0]
+    need = (3.0 - L.max_position_jump) / L.max_speed
+    answered = [k for k in range(1, 200) if sup.on_odom(k * 10 * MS, moved, NU, 0.0)]
+    assert answered and answered[0] * 0.01 == pytest.approx(need, abs=0.011)
+    assert sup.counters["implausible_odom"] == answered[0] - 1
+
+
+def test_a_non_finite_law_output_rolls_the_law_state_back(vehicle):
+    sup = make(vehicle)
+    for k in range(1, 4):
+        odom(sup, k)
+        sup.on_wrench(k * 10 * MS, W)
+    before = {k: np.copy(v) for k, v in vars(sup.law).items() if isinstance(v, np.ndarray)}
+    real = sup.law.update
+
+    def poisoned(*a):
+        out = real(*a)  # the state advances ...
+        return out._replace(tau=out.tau * np.nan)  # ... and the output is not finite
+
+    sup.law.update = poisoned
+    odom(sup, 4)
+    assert sup.on_wrench(40 * MS, W) == [] and sup.counters["non_finite_control"] == 1
+    for k, v in before.items():
+        np.testing.assert_array_equal(getattr(sup.law, k), v, err_msg=k)

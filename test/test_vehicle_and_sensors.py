@@ -51,6 +51,8 @@ def test_layout_of_the_letter(vehicle):
         (("lateral_line", "sensor", "noise_std"), -1.0, "'lateral_line.sensor.noise_std' must be >= 0"),
         (("lateral_line", "sensor", "full_scale"), float("nan"), "must be finite"),
         (("vehicle", "added_mass", "Y_vdot"), None, "missing value 'vehicle.added_mass.Y_vdot'"),
+        (("limits", "max_speed"), -2.0, "'limits.max_speed' must be > 0"),
+        (("limits", "max_force"), "big", "'limits.max_force' must be a number"),
     ],
 )
 def test_bad_values_are_refused_by_name(path, value, message):
@@ -64,6 +66,17 @@ def test_bad_values_are_refused_by_name(path, value, message):
         node[path[-1]] = value
     with pytest.raises(VehicleConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
         vehicle_from_dict(t)
+
+
+def test_the_input_limits_come_from_the_description_and_default_where_it_says_nothing(vehicle):
+    from ll_description.core.vehicle import InputLimits
+
+    assert vehicle.limits == InputLimits(2.0, 3.0, 0.5, 200.0, 100.0)
+    t = tree()
+    t["limits"] = {"max_speed": 1.0}
+    assert vehicle_from_dict(t).limits == InputLimits(max_speed=1.0)
+    del t["limits"]
+    assert vehicle_from_dict(t).limits == InputLimits()
 
 
 def test_bad_modules_and_thrusters_are_refused():

@@ -10,7 +10,10 @@ from .diagnostics import ERROR, Diagnostics
 from .interfaces import CLOCK
 from .parameters import Param
 
-# A stamp far ahead of the node clock (fusion, controller) is refused and blocks nothing; a stamp far behind the last one answered means time restarted.
+# A stamp far ahead of the node clock (fusion, controller) is refused and blocks nothing; so is a
+# stamp older than max_age against the node clock, or far behind the last one answered while the
+# clock is not: one such message is refused, never a reason to reset. Time restarted (a new sim
+# run, a looping bag) only when the node clock itself went back: then the node resets its state.
 TIME_PARAMS = [
     Param(
         "future_tolerance",
@@ -19,11 +22,13 @@ TIME_PARAMS = [
         lo=0.0,
         hi=1e6,
     ),
+    Param("max_age", 0.5, "refuse a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param(
         "jump_back",
         1.0,
-        "a stamp this much older than the last one answered means time restarted (a new sim "
-        "run, a looping bag): the node resets its state [s]",
+        "a stamp this much older than the last one answered, with the node clock gone back as far, "
+        "means time restarted (a new sim run, a looping bag): the node resets its state; without the "
+        "clock it is a stale stamp, refused [s]",
         lo=1e-3,
         hi=1e9,
     ),
@@ -31,13 +36,17 @@ TIME_PARAMS = [
 
 
 def stamp_check(node: Node, p, t_ns: int, last_ns: int | None) -> str:
-    """'ok', 'future' (more than future_tolerance ahead of the node clock; not checked before the
-    clock runs) or 'jump' (more than jump_back before last_ns)."""
+    """'ok'; 'future' (more than future_tolerance ahead of the node clock; not checked before the
+    clock runs); 'jump' (more than jump_back before last_ns, and the node clock too: time
+    restarted); 'stale' (older than max_age against the clock, or more than jump_back before
+    last_ns while the clock is not)."""
     now = node.get_clock().now().nanoseconds
     if p.future_tolerance > 0 and now > 0 and t_ns - now > p.future_tolerance * 1e9:
         return "future"
     if last_ns is not None and last_ns - t_ns > p.jump_back * 1e9:
-        return "jump"
+        return "jump" if last_ns - now > p.jump_back * 1e9 else "stale"
+    if p.max_age > 0 and now > 0 and now - t_ns > p.max_age * 1e9:
+        return "stale"
     return "ok"
 
 

@@ -70,3 +70,13 @@ thrusters:
   - {name: vrt_bow_starboard,   position: [0.30, 0.0],  direction: [0.0, -1.0], min: 0.0,   max: 10.0}
   - {name: vrt_stern_port,      position: [-0.30, 0.0], direction: [0.0, 1.0],  min: 0.0,   max: 10.0}
   - {name: vrt_stern_starboard, position: [-0.30, 0.0], direction: [0.0, -1.0], min: 0.0,   max: 10.0}
+
+limits:
+  # What CephaloBot cannot do, so what its controller refuses to believe: an odom or a lateral-line
+  # wrench beyond these is refused before it touches the control law (a navigation glitch, a
+  # corrupt message). Five 10 N thrusters move the 16 kg hull at well under 1 m/s.
+  max_speed: 2.0             # planar speed [m/s]
+  max_yaw_rate: 3.0          # [rad/s]
+  max_position_jump: 0.5     # [m] between two accepted odom samples, beyond max_speed * dt
+  max_force: 200.0           # planar force of the lateral line [N] (the letter's peak is 15 N)
+  max_moment: 100.0          # its yaw moment [N m]

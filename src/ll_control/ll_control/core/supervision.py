@@ -11,6 +11,14 @@ which wrench and by which law (pure: no ROS; the controller node converts messag
   over, so the command does not jump.
 - Stamps: an odom sample not after the last one answered is dropped; pending samples older than
   the last answer are forgotten; at most max_pending of each kind wait for their partner.
+- Input gates (the vehicle description's InputLimits), before any state is touched: an odom sample
+  faster than max_speed or max_yaw_rate, or farther from the last accepted one than max_speed dt +
+  max_position_jump, and a wrench beyond max_force or max_moment, are refused and counted, as if
+  they never came. A run of refused odom samples leaves the law without input: no command, so the
+  thruster side's watchdog acts; the position gate widens with the time since the last accepted
+  sample, so a real jump (a navigation reset) is accepted again after jump / max_speed seconds.
+- Transactions: the law's update (and a hand-over before it) is undone when its output is not
+  finite, so a bad step leaves the state as it was.
 """
 
 from __future__ import annotations
@@ -21,6 +29,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, NamedTuple
 
 import numpy as np
+
+from ll_description.core.vehicle import InputLimits
 
 from .controllers import ControlOutput
 from .trajectory import Reference
@@ -70,6 +80,7 @@ class Supervisor:
     trajectory: Callable[[float], Reference]
     fallback: Any | None = None  # the law for stale lateral-line data; None: no command then
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
+    limits: InputLimits = field(default_factory=InputLimits)
     counters: Counter = field(default_factory=Counter)
     log: list = field(default_factory=list)  # (level, text): 'warning' | 'info' | 'error'
 
@@ -83,6 +94,8 @@ class Supervisor:
         self.pending_since: dict[int, float] = {}
         self.wrench: dict[int, np.ndarray] = {}
         self.latest_wrench: tuple[int, np.ndarray] | None = None
+        self.last_pose: tuple[int, np.ndarray] | None = None  # stamp and [x, y] of the last accepted odom
+        self.refused_in_a_row = 0
 
     # --- inputs -------------------------------------------------------------------------------
     def on_wrench(self, t_ns: int, w: np.ndarray) -> list[Step]:
@@ -90,6 +103,13 @@ class Supervisor:
         w = np.asarray(w, dtype=float)
         if w.shape != (3,) or not np.all(np.isfinite(w)):
             self.counters["invalid_wrenches"] += 1
+            return []
+        L = self.limits
+        if math.hypot(w[0], w[1]) > L.max_force or abs(w[2]) > L.max_moment:
+            self.counters["implausible_wrenches"] += 1
+            self.log.append(
+                ("warning", f"lateral_line/wrench at {t_ns * 1e-9:.3f} s beyond max_force/max_moment: refused")
+            )
             return []
         self.latest_wrench = (t_ns, w)
         if self.config.input_sync != "exact":
@@ -114,6 +134,15 @@ class Supervisor:
                 ("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {self.last_ns * 1e-9:.3f} s: dropped")
             )
             return []
+        eta, nu = np.asarray(eta, dtype=float), np.asarray(nu, dtype=float)
+        counter, why = self._implausible(t_ns, eta, nu)
+        if why:
+            self.counters[counter] += 1
+            self.refused_in_a_row += 1
+            self.log.append(("warning", f"odom at {t_ns * 1e-9:.3f} s refused: {why}"))
+            return []
+        self.refused_in_a_row = 0
+        self.last_pose = (t_ns, eta[:2].copy())
         if not self.uses_ll:
             return self._answer(t_ns, eta, nu, payload, None)
         lw = self.latest_wrench
@@ -143,13 +172,27 @@ class Supervisor:
                 steps += self._answer(t, eta, nu, payload, None)
         return steps
 
+    def _implausible(self, t_ns: int, eta: np.ndarray, nu: np.ndarray) -> tuple[str, str]:
+        """The counter and the reason of an odom sample that cannot be the vehicle's ('' when it can)."""
+        if not (eta.shape == (3,) and nu.shape == (3,) and np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
+            return "invalid_odom", "not 3 + 3 finite values"
+        L = self.limits
+        speed = math.hypot(nu[0], nu[1])
+        if speed > L.max_speed:
+            return "implausible_odom", f"speed {speed:.3g} m/s above max_speed {L.max_speed} m/s"
+        if abs(nu[2]) > L.max_yaw_rate:
+            return "implausible_odom", f"yaw rate {nu[2]:.3g} rad/s beyond max_yaw_rate {L.max_yaw_rate} rad/s"
+        if self.last_pose is not None:
+            dt = (t_ns - self.last_pose[0]) * 1e-9
+            jump = math.hypot(eta[0] - self.last_pose[1][0], eta[1] - self.last_pose[1][1])
+            allowed = L.max_speed * dt + L.max_position_jump
+            if jump > allowed:
+                return "implausible_odom", f"position moved {jump:.3g} m in {dt:.3g} s (at most {allowed:.3g} m)"
+        return "", ""
+
     # --- the control step ---------------------------------------------------------------------
     def _answer(self, t_ns: int, eta, nu, payload, tau_ll: np.ndarray | None) -> list[Step]:
-        eta, nu = np.asarray(eta, dtype=float), np.asarray(nu, dtype=float)
-        if not (eta.shape == (3,) and nu.shape == (3,) and np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
-            self.counters["invalid_odom"] += 1
-            self.log.append(("warning", "odom with non-finite values: no command"))
-            return []
+        saved = self._save()
         law = self.law
         if self.uses_ll and tau_ll is None:
             self.counters["stale_wrench"] += 1
@@ -170,12 +213,25 @@ class Supervisor:
         ref = self.trajectory(t_ns * 1e-9)
         out = law.update(ref, eta, nu, tau_ll)
         if not np.all(np.isfinite(out.tau)):
+            self._restore(saved)
             self.counters["non_finite_control"] += 1
-            self.log.append(("error", "non-finite control output: no command"))
+            self.log.append(("error", "non-finite control output: no command, the law's state kept as it was"))
             return []
         self.last_ns = t_ns
         self._trim()
         return [Step(t_ns, payload, ref, out, law is not self.law)]
+
+    def _save(self):
+        """The state an answer may change: each law's attributes (arrays copied) and the fallback flags."""
+        laws = [law for law in (self.law, self.fallback) if law is not None]
+        copy = lambda law: {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in vars(law).items()}
+        return [(law, copy(law)) for law in laws], (self.in_fallback, self.outage_from)
+
+    def _restore(self, saved) -> None:
+        laws, (self.in_fallback, self.outage_from) = saved
+        for law, state in laws:
+            vars(law).clear()
+            vars(law).update(state)
 
     def _trim(self) -> None:
         for buf in (self.odom, self.wrench):

@@ -102,6 +102,7 @@ class ControllerNode(Node):
                 trajectory,
                 backup,
                 SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending),
+                self.vehicle.limits,  # the input gates
             )
 
         self._last_refusal_log: dict[str, float] = {}
@@ -159,10 +160,13 @@ class ControllerNode(Node):
         self.publish([])
 
     def time_ok(self, t_ns: int, what: str) -> bool:
-        """Refuse a stamp far ahead of the node clock; reset everything when time jumped back."""
+        """Refuse a stamp far ahead of the node clock or stale; reset everything when the clock jumped back."""
         when = stamp_check(self, self.p, t_ns, self.sup.last_ns)
         if when == "future":
             self.refuse("future_stamps", f"{what} stamped {t_ns * 1e-9:.3f} s is ahead of the node clock: refused")
+            return False
+        if when == "stale":
+            self.refuse("stale_stamps", f"{what} stamped {t_ns * 1e-9:.3f} s is stale: refused")
             return False
         if when == "jump":
             counters = self.sup.counters

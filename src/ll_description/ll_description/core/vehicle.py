@@ -42,6 +42,18 @@ class SensorSpec:
 
 
 @dataclass(frozen=True)
+class InputLimits:
+    """What the vehicle cannot do, so what its control law refuses to believe (the controller's
+    input gates, applied before any law state is touched)."""
+
+    max_speed: float = 2.0  # planar speed over ground [m/s]
+    max_yaw_rate: float = 3.0  # [rad/s]
+    max_position_jump: float = 0.5  # between two accepted odom samples, beyond max_speed * dt [m]
+    max_force: float = 200.0  # planar hydrodynamic force of the lateral line [N]
+    max_moment: float = 100.0  # its yaw moment [N m]
+
+
+@dataclass(frozen=True)
 class Vehicle:
     mass: float
     inertia_z: float
@@ -65,6 +77,7 @@ class Vehicle:
     sensor: SensorSpec
     thrusters: tuple[Thruster, ...]
     source: str = field(default="", compare=False)
+    limits: InputLimits = field(default_factory=InputLimits)
 
     @property
     def radius(self) -> float:
@@ -148,6 +161,7 @@ SCHEMA: dict[str, Any] = {
         "sensor": {"full_scale": 0, "resolution": 0, "noise_std": 0, "bias_std": 0, "rate": 0},
     },
     "thrusters": [{"name": 0, "position": 0, "direction": 0, "min": 0, "max": 0}],
+    "limits": {name: 0 for name in InputLimits.__dataclass_fields__},
 }
 
 
@@ -263,6 +277,7 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
         raise VehicleConfigError("vehicle config: thruster names must be distinct")
 
     ref = _get(tree, "lateral_line.reference_port")
+    limits = InputLimits(**{k: _number(tree, f"limits.{k}") for k in (tree.get("limits") or {})})
     return Vehicle(
         mass=mass,
         inertia_z=_number(tree, "vehicle.inertia_z"),
@@ -286,6 +301,7 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
         sensor=sensor,
         thrusters=tuple(thrusters),
         source=source,
+        limits=limits,
     )
 
 

@@ -40,7 +40,6 @@ from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
 PARAMS = [
     VEHICLE_CONFIG,
     *params_of(FusionSettings),
-    Param("max_age", 0.5, "drop a sample older than this against the node clock [s]; 0: no check", lo=0.0, hi=3600.0),
     Param("position_tolerance", 0.002, "a port may differ from the vehicle YAML by this much [m]", lo=0.0, hi=1.0),
     Param("base_frame", "base_link", "frame the clouds and imu/data must be in, and of the wrench"),
     Param("imu_topic", IMU.name, "sensor_msgs/Imu with the attitude of base_link (REP-145)"),
@@ -134,6 +133,8 @@ class FusionNode(Node):
         when = stamp_check(self, self.p, t_ns, self.attitudes.newest_ns)
         if when == "future":
             return self.refuse_imu("stamp ahead of the node clock (future_tolerance)", "imu_future_stamps")
+        if when == "stale":
+            return self.refuse_imu(f"stamp {t_ns * 1e-9:.3f} s is stale (max_age, jump_back)", "imu_stale")
         if when == "jump":
             self.attitudes.clear()
         newest = self.attitudes.newest_ns
@@ -171,10 +172,9 @@ class FusionNode(Node):
             )
             self.diag.count("time_resets")
             self.last_ns = None
-        if self.p.max_age > 0:
+        if when == "stale":
             age = (self.get_clock().now().nanoseconds - t_ns) * 1e-9
-            if age > self.p.max_age:
-                return self.refuse(f"stale: {age:.3f} s old (max_age {self.p.max_age} s)", "stale")
+            return self.refuse(f"stale: {age:.3f} s old (max_age {self.p.max_age} s)", "stale")
         if self.last_ns is not None and t_ns <= self.last_ns:
             return self.refuse(
                 f"stamp {t_ns * 1e-9:.3f} s is not after the last one ({self.last_ns * 1e-9:.3f} s)", "out_of_order"
