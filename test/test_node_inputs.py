@@ -174,6 +174,16 @@ def test_unknown_controller_name_is_a_clear_error(tmp_path):
         ("controller_node", "ll_control", {"K_S": 30.0}, "unknown parameter(s) 'K_S' (did you mean 'K_s'?)"),
         ("sim_node", "ll_sim", {"double_gyre": {"amplitude": 0.2}}, "unknown parameter(s) 'double_gyre.amplitude'"),
         ("fusion_node", "ll_fusion", {"axial_fti": "linear"}, "'axial_fti' (did you mean 'axial_fit'?)"),
+        # a topic that is no topic name, a frame that is no frame id: refused by name, no traceback
+        (
+            "fusion_node",
+            "ll_fusion",
+            {"imu_topic": "bad topic!"},
+            "parameter 'imu_topic': 'bad topic!' is not a valid topic name",
+        ),
+        ("fusion_node", "ll_fusion", {"base_frame": ""}, "parameter 'base_frame': '' is not a frame id"),
+        ("controller_node", "ll_control", {"odom_frame": "/odom"}, "parameter 'odom_frame': '/odom' is not a frame id"),
+        ("sim_node", "ll_sim", {"base_frame": "base link"}, "parameter 'base_frame': 'base link' is not a frame id"),
     ],
 )
 def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, text):

@@ -97,3 +97,11 @@ def test_report_from_a_bag_gives_the_summary_of_the_run(recorded, tmp_path):
         assert s["controllers"]["rise_ll"][k] == pytest.approx(v, abs=1e-12), k
     assert s["lateral_line"]["max_abs_error_N"] == pytest.approx(offline["lateral_line"]["max_abs_error_N"], abs=1e-12)
     assert (tmp_path / "fig6_controllers.png").stat().st_size > 10_000
+
+
+def test_a_start_offset_beyond_the_bag_is_a_clear_parameter_error(recorded, tmp_path):
+    with Graph(new_domain_id(), tmp_path) as g:
+        rp = g.start("ll_recording", "replay", {"bag": str(recorded), "start_offset": 1e6})
+        assert rp.wait(30) == 2
+    log = (tmp_path / "replay.log").read_text()
+    assert "parameter 'start_offset': 1000000.0 s is beyond the bag" in log and "Traceback" not in log

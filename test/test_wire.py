@@ -107,3 +107,23 @@ def test_one_wild_sequence_number_is_dropped_and_counted_not_lost():
     d2 = FrameDecoder(18)
     d2.feed(_frames([0, 1, 2, 500, 501]))
     assert d2.stats.lost == 497 and d2.stats.resyncs == 0
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_bad_crc_counts_each_corrupted_frame_once(tmp_path, seed):
+    """2000 frames, every 50th with a flipped byte and every 70th cut in half (5 are both): 63
+    corrupted frames, so bad_crc is 63, not more (a sync word inside a broken frame's bytes is
+    not another broken frame)."""
+    rng = np.random.default_rng(seed)
+    samples = [(k * 10_000, rng.integers(0, 65536, 18), np.zeros(18, bool)) for k in range(2000)]
+    emu = BusEmulator(tmp_path / "tty", Faults(bad_crc=50, truncate=70))
+    try:
+        data = b"".join(emu.frames(samples))
+    finally:
+        emu.close()
+    dec = FrameDecoder(18)
+    got = dec.feed(data)
+    corrupted = {k for k in range(1, 2001) if k % 50 == 0 or k % 70 == 0}
+    assert len(corrupted) == 63
+    assert dec.stats.bad_crc + dec.stats.bad_header == 63, dec.stats
+    assert [f.seq for f in got] == sorted(set(range(1, 2001)) - corrupted)

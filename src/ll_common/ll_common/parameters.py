@@ -51,7 +51,21 @@ class Param:
         return "; ".join(parts)
 
     def check(self, value: Any) -> None:
+        """Refuse a value outside the declared choices, length and range; a `*_topic` parameter
+        must be a valid ROS topic name (or empty where its default is), a `*_frame` parameter a
+        frame id (not empty, no leading '/', no white space: tf2's rules)."""
         where = f"parameter '{self.name}'"
+        if isinstance(value, str) and self.name.endswith("_topic") and (value or self.default):
+            from rclpy.validate_topic_name import validate_topic_name
+
+            try:
+                validate_topic_name(value)
+            except Exception as exc:
+                reason = str(exc).splitlines()[0]
+                raise ParameterError(f"{where}: '{value}' is not a valid topic name ({reason})") from None
+        if isinstance(value, str) and self.name.endswith("_frame"):
+            if not value or value.startswith("/") or any(c.isspace() for c in value):
+                raise ParameterError(f"{where}: '{value}' is not a frame id (not empty, no leading '/', no spaces)")
         if self.choices is not None and value not in self.choices:
             raise ParameterError(f"{where}: '{value}' is not one of {', '.join(self.choices)}")
         values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else [value]

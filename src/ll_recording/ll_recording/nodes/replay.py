@@ -77,6 +77,9 @@ class Replay(Node):
         self.messages.sort(key=lambda m: m[2])
         t_first = self.messages[0][2] + int(p.start_offset * 1e9)
         self.messages = [m for m in self.messages if m[2] >= t_first]
+        if not self.messages:
+            span = (max(m[2] for m in msgs) - min(m[2] for m in msgs)) * 1e-9
+            raise ParameterError(f"parameter 'start_offset': {p.start_offset} s is beyond the bag ({span:.3f} s long)")
         self.pubs = {}
         for topic, ty, _, _ in self.messages:
             if topic not in self.pubs:
