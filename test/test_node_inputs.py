@@ -490,3 +490,30 @@ def test_sim_waits_for_live_publishers_a_sigkilled_controller_does_not_count(tmp
         assert len(lis.got("/clock")) == 51  # every sample of the 0.5 s run, answered by the new controller
         assert "Traceback" not in log.read_text()
         del go
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "/**/fusion_node:\n  ros__parameters:\n    axial_fit: linear\n    axial_fit: cubic\n",
+            "duplicate key 'axial_fit' at line 4 (first at line 3)",
+        ),
+        (
+            "/**/fusion_nod:\n  ros__parameters:\n    axial_fit: linear\n",
+            "section '/**/fusion_nod' names no node (did you mean 'fusion_node'?)",
+        ),
+        (
+            "/**/fusion_node:\n  ros__parameters:\n    axial_fit: linear\n/**/fusion_node:\n  ros__parameters: {}\n",
+            "duplicate key '/**/fusion_node'",
+        ),
+    ],
+)
+def test_a_run_configuration_with_a_duplicate_key_or_a_misspelt_node_is_refused(tmp_path, text, message):
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text(text)
+    with Graph(new_domain_id(), tmp_path) as g:
+        p = g.start("ll_fusion", "fusion_node", None, [cfg])
+        assert p.wait(30) == 2
+    log = (tmp_path / "fusion_node.log").read_text()
+    assert message in log and str(cfg) in log and "Traceback" not in log

@@ -153,6 +153,10 @@ TOPICS: tuple[Topic, ...] = (
 )
 
 
+# The graph's node names (each node's default name; a launch file may rename one).
+NODE_NAMES = ("sim_node", "fusion_node", "controller_node", "module_driver", "recorder", "replay")
+
+
 def typed_topics(namespace: str = "") -> dict[str, str]:
     """{absolute name: 'pkg/msg/Type'} of every topic, under a pushed namespace (the recorder's list)."""
     return {t.resolved(namespace): t.type for t in TOPICS}

@@ -14,6 +14,7 @@ from rclpy.node import Node
 
 from .diagnostics import ERROR, Diagnostics
 from .parameters import ParameterError
+from .run_config import RunConfigError, check_params_file, node_name, params_files
 
 
 def make_executor():
@@ -89,6 +90,13 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
     SIGTERM or the end of its job, and shut down cleanly: exit 0 on one or two SIGINTs or a SIGTERM,
     without a traceback. Exit code 2 for invalid parameters."""
     signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
+    argv = list(sys.argv[1:] if args is None else args)
+    try:
+        for path in params_files(argv):
+            check_params_file(path, node_name(argv, name))
+    except RunConfigError as exc:
+        report_parameter_error(None, name, exc)
+        return 2
     node = None
     rc = 0
     try:

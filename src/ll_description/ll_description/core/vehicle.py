@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 from .share import share_file
+from .strict_yaml import DuplicateKey, load_strict
 
 CONFIG_NAME = "cephalobot.yaml"
 
@@ -179,25 +180,6 @@ def _unknown_keys(tree: Any, schema: Any, where: str = "") -> list[str]:
     return out
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """safe_load that refuses a key given twice in one mapping (YAML would keep the last one)."""
-
-
-def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    seen = {}
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise VehicleConfigError(
-                f"duplicate key '{key}' at line {key_node.start_mark.line + 1} (first at line {seen[key]})"
-            )
-        seen[key] = key_node.start_mark.line + 1
-    return loader.construct_mapping(node, deep=deep)
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
-
-
 def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicle:
     """Build and validate a Vehicle from the parsed YAML tree; every error names the value."""
     if not isinstance(tree, Mapping):
@@ -313,8 +295,8 @@ def load_vehicle(path: str | os.PathLike[str] | None = None) -> Vehicle:
     except OSError as exc:
         raise VehicleConfigError(f"vehicle config: cannot read {p}: {exc.strerror}") from exc
     try:
-        tree = yaml.load(text, Loader=_StrictLoader)
-    except VehicleConfigError as exc:
+        tree = load_strict(text)
+    except DuplicateKey as exc:
         raise VehicleConfigError(f"vehicle config {p}: {exc}") from None
     except yaml.YAMLError as exc:
         raise VehicleConfigError(f"vehicle config {p}: not valid YAML: {exc}") from exc
