@@ -517,3 +517,24 @@ def test_a_run_configuration_with_a_duplicate_key_or_a_misspelt_node_is_refused(
         assert p.wait(30) == 2
     log = (tmp_path / "fusion_node.log").read_text()
     assert message in log and str(cfg) in log and "Traceback" not in log
+
+
+def test_the_controller_says_on_diagnostics_while_it_has_no_odom(tmp_path):
+    """No navigation in the graph: the controller says so on /diagnostics, WARN, again and again
+    (a missing odom publisher is visible in the bag), and once odom comes it is answered."""
+    d = new_domain_id()
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/thrusters/command": JointState, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_control", "controller_node", {"controller": "rise_baseline"})
+        pub = lis.publisher(Odometry, "/odom")
+        assert lis.wait_for_subscriber(pub)
+
+        def no_odom():
+            return [(lv, m) for lv, n, m in diagnostics_text(lis) if n == "controller_node" and "no odom" in m]
+
+        assert lis.wait_until(lambda: len(no_odom()) >= 3, 8), diagnostics_text(lis)
+        assert all(lv == 1 for lv, _ in no_odom())
+        pub.publish(_odom(now_ns(lis)))
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 1)

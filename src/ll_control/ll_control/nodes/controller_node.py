@@ -67,6 +67,13 @@ PARAMS = [
         hi=60.0,
     ),
     Param("fallback", True, "a lateral-line law falls back to the baseline RISE law on stale lateral-line data"),
+    Param(
+        "odom_timeout",
+        1.0,
+        "say on /diagnostics (WARN, every second) when no odom came for this long [s, wall]",
+        lo=0.1,
+        hi=3600.0,
+    ),
     Param("max_pending", 100, "exact: samples kept while waiting for their partner", lo=1, hi=100000),
     Param("odom_frame", "odom", "frame of the reference pose"),
     Param("base_frame", "base_link", "frame of the wrenches"),
@@ -131,6 +138,18 @@ class ControllerNode(Node):
         if self.get_parameter("use_sim_time").value:
             watch_clock(self, self.diag)
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
+        self._last_odom = time.monotonic()
+        self.create_timer(1.0, self.watch_odom, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def watch_odom(self) -> None:
+        """Without odom for odom_timeout (wall) there is no command: say so every second, WARN,
+        so that a missing navigation is seen on /diagnostics and in the bag."""
+        quiet = time.monotonic() - self._last_odom
+        if quiet >= self.p.odom_timeout:
+            text = f"no odom for {quiet:.1f} s: no command"
+            self.diag.counters["odom_silence_s"] = round(quiet, 1)
+            self.diag.set(WARN, text, force=True)
+            self.get_logger().warning(text, throttle_duration_sec=10.0)
 
     def on_wrench(self, msg: WrenchStamped) -> None:
         f, m = msg.wrench.force, msg.wrench.torque
@@ -196,6 +215,7 @@ class ControllerNode(Node):
         t_ns = stamp_ns(msg.header.stamp)
         if not self.time_ok(t_ns, ODOM.name):
             return
+        self._last_odom = time.monotonic()
         eta = np.array([pose.position.x, pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
         self.publish(self.sup.on_odom(t_ns, eta, nu, time.monotonic(), msg))
