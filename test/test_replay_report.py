@@ -105,3 +105,23 @@ def test_a_start_offset_beyond_the_bag_is_a_clear_parameter_error(recorded, tmp_
         assert rp.wait(30) == 2
     log = (tmp_path / "replay.log").read_text()
     assert "parameter 'start_offset': 1000000.0 s is beyond the bag" in log and "Traceback" not in log
+
+
+def test_the_report_of_a_cut_short_run_says_how_much_of_its_declared_duration_it_holds(recorded, tmp_path):
+    """A bag of 2 s whose run declared 20 s (custom_data duration): the report states 10 % of the
+    run, in summary.json and in the table, not the coverage of the samples it holds (100 %)."""
+    import shutil
+
+    import yaml
+
+    bag = tmp_path / "bag"
+    shutil.copytree(recorded, bag)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"].setdefault("custom_data", {})["duration"] = "20.0"
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    assert report_main([str(bag), "--out", str(tmp_path / "report"), "--controller", "rise_ll"]) == 0
+    c = json.loads((tmp_path / "report" / "summary.json").read_text())["controllers"]["rise_ll"]
+    assert c["declared_duration_s"] == 20.0 and c["run_coverage"] == pytest.approx(201 / 2001)
+    assert (
+        "rise_ll: run recorded (% of its declared 20 s) | - | 10.0 |" in (tmp_path / "report" / "table.md").read_text()
+    )

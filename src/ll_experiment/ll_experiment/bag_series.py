@@ -134,6 +134,17 @@ def bag_namespace(bag: Path) -> str:
     return odoms[0][: -len(tail)]
 
 
+def declared_duration(bag: Path) -> float | None:
+    """The duration [s] the recorded run declared (custom_data, written by the launch files and
+    scripts/reproduce), None where the bag does not say."""
+    from ll_recording.bag import custom_data
+
+    try:
+        return float(custom_data(bag)["duration"])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
 def controller_of(bag: Path) -> str | None:
     """The control law of a recorded run: the bag's custom_data (a launch file or scripts/reproduce
     writes it), else what controller_node said on /diagnostics (a by-hand recording)."""

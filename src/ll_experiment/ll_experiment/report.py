@@ -16,7 +16,16 @@ import numpy as np
 
 from ll_common.interfaces import LL_WRENCH
 
-from .bag_series import BagError, bag_namespace, check_bag, controller_of, read_messages, records_from_bag, wrench6
+from .bag_series import (
+    BagError,
+    bag_namespace,
+    check_bag,
+    controller_of,
+    declared_duration,
+    read_messages,
+    records_from_bag,
+    wrench6,
+)
 from .figures import plots
 from .summary import summarize, table, within_factor, write_summary
 
@@ -66,11 +75,12 @@ def _report(args) -> int:
         (args.out / "compare.json").write_text(json.dumps(res, indent=2) + "\n")
         print(json.dumps(res, indent=2))
         return 0
-    records = {}
+    records, durations = {}, {}
     for b in args.bags:
         name = args.controller or controller_of(b) or b.parent.name
         records[name] = records_from_bag(b, namespace=bag_namespace(b))
-    summary = summarize(records, meta={"mode": "report", "bags": [str(b) for b in args.bags]})
+        durations[name] = declared_duration(b)
+    summary = summarize(records, meta={"mode": "report", "bags": [str(b) for b in args.bags]}, durations=durations)
     summary["within_factor_2"] = within_factor(summary) if set(records) >= {"rise_ll"} else {}
     write_summary(summary, args.out)
     text = table(summary)

@@ -23,15 +23,29 @@ LETTER = {
 }
 
 
-def summarize(records: dict[str, dict[str, np.ndarray]], meta: dict | None = None) -> dict:
-    """The summary of the three runs; the lateral line is judged on the rise_ll run (Fig. 5)."""
+def summarize(
+    records: dict[str, dict[str, np.ndarray]], meta: dict | None = None, durations: dict[str, float] | None = None
+) -> dict:
+    """The summary of the three runs; the lateral line is judged on the rise_ll run (Fig. 5).
+    durations: each run's declared duration [s] (a bag's custom_data), against which the samples
+    it holds are counted (`run_coverage`: a cut-short recording says so)."""
     out: dict = {"controllers": {name: position_metrics(rec) for name, rec in records.items()}}
+    for name, duration in (durations or {}).items():
+        if duration and name in records:
+            out["controllers"][name].update(run_coverage_of(records[name]["t"], duration))
     ll_run = "rise_ll" if "rise_ll" in records else next(iter(records))
     out["lateral_line"] = {"run": ll_run, **lateral_line_metrics(records[ll_run])}
     out["letter"] = LETTER
     if meta:
         out["meta"] = meta
     return out
+
+
+def run_coverage_of(t: np.ndarray, duration: float) -> dict:
+    """The share of a run's declared samples (0 .. duration at its own period) that a record holds."""
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+    expected = int(round(duration / period)) + 1
+    return {"declared_duration_s": float(duration), "run_coverage": min(1.0, len(t) / expected)}
 
 
 def finite_json(x):
@@ -78,6 +92,11 @@ def table(summary: dict) -> str:
                 f"{_ratio(c[key], L[key]) if L else '-'} |"
             )
         rows.append(f"| {name}: signed mean x error (cm) | - | {_f(c['signed_mean_x_error_m'], 100)} | - |")
+        if c.get("run_coverage", 1.0) < 1.0:
+            rows.append(
+                f"| {name}: run recorded (% of its declared {c['declared_duration_s']:g} s) | - | "
+                f"{_f(c['run_coverage'], 100, '.1f')} | - |"
+            )
         if c.get("coverage", 1.0) < 1.0:
             rows.append(f"| {name}: samples with pose and reference (%) | - | {_f(c['coverage'], 100, '.1f')} | - |")
     ll = summary["lateral_line"]
