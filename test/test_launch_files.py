@@ -133,3 +133,27 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     assert report([str(bag), "--out", str(tmp_path / "report")]) == 0
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert list(summary["controllers"]) == ["pd"] and summary["controllers"]["pd"]["rms_error_m"] > 0
+
+
+def test_a_replay_publishes_every_input_of_the_nodes_it_feeds():
+    """replay.launch.xml's replay publishes each topic that a node of the launch reads (the topic
+    table's subscribers) and no node of the launch publishes: imu/data too, or a fresh fusion has
+    no attitude."""
+    from ll_common.interfaces import CLOCK, TOPICS
+
+    desc = load_launch(LAUNCH_DIR / "replay.launch.xml", REQUIRED["replay.launch.xml"])
+    nodes = {n.name for n in desc.nodes} - {"replay", "recorder"}
+    (replay,) = [n for n in desc.nodes if n.name == "replay"]
+    topics = next(p["topics"] for p in replay.params if isinstance(p, dict) and "topics" in p)
+    replayed = set(topics if isinstance(topics, list) else topics.split(","))
+
+    def of(names, node):
+        return any(n.split(" ")[0] == node for n in names)
+
+    needed = {
+        t.resolved()
+        for t in TOPICS
+        if t is not CLOCK and any(of(t.subscribers, n) for n in nodes) and not any(of(t.publishers, n) for n in nodes)
+    }
+    assert needed == {"/imu/data", "/lateral_line/pressure", "/odom"}
+    assert needed <= replayed, needed - replayed

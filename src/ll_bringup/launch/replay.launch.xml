@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- A recorded run into a fresh fusion and controller: the replay publishes the bag's pressures
-     and odometry on their recorded timeline with /clock; the new nodes' outputs go to their own
+     , attitude (imu/data) and odometry on their recorded timeline with /clock; the new nodes' outputs go to their own
      topics, which a second recorder keeps when `record` is set.
        ros2 launch ll_bringup replay.launch.xml bag:=results/rise_ll/bag record:=replayed/bag -->
 <launch>
@@ -29,7 +29,7 @@
     </node>
     <node pkg="ll_recording" exec="replay" name="replay" on_exit="shutdown">
       <param name="bag" value="$(var bag)"/>
-      <param name="topics" value="/lateral_line/pressure,/odom" value-sep=","/>
+      <param name="topics" value="/lateral_line/pressure,/imu/data,/odom" value-sep=","/>
       <param name="rate" value="$(var rate)"/>
     </node>
   </group>
