@@ -66,6 +66,63 @@ def test_malformed_clouds_are_refused(vehicle, mutate, message):
         cloud.unpack(f, cloud.POINT_STEP, 18, 1, False, d)
 
 
+def _cloud_with(vehicle, ids_dtype="<u2", status_dtype="u1", ids=None, status=None):
+    """Our layout with module_id and status widened to other integer types, holding given values."""
+    n, step = 18, 56
+    dt = np.dtype(
+        {
+            "names": ["x", "y", "z", "differential_pressure", "variance", "module_id", "status"],
+            "formats": ["<f8"] * 5 + [ids_dtype, status_dtype],
+            "offsets": [0, 8, 16, 24, 32, 40, 48],
+            "itemsize": step,
+        }
+    )
+    arr = np.zeros(n, dt)
+    pos = vehicle.port_positions()
+    arr["x"], arr["y"], arr["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
+    arr["variance"] = 1.0
+    arr["module_id"] = vehicle.module_ids if ids is None else ids
+    arr["status"] = 0 if status is None else status
+    kinds = {"<u2": cloud.UINT16, "<u4": cloud.UINT32, "<i4": cloud.INT32, "u1": cloud.UINT8, "<u2s": cloud.UINT16}
+    f = [(name, dt.fields[name][1], cloud.FLOAT64, 1) for name in dt.names[:5]]
+    f += [("module_id", 40, kinds[ids_dtype], 1), ("status", 48, kinds[status_dtype], 1)]
+    return f, step, arr.tobytes()
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("pressure at the variance's offset", "overlap"),
+        ("pressure declared twice", "declared twice"),
+        ("module_id uint32 holding 65536 + k", "module_id 65536 is out of range"),
+        ("status uint16 holding 256", "status 256 is out of range"),
+    ],
+)
+def test_overlapping_repeated_and_out_of_range_fields_are_refused(vehicle, case, message):
+    """A cloud is refused, not read into a wrong wrench: two fields on the same bytes, a name given
+    twice, an integer that the uint16 module_id or the uint8 status would wrap."""
+    f, step, data = _cloud_with(vehicle)
+    if case == "pressure at the variance's offset":
+        f = [(n, 32 if n == "differential_pressure" else o, d, c) for n, o, d, c in f]
+    elif case == "pressure declared twice":
+        f = f + [("differential_pressure", 32, cloud.FLOAT64, 1)]
+    elif case.startswith("module_id"):
+        f, step, data = _cloud_with(vehicle, ids_dtype="<u4", ids=65536 + vehicle.module_ids.astype(np.uint32))
+    else:
+        status = np.zeros(18, np.uint16)
+        status[4] = 256
+        f, step, data = _cloud_with(vehicle, status_dtype="<u2", status=status)
+        f[-1] = ("status", 48, cloud.UINT16, 1)
+    with pytest.raises(cloud.CloudError, match=message):
+        cloud.unpack(f, step, 18, 1, False, data)
+
+
+def test_wider_integer_fields_holding_valid_values_are_read(vehicle):
+    f, step, data = _cloud_with(vehicle, ids_dtype="<u4")
+    c = cloud.unpack(f, step, 18, 1, False, data)
+    assert list(c.module_id) == list(vehicle.module_ids)
+
+
 def test_invalid_modules_are_flagged_not_fatal(vehicle):
     pos = vehicle.port_positions()
     dp = np.zeros(18)

@@ -78,7 +78,10 @@ def unpack(
     """Read a cloud given its PointField list as (name, offset, datatype, count) tuples."""
     n = int(width) * int(height)
     by_name = {}
+    spans = []  # (start, end, name): no two fields may share a byte
     for name, offset, datatype, count in fields:
+        if name in by_name:
+            raise CloudError(f"pressure cloud: field '{name}' declared twice")
         if datatype not in _NUMPY:
             raise CloudError(f"pressure cloud: field '{name}' has unknown datatype {datatype}")
         if count != 1:
@@ -86,6 +89,12 @@ def unpack(
         size = np.dtype(_NUMPY[datatype]).itemsize
         if offset < 0 or offset + size > point_step:
             raise CloudError(f"pressure cloud: field '{name}' at offset {offset} does not fit point_step {point_step}")
+        for start, end, other in spans:
+            if offset < end and start < offset + size:
+                raise CloudError(
+                    f"pressure cloud: fields '{other}' and '{name}' overlap (bytes {offset}..{offset + size})"
+                )
+        spans.append((offset, offset + size, name))
         by_name[name] = (offset, datatype)
     missing = [f for f in REQUIRED if f not in by_name]
     if missing:
@@ -97,6 +106,8 @@ def unpack(
             raise CloudError(f"pressure cloud: field '{name}' must be float32 or float64")
     if by_name["module_id"][1] not in (UINT8, UINT16, UINT32, INT32):
         raise CloudError("pressure cloud: field 'module_id' must be an unsigned integer")
+    if "status" in by_name and by_name["status"][1] not in (INT8, UINT8, INT16, UINT16, INT32, UINT32):
+        raise CloudError("pressure cloud: field 'status' must be an integer")
     end = ">" if is_bigendian else "<"
     dt = np.dtype(
         {
@@ -109,6 +120,13 @@ def unpack(
     arr = np.frombuffer(bytes(data), dtype=dt, count=n)
     col = lambda name: arr[name].astype(float) if name in by_name else np.full(n, np.nan)
     pos = np.column_stack([col("x"), col("y"), col("z")])
+    # an integer wider than its documented type must hold a value of that type, not be wrapped into one
+    for name, hi in (("module_id", 65535), ("status", 255)):
+        if name in by_name:
+            values = arr[name].astype(np.int64)
+            bad = (values < 0) | (values > hi)
+            if bad.any():
+                raise CloudError(f"pressure cloud: {name} {int(values[bad][0])} is out of range 0..{hi}")
     status = arr["status"].astype(np.uint8) if "status" in by_name else np.zeros(n, np.uint8)
     return PressureCloud(pos, col("differential_pressure"), col("variance"), arr["module_id"].astype(np.uint16), status)
 
