@@ -143,3 +143,44 @@ def test_a_file_that_is_not_mcap_is_refused_and_left_alone(tmp_path):
     assert f.read_bytes() == b"this is not an mcap file\n" * 100 and sorted(p.name for p in d.iterdir()) == [
         "notabag_0.mcap"
     ]
+
+
+@pytest.mark.parametrize("cut", ["the last 8 bytes", "at a chunk boundary"])
+def test_a_killed_recorders_bag_is_a_clear_error_for_the_report_until_recover_bag_closes_it(tmp_path, cut):
+    """A file without its footer (the recorder killed) is named as such by the report's check, with
+    the command that mends it, not an AnyReaderError traceback; after recover_bag it reads."""
+    from ll_experiment.bag_series import BagError, check_bag, topic_counts
+
+    bag = make_bag(tmp_path / "b")
+    f = mcap_file(bag)
+    data = f.read_bytes()
+    if cut == "the last 8 bytes":
+        f.write_bytes(data[:-8])
+    else:
+        off, length, _ = chunks_of(f)[5]
+        f.write_bytes(data[: off + length])
+    with pytest.raises(BagError, match="recover_bag"):
+        check_bag(bag)
+    r = subprocess.run([str(executable("ll_recording", "recover_bag")), str(bag)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    check_bag(bag)
+    assert topic_counts(bag)["/clock"] > 0
+
+
+@pytest.mark.parametrize("meta", ["missing", "binary"])
+def test_recover_bag_writes_a_missing_or_unreadable_metadata_yaml(tmp_path, meta):
+    from ll_experiment.bag_series import BagError, check_bag, topic_counts
+
+    bag = make_bag(tmp_path / "b")
+    counts = topic_counts(bag)
+    if meta == "missing":
+        (bag / "metadata.yaml").unlink()
+    else:
+        (bag / "metadata.yaml").write_bytes(bytes(range(256)))
+    with pytest.raises(BagError, match="metadata.yaml"):
+        check_bag(bag)
+    r = subprocess.run([str(executable("ll_recording", "recover_bag")), str(bag)], capture_output=True, text=True)
+    assert r.returncode == 0 and "metadata.yaml" in r.stdout, r.stdout + r.stderr
+    check_bag(bag)
+    assert topic_counts(bag) == counts
+    assert (bag / "metadata.yaml.damaged").is_file() == (meta == "binary")

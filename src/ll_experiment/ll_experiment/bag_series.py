@@ -102,15 +102,22 @@ def check_bag(bag: Path) -> None:
         meta = yaml.safe_load((bag / "metadata.yaml").read_text())
         meta["rosbag2_bagfile_information"]["topics_with_message_count"]
     except FileNotFoundError:
-        raise BagError(f"{bag}: no metadata.yaml (a killed recording? run recover_bag)") from None
-    except (yaml.YAMLError, KeyError, TypeError) as exc:
-        raise BagError(f"{bag}: metadata.yaml is not rosbag2 metadata ({type(exc).__name__}: {exc})") from None
+        raise BagError(f"{bag}: no metadata.yaml (a killed recording? run recover_bag, which writes it)") from None
+    except (yaml.YAMLError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        reason = f"{type(exc).__name__}: {str(exc).splitlines()[0]}"
+        raise BagError(
+            f"{bag}/metadata.yaml is not rosbag2 metadata ({reason}); run recover_bag, which writes it"
+        ) from None
     try:
         sc = scan(mcap_file(bag))
     except (FileNotFoundError, NotMcap) as exc:
         raise BagError(str(exc)) from None
     if sc.damaged:
         raise BagError(f"{bag}: damaged: {describe_damage(sc)}; run recover_bag to keep the intact part")
+    if not sc.closed:
+        raise BagError(
+            f"{bag}: the .mcap ends without its footer (a killed recorder?): run recover_bag, which closes it"
+        )
     if not sc.messages:
         raise BagError(f"{bag}: the bag holds no messages")
 

@@ -300,6 +300,7 @@ class Recovery:
     unreadable_bytes: int
     orphans: int
     damaged_copy: Path | None  # where the original now is (None: it was intact and stays)
+    metadata_written: bool = False  # metadata.yaml was missing or unreadable and is written anew
 
     @property
     def complete(self) -> bool:
@@ -318,11 +319,12 @@ def recover(bag: Path) -> Recovery:
     sc = scan(src)
     custom = {}
     old_meta = directory / "metadata.yaml"
-    if old_meta.is_file():
-        try:
-            custom = yaml.safe_load(old_meta.read_text())["rosbag2_bagfile_information"].get("custom_data") or {}
-        except Exception:
-            custom = {}
+    meta_ok = False
+    try:
+        info = yaml.safe_load(old_meta.read_text())["rosbag2_bagfile_information"]
+        custom, meta_ok = info.get("custom_data") or {}, isinstance(info["topics_with_message_count"], list)
+    except (OSError, ValueError, yaml.YAMLError, KeyError, TypeError):  # missing, binary, not rosbag2's
+        custom = {}
     tmp_dir = directory.parent / (directory.name + ".recovering")
     if tmp_dir.exists():
         for p in tmp_dir.iterdir():
@@ -344,17 +346,21 @@ def recover(bag: Path) -> Recovery:
         raise RuntimeError(f"recover: the mended copy in {tmp_dir} does not read back; the original is untouched")
     kept_counts = {t.name: t.count for t in w.topics.values()}
     damaged_copy = None
-    if sc.damaged or not sc.closed:
+    mend_file = sc.damaged or not sc.closed
+    if mend_file:
         damaged_copy = src.with_name(src.name + ".damaged")
         os.replace(src, damaged_copy)
         os.replace(w.mcap_path, src)
+    else:
+        w.mcap_path.unlink()
+    if mend_file or not meta_ok:  # the metadata of what the file holds now
+        if not meta_ok and old_meta.exists():
+            os.replace(old_meta, directory / "metadata.yaml.damaged")
         meta = yaml.safe_load((tmp_dir / "metadata.yaml").read_text())
         info = meta["rosbag2_bagfile_information"]
         info["relative_file_paths"] = [src.name]
         info["files"][0]["path"] = src.name
         (directory / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
-    else:
-        w.mcap_path.unlink()
     (tmp_dir / "metadata.yaml").unlink()
     tmp_dir.rmdir()
     return Recovery(
@@ -365,4 +371,5 @@ def recover(bag: Path) -> Recovery:
         sc.unreadable_bytes,
         sc.orphans,
         damaged_copy,
+        not meta_ok,
     )

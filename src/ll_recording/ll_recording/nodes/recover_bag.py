@@ -45,6 +45,8 @@ def main(args: list[str] | None = None) -> int:
         return 1
     if r.damaged_copy:
         print(f"recover_bag: the original (unclosed) is kept as {r.damaged_copy}")
+    if r.metadata_written:
+        print(f"recover_bag: {ns.bag}/metadata.yaml was missing or unreadable: written anew from the file")
     return 0
 
 
