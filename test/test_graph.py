@@ -406,3 +406,29 @@ def test_recorder_killed_keeps_what_it_wrote_and_recover_bag_mends_it(tmp_path):
     assert ("could not keep" in rc.stderr) == (rc.returncode == 1)
     counts = topic_counts(bag)  # rosbags reads the mended bag
     assert counts["/odom"] == len(odom)
+
+
+def test_a_graph_refuses_a_domain_another_graph_is_on(tmp_path):
+    """Another graph's sim on the domain (its /clock and node names): the runner refuses within
+    30 s with one line naming the domain, and starts nothing."""
+    from ll_experiment.graph_runner import DomainBusy, Graph
+    from rosutil import Listener
+
+    d = new_domain_id()
+    with Graph(d, tmp_path / "other") as other, Listener(d) as lis:
+        other.start("ll_sim", "sim_node", {"duration": 5.0})  # waits for a controller: holds the domain
+        assert lis.wait_until(lambda: lis.node.count_publishers("/clock") >= 1, 30)
+        t0 = time.monotonic()
+        with pytest.raises(DomainBusy, match=f"ROS_DOMAIN_ID {d} is in use"):
+            run_graph("rise_ll", Scenario(duration=1.0), tmp_path / "run", d, timeout=60)
+        assert time.monotonic() - t0 < 30.0
+        assert not (tmp_path / "run" / "logs").exists()  # nothing was started
+
+
+def test_the_completeness_check_wants_exactly_one_message_per_sample():
+    from ll_experiment.graph_runner import count_mismatches
+
+    want = {"/odom": 101, "/clock": 101}
+    assert count_mismatches({"/odom": 101, "/clock": 101}, want) == []
+    assert count_mismatches({"/odom": 202, "/clock": 101}, want) == ["/odom 202 of 101"]
+    assert count_mismatches({"/clock": 100}, want) == ["/odom 0 of 101", "/clock 100 of 101"]

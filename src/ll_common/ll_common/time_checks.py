@@ -50,9 +50,11 @@ def stamp_check(node: Node, p, t_ns: int, last_ns: int | None) -> str:
     return "ok"
 
 
-def watch_clock(node: Node, diag: Diagnostics, own: int = 0, period: float = 1.0) -> None:
-    """ERROR on /diagnostics (and the log) while /clock has more publishers than `own` + 1 expected:
-    two sim graphs in one domain share /clock and corrupt each other's time."""
+def watch_clock(node: Node, diag: Diagnostics, own: int = 0, period: float = 1.0, owned=()) -> None:
+    """ERROR on /diagnostics (and the log) while /clock has more publishers than `own` + 1 expected
+    (two sim graphs in one domain share /clock and corrupt each other's time), or while a topic the
+    node owns (`owned`: it is the one publisher) has a second publisher (another graph, a stray
+    `ros2 topic pub`)."""
     from rclpy.clock import Clock, ClockType
 
     def check() -> None:
@@ -62,6 +64,13 @@ def watch_clock(node: Node, diag: Diagnostics, own: int = 0, period: float = 1.0
             diag.counters["clock_publishers"] = n
             diag.set(ERROR, text)
             node.get_logger().error(text, throttle_duration_sec=10.0)
+        for topic in owned:
+            n = node.count_publishers(topic)
+            if n > 1:
+                text = f"{n} publishers of {topic}, which this node owns: another graph on the domain?"
+                diag.counters[f"publishers:{topic}"] = n
+                diag.set(ERROR, text)
+                node.get_logger().error(text, throttle_duration_sec=10.0)
 
     node.create_timer(period, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 

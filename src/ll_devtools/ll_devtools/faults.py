@@ -52,7 +52,12 @@ class Row:
     ok: bool
 
 
+DOMAIN: int | None = None  # --domain-id, else $ROS_DOMAIN_ID; None: a domain of its own per run
+
+
 def _domain() -> int:
+    if DOMAIN is not None:
+        return DOMAIN
     return 10 + (os.getpid() * 13 + int(time.monotonic() * 1000)) % 90
 
 
@@ -81,14 +86,14 @@ def _said(bag: Path) -> str:
 
 
 class Stop:
-    """SIGSTOP a node at `at` s (wall, from the sim's start) and SIGCONT it `hold` s later (on a
-    timer of its own: the run may end meanwhile)."""
+    """SIGSTOP a node at sample `at` (of the recording) and SIGCONT it `hold` s (wall) later, on a
+    timer of its own: the run may end meanwhile, and a stopped recorder counts no samples."""
 
-    def __init__(self, node: str, at: float = 5.0, hold: float = 5.0) -> None:
+    def __init__(self, node: str, at: int = 500, hold: float = 5.0) -> None:
         self.node, self.at, self.hold, self.done = node, at, hold, False
 
-    def __call__(self, g, t: float) -> None:
-        if not self.done and t >= self.at:
+    def __call__(self, g, k: int) -> None:
+        if not self.done and k >= self.at:
             import threading
 
             pgid = g.procs[self.node].pid
@@ -98,18 +103,20 @@ class Stop:
 
 
 class KillRestart:
-    """SIGKILL a node at `at` s and start the same node again `after` s later (or never)."""
+    """SIGKILL a node at sample `at` and start the same node again `after` s (wall) later, or
+    never (wall time: while the node is dead, lockstep samples may come slowly or not at all)."""
 
-    def __init__(self, node: str, at: float = 5.0, after: float | None = 2.0) -> None:
+    def __init__(self, node: str, at: int = 500, after: float | None = 2.0) -> None:
         self.node, self.at, self.after, self.state, self.spec = node, at, after, 0, None
+        self.killed_at = 0.0
 
-    def __call__(self, g, t: float) -> None:
-        if self.state == 0 and t >= self.at:
+    def __call__(self, g, k: int) -> None:
+        if self.state == 0 and k >= self.at:
             g.expected_dead.add(self.node)
             os.killpg(g.procs[self.node].pid, signal.SIGKILL)
             g.procs[self.node].wait(10)
-            self.state = 1
-        elif self.state == 1 and self.after is not None and t >= self.at + self.after:
+            self.state, self.killed_at = 1, time.monotonic()
+        elif self.state == 1 and self.after is not None and time.monotonic() - self.killed_at >= self.after:
             g.start_node(g.specs[self.node], g.overrides.get(self.node))
             g.expected_dead.discard(self.node)
             self.state = 2
@@ -134,13 +141,21 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
     if not only or "recorder-stop" in only:
         rows.append(
             _counts_row(
-                "recorder SIGSTOP 5 s", run("recorder stop", Stop("recorder"), complete=False), n, STEP_TOPICS, every
+                "recorder SIGSTOP 5 s at sample 500",
+                run("recorder stop", Stop("recorder"), complete=False),
+                n,
+                STEP_TOPICS,
+                every,
             )
         )
     if not only or "fusion-stop" in only:
         rows.append(
             _counts_row(
-                "fusion SIGSTOP 5 s", run("fusion stop", Stop("fusion_node"), complete=False), n, STEP_TOPICS, every
+                "fusion SIGSTOP 5 s at sample 500",
+                run("fusion stop", Stop("fusion_node"), complete=False),
+                n,
+                STEP_TOPICS,
+                every,
             )
         )
     if not only or "fusion-kill" in only:
@@ -150,7 +165,7 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         gap = n - recorded_counts(bag).get(LL_WRENCH.resolved(), 0)
         rows.append(
             _counts_row(
-                "fusion SIGKILL, restarted 2 s later",
+                "fusion SIGKILL at sample 500, restarted 2 s later",
                 bag,
                 n,
                 promised,
@@ -165,7 +180,7 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         gap = n - recorded_counts(bag).get(COMMAND.resolved(), 0)
         rows.append(
             _counts_row(
-                "controller SIGKILL, restarted 2 s later",
+                "controller SIGKILL at sample 500, restarted 2 s later",
                 bag,
                 n,
                 promised,
@@ -195,6 +210,8 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
         rows.append(row)
     if not only or "runner-kill" in only:
         rows.append(runner_kill_row(tmp, duration))
+    if not only or "busy-domain" in only:
+        rows.append(busy_domain_row(tmp, duration))
     return rows, clean_bag
 
 
@@ -203,8 +220,8 @@ def recorder_kill_row(run, n: int) -> Row:
 
     state = {}
 
-    def fault(g, t):
-        if not state and t >= 5.0:
+    def fault(g, k):
+        if not state and k >= 500:  # sample 500: 5 s of sim time
             g.expected_dead.add("recorder")
             os.killpg(g.procs["recorder"].pid, signal.SIGKILL)
             g.procs["recorder"].wait(10)
@@ -220,7 +237,7 @@ def recorder_kill_row(run, n: int) -> Row:
     after = topic_counts(bag)  # rosbags reads the mended bag
     lost = abs(sum(after.values()) - len(before)) + (0 if prefix_ok else 1)
     return Row(
-        "recorder SIGKILL, then recover_bag",
+        "recorder SIGKILL at sample 500, then recover_bag",
         "every message of every chunk written before the kill",
         f"{len(before)} messages kept ({len(odom)} of {n} samples, a prefix), {r.lost_chunks} open chunk lost",
         lost,
@@ -228,28 +245,50 @@ def recorder_kill_row(run, n: int) -> Row:
     )
 
 
+def _reproduce(out: Path, duration: float, domain: int, **popen) -> subprocess.Popen:
+    """scripts/reproduce of one rise_ll run in the background, on a domain."""
+    cmd = [sys.executable, "-m", "ll_experiment.reproduce", "--duration", str(duration), "--controllers", "rise_ll"]
+    cmd += ["--no-study", "--domain-id", str(domain), "--out", str(out)]
+    return subprocess.Popen(cmd, env=ros_env(domain), start_new_session=True, **popen)
+
+
+def busy_domain_row(tmp: Path, duration: float) -> Row:
+    """A second graph started on a domain a first one runs on: it must refuse within 30 s with one
+    line, and the first run's bag must hold exactly one message per sample on every data topic."""
+    from ll_experiment.graph_runner import DomainBusy, check_domain
+
+    d = _domain()
+    first = _reproduce(tmp / "busy_first", duration, d, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    end = time.monotonic() + 120
+    while time.monotonic() < end and not (tmp / "busy_first" / "rise_ll" / "logs" / "sim_node.log").exists():
+        time.sleep(0.1)
+    time.sleep(3.0)  # its graph up and running
+    t0 = time.monotonic()
+    try:
+        check_domain(d)
+        said, refused = "not refused", False
+    except DomainBusy as exc:
+        said, refused = str(exc), True
+    took = time.monotonic() - t0
+    first.wait(600)
+    n = int(round(duration / 0.01)) + 1
+    counts = recorded_counts(tmp / "busy_first" / "rise_ll" / "bag")
+    wrong = [f"{t} {counts.get(t, 0)}" for t in STEP_TOPICS if counts.get(t, 0) != n]
+    ok = refused and took < 30.0 and not wrong and first.returncode == 0
+    return Row(
+        "second graph on a busy domain",
+        "refused within 30 s with one line; the first run's bag: one message per sample",
+        f"refused in {took:.1f} s ({said.split(' (')[0]}); first run exit {first.returncode}, "
+        + (f"every data topic {n} messages" if not wrong else "counts: " + ", ".join(wrong)),
+        0 if not wrong else sum(abs(counts.get(t, 0) - n) for t in STEP_TOPICS),
+        ok,
+    )
+
+
 def runner_kill_row(tmp: Path, duration: float) -> Row:
     """SIGKILL scripts/reproduce mid-run: every node it started must die with it."""
     out = tmp / "runner_kill"
-    env = ros_env(_domain())
-    p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "ll_experiment.reproduce",
-            "--duration",
-            str(duration),
-            "--controllers",
-            "rise_ll",
-            "--no-study",
-            "--out",
-            str(out),
-        ],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    p = _reproduce(out, duration, _domain(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     end = time.monotonic() + 60
     while time.monotonic() < end and not (out / "rise_ll" / "logs" / "sim_node.log").exists():
         time.sleep(0.1)
@@ -373,10 +412,19 @@ def main(argv: list[str] | None = None) -> int:
         "--only",
         default="",
         help="comma-separated: clean, recorder-stop, fusion-stop, fusion-kill, "
-        "controller-kill, recorder-kill, namespace, runner-kill, bytes, truncate",
+        "controller-kill, recorder-kill, namespace, runner-kill, busy-domain, bytes, truncate",
+    )
+    ap.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID", "").isdigit() else None,
+        help="ROS domain of every run (default: $ROS_DOMAIN_ID; unset: one of its own per run); "
+        "a run refuses a domain another graph is on",
     )
     ap.add_argument("--keep", type=Path, help="keep the runs here (default: a temporary directory)")
     args = ap.parse_args(argv)
+    global DOMAIN
+    DOMAIN = args.domain_id
     only = {s.strip() for s in args.only.split(",") if s.strip()}
     tmp = args.keep or Path(tempfile.mkdtemp(prefix="faults_"))
     tmp.mkdir(parents=True, exist_ok=True)

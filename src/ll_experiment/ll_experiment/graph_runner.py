@@ -42,6 +42,35 @@ def installed(pkg: str) -> Path:
     return share.parent.parent
 
 
+class DomainBusy(RuntimeError):
+    """Another graph is on the domain: one line naming it and what was seen there."""
+
+
+def check_domain(domain_id: int, wait: float = 20.0) -> None:
+    """Refuse (DomainBusy) a domain on which another graph runs: its /clock or one of the graph's
+    node names (a second graph would mix its messages into this one's, silently)."""
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "ll_experiment.domain", "--domain-id", str(domain_id), "--wait", str(wait)],
+        env=ros_env(domain_id),
+        capture_output=True,
+        text=True,
+        timeout=wait + 30,
+    )
+    if r.returncode == 1:
+        seen = "; ".join(r.stdout.split("\n")).strip("; ")
+        raise DomainBusy(f"ROS_DOMAIN_ID {domain_id} is in use by another graph ({seen}): choose another --domain-id")
+    if r.returncode != 0:
+        raise RuntimeError(f"the domain probe failed (code {r.returncode}): {r.stderr.strip()[-300:]}")
+
+
+def count_mismatches(counts: dict[str, int], want: dict[str, int]) -> list[str]:
+    """Each topic whose recording does not hold exactly its number of messages (more means another
+    writer: a second graph on the domain)."""
+    return [f"{t} {counts.get(t, 0)} of {n}" for t, n in want.items() if counts.get(t, 0) != n]
+
+
 def executable(pkg: str, node: str) -> Path:
     """The executable `ros2 run pkg node` starts."""
     path = installed(pkg) / "lib" / pkg / node
@@ -200,14 +229,18 @@ def run_graph(
 ) -> Path:
     """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path.
     It fails naming each topic the recording is short of (require_complete; else it waits for the
-    recording as long and returns). fault(graph, wall_seconds_since_start) is called while the sim
-    runs (scripts/faults); a process the fault means to stop is named in graph.expected_dead.
+    recording as long and returns). fault(graph, sample) is called while the sim runs, with the
+    number of samples recorded so far (the recorder's /clock count; it stops growing while the
+    recorder does not record): scripts/faults fires its faults at sample numbers, not wall times,
+    so a loaded machine moves them in time, not in the run. A process the fault means to stop is
+    named in graph.expected_dead.
     extra: more parameters per node name, on top of everything else (scripts/bench)."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
     if bag.exists():
         raise FileExistsError(f"{bag} exists: choose another --out or remove it")
     params = scenario_params(scenario, controller)
+    check_domain(domain_id)
     params["sim"]["wait_for"] = wait_for_list(controller)
     params["sim"]["settle_time"] = 1.5  # graph discovery done; let DDS finish matching the endpoints
     # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
@@ -254,7 +287,7 @@ def run_graph(
                 last = time.monotonic()
                 progress(time.monotonic() - t0)
             if fault is not None:
-                fault(g, time.monotonic() - t0)
+                fault(g, recorded_counts(bag).get(CLOCK.name, 0))
             time.sleep(0.05)
         if sim.returncode != 0:
             raise RuntimeError(f"sim_node failed (code {sim.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
@@ -262,11 +295,15 @@ def run_graph(
         # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
         expected = int(round(scenario.duration / scenario.control_period)) + 1
         want = {t: expected for t in topics if t != DIAGNOSTICS.name}
-        if not wait_recorded(bag, want, timeout=30.0) and require_complete:
-            counts = recorded_counts(bag)
-            short = [f"{t} {counts.get(t, 0)} of {n}" for t, n in want.items() if counts.get(t, 0) < n]
-            raise RuntimeError(f"recording of {controller} is incomplete: " + "; ".join(short))
-        time.sleep(0.3)
+        complete = wait_recorded(bag, want, timeout=30.0)
+        time.sleep(0.3)  # anything more still in flight
+        wrong = count_mismatches(recorded_counts(bag), want)
+        if require_complete and (not complete or wrong):
+            raise RuntimeError(
+                f"recording of {controller} is not one message per sample: "
+                + "; ".join(wrong)
+                + " (more than the samples: another graph on the domain?)"
+            )
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag
 

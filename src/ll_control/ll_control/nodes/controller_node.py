@@ -136,7 +136,7 @@ class ControllerNode(Node):
                 )
         self.diag.counters["controller"] = p.controller  # in every recording of /diagnostics
         if self.get_parameter("use_sim_time").value:
-            watch_clock(self, self.diag)
+            watch_clock(self, self.diag, owned=[COMMAND.name, CONTROL_WRENCH.name, REFERENCE.name])
         self.diag.set(OK, f"{p.controller}: waiting for odom", force=True)
         self._last_odom = time.monotonic()
         self.create_timer(1.0, self.watch_odom, clock=Clock(clock_type=ClockType.STEADY_TIME))

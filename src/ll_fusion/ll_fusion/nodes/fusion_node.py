@@ -106,7 +106,7 @@ class FusionNode(Node):
         self.last_ns: int | None = None
         self._matched = False
         if self.get_parameter("use_sim_time").value:
-            watch_clock(self, self.diag)
+            watch_clock(self, self.diag, owned=[LL_WRENCH.name, LL_WRENCH_COV.name])
         self.diag.set(OK, "waiting for lateral_line/pressure", force=True)
 
     def refuse(self, reason: str, counter: str, level: int = WARN) -> None:

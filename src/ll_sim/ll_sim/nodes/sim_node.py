@@ -143,7 +143,9 @@ class SimNode(Node):
         self.pub_true = publisher(self, TRUE_WRENCH)
         subscription(self, COMMAND, self.on_command)
         self._wrench_ns: int | None = None
-        watch_clock(self, self.diag, own=1)  # a second sim (or a replay) on this domain: ERROR
+        watch_clock(
+            self, self.diag, own=1, owned=[t.name for t in (IMU, PRESSURE, ODOM, TRUE_WRENCH)]
+        )  # a second sim: ERROR
         if p.wait_for_fusion and p.mode == "lockstep":
             subscription(self, LL_WRENCH, self.on_wrench)
         self._cmd_ns: int | None = None
