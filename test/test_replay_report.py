@@ -125,3 +125,26 @@ def test_the_report_of_a_cut_short_run_says_how_much_of_its_declared_duration_it
     assert (
         "rise_ll: run recorded (% of its declared 20 s) | - | 10.0 |" in (tmp_path / "report" / "table.md").read_text()
     )
+
+
+def test_a_recorded_replay_holds_every_replayed_message_from_the_first(recorded, tmp_path):
+    """replay.launch.xml with record: the replay waits for the recorder too, so the new bag holds
+    every replayed input from its first message (3 to 28 were lost when it did not)."""
+    import subprocess
+
+    from ll_experiment.bag_series import topic_counts
+    from ll_experiment.graph_runner import installed, ros_env
+
+    out = tmp_path / "replayed"
+    runner = installed("ll_bringup") / "lib" / "ll_bringup" / "launch"
+    r = subprocess.run(
+        [str(runner), "ll_bringup", "replay.launch.xml", f"bag:={recorded}", f"record:={out}", "rate:=2.0"],
+        env=ros_env(new_domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    before, after = topic_counts(recorded), topic_counts(out)
+    for topic in ("/lateral_line/pressure", "/imu/data", "/odom"):
+        assert after.get(topic) == before[topic] == 201, (topic, after.get(topic))

@@ -97,3 +97,35 @@ def test_recorder_refuses_a_topic_type_it_cannot_record(tmp_path):
         r.returncode == 2 and "cannot record /x: type 'no_such_msgs/msg/Thing' is not installed" in r.stderr + r.stdout
     )
     assert "Traceback" not in r.stderr
+
+
+CRASH_AFTER_SHUTDOWN = """
+import sys
+import rclpy
+from rclpy.node import Node
+from ll_common.node_main import main_for
+
+
+class Racy(Node):
+    def __init__(self):
+        super().__init__("racy")
+
+    def run(self, executor):
+        rclpy.try_shutdown()  # Ctrl-C came: rclpy's handler shut the context down ...
+        # ... and the executor's take_message, in flight, fails on the dead context (seen under Ctrl-C)
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+
+sys.exit(main_for("racy", Racy))
+"""
+
+
+def test_a_take_that_fails_during_shutdown_is_a_clean_exit_not_a_traceback():
+    import sys as _sys
+
+    from conftest import source_env
+
+    r = subprocess.run(
+        [_sys.executable, "-c", CRASH_AFTER_SHUTDOWN], env=source_env(), capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr

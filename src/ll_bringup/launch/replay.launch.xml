@@ -31,6 +31,8 @@
       <param name="bag" value="$(var bag)"/>
       <param name="topics" value="/lateral_line/pressure,/imu/data,/odom" value-sep=","/>
       <param name="rate" value="$(var rate)"/>
+      <!-- with a recorder, every replayed topic has two readers: wait for both -->
+      <param name="min_subscribers" value="$(eval '2 if &quot;$(var record)&quot; != &quot;&quot; else 1')"/>
     </node>
   </group>
 </launch>

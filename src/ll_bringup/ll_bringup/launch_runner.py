@@ -90,9 +90,13 @@ def main(argv: list[str] | None = None) -> int:
         end = time.monotonic() + grace
         while any(p.poll() is None for p in alive) and time.monotonic() < end:
             time.sleep(0.02)
-    for _, p in procs:
-        if p.returncode not in (0, None) and rc == 0 and not stopping:
-            rc = p.returncode
+    # Every node's exit, also after Ctrl-C: a node that failed or had to be killed is said and
+    # makes the launch fail (a clean node exits 0 on SIGINT).
+    for node, p in procs:
+        code = p.poll()
+        print(f"[launch] {node.namespace.rstrip('/')}/{node.name}: exit {code}", flush=True)
+        if code not in (0, None) and rc == 0:
+            rc = code if code > 0 else 128 - code
     return rc
 
 

@@ -122,6 +122,11 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
                 executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():  # not the shutdown race: a real error
+            raise
+        # Ctrl-C shut the context down while the executor was taking a message (rclpy raises
+        # "Unable to convert call argument" from take_message): the node is stopping anyway.
     finally:
         _shutdown(node)
     return rc

@@ -18,7 +18,7 @@ from pathlib import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from ll_common.delivery import drain
+from ll_common.delivery import drain, wait_matched
 from ll_common.diagnostics import OK, WARN, Diagnostics
 from ll_common.endpoints import publisher
 from ll_common.interfaces import CLOCK, PRESSURE
@@ -41,7 +41,18 @@ PARAMS = [
     Param(
         "wait_timeout", 5.0, "lockstep: wall seconds to wait before going on (counted as a miss)", lo=1e-3, hi=3600.0
     ),
-    Param("startup_timeout", 30.0, "wall seconds to wait for a subscriber on every replayed topic", lo=0.0, hi=3600.0),
+    Param(
+        "startup_timeout", 30.0, "wall seconds to wait for the subscribers of every replayed topic", lo=0.0, hi=3600.0
+    ),
+    Param(
+        "min_subscribers",
+        1,
+        "wait until every replayed topic has this many subscribers matched (its node, and a recorder of the "
+        "replay: 2), then until each has matched every subscriber the graph lists, so that a recording of the "
+        "replay holds its first messages",
+        lo=1,
+        hi=1000,
+    ),
 ]
 
 
@@ -95,8 +106,13 @@ class Replay(Node):
     def run(self, executor) -> int:
         p = self.p
         deadline = time.monotonic() + p.startup_timeout
-        while any(pub.get_subscription_count() == 0 for pub in self.pubs.values()) and time.monotonic() < deadline:
+        pubs = list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub is not None else [])
+        while (
+            any(pub.get_subscription_count() < p.min_subscribers for pub in self.pubs.values())
+            and time.monotonic() < deadline
+        ):
             executor.spin_once(timeout_sec=0.05)
+        wait_matched(self, pubs, timeout=max(0.0, min(2.0, deadline - time.monotonic())))
         lockstep = bool(p.wait_topic)
         if lockstep:
             # the output's type comes from the graph (the node under test publishes it)
