@@ -128,5 +128,16 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
         # Ctrl-C shut the context down while the executor was taking a message (rclpy raises
         # "Unable to convert call argument" from take_message): the node is stopping anyway.
     finally:
+        sys.unraisablehook = _quiet_rclpy_teardown  # from here on: collected rclpy tasks
         _shutdown(node)
     return rc
+
+
+def _quiet_rclpy_teardown(unraisable) -> None:
+    """After shutdown: rclpy's Task/Future.__del__ of a task that a signal interrupted in its
+    constructor raises AttributeError ('no attribute _exception') when it is collected; that is
+    rclpy's teardown, not the node's, and is not printed. Anything else is."""
+    obj = getattr(unraisable, "object", None)
+    if getattr(obj, "__module__", "") == "rclpy.task" and isinstance(unraisable.exc_value, AttributeError):
+        return
+    sys.__unraisablehook__(unraisable)

@@ -25,7 +25,12 @@ def users(node) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="ll_experiment.domain", description=__doc__)
     ap.add_argument("--domain-id", type=int, required=True)
-    ap.add_argument("--discover", type=float, default=2.0, help="seconds to look before calling it free")
+    ap.add_argument(
+        "--discover",
+        type=float,
+        default=5.0,
+        help="seconds to look before calling it free (discovery on a busy machine)",
+    )
     ap.add_argument(
         "--wait", type=float, default=20.0, help="seconds to wait for users seen to leave (a dead participant's lease)"
     )

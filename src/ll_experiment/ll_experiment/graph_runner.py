@@ -192,7 +192,10 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
     cfg = run_configuration(sc, controller)
     return {
         "sim": dict(common, **cfg["sim_node"], mode="lockstep"),
-        "controller": dict(common, **cfg["controller_node"], input_sync="exact", pair_timeout=2.0, use_sim_time=True),
+        # pair_timeout: longer than a node's wait for its readers before its first output (wait_matched,
+        # 2 s), so the first odom is not answered by the fallback law while the first wrench waits;
+        # shorter than the sim's command_timeout (5 s)
+        "controller": dict(common, **cfg["controller_node"], input_sync="exact", pair_timeout=4.0, use_sim_time=True),
         "fusion": dict(common, **cfg["fusion_node"], use_sim_time=True),
     }
 
