@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any, Sequence
@@ -11,12 +10,12 @@ from typing import Any, Sequence
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from ll_description.core.settings import specs, value_problem
+
 
 def params_of(cls, prefix: str = "") -> list[Param]:
     """The node parameters of a core settings dataclass (ll_description.core.settings): each
     setting's name, default, description with its unit, and bounds, as the dataclass declares them."""
-    from ll_description.core.settings import specs
-
     return [
         Param(s.name, s.default, s.description, s.setting.lo, s.setting.hi, s.setting.choices, s.setting.length)
         for s in specs(cls, prefix)
@@ -66,19 +65,9 @@ class Param:
         if isinstance(value, str) and self.name.endswith("_frame"):
             if not value or value.startswith("/") or any(c.isspace() for c in value):
                 raise ParameterError(f"{where}: '{value}' is not a frame id (not empty, no leading '/', no spaces)")
-        if self.choices is not None and value not in self.choices:
-            raise ParameterError(f"{where}: '{value}' is not one of {', '.join(self.choices)}")
-        values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else [value]
-        if self.length is not None and len(values) != self.length:
-            raise ParameterError(f"{where}: expected {self.length} values, got {len(values)}")
-        for v in values:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ParameterError(f"{where}: {v} is not finite")
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                if self.lo is not None and v < self.lo:
-                    raise ParameterError(f"{where}: {v} is below {self.lo}")
-                if self.hi is not None and v > self.hi:
-                    raise ParameterError(f"{where}: {v} is above {self.hi}")
+        why = value_problem(value, self.lo, self.hi, self.choices, self.length)
+        if why:
+            raise ParameterError(f"{where}: {why}")
 
 
 def declare(node: Node, specs: Sequence[Param]) -> SimpleNamespace:

@@ -127,23 +127,29 @@ def build(cls: type, values: dict[str, Any], prefix: str = "") -> Any:
     return with_values(cls(), values, prefix)
 
 
-def check(spec: Spec, value: Any) -> str | None:
-    """Why a value does not fit its setting (None when it does)."""
-    st = spec.setting
-    if st.choices is not None and value not in st.choices:
-        return f"'{value}' is not one of {', '.join(st.choices)}"
-    values = list(value) if isinstance(value, (list, tuple)) else [value]
-    if st.length is not None and len(values) != st.length:
-        return f"expected {st.length} values, got {len(values)}"
+def value_problem(value: Any, lo=None, hi=None, choices=None, length=None) -> str | None:
+    """Why a value does not fit these bounds (None when it does): the one check behind a
+    setting's (`check`) and a node parameter's (ll_common.parameters.Param.check)."""
+    if choices is not None and value not in choices:
+        return f"'{value}' is not one of {', '.join(choices)}"
+    values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else [value]
+    if length is not None and len(values) != length:
+        return f"expected {length} values, got {len(values)}"
     for v in values:
         if isinstance(v, float) and not math.isfinite(v):
             return f"{v} is not finite"
         if isinstance(v, (int, float)) and not isinstance(v, bool):
-            if st.lo is not None and v < st.lo:
-                return f"{v} is below {st.lo}"
-            if st.hi is not None and v > st.hi:
-                return f"{v} is above {st.hi}"
+            if lo is not None and v < lo:
+                return f"{v} is below {lo}"
+            if hi is not None and v > hi:
+                return f"{v} is above {hi}"
     return None
+
+
+def check(spec: Spec, value: Any) -> str | None:
+    """Why a value does not fit its setting (None when it does)."""
+    st = spec.setting
+    return value_problem(value, st.lo, st.hi, st.choices, st.length)
 
 
 # A setting two nodes share (the sim's step and the controller's discrete law): declared once here,
