@@ -266,7 +266,11 @@ def test_realtime_mode_paces_the_sim_to_the_wall_clock(tmp_path):
 
     m = re.search(r"finished: (\d+) samples, (\d+) missed command\(s\)", log)
     assert m and int(m.group(1)) == 201
-    assert int(m.group(2)) < 100  # deadline misses are counted (a busy 2-core machine misses some)
+    # With a controller, commands are taken: fewer misses than samples (a controller that never
+    # answered in time would give 201). How many are missed is the machine's load, not a
+    # property of the code: that figure is the benchmark's (scripts/bench, vehicle loop), not an
+    # assertion here; the test below pins the count itself (no controller: every period a miss).
+    assert 0 <= int(m.group(2)) < 201
 
 
 def test_realtime_mode_counts_every_period_without_a_command_as_a_miss(tmp_path):

@@ -32,6 +32,9 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+REPORT_WAIT = 3.0  # s of wall time an invalid node waits for a /diagnostics reader before exiting
+
+
 def report_parameter_error(node: Node | None, name: str, exc: ParameterError) -> None:
     """A clear log line, and an ERROR on /diagnostics for whoever watches it, before exiting."""
     text = f"{name}: invalid parameters: {exc}"
@@ -41,11 +44,15 @@ def report_parameter_error(node: Node | None, name: str, exc: ParameterError) ->
     node.get_logger().error(text)
     try:
         diag = Diagnostics(node)
-        deadline = time.monotonic() + 1.0
+        # A reader that started with this process discovers it late on a loaded machine (1.3 s
+        # seen): wait for one up to REPORT_WAIT, then say it three times, 0.1 s apart, because the
+        # publisher can match the reader before the reader has matched it (the first is then lost).
+        deadline = time.monotonic() + REPORT_WAIT
         while diag.pub.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.02)
-        diag.set(ERROR, text, force=True)
-        time.sleep(0.2)
+        for _ in range(3):
+            diag.set(ERROR, text, force=True)
+            time.sleep(0.1)
     except Exception:  # pragma: no cover - diagnostics are best effort here
         pass
 
