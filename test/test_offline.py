@@ -5,14 +5,32 @@ import pytest
 from ll_experiment.loop import run_offline
 from ll_experiment.metrics import lateral_line_metrics, position_metrics
 from ll_experiment.scenario import Scenario
-from ll_experiment.summary import LETTER, summarize, within_factor
+from conftest import REPO
+from ll_control.core.controllers import CONTROLLERS
+from ll_experiment.summary import LETTER, summarize, table, within_factor
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def records():
-    return {c: run_offline(c, Scenario()) for c in ("rise_ll", "rise_baseline", "pd_ll")}
+    return {c: run_offline(c, Scenario()) for c in CONTROLLERS}
+
+
+def pinned_table() -> str:
+    """The table of docs/reproduction.md (the one `scripts/reproduce` printed when it was written)."""
+    lines = (REPO / "docs" / "reproduction.md").read_text().splitlines()
+    start = lines.index("| quantity | letter | ours | ours / letter |")
+    end = next(i for i in range(start, len(lines)) if not lines[i].startswith("|"))
+    return "\n".join(lines[start:end])
+
+
+def test_the_reproduction_table_is_pinned_to_the_printed_digit(records):
+    """The letter's table, as printed, equals the one in docs/reproduction.md character for
+    character: a change to any printed digit fails here until it is made on purpose (then the
+    table in the docs is rewritten from `scripts/reproduce`'s table.md, in the same commit)."""
+    ours = table(summarize(records))
+    assert ours == pinned_table(), "the letter's table changed; it now reads:\n" + ours
 
 
 def test_letter_order_holds(records):

@@ -38,6 +38,7 @@ TESTS = {
         "test/test_fusion.py",  # NEES (5 s) last
     ],
     "src/ll_sim/ll_sim/core/dynamics.py": [
+        "test/test_equations.py",
         "test/test_dynamics.py",
         "test/test_hydro.py",
         _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
@@ -60,6 +61,7 @@ CORE_SUITE = [
     "test/test_batch.py",
     "test/test_controllers.py",
     "test/test_dynamics.py",
+    "test/test_equations.py",
     "test/test_flow.py",
     "test/test_fusion.py",
     "test/test_hydro.py",
