@@ -2,11 +2,11 @@
 
 import pytest
 
+from conftest import REPO
+from ll_control.core.controllers import CONTROLLERS
 from ll_experiment.loop import run_offline
 from ll_experiment.metrics import lateral_line_metrics, position_metrics
 from ll_experiment.scenario import Scenario
-from conftest import REPO
-from ll_control.core.controllers import CONTROLLERS
 from ll_experiment.summary import LETTER, summarize, table, within_factor
 
 pytestmark = pytest.mark.slow
