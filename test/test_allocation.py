@@ -128,24 +128,23 @@ def test_optimal_where_a_saturated_thruster_couples_to_a_free_one(vehicle):
     assert coupled >= 10  # the grid does reach that corner
 
 
-def test_the_warm_start_is_used_and_a_wrong_one_is_caught(vehicle, monkeypatch):
+def test_the_warm_start_is_used_and_a_wrong_one_is_caught(vehicle):
     """A wrench like the last one reuses its active set (no active-set iterations); a wrench whose
-    active set differs is detected (bounds or KKT) and solved afresh."""
+    active set differs is detected (bounds or KKT) and solved afresh (iterations > 0), to the
+    thrust of a cold solve."""
     B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
     alloc = ThrusterAllocator(B, lo, hi)
-    calls = []
-    real = alloc._active_set
-    monkeypatch.setattr(alloc, "_active_set", lambda at, g: calls.append(1) or real(at, g))
-    alloc.solve(np.array([2.0, 15.0, 2.5]))  # cold: active-set iterations
-    n = len(calls)
-    assert n == 1
+
+    def solve(tau):
+        a = alloc.solve(np.array(tau))
+        np.testing.assert_allclose(a.thrust, ThrusterAllocator(B, lo, hi).solve(np.array(tau)).thrust, atol=1e-9)
+        return alloc.iterations
+
+    assert solve([2.0, 15.0, 2.5]) > 0  # cold: active-set iterations
     for k in range(5):  # nearby wrenches, the same active set: no iterations
-        alloc.solve(np.array([2.0, 15.0 + 0.1 * k, 2.5]))
-    assert len(calls) == n
-    alloc.solve(np.array([-2.0, -15.0, -2.5]))  # other thrusters saturate: solved afresh
-    assert len(calls) == n + 1
-    alloc.solve(np.array([0.5, 1.0, 0.1]))  # nothing saturated: the warm start's bounds fail
-    assert len(calls) == n + 2
+        assert solve([2.0, 15.0 + 0.1 * k, 2.5]) == 0
+    assert solve([-2.0, -15.0, -2.5]) > 0  # other thrusters saturate: solved afresh
+    assert solve([0.5, 1.0, 0.1]) > 0  # nothing saturated: the warm start's bounds fail
 
 
 def test_wrong_sizes_are_refused_and_a_tiny_wrench_is_not_saturation(vehicle):

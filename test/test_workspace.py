@@ -17,6 +17,7 @@ from conftest import PACKAGES, REPO
 # import name -> rosdep key (ours and ROS packages: their own name)
 THIRD_PARTY = {
     "numpy": "python3-numpy",
+    "numba": "python3-numba",
     "yaml": "python3-yaml",
     "serial": "python3-serial",
     "scipy": "python3-scipy",

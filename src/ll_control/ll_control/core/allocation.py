@@ -2,7 +2,8 @@
 
 Solves   min ||Wt (B u - tau)||^2 + lam ||u||^2   s.t.  u_min <= u <= u_max
 exactly with a primal active-set method (a strictly convex QP with box constraints, at most a few
-iterations for five thrusters). lam is tiny: it only picks the least-effort solution among the exact
+iterations for five thrusters), compiled (numba, `_solve_one`: one vehicle; a batch loops it over
+its vehicles, so a vehicle in a batch gets the same bits as alone). lam is tiny: it only picks the least-effort solution among the exact
 ones (e.g. never both VRTs of a pair pushing against each other) and leaves a feasible wrench met to
 about 1e-8 N. scipy.optimize.lsq_linear solves the same problem; it is the test oracle, not the
 runtime solver, because it costs ~35x more per call (scripts/bench prints both).
@@ -12,7 +13,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
+
+_TOL = 1e-12  # bound and KKT tolerance of the active-set method
 
 
 class Allocation(NamedTuple):
@@ -49,110 +53,185 @@ class ThrusterAllocator:
         self.max_iter = 10 * n + 10
         self.iterations: int | np.ndarray = 0  # active-set iterations of the last solve (0: the warm start held)
         self._active = np.zeros((1, n), dtype=np.int8)  # per vehicle: -1 at lower, +1 at upper, 0 free
-        # u = G g + c per active set, indexed by its base-3 code (3^n sets, computed when first met)
-        self._pow3 = 3 ** np.arange(n)
-        self._G = np.zeros((3**n, n, n))
-        self._c = np.zeros((3**n, n))
-        self._known = np.zeros(3**n, bool)
+        self._its = np.zeros(1, dtype=np.int64)
 
     def solve(self, tau: np.ndarray) -> Allocation:
-        tau = np.asarray(tau, dtype=float)
-        m = self.B.shape[0]
-        if tau.shape[-1:] != (m,) or tau.ndim > 2 or not np.all(np.isfinite(tau)):
-            raise ValueError(f"allocation: wrench must be {m} finite values (or N rows of them), got {tau!r}")
-        single = tau.ndim == 1
-        T = tau.reshape(-1, m)
-        lo, hi = self.lower, self.upper
-        g = -(T * self.w) @ self.WB
-        # Warm start: the active set of the last call is usually still the right one.
-        if self._active.shape[0] != T.shape[0]:
-            self._active = np.zeros((T.shape[0], g.shape[1]), dtype=np.int8)
-        at = self._active.copy()
-        u = self._solve_free(at, g)
-        iterations = np.zeros(T.shape[0], dtype=int)
-        held = (u >= lo - 1e-12).all(1) & (u <= hi + 1e-12).all(1) & self._kkt_ok(at, u, g)
-        cold = np.flatnonzero(~held)
-        if cold.size:
-            at_c = np.zeros((cold.size, g.shape[1]), dtype=np.int8)
-            u[cold], iterations[cold] = self._active_set(at_c, g[cold])
-            at[cold] = at_c
-        self._active = at
-        achieved = u @ self.B.T
-        saturated = np.abs(achieved - T).max(1) > 1e-6 * (1.0 + np.abs(T).max(1))
+        T = np.asarray(tau, dtype=float)
+        single = T.ndim == 1
         if single:
-            self.iterations = int(iterations[0])
+            T = T[None]
+        m, n = self.B.shape
+        if T.ndim != 2 or T.shape[1] != m:
+            raise ValueError(f"allocation: wrench must be {m} finite values (or N rows of them), got {tau!r}")
+        N = T.shape[0]
+        if self._active.shape[0] != N:
+            self._active = np.zeros((N, n), dtype=np.int8)
+            self._its = np.zeros(N, dtype=np.int64)
+        u, achieved, saturated = np.empty((N, n)), np.empty((N, m)), np.empty(N, np.bool_)
+        status = _solve_rows(
+            self.H, self.B, self.WB, self.w, T, self.lower, self.upper, self._active, self.max_iter,
+            u, achieved, saturated, self._its,
+        )  # fmt: skip
+        if status == 0:
+            raise ValueError(f"allocation: wrench must be {m} finite values (or N rows of them), got {tau!r}")
+        if status < 0:
+            raise RuntimeError("thruster allocation did not converge")  # cannot happen for a convex QP
+        if single:
+            self.iterations = int(self._its[0])
             return Allocation(u[0], achieved[0], bool(saturated[0]))
-        self.iterations = iterations
+        self.iterations = self._its.copy()
         return Allocation(u, achieved, saturated)
 
-    def _solve_free(self, at: np.ndarray, g: np.ndarray) -> np.ndarray:
-        """Minimiser over the free variables with the others fixed at their bounds, per row of at:
-        u = G g + c, with G and c computed once per active set (at most 3^n of them, a handful in practice)."""
-        codes = (at.astype(np.int64) + 1) @ self._pow3
-        new = ~self._known[codes]
-        for code in np.unique(codes[new]) if new.any() else ():
-            row = at[np.flatnonzero(codes == code)[0]]
-            n = row.size
-            fixed_u = np.where(row < 0, self.lower, np.where(row > 0, self.upper, 0.0))
-            free = row == 0
-            G = np.zeros((n, n))
-            c = fixed_u.copy()
-            if free.any():
-                H = self.H
-                inv = np.linalg.inv(H[np.ix_(free, free)])
-                G[np.ix_(free, free)] = -inv
-                c[free] = -inv @ (H[np.ix_(free, ~free)] @ fixed_u[~free])
-            self._G[code], self._c[code], self._known[code] = G, c, True
-        return (self._G[codes] @ g[:, :, None])[:, :, 0] + self._c[codes]
 
-    def _violation(self, at: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
-        grad = u @ self.H + g  # H is symmetric
-        # At a lower bound the gradient must be >= 0, at an upper bound <= 0.
-        return np.where(at < 0, -grad, np.where(at > 0, grad, 0.0))
+@numba.njit(cache=True)
+def _free_minimiser(H, g, lo, hi, at, out):
+    """The minimiser of 1/2 u'Hu + g'u over the free variables (at == 0) with the others at their
+    bounds (-1 lower, +1 upper), by a Cholesky factorisation of H's free block (H is SPD)."""
+    n = g.size
+    idx = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):
+        if at[i] < 0:
+            out[i] = lo[i]
+        elif at[i] > 0:
+            out[i] = hi[i]
+        else:
+            idx[k] = i
+            k += 1
+    if k == 0:
+        return
+    L = np.zeros((k, k))
+    rhs = np.empty(k)
+    for a in range(k):
+        i = idx[a]
+        r = -g[i]
+        for j in range(n):
+            if at[j] != 0:
+                r -= H[i, j] * out[j]
+        rhs[a] = r
+        for b in range(a + 1):
+            s = H[i, idx[b]]
+            for c in range(b):
+                s -= L[a, c] * L[b, c]
+            if a == b:
+                L[a, a] = np.sqrt(s)
+            else:
+                L[a, b] = s / L[b, b]
+    for a in range(k):  # L y = rhs
+        s = rhs[a]
+        for c in range(a):
+            s -= L[a, c] * rhs[c]
+        rhs[a] = s / L[a, a]
+    for a in range(k - 1, -1, -1):  # L' x = y
+        s = rhs[a]
+        for c in range(a + 1, k):
+            s -= L[c, a] * rhs[c]
+        rhs[a] = s / L[a, a]
+    for a in range(k):
+        out[idx[a]] = rhs[a]
 
-    def _kkt_ok(self, at: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
-        return (self._violation(at, u, g) <= 1e-12).all(1)
 
-    def _active_set(self, at: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Primal active-set iterations from the clipped unconstrained minimiser, one row per
-        vehicle; updates at. Returns (u, iterations per row)."""
-        lo, hi = self.lower, self.upper
-        u = np.clip(np.linalg.solve(self.H, -g.T).T, lo, hi)
-        at[u <= lo] = -1
-        at[u >= hi] = 1
-        iterations = np.zeros(g.shape[0], dtype=int)
-        todo = np.arange(g.shape[0])
-        for k in range(self.max_iter):
-            if not todo.size:
-                return u, iterations
-            iterations[todo] = k + 1
-            A, U, G = at[todo], u[todo], g[todo]
-            target = self._solve_free(A, G)
-            fixed = A != 0
-            target[fixed] = U[fixed]
-            step = target - U
-            # longest feasible step towards target: the first free component to meet its bound
-            below, above = ~fixed & (target < lo), ~fixed & (target > hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = np.where(below, (lo - U) / step, np.where(above, (hi - U) / step, np.inf))
-            block = np.argmin(r, 1)
-            rmin = r[np.arange(r.shape[0]), block]
-            blocked = rmin < 1.0
-            ratio = np.where(blocked, rmin, 1.0)
-            U = U + ratio[:, None] * step
-            rows = np.flatnonzero(blocked)
-            b = block[rows]
-            low = target[rows, b] < lo[b]
-            A[rows, b] = np.where(low, -1, 1)
-            U[rows, b] = np.where(low, lo[b], hi[b])
-            # unblocked: optimal on this active set; release the worst violated bound, or done
-            free_rows = np.flatnonzero(~blocked)
-            viol = self._violation(A[free_rows], U[free_rows], G[free_rows])
-            worst = np.argmax(viol, 1)
-            release = viol[np.arange(free_rows.size), worst] > 1e-12
-            A[free_rows[release], worst[release]] = 0
-            at[todo], u[todo] = A, U
-            todo = todo[blocked | np.isin(np.arange(todo.size), free_rows[release])]
-        if todo.size:
-            raise RuntimeError("thruster allocation did not converge")  # cannot happen for a convex QP
-        return u, iterations
+@numba.njit(cache=True)
+def _worst_violation(H, g, at, u):
+    """(index, size) of the most violated sign condition of the bounds' multipliers: at a lower
+    bound the gradient H u + g must be >= 0, at an upper bound <= 0."""
+    n = g.size
+    worst, size = 0, -np.inf
+    for i in range(n):
+        grad = g[i]
+        for j in range(n):
+            grad += u[j] * H[j, i]
+        v = -grad if at[i] < 0 else (grad if at[i] > 0 else 0.0)
+        if v > size:
+            worst, size = i, v
+    return worst, size
+
+
+@numba.njit(cache=True)
+def _solve_one(H, g, lo, hi, at, u, max_iter):
+    """One vehicle's box-constrained QP min 1/2 u'Hu + g'u, lo <= u <= hi, into u; `at` holds the
+    last call's active set (the warm start) and is updated. Returns the active-set iterations
+    (0: the warm start held), or -1 if it did not converge."""
+    n = g.size
+    _free_minimiser(H, g, lo, hi, at, u)
+    inside = True
+    for i in range(n):
+        if u[i] < lo[i] - _TOL or u[i] > hi[i] + _TOL:
+            inside = False
+    if inside and _worst_violation(H, g, at, u)[1] <= _TOL:
+        return 0
+    # Cold: from the clipped unconstrained minimiser.
+    at[:] = 0
+    _free_minimiser(H, g, lo, hi, at, u)
+    for i in range(n):
+        if u[i] <= lo[i]:
+            u[i], at[i] = lo[i], -1
+        elif u[i] >= hi[i]:
+            u[i], at[i] = hi[i], 1
+    target = np.empty(n)
+    for it in range(max_iter):
+        _free_minimiser(H, g, lo, hi, at, target)
+        # longest feasible step towards target: the first free component to meet its bound
+        block, rmin = -1, np.inf
+        for i in range(n):
+            if at[i] != 0:
+                target[i] = u[i]
+                continue
+            step = target[i] - u[i]
+            if target[i] < lo[i]:
+                r = (lo[i] - u[i]) / step
+            elif target[i] > hi[i]:
+                r = (hi[i] - u[i]) / step
+            else:
+                continue
+            if r < rmin:
+                block, rmin = i, r
+        if block >= 0 and rmin < 1.0:
+            for i in range(n):
+                u[i] = u[i] + rmin * (target[i] - u[i])
+            if target[block] < lo[block]:
+                at[block], u[block] = -1, lo[block]
+            else:
+                at[block], u[block] = 1, hi[block]
+            continue
+        for i in range(n):
+            u[i] = target[i]
+        # optimal on this active set: release the worst violated bound, or done
+        worst, size = _worst_violation(H, g, at, u)
+        if size <= _TOL:
+            return it + 1
+        at[worst] = 0
+    return -1
+
+
+@numba.njit(cache=True)
+def _solve_rows(H, B, WB, w, T, lo, hi, active, max_iter, u, achieved, saturated, its):
+    """Each row of T (a vehicle's wrench request) through _solve_one, with its own warm start;
+    achieved = B u, and saturated where it misses the request by more than rounding
+    (1e-6 (1 + |tau|_inf)). Returns 1, 0 when T holds a non-finite value (nothing solved), or -1
+    when a solve did not converge."""
+    m, n = WB.shape
+    for r in range(T.shape[0]):
+        for i in range(m):
+            if not np.isfinite(T[r, i]):
+                return 0
+    g = np.empty(n)
+    for r in range(T.shape[0]):
+        for j in range(n):  # g = -(W tau)' W B
+            s = 0.0
+            for i in range(m):
+                s -= T[r, i] * w[i] * WB[i, j]
+            g[j] = s
+        its[r] = _solve_one(H, g, lo, hi, active[r], u[r], max_iter)
+        if its[r] < 0:
+            return -1
+        miss, big = 0.0, 0.0
+        for i in range(m):
+            s = 0.0
+            for j in range(n):
+                s += B[i, j] * u[r, j]
+            achieved[r, i] = s
+            miss = max(miss, abs(s - T[r, i]))
+            big = max(big, abs(T[r, i]))
+        saturated[r] = miss > 1e-6 * (1.0 + big)
+    return 1
