@@ -28,7 +28,9 @@ built once per set of valid modules; its covariance is W diag(var) W^T.
 
 estimate() takes one sample (18,) or a batch (N, 18) of vehicles (scripts/study) through the same
 lines; each vehicle's W is kept from its last sample and rebuilt only when its valid set or
-variances change.
+variances change. W is built in numpy (once per valid set); the per-sample arithmetic (input
+checks, head, W x, covariance, truncation estimate) is one compiled kernel (`_fuse_rows`, numba)
+that a batch runs row by row, so a vehicle in a batch gets the bits it gets alone.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from ll_description.core.frames import up_in_body
@@ -59,7 +62,6 @@ class FusionSettings:
 
 _STATION_TOL = 1e-6  # m: ports closer than this axially share a station
 _UNOBSERVED = math.inf
-_DIAG = np.arange(6)
 DEFAULT_TILT_STD = math.radians(10.0)  # rad: attitude assumed when none is known (the letter's vehicle rolls +-10 deg)
 
 
@@ -135,8 +137,15 @@ class LateralLineFusion:
                 self._stations.append(np.array([i]))
         self._weights = lru_cache(maxsize=64)(self._build)
         self._entries = lru_cache(maxsize=64)(self._entry)
+        self._fast: dict[bytes, dict] = {}  # _row's entries by the bytes of (valid, variance, unobservable_ok)
         self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
+        self._default_var = self.default_variance[None]
+        self._rho_g = vehicle.rho * vehicle.g
+        self._rel = np.ascontiguousarray(ref - ports)  # (n, 3) reference minus port, base_link [m]
+        self._level = self.hydrostatic[None]  # the kernels' inputs of one vehicle, made once
+        self._level_att = np.zeros((1, 2))
+        self._all_valid = np.ones((1, self.n), bool)
         # Head error of an unknown attitude: the level head minus the head at +-tilt_std per axis.
         self._head_errors = np.array(
             [
@@ -273,10 +282,16 @@ class LateralLineFusion:
             "seen": ~un[:, None] & ~un[None, :],  # covariance entries between observed components
             "unseen_diag": np.diag(np.where(un, _UNOBSERVED, 0.0)),  # inf on unobserved diagonals, else 0
         }
-        return {k: np.asarray(v)[None] for k, v in row.items()}
+        return {**{k: np.asarray(v)[None] for k, v in row.items()}, "any_D": D is not None}
 
     def _row(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
-        return self._entries(*self._key(mask, var), unobservable_ok)
+        key = mask.tobytes() + var.tobytes() + (b"1" if unobservable_ok else b"0")
+        row = self._fast.get(key)
+        if row is None:
+            if len(self._fast) >= 64:
+                self._fast.clear()
+            row = self._fast[key] = self._entries(*self._key(mask, var), unobservable_ok)
+        return row
 
     def _stacked_weights(self, mask: np.ndarray, var: np.ndarray, unobservable_ok: bool) -> dict:
         """Per vehicle (rows of mask, var: (N, n)): _entry's arrays, stacked. One vehicle: from
@@ -284,16 +299,17 @@ class LateralLineFusion:
         whose valid set or variances changed."""
         N, n = mask.shape
         if N == 1:
-            return self._row(mask[0], var[0], unobservable_ok)
+            return self._row(mask[0], var[0], unobservable_ok)  # with "any_D", whether it has a D
         st = self._stack
         if st is None or st["mask"].shape != mask.shape:
             first = self._row(mask[0], var[0], unobservable_ok)  # the stack's fields, shapes and types
-            st = self._stack = {k: np.zeros((N,) + v.shape[1:], v.dtype) for k, v in first.items()}
+            st = self._stack = {k: np.zeros((N,) + v.shape[1:], v.dtype) for k, v in first.items() if k != "any_D"}
             st["mask"], st["var"] = np.zeros((N, n), bool), np.full((N, n), np.nan)  # every row built below
         changed = np.flatnonzero((st["mask"] != mask).any(1) | (st["var"] != var).any(1))
         for i in changed:
             for k, v in self._row(mask[i], var[i], unobservable_ok).items():
-                st[k][i] = v[0]
+                if k != "any_D":
+                    st[k][i] = v[0]
             st["mask"][i], st["var"][i] = mask[i], var[i]
         return st
 
@@ -320,62 +336,159 @@ class LateralLineFusion:
             raise ValueError(f"readings: expected {self.n} modules, got shape {p.shape}")
         single, shape0 = p.ndim == 1, p.shape
         p = p.reshape(-1, self.n)
+        N = p.shape[0]
         if valid is None:
-            check_readings(p.ravel(), p.size)
-            mask = np.ones(p.shape, bool)
+            mask = self._all_valid if N == 1 else np.ones(p.shape, bool)
         else:
             mask = np.asarray(valid, dtype=bool)
             if mask.shape != shape0:
                 raise ValueError(f"valid: expected {self.n} flags per sample, got shape {mask.shape}")
             mask = mask.reshape(p.shape)
-            check_readings(p[mask], int(mask.sum()), "readings of valid modules")
-            p = np.where(mask, p, 0.0)
         if variance is None:
-            var = np.broadcast_to(self.default_variance, p.shape)
+            var = self._default_var if N == 1 else np.broadcast_to(self.default_variance, p.shape)
         else:
             var = np.asarray(variance, dtype=float)
             if var.shape != shape0:
                 raise ValueError(f"variance: expected {self.n} values per sample, got shape {var.shape}")
             var = var.reshape(p.shape)
-            ok = np.isfinite(var) & (var >= 0)  # a dead module's (mask False) may be anything
-            bad = mask & ~ok
-            if bad.any():
-                raise ValueError(
-                    f"variance: not a finite value >= 0 at module index {np.flatnonzero(bad.any(0)).tolist()}"
-                )
-            var = np.where(ok & mask, var, 0.0)  # dead modules: their W columns are 0; any finite value does
-        st = self._stacked_weights(mask, var, unobservable_ok)
-        W = st["W"]
         if hydrostatic is not None:
-            head = np.asarray(hydrostatic, dtype=float)
+            head = np.asarray(hydrostatic, dtype=float).reshape(-1, self.n)
+            att, mode = self._level_att if N == 1 else np.zeros((N, 2)), _HEAD_GIVEN
         elif attitude is None:
-            head = self.hydrostatic
+            head, att, mode = self._level, self._level_att if N == 1 else np.zeros((N, 2)), _HEAD_UNKNOWN
         else:
             att = np.asarray(attitude, dtype=float).reshape(-1, 2)
-            if not np.all(np.isfinite(att)):
-                raise ValueError(f"attitude: roll and pitch must be finite, got {attitude}")
-            head = self.hydrostatic_head(att[:, 0], att[:, 1])
-        x = (p - head)[:, :, None]
-        wrench = (W @ x)[:, :, 0]
-        used, degree = mask.sum(1), st["degree"].copy()
+            if att.shape[0] != N:
+                att = np.broadcast_to(att, (N, 2))
+            head, mode = self._level, _HEAD_ATTITUDE
+        # Clean rows (dead modules' readings and variances as 0) for the cache key and the kernel.
+        pc, vc, used = np.empty(p.shape), np.empty(p.shape), np.empty(N, np.int64)
+        status = _check_rows(p, mask, var, att, mode == _HEAD_ATTITUDE, pc, vc, used)
+        if status != 0:
+            self._raise_input_error(status, p, mask, var, valid is None, attitude)
+        st = self._stacked_weights(mask, vc, unobservable_ok)
+        want_model = self.model_error and (st["any_D"] if N == 1 else bool(st["has_D"].any()))
+        wrench = np.empty((N, 6))
+        cov = np.empty((N, 6, 6)) if covariance else np.empty((0, 6, 6))
+        model_var = np.zeros((N, 6)) if covariance and want_model else np.empty((0, 6))
+        _fuse_rows(
+            pc, vc, head, att, mode, self._rel, self._rho_g,
+            st["W"], st["D"], st["has_D"], st["seen"], st["unseen_diag"], self._head_errors,
+            wrench, cov, model_var,
+        )  # fmt: skip
         if not covariance:
             if single:
-                return FusionResult(wrench[0], None, int(used[0]), int(degree[0]))
-            return FusionResult(wrench, None, used, degree)
-        cov = (W * var[:, None, :]) @ W.transpose(0, 2, 1)
-        model_var = None
-        if self.model_error and st["has_D"].any():
-            D = st["D"]
-            d = (D @ x)[:, :, 0]
-            model_var = np.maximum(d * d - ((D * D) @ var[:, :, None])[:, :, 0], 0.0)
-            cov[:, _DIAG, _DIAG] += model_var
-        if attitude is None and hydrostatic is None:
-            e = self._head_errors @ W.transpose(0, 2, 1)  # (N, 4, 6): wrench error of the level head at +-tilt_std
-            cov = cov + 0.5 * (e.transpose(0, 2, 1) @ e)
-        # surge force and roll moment (never sensed by a cylinder's pressure), and heave and pitch
-        # when too few ring modules are valid: infinite variance, not a confident zero
-        cov = np.where(st["seen"], cov, st["unseen_diag"])
+                return FusionResult(wrench[0], None, int(used[0]), int(st["degree"][0]))
+            return FusionResult(wrench, None, used, st["degree"].copy())
+        mv = model_var if want_model else None
         if single:
-            mv = model_var[0] if model_var is not None and st["has_D"][0] else None
-            return FusionResult(wrench[0], cov[0], int(used[0]), int(degree[0]), mv)
-        return FusionResult(wrench, cov, used, degree, model_var)
+            mv = mv[0] if mv is not None and st["any_D"] else None
+            return FusionResult(wrench[0], cov[0], int(used[0]), int(st["degree"][0]), mv)
+        return FusionResult(wrench, cov, used, st["degree"].copy(), mv)
+
+    def _raise_input_error(self, status: int, p, mask, var, all_valid: bool, attitude) -> None:
+        """The ValueError naming what _check_rows found wrong (the slow path, only on bad input)."""
+        if status == 1:
+            if all_valid:
+                check_readings(p.ravel(), p.size)
+            check_readings(p[mask], int(mask.sum()), "readings of valid modules")
+        if status == 2:
+            bad = mask & ~(np.isfinite(var) & (var >= 0))
+            raise ValueError(f"variance: not a finite value >= 0 at module index {np.flatnonzero(bad.any(0)).tolist()}")
+        raise ValueError(f"attitude: roll and pitch must be finite, got {attitude}")
+
+
+_HEAD_GIVEN, _HEAD_ATTITUDE, _HEAD_UNKNOWN = 0, 1, 2  # how _fuse_rows gets each row's hydrostatic head
+
+
+@numba.njit(cache=True)
+def _check_rows(p, mask, var, att, check_att, pc, vc, used):
+    """Copy the valid modules' readings and variances into pc, vc (dead modules: 0, their W columns
+    are 0 anyway) and count each row's valid modules into used. Returns 0, or what is wrong: 1 a non-finite reading of a valid module, 2 a
+    variance that is not finite and >= 0, 3 a non-finite attitude."""
+    N, n = p.shape
+    one_var = var.shape[0] == 1
+    for r in range(N):
+        if check_att and not (np.isfinite(att[r, 0]) and np.isfinite(att[r, 1])):
+            return 3
+        used[r] = 0
+        for i in range(n):
+            if mask[r, i]:
+                used[r] += 1
+                if not np.isfinite(p[r, i]):
+                    return 1
+                v = var[0, i] if one_var else var[r, i]
+                if not (np.isfinite(v) and v >= 0.0):
+                    return 2
+                pc[r, i], vc[r, i] = p[r, i], v
+            else:
+                pc[r, i], vc[r, i] = 0.0, 0.0
+    return 0
+
+
+@numba.njit(cache=True)
+def _fuse_rows(p, var, head, att, mode, rel, rho_g, W, D, has_D, seen, unseen_diag, head_errors,
+               wrench, cov, model_var):  # fmt: skip
+    """Per row (vehicle): x = p - head; wrench = W x; if cov has rows, cov = W diag(var) W', plus
+    the truncation estimate max(d^2 - var(d), 0) on the diagonal (d = D x; into model_var when it
+    has rows), plus half the outer products of the head errors at +-tilt_std when the attitude is
+    unknown; unobserved components: inf on the diagonal, 0 off it. mode: the head given (head's
+    rows, or its one row for all), computed from the attitude rho g (up . rel) (level: head's
+    row), or unknown (head's row, the level head)."""
+    N, n = p.shape
+    x = np.empty(n)
+    for r in range(N):
+        if mode == 1 and not (att[r, 0] == 0.0 and att[r, 1] == 0.0):
+            cr, sr = np.cos(att[r, 0]), np.sin(att[r, 0])
+            cp, sp = np.cos(att[r, 1]), np.sin(att[r, 1])
+            ux, uy, uz = -sp, sr * cp, cr * cp  # the world's up in base_link (frames.up_in_body)
+            for i in range(n):
+                x[i] = p[r, i] - rho_g * (ux * rel[i, 0] + uy * rel[i, 1] + uz * rel[i, 2])
+        else:
+            hr = head[r] if head.shape[0] == N else head[0]
+            for i in range(n):
+                x[i] = p[r, i] - hr[i]
+        Wr = W[r]
+        for a in range(6):
+            s = 0.0
+            for i in range(n):
+                s += Wr[a, i] * x[i]
+            wrench[r, a] = s
+        if cov.shape[0] == 0:
+            continue
+        for a in range(6):
+            for b in range(a, 6):
+                s = 0.0
+                for i in range(n):
+                    s += Wr[a, i] * var[r, i] * Wr[b, i]
+                cov[r, a, b] = s
+                cov[r, b, a] = s
+        if model_var.shape[0] and has_D[r]:
+            Dr = D[r]
+            for a in range(6):
+                d, vd = 0.0, 0.0
+                for i in range(n):
+                    d += Dr[a, i] * x[i]
+                    vd += Dr[a, i] * Dr[a, i] * var[r, i]
+                mv = max(d * d - vd, 0.0)
+                model_var[r, a] = mv
+                cov[r, a, a] += mv
+        if mode == 2:
+            m = head_errors.shape[0]
+            e = np.empty((m, 6))
+            for k in range(m):
+                for a in range(6):
+                    s = 0.0
+                    for i in range(n):
+                        s += head_errors[k, i] * Wr[a, i]
+                    e[k, a] = s
+            for a in range(6):
+                for b in range(6):
+                    s = 0.0
+                    for k in range(m):
+                        s += e[k, a] * e[k, b]
+                    cov[r, a, b] += 0.5 * s
+        for a in range(6):
+            for b in range(6):
+                if not seen[r, a, b]:
+                    cov[r, a, b] = unseen_diag[r, a, b]
