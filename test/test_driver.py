@@ -159,3 +159,75 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
     cov = np.array(lis.got("/lateral_line/wrench_with_covariance")[-1].accel.covariance).reshape(6, 6)
     assert cov[1, 1] > 1.05 * full[1, 1] and cov[5, 5] > full[5, 5]
     assert cov[0, 0] == 1e6  # surge: not sensed
+
+
+def test_the_composed_vehicle_is_the_three_nodes_with_a_direct_hand_over(recorded, tmp_path, vehicle):
+    """vehicle.launch.xml composed:=true: one process (ll_bringup's vehicle) that is still the
+    module_driver, fusion_node and controller_node, each with its name, parameters and
+    diagnostics. Every frame gives one cloud and one wrench, published for the recorder and tools
+    (the fusion took each cloud once: by the direct call, not again from DDS, which it would refuse
+    as out of order), the wrench the sim path's within quantization, and every odom one command."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    from ll_bringup.launch_xml import load_launch
+    from ll_common.messages import odometry_msg
+    from ll_experiment.graph_runner import share
+
+    dom = new_domain_id()
+    link = tmp_path / "ttyLLc"
+    desc = load_launch(share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link), "composed": "true"})
+    assert [(n.pkg, n.exec, n.named) for n in desc.nodes] == [("ll_bringup", "vehicle", False)]
+    topics = {
+        "/lateral_line/wrench": WrenchStamped,
+        "/lateral_line/pressure": PointCloud2,
+        "/thrusters/command": JointState,
+        "/diagnostics": DiagnosticArray,
+    }
+    with Graph(dom, tmp_path / "logs") as g, Listener(dom, topics) as lis:
+        odom = lis.publisher(Odometry, "/odom")
+        answered: list[int] = []
+
+        def on_wrench(m):  # a navigation stub: one odom per wrench, stamped as the sample
+            answered.append(stamp(m))
+            odom.publish(odometry_msg(m.header.stamp, "odom", "base_link", [0.0, 0.0, 1.5708], [0.0, 0.0, 0.0], -1.0))
+
+        lis.node.create_subscription(WrenchStamped, "/lateral_line/wrench", on_wrench, 10)
+        spec = desc.nodes[0]
+        # bus stamps as sent (the recorded sample times) and no staleness check on those old stamps
+        spec.extra_ros_args += ["-p", "module_driver:stamp:=bus", "-p", "fusion_node:max_age:=0.0"]
+        spec.extra_ros_args += ["-p", "controller_node:max_age:=0.0"]
+        g.start_node(spec)
+        graph_ready(lis)
+        assert lis.wait_until(lambda: lis.node.count_subscribers("/odom") >= 1, 30)
+        names = {n for n, _ in lis.node.get_node_names_and_namespaces()}
+        assert {"module_driver", "fusion_node", "controller_node"} <= names
+        g.start(
+            "ll_sim",
+            "module_emulator",
+            ros=False,
+            extra=["--link", str(link), "--bag", str(recorded), "--rate", "100", "--start-delay", "1"],
+        )
+        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) >= 201, 60)
+        time.sleep(0.5)
+        assert g.alive("vehicle")
+        log = (g.log_dir / "vehicle.log").read_text()
+    clouds = [stamp(m) for m in lis.got("/lateral_line/pressure")]
+    wrenches = {stamp(m): m for m in lis.got("/lateral_line/wrench")}
+    rec = read_messages(recorded, {"/lateral_line/wrench"})["/lateral_line/wrench"]
+    assert sorted(clouds) == sorted(wrenches) == sorted(rec)  # one cloud and one wrench per frame
+    W, _ = LateralLineFusion(vehicle).weights()
+    bound_y = float(np.abs(W[1]).sum() * load_calibration(None, vehicle).resolution.max() / 2)
+    assert max(abs(wrenches[t].wrench.force.y - rec[t].wrench.force.y) for t in rec) <= bound_y
+    commands = [stamp(m) for m in lis.got("/thrusters/command")]
+    assert sorted(commands) == sorted(answered)  # every odom answered once
+    by_node = {name: msg for _, name, msg in diagnostics_text(lis)}
+    assert {"module_driver", "fusion_node", "controller_node"} <= set(by_node)
+    fusion_counts = [
+        {kv.key: kv.value for kv in st.values}
+        for m in lis.got("/diagnostics")
+        for st in m.status
+        if st.name == "fusion_node"
+    ]
+    assert fusion_counts and all(c.get("out_of_order", "0") == "0" for c in fusion_counts), "a cloud came twice"
+    assert "Traceback" not in log and "out of order" not in log

@@ -159,3 +159,29 @@ def test_a_replay_publishes_every_input_of_the_nodes_it_feeds():
     }
     assert needed == {"/imu/data", "/lateral_line/pressure", "/odom"}
     assert needed <= replayed, needed - replayed
+
+
+def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones():
+    """vehicle.launch.xml composed:=true starts one unnamed process (a name would rename all three
+    nodes) whose `-p <node>:<name>:=value` and run configuration give each node the parameters
+    the separate layout gives it; each one a parameter that node declares."""
+    args = {"port": "/dev/ttyUSB0", "controller": "pd_ll"}
+    separate = load_launch(LAUNCH_DIR / "vehicle.launch.xml", args).nodes
+    (composed,) = load_launch(LAUNCH_DIR / "vehicle.launch.xml", {**args, "composed": "true"}).nodes
+    assert (composed.pkg, composed.exec, composed.named) == ("ll_bringup", "vehicle", False)
+    assert "__node:=" not in " ".join(composed.ros_args())
+    pkgs = {"module_driver": "ll_sensors", "fusion_node": "ll_fusion", "controller_node": "ll_control"}
+    per_node: dict[str, dict] = {name: {} for name in pkgs}
+    it = iter(composed.extra_ros_args)
+    for flag in it:
+        assert flag == "-p"
+        node, rest = next(it).split(":", 1)
+        key, value = rest.split(":=", 1)
+        assert key in declared(pkgs[node], node), (node, key)
+        per_node[node][key] = yaml.safe_load(value)
+    for spec in separate:
+        inline = {k: v for p in spec.params if isinstance(p, dict) for k, v in p.items()}
+        files = [p for p in spec.params if not isinstance(p, dict)]
+        assert per_node[spec.name] == inline, spec.name
+        assert files == [p for p in composed.params if not isinstance(p, dict)] or not files, spec.name
+    assert [p for p in composed.params if isinstance(p, dict)] == []  # inline params would reach all three

@@ -2,6 +2,8 @@
 <!-- On CephaloBot: the module driver instead of the sim, in real time (no use_sim_time), with the
      fusion, the controller (newest wrench within wrench_timeout) and the recorder. The vehicle's
      navigation publishes odom and its thruster driver takes thrusters/command (README).
+     composed:=true runs the driver, fusion and controller as one process (ll_bringup's vehicle:
+     the same nodes, names, parameters and topics; the hand-over between them a direct call).
        ros2 launch ll_bringup vehicle.launch.xml port:=/dev/ttyUSB0 record:=/data/run1 -->
 <launch>
   <arg name="port" description="serial device of the module bus (or module_emulator's link)"/>
@@ -9,6 +11,7 @@
   <arg name="record" default="" description="bag directory to record every topic to; empty: no recording"/>
   <arg name="controller" default="rise_ll" description="control law: rise_ll, rise_baseline, pd_ll or pd"/>
   <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
+  <arg name="composed" default="false" description="true: module driver, fusion and controller in one process (ll_bringup vehicle)"/>
 
   <group>
     <push-ros-namespace namespace="$(var namespace)"/>
@@ -16,14 +19,19 @@
       <param name="output" value="$(var record)"/>
       <param name="custom_data" value="controller=$(var controller);port=$(var port)" value-sep=";"/>
     </node>
-    <node pkg="ll_sensors" exec="module_driver" name="module_driver">
+    <!-- composed: no name (it would rename all three nodes); each node's parameters by its name -->
+    <node pkg="ll_bringup" exec="vehicle" if="$(var composed)"
+          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=latest -p controller_node:wrench_timeout:=0.1">
+      <param from="$(var config)"/>
+    </node>
+    <node pkg="ll_sensors" exec="module_driver" name="module_driver" unless="$(var composed)">
       <param name="port" value="$(var port)"/>
       <param name="stamp" value="bus_offset"/>
     </node>
-    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node">
+    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
     </node>
-    <node pkg="ll_control" exec="controller_node" name="controller_node">
+    <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="input_sync" value="latest"/>

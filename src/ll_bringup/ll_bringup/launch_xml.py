@@ -2,7 +2,7 @@
 
 Supported, with the meaning `ros2 launch` gives them: <launch>, <arg name default description>,
 <group> (scopes arguments' effects and namespaces), <push-ros-namespace namespace>,
-<node pkg exec name namespace on_exit if unless> with <param name value [value-sep]>,
+<node pkg exec name namespace on_exit ros_args if unless> with <param name value [value-sep]>,
 <param from> and <remap from to>; substitutions $(var NAME), $(find-pkg-share PKG),
 $(env NAME [DEFAULT]) and $(eval EXPR). Anything else is refused with its line, so a file that runs
 here runs unchanged under `ros2 launch`. Pure: the standard library, PyYAML and ll_description."""
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import shlex
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,8 @@ class NodeSpec:
     params: list = field(default_factory=list)  # in order: Path (a params file) or dict (name -> value)
     remaps: list = field(default_factory=list)  # (from, to)
     on_exit: str = ""  # 'shutdown': the launch ends when this node exits
+    named: bool = True  # a name was given: `-r __node:=name` (without one, a process of several nodes keeps theirs)
+    extra_ros_args: list = field(default_factory=list)  # the ros_args attribute, split as a shell would
 
     @property
     def param_names(self) -> list[str]:
@@ -41,7 +44,9 @@ class NodeSpec:
 
     def ros_args(self) -> list[str]:
         """The command-line arguments `ros2 launch` gives the executable (inline params as -p)."""
-        out = ["--ros-args", "-r", f"__node:={self.name}", "-r", f"__ns:={self.namespace}"]
+        out = (
+            ["--ros-args"] + (["-r", f"__node:={self.name}"] if self.named else []) + ["-r", f"__ns:={self.namespace}"]
+        )
         for p in self.params:
             if isinstance(p, dict):
                 for k, v in p.items():
@@ -53,7 +58,7 @@ class NodeSpec:
                 out += ["--params-file", str(p)]
         for a, b in self.remaps:
             out += ["-r", f"{a}:={b}"]
-        return out
+        return out + list(self.extra_ros_args)
 
 
 @dataclass
@@ -71,7 +76,7 @@ _ALLOWED = {
     "group": {"scoped", "if", "unless"},
     "push-ros-namespace": {"namespace"},
     "remap": {"from", "to"},
-    "node": {"pkg", "exec", "name", "namespace", "on_exit", "if", "unless", "output"},
+    "node": {"pkg", "exec", "name", "namespace", "on_exit", "ros_args", "if", "unless", "output"},
     "param": {"name", "value", "value-sep", "from"},
 }
 
@@ -229,6 +234,8 @@ def load_launch(path: str | Path, arguments: dict[str, str] | None = None) -> La
                     sub("name") if "name" in el.attrib else sub("exec"),
                     _join(ns, sub("namespace")) if "namespace" in el.attrib else ns,
                     on_exit=sub("on_exit") if "on_exit" in el.attrib else "",
+                    named="name" in el.attrib,
+                    extra_ros_args=shlex.split(sub("ros_args")) if "ros_args" in el.attrib else [],
                 )
                 for child in el:
                     check(child)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -50,3 +51,20 @@ class Diagnostics:
         msg.status = [st]
         self.pub.publish(msg)
         self._last_pub = time.monotonic()
+
+
+class LogThrottle:
+    """Per-reason throttle of log lines, checked before the logger is called: a throttled rclpy
+    log call still walks the stack to find its call site every time (about 0.1 ms here, a quarter
+    of the composed vehicle's CPU when the fusion warned once per frame), so the per-frame path
+    asks this first."""
+
+    def __init__(self) -> None:
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str, period: float) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= period:
+            self._last[key] = now
+            return True
+        return False

@@ -1,8 +1,16 @@
 """Publishers and subscriptions of the graph's topics as the topic table gives them
 (ll_common.interfaces): the message type and the QoS profile come from the table, the name too
-unless a node's parameter renames it."""
+unless a node's parameter renames it.
+
+Composition (the composed vehicle, ll_bringup.vehicle_process): nodes built in one process after
+`compose(topics)` hand each message on those topics to the subscribing nodes of the process by a
+direct call, as rclcpp's intra-process delivery does, and still publish it for everyone else (the
+recorder, tools). A node of the process does not also take the same message back from DDS: its
+subscription to a handed-over topic is the direct call only."""
 
 from __future__ import annotations
+
+from typing import Callable
 
 from rclpy.node import Node
 
@@ -11,11 +19,64 @@ from .messages import message_class
 from .qos import PUBLISHER_QOS, SUBSCRIBER_QOS
 
 
+class _Composition:
+    """The process's hand-over table: the topics handed over (as the nodes name them, resolved
+    per node: namespace and remapping), and per resolved name the callbacks of its local subscribers."""
+
+    def __init__(self) -> None:
+        self.topics: tuple[str, ...] = ()
+        self.local: dict[str, list[Callable]] = {}
+
+    def handed_over(self, node: Node, name: str) -> str | None:
+        """The resolved name if `name`, resolved for `node`, is a handed-over topic."""
+        resolved = node.resolve_topic_name(name)
+        if any(node.resolve_topic_name(t) == resolved for t in self.topics):
+            return resolved
+        return None
+
+
+COMPOSITION = _Composition()
+
+
+def compose(topics: list[str]) -> None:
+    """From now on, in this process, messages on these topics go to the local subscribers by a
+    direct call (before the DDS publication), and local subscriptions to them take nothing from DDS."""
+    COMPOSITION.topics = tuple(topics)
+    COMPOSITION.local = {}
+
+
+class DirectPublisher:
+    """A publisher that calls the process's subscribers of its topic with each message, then
+    publishes it; everything else is the rclpy publisher's."""
+
+    def __init__(self, pub, callbacks: list[Callable]) -> None:
+        self._pub = pub
+        self._callbacks = callbacks
+
+    def publish(self, msg) -> None:
+        for cb in self._callbacks:
+            cb(msg)
+        self._pub.publish(msg)
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
+
+
 def publisher(node: Node, topic: Topic, name: str | None = None):
-    return node.create_publisher(message_class(topic.type), name or topic.name, PUBLISHER_QOS[topic.qos])
+    pub = node.create_publisher(message_class(topic.type), name or topic.name, PUBLISHER_QOS[topic.qos])
+    if COMPOSITION.topics:
+        resolved = COMPOSITION.handed_over(node, name or topic.name)
+        if resolved is not None:
+            return DirectPublisher(pub, COMPOSITION.local.setdefault(resolved, []))
+    return pub
 
 
 def subscription(node: Node, topic: Topic, callback, name: str | None = None, **kwargs):
+    if COMPOSITION.topics:
+        resolved = COMPOSITION.handed_over(node, name or topic.name)
+        if resolved is not None:
+            COMPOSITION.local.setdefault(resolved, []).append(callback)
+            return None
     return node.create_subscription(
         message_class(topic.type), name or topic.name, callback, SUBSCRIBER_QOS[topic.qos], **kwargs
     )

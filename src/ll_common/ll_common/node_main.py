@@ -68,11 +68,11 @@ def _ignore_further_signals() -> None:
         signal.signal(sig, signal.SIG_IGN)
 
 
-def _shutdown(node: Node | None) -> None:
-    """Close the node's resources (a recorder's bag), destroy it and shut rclpy down, once,
+def _shutdown(nodes: list[Node]) -> None:
+    """Close the nodes' resources (a recorder's bag), destroy them and shut rclpy down, once,
     whatever signal or error comes in between; never a traceback."""
     steps = []
-    if node is not None:
+    for node in nodes:
         close = getattr(node, "close", None)
         if close is not None:
             steps.append(close)
@@ -96,15 +96,23 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
     """Run a node: build it (parameters validated), spin it (or its own run loop) until Ctrl-C,
     SIGTERM or the end of its job, and shut down cleanly: exit 0 on one or two SIGINTs or a SIGTERM,
     without a traceback. Exit code 2 for invalid parameters."""
+    return main_composed([(name, factory)], args)
+
+
+def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] | None = None) -> int:
+    """main_for for several nodes in one process (the composed vehicle): each node is built in
+    turn (its own name, parameters and --params-file section), all spin on one executor."""
     signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
     argv = list(sys.argv[1:] if args is None else args)
+    name = parts[0][0]
     try:
         for path in params_files(argv):
-            check_params_file(path, node_name(argv, name))
+            for part, _ in parts:
+                check_params_file(path, part if len(parts) > 1 else node_name(argv, part))
     except RunConfigError as exc:
         report_parameter_error(None, name, exc)
         return 2
-    node = None
+    nodes: list[Node] = []
     rc = 0
     try:
         try:
@@ -112,16 +120,18 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
         except Exception as exc:  # e.g. an unreadable --params-file: rcl refuses to start
             print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
-        try:
-            node = factory()
-        except ParameterError as exc:
-            probe = rclpy.create_node(name + "_parameter_error")
-            report_parameter_error(probe, name, exc)
-            probe.destroy_node()
-            return 2
+        for part, factory in parts:
+            try:
+                nodes.append(factory())
+            except ParameterError as exc:
+                probe = rclpy.create_node(part + "_parameter_error")
+                report_parameter_error(probe, part, exc)
+                probe.destroy_node()
+                return 2
         executor = make_executor()
-        executor.add_node(node)
-        run = getattr(node, "run", None)
+        for node in nodes:
+            executor.add_node(node)
+        run = getattr(nodes[0], "run", None) if len(nodes) == 1 else None
         if run is not None:
             rc = int(run(executor) or 0)
         else:
@@ -136,7 +146,7 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
         # "Unable to convert call argument" from take_message): the node is stopping anyway.
     finally:
         sys.unraisablehook = _quiet_rclpy_teardown  # from here on: collected rclpy tasks
-        _shutdown(node)
+        _shutdown(nodes)
     return rc
 
 

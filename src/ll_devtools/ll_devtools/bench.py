@@ -304,9 +304,10 @@ def bench_driver(tmp: Path) -> None:
     node.destroy_node()
 
 
-def bench_vehicle(tmp: Path, seconds: float) -> None:
+def bench_vehicle(tmp: Path, seconds: float, composed: bool = False) -> None:
     """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
-    bus time), module_driver -> fusion_node -> controller_node (input_sync latest). A navigation stub
+    bus time), module_driver -> fusion_node -> controller_node (input_sync latest), as three
+    processes or (composed) as one (composed:=true, ll_bringup's vehicle). A navigation stub
     here publishes odom the moment each wrench arrives, so every frame is answered by one
     thrusters/command; latency = command received - frame written. A deadline miss: a frame whose
     command did not come within one period (10 ms), or never."""
@@ -359,9 +360,13 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
     node.create_subscription(WrenchStamped, LL_WRENCH.resolved(), on_wrench, DATA_QOS)
     node.create_subscription(JointState, COMMAND.resolved(), on_command, DATA_QOS)
     link = tmp / "ttyLLv"
-    desc = load_launch(share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link)})
-    with Graph(dom, tmp / "vehicle") as g:
+    desc = load_launch(
+        share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link), "composed": str(composed).lower()}
+    )
+    with Graph(dom, tmp / ("vehicle_composed" if composed else "vehicle")) as g:
         for spec in desc.nodes:
+            if spec.exec == "vehicle":  # bus timestamps on the wall clock's epoch: latency = arrival - stamp
+                spec.extra_ros_args += ["-p", "module_driver:stamp:=bus"]
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
         while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
             ex.spin_once(timeout_sec=0.05)
@@ -381,8 +386,9 @@ def bench_vehicle(tmp: Path, seconds: float) -> None:
     lat = np.array([got[f] - f * 1e-9 for f in frames if f in got]) * 1e3
     misses = sum(1 for f in frames if f not in got) + int(np.sum(lat > 10.0))
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
+    what = "composed (one process)" if composed else "three processes"
     print(
-        f"vehicle       {seconds:.0f} s at 100 Hz, {sent} frames written, {len(frames)} wrenches, {lat.size} commands; "
+        f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(frames)} wrenches, {lat.size} commands; "
         f"frame -> thrusters/command: median {np.median(warm):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms, "
         f"max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
         flush=True,
@@ -429,6 +435,7 @@ def main(argv: list[str] | None = None) -> int:
             bench_driver(Path(tmp))
         if args.only in (None, "vehicle"):
             bench_vehicle(Path(tmp), args.vehicle_seconds)
+            bench_vehicle(Path(tmp), args.vehicle_seconds, composed=True)
     return 0
 
 

@@ -147,9 +147,10 @@ class Graph:
                 pf.write_text(yaml.safe_dump({"/**": {"ros__parameters": layer}}, sort_keys=False))
                 layer = pf
             files.append(layer)
-        extra = ["-r", f"__node:={node.name}", "-r", f"__ns:={node.namespace}"]
+        extra = (["-r", f"__node:={node.name}"] if node.named else []) + ["-r", f"__ns:={node.namespace}"]
         for a, b in node.remaps:
             extra += ["-r", f"{a}:={b}"]
+        extra += node.extra_ros_args
         return self.start(node.pkg, node.exec, None, files, name=node.name, extra=extra)
 
     def alive(self, name: str) -> bool:

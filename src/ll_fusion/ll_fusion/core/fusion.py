@@ -153,6 +153,8 @@ class LateralLineFusion:
                 for r, p in ((tilt_std, 0.0), (-tilt_std, 0.0), (0.0, tilt_std), (0.0, -tilt_std))
             ]
         )
+        # Load (or compile, the first time: docs/benchmarks.md) the kernels now, not at the first sample.
+        self.estimate(self.hydrostatic, variance=self.default_variance, attitude=(0.0, 0.0))
 
     def hydrostatic_head(self, roll=0.0, pitch=0.0) -> np.ndarray:
         """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default);

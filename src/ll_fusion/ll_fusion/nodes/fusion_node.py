@@ -25,7 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
 from ll_common.delivery import wait_matched
-from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle
 from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import IMU, LL_WRENCH, LL_WRENCH_COV, PRESSURE
 from ll_common.messages import wrench_msg
@@ -87,6 +87,7 @@ class FusionNode(Node):
     def __init__(self) -> None:
         super().__init__("fusion_node")
         self.diag = Diagnostics(self)
+        self.log_ok = LogThrottle()  # no rclpy logger call per frame (docs/benchmarks.md)
         p = self.p = declare(self, PARAMS)
         self.vehicle = vehicle_from_param(p.vehicle_config)
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit, p.fallback_tilt_std)
@@ -111,13 +112,15 @@ class FusionNode(Node):
 
     def refuse(self, reason: str, counter: str, level: int = WARN) -> None:
         self.diag.count(counter)
-        self.get_logger().warning(f"lateral_line/pressure dropped: {reason}", throttle_duration_sec=1.0)
+        if self.log_ok(counter, 1.0):
+            self.get_logger().warning(f"lateral_line/pressure dropped: {reason}")
         self.diag.set(level, f"dropped sample: {reason}")
 
     # --- attitude -------------------------------------------------------------------------
     def refuse_imu(self, reason: str, counter: str) -> None:
         self.diag.count(counter)
-        self.get_logger().warning(f"{self.p.imu_topic} refused: {reason}", throttle_duration_sec=1.0)
+        if self.log_ok(counter, 1.0):
+            self.get_logger().warning(f"{self.p.imu_topic} refused: {reason}")
         self.diag.set(WARN, f"{self.p.imu_topic} refused: {reason}")
 
     def on_imu(self, msg: Imu) -> None:
@@ -254,7 +257,8 @@ class FusionNode(Node):
                 f"no {self.p.imu_topic} within {self.p.attitude_tolerance} s of the sample: level head removed, "
                 f"covariance inflated for +-{self.p.fallback_tilt_std:.3f} rad of roll and pitch"
             )
-            self.get_logger().warning(text, throttle_duration_sec=5.0)
+            if self.log_ok("level_fallback", 5.0):
+                self.get_logger().warning(text)
             problems.append(text)
         self.diag.set(WARN if problems else OK, "; ".join(problems) or "ok", stamp=msg.header.stamp)
 

@@ -8,11 +8,17 @@ module, offset, gain, checked port position) and publishes one cloud per frame. 
 CRC, truncated, duplicated or out of order, and line noise are counted and dropped; the decoder
 resynchronises on the next sync word. A module flagged invalid is published with a NaN reading and
 status 2. If the port vanishes the driver reports it and reopens it every reconnect_period.
+
+The port is read when it has data (wake "data": a thread blocks in select() on the port's file
+descriptor and wakes the executor through a guard condition, so a frame is decoded within the
+executor's wake-up, not up to read_period later), or every read_period (wake "poll").
 """
 
 from __future__ import annotations
 
+import select
 import sys
+import threading
 import time
 
 import numpy as np
@@ -45,7 +51,14 @@ PARAMS = [
         "(modules synchronised to ROS time, or the emulator)",
         choices=("receive", "bus_offset", "bus"),
     ),
-    Param("read_period", 0.002, "how often the port is read [s, wall]", lo=1e-4, hi=1.0),
+    Param(
+        "wake",
+        "data",
+        "data: read the port when it has data (select() in a thread, a guard condition wakes the "
+        "executor); poll: read it every read_period",
+        choices=("data", "poll"),
+    ),
+    Param("read_period", 0.002, "with wake poll: how often the port is read [s, wall]", lo=1e-4, hi=1.0),
     Param("reconnect_period", 0.5, "how often a lost port is reopened [s, wall]", lo=0.01, hi=60.0),
     Param("base_frame", "base_link", "frame of the cloud"),
 ]
@@ -74,8 +87,42 @@ class ModuleDriver(Node):
         self.last_open_try = 0.0
         self.connected_once = False
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(p.read_period, self.poll, clock=wall)
+        self._stop = threading.Event()
+        self._read = threading.Event()  # set by poll() once it has read what woke it
+        if p.wake == "poll":
+            self.create_timer(p.read_period, self.poll, clock=wall)
+        else:
+            self._wake = self.create_guard_condition(self.poll)
+            self.create_timer(p.reconnect_period, self._reconnect, clock=wall)
+            self._waiter = threading.Thread(target=self._wait_for_data, name="module_driver.select", daemon=True)
+            self._waiter.start()
         self.create_timer(1.0, self.report, clock=wall)
+
+    def _reconnect(self) -> None:
+        if self.serial is None:
+            self.poll()
+
+    def _wait_for_data(self) -> None:
+        """The select() thread: wait until the open port is readable, wake the executor, and wait
+        until poll() has read (so one batch of bytes wakes it once). Touches no node state but the
+        port's descriptor."""
+        while not self._stop.is_set():
+            port = self.serial
+            try:
+                fd = port.fileno() if port is not None else None
+            except Exception:  # closed meanwhile
+                fd = None
+            if fd is None:
+                self._stop.wait(0.05)
+                continue
+            try:
+                ready, _, _ = select.select([fd], [], [], 0.1)
+            except (OSError, ValueError):  # closed under us: poll() reports the loss
+                ready = [fd]
+            if ready and not self._stop.is_set():
+                self._read.clear()
+                self._wake.trigger()
+                self._read.wait(0.1)
 
     def open_port(self) -> None:
         import serial
@@ -107,7 +154,9 @@ class ModuleDriver(Node):
                 return
         try:
             data = self.serial.read(65536)
+            self._read.set()
         except (serial.SerialException, OSError) as exc:
+            self._read.set()
             self.get_logger().warning(f"{self.p.port} lost: {exc}")
             self.diag.count("port_lost")
             self.diag.set(ERROR, f"{self.p.port} lost: {exc}")
@@ -168,6 +217,11 @@ class ModuleDriver(Node):
             self.diag.publish()
 
     def close(self) -> None:
+        self._stop.set()
+        self._read.set()
+        waiter = getattr(self, "_waiter", None)
+        if waiter is not None:
+            waiter.join(timeout=1.0)
         if self.serial is not None:
             self.serial.close()
 

@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ll_common.delivery import drain
-from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle
 from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, TOPICS, TRUE_WRENCH
 from ll_common.messages import imu_msg, message_class, odometry_msg, wrench_msg
@@ -114,6 +114,7 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_node")
         self.diag = Diagnostics(self)
+        self.log_ok = LogThrottle()  # no rclpy logger call per sample
         self.diag.now = lambda: ns_stamp(self.sim.t_ns if hasattr(self, "sim") else 0)  # the sim is the clock
         p = self.p = declare(self, PARAMS)
         if self.get_parameter("use_sim_time").value:
@@ -167,7 +168,8 @@ class SimNode(Node):
                 raise ValueError(f"effort must be {len(self.names)} finite values, got {list(msg.effort)}")
         except ValueError as exc:
             self.diag.count("invalid_commands")
-            self.get_logger().warning(f"thrusters/command refused: {exc}", throttle_duration_sec=1.0)
+            if self.log_ok("invalid_commands", 1.0):
+                self.get_logger().warning(f"thrusters/command refused: {exc}")
             self.diag.set(WARN, f"invalid thrusters/command: {exc}")
             return
         self._cmd_ns, self._cmd = stamp_ns(msg.header.stamp), effort
@@ -322,10 +324,8 @@ class SimNode(Node):
                     break
                 executor.spin_once(timeout_sec=min(left, 0.05))
             got = self.apply_command(t_ns)
-            if not got:
-                self.get_logger().warning(
-                    f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s", throttle_duration_sec=1.0
-                )
+            if not got and self.log_ok("missed_command", 1.0):
+                self.get_logger().warning(f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s")
             if self.n_steps is None or self.k < self.n_steps:
                 self.sim.step()
             self.k += 1
