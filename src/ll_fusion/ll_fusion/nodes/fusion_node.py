@@ -240,7 +240,7 @@ class FusionNode(Node):
         cov[np.diag_indices(6)] = np.where(
             np.isfinite(np.diag(res.covariance)), np.diag(res.covariance), self.p.unobserved_variance
         )
-        c.accel.covariance = [float(x) for x in cov.ravel()]
+        c.accel.covariance = cov.ravel().tolist()
         self.pub_cov.publish(c)
         self.diag.count("samples")
         problems = []

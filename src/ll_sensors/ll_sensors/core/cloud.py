@@ -8,6 +8,7 @@ and out of the message, and a cloud from any producer is read by field name, off
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -67,16 +68,10 @@ def pack(
     return arr.tobytes()
 
 
-def unpack(
-    fields: Sequence[tuple[str, int, int, int]],
-    point_step: int,
-    width: int,
-    height: int,
-    is_bigendian: bool,
-    data: bytes | bytearray | memoryview,
-) -> PressureCloud:
-    """Read a cloud given its PointField list as (name, offset, datatype, count) tuples."""
-    n = int(width) * int(height)
+@lru_cache(maxsize=16)
+def _layout(fields: tuple, point_step: int, is_bigendian: bool) -> tuple[np.dtype, dict]:
+    """The numpy dtype of a point and {name: (offset, datatype)}, or CloudError naming what is
+    wrong with the field list; checked once per layout (a stream's clouds all share one)."""
     by_name = {}
     spans = []  # (start, end, name): no two fields may share a byte
     for name, offset, datatype, count in fields:
@@ -99,8 +94,6 @@ def unpack(
     missing = [f for f in REQUIRED if f not in by_name]
     if missing:
         raise CloudError(f"pressure cloud: missing field(s) {missing}")
-    if len(data) != n * point_step:
-        raise CloudError(f"pressure cloud: {len(data)} data bytes for {n} points of {point_step} bytes")
     for name in ("x", "y", "z", "differential_pressure", "variance"):
         if name in by_name and by_name[name][1] not in (FLOAT32, FLOAT64):
             raise CloudError(f"pressure cloud: field '{name}' must be float32 or float64")
@@ -117,6 +110,22 @@ def unpack(
             "itemsize": point_step,
         }
     )
+    return dt, by_name
+
+
+def unpack(
+    fields: Sequence[tuple[str, int, int, int]],
+    point_step: int,
+    width: int,
+    height: int,
+    is_bigendian: bool,
+    data: bytes | bytearray | memoryview,
+) -> PressureCloud:
+    """Read a cloud given its PointField list as (name, offset, datatype, count) tuples."""
+    n = int(width) * int(height)
+    dt, by_name = _layout(tuple(tuple(f) for f in fields), int(point_step), bool(is_bigendian))
+    if len(data) != n * point_step:
+        raise CloudError(f"pressure cloud: {len(data)} data bytes for {n} points of {point_step} bytes")
     arr = np.frombuffer(bytes(data), dtype=dt, count=n)
     col = lambda name: arr[name].astype(float) if name in by_name else np.full(n, np.nan)
     pos = np.column_stack([col("x"), col("y"), col("z")])
