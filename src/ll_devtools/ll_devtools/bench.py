@@ -304,7 +304,7 @@ def bench_driver(tmp: Path) -> None:
     node.destroy_node()
 
 
-def bench_vehicle(tmp: Path, seconds: float, composed: bool = False) -> None:
+def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tuple[str, ...] = ()) -> None:
     """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
     bus time), module_driver -> fusion_node -> controller_node (input_sync latest), as three
     processes or (composed) as one (composed:=true, ll_bringup's vehicle). A navigation stub
@@ -366,7 +366,7 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False) -> None:
     with Graph(dom, tmp / ("vehicle_composed" if composed else "vehicle")) as g:
         for spec in desc.nodes:
             if spec.exec == "vehicle":  # bus timestamps on the wall clock's epoch: latency = arrival - stamp
-                spec.extra_ros_args += ["-p", "module_driver:stamp:=bus"]
+                spec.extra_ros_args += ["-p", "module_driver:stamp:=bus", *extra]
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
         while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
             ex.spin_once(timeout_sec=0.05)
@@ -402,6 +402,42 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False) -> None:
     node.destroy_node()
 
 
+IN_PROCESS = ("cores", "offline", "batch")  # the rows --against times on both trees
+
+
+def baseline_tree(ref: str, into: Path) -> Path:
+    """The source tree of git REF (src/ only), unpacked under `into`; its packages' paths."""
+    import subprocess
+
+    from .source_tree import REPO
+
+    sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", ref], check=True, capture_output=True, text=True)
+    root = into / f"base_{sha.stdout.strip()[:12]}"
+    if not root.exists():
+        root.mkdir(parents=True)
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", ref, "src"], check=True, capture_output=True)
+        subprocess.run(["tar", "-x", "-C", str(root)], input=archive.stdout, check=True)
+    return root
+
+
+def run_against(ref: str, group: str, args, tmp: Path) -> None:
+    """One in-process group on REF's tree, in a subprocess that imports only REF's packages
+    (its own bench module: the same measurement, the code before), printed as 'before: ...'."""
+    import subprocess
+
+    root = baseline_tree(ref, tmp)
+    pkgs = sorted(str(p.parent) for p in (root / "src").glob("*/package.xml"))
+    keep = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and "/ll_" not in p]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(pkgs + keep), "LL_REPO": str(root)}
+    cmd = [sys.executable, "-m", "ll_devtools.bench", "--only", group, "--duration", str(args.duration)]
+    cmd += ["--batch-seconds", str(args.batch_seconds)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=root)
+    for line in out.stdout.splitlines()[1:]:
+        print(f"before {ref[:10]}: {line}", flush=True)
+    if out.returncode:
+        print(f"before {ref[:10]}: failed ({out.returncode}): {out.stderr.strip().splitlines()[-1:]}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
@@ -416,14 +452,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--vehicle-seconds", type=float, default=600.0, help="length of the real-time vehicle loop (10 minutes)"
     )
+    ap.add_argument(
+        "--against",
+        metavar="REF",
+        help="also run the in-process rows (cores, offline, batch) on git REF's code, in this run, "
+        "each right after this tree's (e.g. the commit before an issue's work)",
+    )
     args = ap.parse_args(argv)
     print(f"bench: {time.strftime('%Y-%m-%d %H:%M')}, python {sys.version.split()[0]}, numpy {np.__version__}")
-    if args.only in (None, "cores"):
-        bench_cores()
-    if args.only in (None, "offline"):
-        bench_offline(args.duration)
-    if args.only in (None, "batch"):
-        bench_batch(args.batch_seconds)
+    with tempfile.TemporaryDirectory(prefix="ll_bench_") as tmp:
+        for group, run in (
+            ("cores", bench_cores),
+            ("offline", lambda: bench_offline(args.duration)),
+            ("batch", lambda: bench_batch(args.batch_seconds)),
+        ):
+            if args.only in (None, group):
+                run()
+                if args.against:
+                    run_against(args.against, group, args, Path(tmp))
     with tempfile.TemporaryDirectory(prefix="ll_bench_") as tmp:
         if args.only in (None, "study"):
             bench_study(args.study_draws, args.study_workers, Path(tmp))

@@ -9,9 +9,10 @@ CRC, truncated, duplicated or out of order, and line noise are counted and dropp
 resynchronises on the next sync word. A module flagged invalid is published with a NaN reading and
 status 2. If the port vanishes the driver reports it and reopens it every reconnect_period.
 
-The port is read when it has data (wake "data": a thread blocks in select() on the port's file
-descriptor and wakes the executor through a guard condition, so a frame is decoded within the
-executor's wake-up, not up to read_period later), or every read_period (wake "poll").
+The port is read every read_period (wake "poll", the default), or when it has data (wake "data":
+a thread blocks in select() on the port's file descriptor and wakes the executor through a guard
+condition). Measured on the composed vehicle (docs/benchmarks.md), "data" has the better median
+but a far worse tail (p99 92 ms against 11 ms, 60 s each, back to back), so it is not the default.
 """
 
 from __future__ import annotations
@@ -53,12 +54,12 @@ PARAMS = [
     ),
     Param(
         "wake",
-        "data",
-        "data: read the port when it has data (select() in a thread, a guard condition wakes the "
-        "executor); poll: read it every read_period",
-        choices=("data", "poll"),
+        "poll",
+        "poll: read the port every read_period; data: when it has data (select() in a thread, a guard "
+        "condition wakes the executor; a worse tail here, docs/benchmarks.md)",
+        choices=("poll", "data"),
     ),
-    Param("read_period", 0.002, "with wake poll: how often the port is read [s, wall]", lo=1e-4, hi=1.0),
+    Param("read_period", 0.002, "how often the port is read (wake poll) [s, wall]", lo=1e-4, hi=1.0),
     Param("reconnect_period", 0.5, "how often a lost port is reopened [s, wall]", lo=0.01, hi=60.0),
     Param("base_frame", "base_link", "frame of the cloud"),
 ]
