@@ -185,3 +185,10 @@ def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones()
         assert per_node[spec.name] == inline, spec.name
         assert files == [p for p in composed.params if not isinstance(p, dict)] or not files, spec.name
     assert [p for p in composed.params if isinstance(p, dict)] == []  # inline params would reach all three
+    # the real-time path spins on rclpy's EventsExecutor (<env>); the recorder keeps the default
+    assert composed.env == {"LL_EXECUTOR": "events"}
+    assert {s.name: s.env for s in separate} == {n: {"LL_EXECUTOR": "events"} for n in pkgs}
+    rec = [
+        s for s in load_launch(LAUNCH_DIR / "vehicle.launch.xml", {**args, "record": "r"}).nodes if s.name == "recorder"
+    ]
+    assert rec and rec[0].env == {}

@@ -23,16 +23,21 @@
     <node pkg="ll_bringup" exec="vehicle" if="$(var composed)"
           ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=latest -p controller_node:wrench_timeout:=0.1">
       <param from="$(var config)"/>
+      <env name="LL_EXECUTOR" value="events"/>
     </node>
+    <!-- LL_EXECUTOR=events: rclpy's EventsExecutor on the real-time path (docs/benchmarks.md) -->
     <node pkg="ll_sensors" exec="module_driver" name="module_driver" unless="$(var composed)">
       <param name="port" value="$(var port)"/>
       <param name="stamp" value="bus_offset"/>
+      <env name="LL_EXECUTOR" value="events"/>
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
+      <env name="LL_EXECUTOR" value="events"/>
     </node>
     <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
       <param from="$(var config)"/>
+      <env name="LL_EXECUTOR" value="events"/>
       <param name="controller" value="$(var controller)"/>
       <param name="input_sync" value="latest"/>
       <param name="wrench_timeout" value="0.1"/>

@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     procs = []
     for node, cmd in cmds:
         print(f"[launch] {node.namespace.rstrip('/')}/{node.name}: {' '.join(cmd)}", flush=True)
-        procs.append((node, subprocess.Popen(cmd, preexec_fn=die_with_parent)))
+        env = {**os.environ, **node.env} if node.env else None
+        procs.append((node, subprocess.Popen(cmd, preexec_fn=die_with_parent, env=env)))
     rc = 0
     while not stopping:
         done = [(n, p) for n, p in procs if p.poll() is not None]

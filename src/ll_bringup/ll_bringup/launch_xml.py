@@ -3,7 +3,7 @@
 Supported, with the meaning `ros2 launch` gives them: <launch>, <arg name default description>,
 <group> (scopes arguments' effects and namespaces), <push-ros-namespace namespace>,
 <node pkg exec name namespace on_exit ros_args if unless> with <param name value [value-sep]>,
-<param from> and <remap from to>; substitutions $(var NAME), $(find-pkg-share PKG),
+<param from>, <remap from to> and <env name value>; substitutions $(var NAME), $(find-pkg-share PKG),
 $(env NAME [DEFAULT]) and $(eval EXPR). Anything else is refused with its line, so a file that runs
 here runs unchanged under `ros2 launch`. Pure: the standard library, PyYAML and ll_description."""
 
@@ -37,6 +37,7 @@ class NodeSpec:
     on_exit: str = ""  # 'shutdown': the launch ends when this node exits
     named: bool = True  # a name was given: `-r __node:=name` (without one, a process of several nodes keeps theirs)
     extra_ros_args: list = field(default_factory=list)  # the ros_args attribute, split as a shell would
+    env: dict = field(default_factory=dict)  # <env name value/>: added to the process's environment
 
     @property
     def param_names(self) -> list[str]:
@@ -78,6 +79,7 @@ _ALLOWED = {
     "remap": {"from", "to"},
     "node": {"pkg", "exec", "name", "namespace", "on_exit", "ros_args", "if", "unless", "output"},
     "param": {"name", "value", "value-sep", "from"},
+    "env": {"name", "value"},
 }
 
 
@@ -251,6 +253,8 @@ def load_launch(path: str | Path, arguments: dict[str, str] | None = None) -> La
                             node.params[-1][child.attrib["name"]] = value
                         else:
                             node.params.append({child.attrib["name"]: value})
+                    elif child.tag == "env":
+                        node.env[child.attrib["name"]] = _parse(child.attrib["value"], 0, ctx, "")[0]
                     elif child.tag == "remap":
                         node.remaps.append(
                             (_parse(child.attrib["from"], 0, ctx, "")[0], _parse(child.attrib["to"], 0, ctx, "")[0])

@@ -18,8 +18,11 @@ from .run_config import RunConfigError, check_params_file, node_name, params_fil
 
 
 def make_executor():
-    """The single-threaded executor. LL_EXECUTOR=events tries rclpy's experimental EventsExecutor,
-    which is faster per hop but here spun without delivering callbacks (docs/benchmarks.md)."""
+    """The single-threaded executor; LL_EXECUTOR=events: rclpy's experimental EventsExecutor, which
+    vehicle.launch.xml gives the real-time path (module_driver, fusion_node, controller_node, the
+    composed vehicle): there it cut the three processes' p99 from 117 to 12 ms. Not the default
+    everywhere: the recorder fails under it (SystemError from spin_once), it has no guard
+    conditions, and its spin() delivers nothing with these wheels (the nodes use spin_once)."""
     import os
 
     if os.environ.get("LL_EXECUTOR", "single") == "events":
@@ -151,10 +154,13 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
 
 
 def _quiet_rclpy_teardown(unraisable) -> None:
-    """After shutdown: rclpy's Task/Future.__del__ of a task that a signal interrupted in its
-    constructor raises AttributeError ('no attribute _exception') when it is collected; that is
-    rclpy's teardown, not the node's, and is not printed. Anything else is."""
+    """After shutdown: an object whose constructor a signal interrupted raises AttributeError in
+    its __del__ when it is collected: rclpy's Task/Future ('no attribute _exception'), or llvmlite's
+    (numba's compiler) OutputString ('no attribute _ptr') when Ctrl-C lands while a node loads its
+    compiled kernels. That is the libraries' teardown, not the node's, and is not printed.
+    Anything else is."""
     obj = getattr(unraisable, "object", None)
-    if getattr(obj, "__module__", "") == "rclpy.task" and isinstance(unraisable.exc_value, AttributeError):
+    module = getattr(obj, "__module__", "") or ""
+    if isinstance(unraisable.exc_value, AttributeError) and (module == "rclpy.task" or module.startswith("llvmlite.")):
         return
     sys.__unraisablehook__(unraisable)

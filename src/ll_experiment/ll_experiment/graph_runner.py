@@ -111,6 +111,7 @@ class Graph:
         name: str | None = None,
         extra: list[str] = (),
         ros: bool = True,
+        env: dict[str, str] | None = None,
     ) -> subprocess.Popen:
         """Start an installed executable; ros=False for a plain program (no --ros-args)."""
         name = name or node
@@ -128,7 +129,7 @@ class Graph:
             cmd,
             stdout=log,
             stderr=subprocess.STDOUT,
-            env=ros_env(self.domain_id),
+            env={**ros_env(self.domain_id), **(env or {})},
             start_new_session=True,
             preexec_fn=die_with_parent,
         )
@@ -151,7 +152,7 @@ class Graph:
         for a, b in node.remaps:
             extra += ["-r", f"{a}:={b}"]
         extra += node.extra_ros_args
-        return self.start(node.pkg, node.exec, None, files, name=node.name, extra=extra)
+        return self.start(node.pkg, node.exec, None, files, name=node.name, extra=extra, env=node.env)
 
     def alive(self, name: str) -> bool:
         return self.procs[name].poll() is None

@@ -17,6 +17,7 @@ but a far worse tail (p99 92 ms against 11 ms, 60 s each, back to back), so it i
 
 from __future__ import annotations
 
+import os
 import select
 import sys
 import threading
@@ -72,6 +73,11 @@ class ModuleDriver(Node):
         p = self.p = declare(self, PARAMS)
         if not p.port:
             raise ParameterError("parameter 'port': give the serial device of the module bus")
+        if p.wake == "data" and os.environ.get("LL_EXECUTOR") == "events":
+            raise ParameterError(
+                "parameter 'wake': 'data' needs a guard condition, which rclpy's EventsExecutor "
+                "(LL_EXECUTOR=events) does not support: use wake:=poll or LL_EXECUTOR=single"
+            )
         self.vehicle = vehicle_from_param(p.vehicle_config)
         try:
             self.cal = load_calibration(p.calibration or None, self.vehicle)
