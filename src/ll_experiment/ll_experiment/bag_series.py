@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ll_common.interfaces import COMMAND, CONTROL_WRENCH, DIAGNOSTICS, LL_WRENCH, ODOM, PRESSURE, REFERENCE, TRUE_WRENCH
+from ll_control.core.allocation import applied_wrench
 from ll_description.core.frames import quaternion_to_roll_pitch, quaternion_to_yaw
 from ll_description.core.vehicle import Vehicle, load_vehicle
 from ll_sensors.core.cloud import match_modules, unpack_msg
@@ -74,7 +75,7 @@ def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str =
         cmd = m[names[COMMAND]].get(t)
         u = np.full(B.shape[1], np.nan) if cmd is None else np.array(cmd.effort, dtype=float)
         rec["thrust"].append(u)
-        rec["tau_applied"].append(B @ u)
+        rec["tau_applied"].append(applied_wrench(B, u))  # the allocator's own B u: the same bits
         pc = m[names[PRESSURE]].get(t)
         if pc is None:
             rec["readings"].append(np.full(v.n_modules, np.nan))

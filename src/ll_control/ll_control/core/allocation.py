@@ -57,9 +57,8 @@ class ThrusterAllocator:
         # Load (or compile, the first time) the kernel now, not at the first call: a solve of zero on
         # scratch arrays (the warm start above stays as it is).
         _solve_rows(
-            self.H, self.B, self.WB, self.w, np.zeros((1, self.B.shape[0])), self.lower, self.upper,
-            np.zeros((1, n), np.int8), self.max_iter, np.empty((1, n)), np.empty((1, self.B.shape[0])),
-            np.empty(1, np.bool_), np.zeros(1, np.int64),
+            self.H, self.WB, self.w, np.zeros((1, self.B.shape[0])), self.lower, self.upper,
+            np.zeros((1, n), np.int8), self.max_iter, np.empty((1, n)), np.zeros(1, np.int64),
         )  # fmt: skip
 
     def solve(self, tau: np.ndarray) -> Allocation:
@@ -74,15 +73,16 @@ class ThrusterAllocator:
         if self._active.shape[0] != N:
             self._active = np.zeros((N, n), dtype=np.int8)
             self._its = np.zeros(N, dtype=np.int64)
-        u, achieved, saturated = np.empty((N, n)), np.empty((N, m)), np.empty(N, np.bool_)
+        u = np.empty((N, n))
         status = _solve_rows(
-            self.H, self.B, self.WB, self.w, T, self.lower, self.upper, self._active, self.max_iter,
-            u, achieved, saturated, self._its,
-        )  # fmt: skip
+            self.H, self.WB, self.w, T, self.lower, self.upper, self._active, self.max_iter, u, self._its
+        )
         if status == 0:
             raise ValueError(f"allocation: wrench must be {m} finite values (or N rows of them), got {tau!r}")
         if status < 0:
             raise RuntimeError("thruster allocation did not converge")  # cannot happen for a convex QP
+        achieved, saturated = np.empty((N, m)), np.empty(N, np.bool_)
+        _achieved_rows(self.B, u, T, achieved, saturated)
         if single:
             self.iterations = int(self._its[0])
             return Allocation(u[0], achieved[0], bool(saturated[0]))
@@ -212,11 +212,9 @@ def _solve_one(H, g, lo, hi, at, u, max_iter):
 
 
 @numba.njit(cache=True)
-def _solve_rows(H, B, WB, w, T, lo, hi, active, max_iter, u, achieved, saturated, its):
-    """Each row of T (a vehicle's wrench request) through _solve_one, with its own warm start;
-    achieved = B u, and saturated where it misses the request by more than rounding
-    (1e-6 (1 + |tau|_inf)). Returns 1, 0 when T holds a non-finite value (nothing solved), or -1
-    when a solve did not converge."""
+def _solve_rows(H, WB, w, T, lo, hi, active, max_iter, u, its):
+    """Each row of T (a vehicle's wrench request) through _solve_one, with its own warm start.
+    Returns 1, 0 when T holds a non-finite value (nothing solved), or -1 when a solve did not converge."""
     m, n = WB.shape
     for r in range(T.shape[0]):
         for i in range(m):
@@ -232,13 +230,30 @@ def _solve_rows(H, B, WB, w, T, lo, hi, active, max_iter, u, achieved, saturated
         its[r] = _solve_one(H, g, lo, hi, active[r], u[r], max_iter)
         if its[r] < 0:
             return -1
+    return 1
+
+
+@numba.njit(cache=True)
+def _achieved_rows(B, u, T, achieved, saturated):
+    """achieved = B u per row, and saturated where it misses T by more than rounding
+    (1e-6 (1 + |tau|_inf)). One definition of B u: the report's (applied_wrench) is this one."""
+    m, n = B.shape
+    for r in range(u.shape[0]):
         miss, big = 0.0, 0.0
         for i in range(m):
             s = 0.0
             for j in range(n):
                 s += B[i, j] * u[r, j]
             achieved[r, i] = s
-            miss = max(miss, abs(s - T[r, i]))
-            big = max(big, abs(T[r, i]))
+            if T.shape[0]:
+                miss = max(miss, abs(s - T[r, i]))
+                big = max(big, abs(T[r, i]))
         saturated[r] = miss > 1e-6 * (1.0 + big)
-    return 1
+
+
+def applied_wrench(B: np.ndarray, thrust: np.ndarray) -> np.ndarray:
+    """The body wrench [X, Y, N] of one thrust vector, as the allocator computes `achieved`."""
+    u = np.ascontiguousarray(thrust, dtype=float).reshape(1, -1)
+    out = np.empty((1, B.shape[0]))
+    _achieved_rows(np.ascontiguousarray(B, dtype=float), u, np.empty((0, B.shape[0])), out, np.empty(1, np.bool_))
+    return out[0]

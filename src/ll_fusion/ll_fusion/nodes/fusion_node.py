@@ -112,14 +112,14 @@ class FusionNode(Node):
 
     def refuse(self, reason: str, counter: str, level: int = WARN) -> None:
         self.diag.count(counter)
-        if self.log_ok(counter, 1.0):
+        if self.log_ok("pressure_dropped", 1.0):  # one line a second, whatever the reason (as before)
             self.get_logger().warning(f"lateral_line/pressure dropped: {reason}")
         self.diag.set(level, f"dropped sample: {reason}")
 
     # --- attitude -------------------------------------------------------------------------
     def refuse_imu(self, reason: str, counter: str) -> None:
         self.diag.count(counter)
-        if self.log_ok(counter, 1.0):
+        if self.log_ok("imu_refused", 1.0):  # one line a second, whatever the reason (as before)
             self.get_logger().warning(f"{self.p.imu_topic} refused: {reason}")
         self.diag.set(WARN, f"{self.p.imu_topic} refused: {reason}")
 
