@@ -402,9 +402,6 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
     node.destroy_node()
 
 
-IN_PROCESS = ("cores", "offline", "batch")  # the rows --against times on both trees
-
-
 def baseline_tree(ref: str, into: Path) -> Path:
     """The source tree of git REF (src/ only), unpacked under `into`; its packages' paths."""
     import subprocess
