@@ -26,14 +26,12 @@ def recorded(tmp_path_factory):
 
 
 def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wrench(recorded, tmp_path):
-    """The replay starts once the graph lists the recorder's reader and the fusion's writer of the
-    wrench: 201 lockstep samples take under a second, and a recorder the fusion had not matched by
-    then recorded nothing (seen in CI and here under load: 0 messages)."""
-    from rosutil import Listener
-
+    """The replay waits for the recorder's own side of its match with the fusion's writer
+    (wait_for_recorder): 201 lockstep samples take under a second, and a recorder that had not
+    matched the writer by then recorded nothing (seen in CI, and here 1 run in 3 under load)."""
     dom = new_domain_id()
     out = tmp_path / "replayed"
-    with Graph(dom, tmp_path / "logs") as g, Listener(dom, name="graph_watch") as lis:
+    with Graph(dom, tmp_path / "logs") as g:
         g.start(
             "ll_recording",
             "recorder",
@@ -45,16 +43,15 @@ def test_replayed_pressures_into_a_fresh_fusion_node_reproduce_the_recorded_wren
         )
         g.start("ll_fusion", "fusion_node", {"use_sim_time": True})
 
-        def wrench_endpoints() -> bool:
-            readers = {i.node_name for i in lis.node.get_subscriptions_info_by_topic("/lateral_line/wrench")}
-            writers = {i.node_name for i in lis.node.get_publishers_info_by_topic("/lateral_line/wrench")}
-            return "recorder" in readers and "fusion_node" in writers
-
-        assert lis.wait_until(wrench_endpoints, 60), "the recorder's reader or the fusion's writer never appeared"
         rp = g.start(
             "ll_recording",
             "replay",
-            {"bag": str(recorded), "topics": ["/lateral_line/pressure"], "wait_topic": "/lateral_line/wrench"},
+            {
+                "bag": str(recorded),
+                "topics": ["/lateral_line/pressure"],
+                "wait_topic": "/lateral_line/wrench",
+                "wait_for_recorder": "recorder",
+            },
         )
         assert rp.wait(120) == 0
         g.stop("fusion_node")

@@ -16,6 +16,11 @@ from .qos import DIAG_QOS
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
 
 
+# A recorder's counter per recorded topic: the writers its reader has matched, on its own side
+# (ll_recording's recorder publishes them; the lockstep sim's wait_for_recorder reads them).
+WRITERS_KEY = "writers_matched:"
+
+
 class Diagnostics:
     """One DiagnosticStatus per node on /diagnostics: level, message and counters, published on
     every change of level or message and otherwise at most once per `period` of wall time."""
@@ -51,6 +56,36 @@ class Diagnostics:
         msg.status = [st]
         self.pub.publish(msg)
         self._last_pub = time.monotonic()
+
+
+class RecorderWatch:
+    """A recorder's own side of its matches, read from its diagnostics (WRITERS_KEY counters): a
+    node that starts a run its recorder must hold from the first sample (the lockstep sim, the
+    replay) waits until the recorder's reader has matched the writers of each topic. A writer can
+    match a reader seconds before the reader matches it (seen under load), and what it sends in
+    between is lost to a volatile reader; the writer's own matched count does not show it."""
+
+    def __init__(self, node: Node, recorder: str) -> None:
+        self.recorder = recorder
+        self.values: dict[str, str] | None = None
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on, DIAG_QOS)
+
+    def _on(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == self.recorder:
+                self.values = {kv.key: kv.value for kv in st.values}
+
+    def missing(self, wanted: list[tuple[str, int]]) -> list[str]:
+        """What is still missing of (absolute topic, writers) pairs; a topic the recorder does not
+        record is not waited for."""
+        if self.values is None:
+            return [f"no diagnostics from {self.recorder} yet"]
+        out = []
+        for topic, n in wanted:
+            got = self.values.get(WRITERS_KEY + topic)
+            if got is not None and int(got) < n:
+                out.append(f"{topic} ({got}/{n} writers matched by {self.recorder})")
+        return out
 
 
 class LogThrottle:

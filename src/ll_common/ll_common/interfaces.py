@@ -133,7 +133,7 @@ DIAGNOSTICS = Topic(
     "diagnostic_msgs/msg/DiagnosticArray",
     "diagnostics",
     ("every node",),
-    ("recorder",),
+    ("recorder", "sim_node and replay (wait_for_recorder)"),
     "level, message and counters (missed commands, dropped or invalid samples, fits without modules, saturation)",
 )
 

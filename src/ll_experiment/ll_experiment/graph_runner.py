@@ -248,6 +248,9 @@ def run_graph(
     check_domain(domain_id)
     params["sim"]["wait_for"] = wait_for_list(controller)
     params["sim"]["settle_time"] = 1.5  # graph discovery done; let DDS finish matching the endpoints
+    # and the recorder's own side of each match: under load it matched the fusion's and the
+    # controller's writers seconds after they had matched it (12 to 50 first samples lost)
+    params["sim"]["wait_for_recorder"] = "recorder"
     # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
     # list go on top of each node's parameters from the launch file.
     desc = load_launch(
@@ -307,7 +310,11 @@ def run_graph(
             raise RuntimeError(
                 f"recording of {controller} is not one message per sample: "
                 + "; ".join(wrong)
-                + " (more than the samples: another graph on the domain?)"
+                + (
+                    " (more than the samples: another graph on the domain?)"
+                    if any(recorded_counts(bag).get(t, 0) > n for t, n in want.items())
+                    else f" (fewer: see {out_dir / 'logs' / 'recorder.log'}, which counts what it did not receive)"
+                )
             )
         g.stop_all(["controller_node", "fusion_node", "recorder"])
     return bag

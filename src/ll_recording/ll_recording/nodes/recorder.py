@@ -19,7 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ll_common.diagnostics import OK, WARN, Diagnostics
+from ll_common.diagnostics import OK, WARN, WRITERS_KEY, Diagnostics
 from ll_common.messages import message_class
 from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
@@ -179,10 +179,19 @@ class Recorder(Node):
             text += f"; not received: {format_counts(self.ledger.not_received)}"
         return text
 
+    def writers_matched(self) -> dict[str, int]:
+        """Per recorded topic, the writers this recorder's reader has matched (its own side of
+        the match). A writer can match the reader before the reader matches it, and what it sends
+        meanwhile is lost to a volatile reader; the lockstep sim waits for these counts
+        (sim_node's wait_for_recorder), not only for its own view of the graph."""
+        return {name: sub.get_publisher_count() for name, sub in self.subs.items() if sub is not None}
+
     def flush_metadata(self) -> None:
         self.bag.write_metadata()
-        self.diag.counters.update({"messages": self.bag.message_count, "topics": len(self.bag.topics)})
-        self.diag.set(WARN if self.ledger.total else OK, self.status())
+        matched = {f"{WRITERS_KEY}{name}": n for name, n in self.writers_matched().items()}
+        changed = any(self.diag.counters.get(k) != v for k, v in matched.items())
+        self.diag.counters.update({"messages": self.bag.message_count, "topics": len(self.bag.topics), **matched})
+        self.diag.set(WARN if self.ledger.total else OK, self.status(), force=changed)
 
     def close(self) -> None:
         self.bag.close()

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ll_common.delivery import drain, wait_matched
-from ll_common.diagnostics import OK, WARN, Diagnostics
+from ll_common.diagnostics import OK, WARN, Diagnostics, RecorderWatch
 from ll_common.endpoints import publisher
 from ll_common.interfaces import CLOCK, PRESSURE
 from ll_common.messages import message_class
@@ -52,6 +52,13 @@ PARAMS = [
         "replay holds its first messages",
         lo=1,
         hi=1000,
+    ),
+    Param(
+        "wait_for_recorder",
+        "",
+        "lockstep: before the first message, also wait until the recorder of this node name reports on "
+        "/diagnostics that its reader matched every publisher of wait_topic (its own side of the match); "
+        "'': do not wait",
     ),
 ]
 
@@ -127,6 +134,14 @@ class Replay(Node):
             self.create_subscription(
                 message_class(types[p.wait_topic][0]), p.wait_topic, self._on_output, DATA_QOS, raw=True
             )
+            if p.wait_for_recorder:
+                watch = RecorderWatch(self, p.wait_for_recorder)
+                topic = self.resolve_topic_name(p.wait_topic)
+                while missing := watch.missing([(topic, max(1, self.count_publishers(topic)))]):
+                    if time.monotonic() > deadline:
+                        self.get_logger().error("lockstep: " + "; ".join(missing))
+                        return 1
+                    executor.spin_once(timeout_sec=0.05)
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)

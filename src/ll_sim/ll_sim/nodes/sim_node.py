@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ll_common.delivery import drain
-from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle
+from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle, RecorderWatch
 from ll_common.endpoints import publisher, subscription
 from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, TOPICS, TRUE_WRENCH
 from ll_common.messages import imu_msg, message_class, odometry_msg, wrench_msg
@@ -99,6 +99,13 @@ PARAMS = [
     ),
     Param("settle_time", 0.5, "wall seconds to wait after the graph is ready (endpoint matching)", lo=0.0, hi=60.0),
     Param(
+        "wait_for_recorder",
+        "",
+        "before starting, also wait until the recorder of this node name reports on /diagnostics that its "
+        "reader matched the wait_for publishers of each topic it records (its own side of the match: a "
+        "writer's samples sent before that are lost to it); '': do not wait",
+    ),
+    Param(
         "imu_variance",
         1e-8,
         "orientation and angular-velocity variance written into imu/data [rad^2, (rad/s)^2] (the sim's are exact)",
@@ -153,6 +160,7 @@ class SimNode(Node):
         self._cmd: np.ndarray | None = None
         self.k = 0
         self.misses = 0
+        self.recorder = RecorderWatch(self, p.wait_for_recorder) if p.wait_for_recorder else None
         self._probes: dict[str, tuple] = {}
         for t, np_, _ in self.wait_for:
             if np_ > 0 and t in KNOWN_TYPES:
@@ -262,6 +270,8 @@ class SimNode(Node):
             pubs, subs = self.live_publishers(t), self.count_subscribers(t)
             if pubs < np_ or subs < ns:
                 out.append(f"{t} ({pubs}/{np_} live publishers, {subs}/{ns} subscribers)")
+        if self.recorder is not None:  # the recorder's names are absolute
+            out += self.recorder.missing([(self.resolve_topic_name(t), np_) for t, np_, _ in self.wait_for])
         return out
 
     def wait_for_graph(self, executor) -> bool:
