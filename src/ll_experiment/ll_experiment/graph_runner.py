@@ -185,7 +185,8 @@ class Graph:
 
 def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
     """The node parameters that give the offline loop's run of this scenario: its run configuration
-    (scenario.run_configuration), in lockstep, on sim time, with the vehicle it names."""
+    (scenario.run_configuration), in lockstep, on sim time, with the vehicle it names, recorded by
+    a recorder named 'recorder' that the sim waits for."""
     if sc.sensor_overrides or sc.vehicle_overrides or sc.dead_modules:
         raise ValueError(
             "graph runs take the scenario's vehicle from the YAML: no sensor/vehicle overrides, no dead modules"
@@ -193,7 +194,9 @@ def scenario_params(sc: Scenario, controller: str) -> dict[str, dict]:
     common = {"vehicle_config": sc.vehicle_path or ""}
     cfg = run_configuration(sc, controller)
     return {
-        "sim": dict(common, **cfg["sim_node"], mode="lockstep"),
+        # wait_for_recorder: the recorder's own side of each match (docs/decisions.md): under load
+        # it matched the fusion's and the controller's writers seconds after they had matched it
+        "sim": dict(common, **cfg["sim_node"], mode="lockstep", wait_for_recorder="recorder"),
         # pair_timeout: longer than a node's wait for its readers before its first output (wait_matched,
         # 2 s), so the first odom is not answered by the fallback law while the first wrench waits;
         # shorter than the sim's command_timeout (5 s)
@@ -248,9 +251,6 @@ def run_graph(
     check_domain(domain_id)
     params["sim"]["wait_for"] = wait_for_list(controller)
     params["sim"]["settle_time"] = 1.5  # graph discovery done; let DDS finish matching the endpoints
-    # and the recorder's own side of each match: under load it matched the fusion's and the
-    # controller's writers seconds after they had matched it (12 to 50 first samples lost)
-    params["sim"]["wait_for_recorder"] = "recorder"
     # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
     # list go on top of each node's parameters from the launch file.
     desc = load_launch(
