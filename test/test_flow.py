@@ -115,7 +115,7 @@ def test_uniform_and_registry():
     f = UniformFlow(0.2, -0.1).sample(X, Y, 1.0)
     assert np.all(f.u == 0.2) and np.all(f.v == -0.1) and not f.u_x.any()
     assert isinstance(make_flow("none"), StillWater) and not make_flow("none").sample(X, Y, 0.0).u.any()
-    assert set(FLOWS) == {"double_gyre", "karman_street", "uniform", "none"}
+    assert set(FLOWS) == {"double_gyre", "karman_street", "uniform", "none", "gridded"}
     assert [p[0] for p in flow_parameters("double_gyre")] == ["A", "epsilon", "omega", "phase"]
     assert flow_parameters("none") == []
     assert make_flow("karman_street", Gamma=0.4).Gamma == 0.4

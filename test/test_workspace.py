@@ -21,6 +21,8 @@ THIRD_PARTY = {
     "yaml": "python3-yaml",
     "serial": "python3-serial",
     "scipy": "python3-scipy",
+    "xarray": "python3-xarray",
+    "pyproj": "python3-pyproj",
     "mcap": "python3-mcap-pip",
     "rosbags": "python3-rosbags-pip",
     "matplotlib": "python3-matplotlib",

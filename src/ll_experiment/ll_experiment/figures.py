@@ -19,8 +19,13 @@ def plots(records: dict[str, dict[str, np.ndarray]], out_dir: Path, flow=None) -
     paths = []
     # Fig. 4: the background flow at t = 0 and the desired trajectory.
     if flow is not None:
-        x = np.linspace(-1.5, 1.5, 61)
-        y = np.linspace(-0.8, 0.8, 33)
+        x0, x1, y0, y1 = -1.5, 1.5, -0.8, 0.8
+        field = getattr(flow, "field", None)
+        if field is not None:  # a gridded flow: drawn where it has data
+            g = field.grid
+            x0, x1, y0, y1 = max(x0, g.x[0]), min(x1, g.x[-1]), max(y0, g.y[0]), min(y1, g.y[-1])
+        x = np.linspace(x0, x1, 61)
+        y = np.linspace(y0, y1, 33)
         X, Y = np.meshgrid(x, y)
         f = flow.sample(X, Y, 0.0)
         fig, ax = plt.subplots(figsize=(8, 4.2))

@@ -67,6 +67,9 @@ def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool 
     vehicle = sc.vehicle()
     n_mod = vehicle.n_modules
     flows = [make_flow(o.flow, **o.flow_params) for o in scenarios]
+    for f, o in zip(flows, scenarios):
+        if hasattr(f, "check_span"):  # a gridded flow: its times must cover the run
+            f.check_span(0.0, o.duration)
     if single:
         sim = Simulator(vehicle, flows[0], sc.sim_config())
         trajectory = sc.trajectory

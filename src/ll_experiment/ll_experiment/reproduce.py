@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ll_control.core.controllers import CONTROLLERS
-from ll_sim.core.flow import FLOWS, make_flow
+from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 
 from .assumptions import run_variant, study_table, variants
 from .bag_series import records_from_bag
@@ -74,6 +74,19 @@ def _main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--flow", default="double_gyre", choices=list(FLOWS), help="background flow (default: the letter's double gyre)"
     )
+    ap.add_argument(
+        "--flow-file",
+        type=Path,
+        help="with --flow gridded: the flow's data file (CF NetCDF or .npz; docs/flows.md); the "
+        "origin, depth, time origin and outside policy as --flow-param gridded fields",
+    )
+    ap.add_argument(
+        "--flow-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter of the flow (repeatable), e.g. origin=43.1,5.9 or outside=hold",
+    )
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
     ap.add_argument(
@@ -97,7 +110,20 @@ def _main(argv: list[str] | None = None) -> int:
         if taken:
             raise FileExistsError(f"{', '.join(taken)} exist(s): choose another --out or remove it")
     out.mkdir(parents=True, exist_ok=True)
-    scenario = Scenario(duration=args.duration, flow=args.flow)
+    flow_params = {}
+    kinds = {name: type(default) for name, default, *_ in flow_parameters(args.flow)}
+    for item in args.flow_param:
+        name, sep, value = item.partition("=")
+        if not sep or name not in kinds:
+            ap.error(f"--flow-param '{item}': expected NAME=VALUE, NAME one of {', '.join(kinds) or 'none'}")
+        flow_params[name] = value if kinds[name] is str else float(value)
+    if args.flow_file is not None:
+        if args.flow != "gridded":
+            ap.error("--flow-file needs --flow gridded")
+        flow_params["file"] = str(args.flow_file.resolve())
+    if args.flow == "gridded":
+        make_flow(args.flow, **flow_params).check_span(0.0, args.duration)  # refused here, with both ranges
+    scenario = Scenario(duration=args.duration, flow=args.flow, flow_params=flow_params)
     mode = "offline loop" if args.offline else f"node graph (lockstep, ROS_DOMAIN_ID {args.domain_id})"
     print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, {mode} -> {out}/", flush=True)
     records, wall = {}, {}

@@ -128,7 +128,10 @@ def run_configuration(sc: Scenario, controller: str) -> dict[str, dict]:
     sim's initial state as the scenario starts it), the flow, the duration and the control law."""
     out: dict[str, dict] = {"sim_node": {}, "fusion_node": {}, "controller_node": {"controller": controller}}
     out["sim_node"].update(flow=sc.flow, duration=float(sc.duration))
-    flow = {name: float(sc.flow_params.get(name, default)) for name, default, *_ in flow_parameters(sc.flow)}
+    flow = {
+        name: (str if isinstance(default, str) else float)(sc.flow_params.get(name, default))
+        for name, default, *_ in flow_parameters(sc.flow)
+    }
     if flow:
         out["sim_node"][sc.flow] = flow
     for name, prefix in GROUPS.items():

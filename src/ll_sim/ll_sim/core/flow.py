@@ -278,12 +278,48 @@ class StillWater(UniformFlow):
     v0: ClassVar[float] = 0.0
 
 
+from .gridded import POLICIES, load_field  # noqa: E402 (gridded needs FlowSample above)
+
+
+@dataclass(frozen=True)
+class GriddedFlow:
+    """A flow from a data file (an ocean model's NetCDF, a CFD or PIV export): velocity on a grid in
+    (t, y, x), read once, evaluated by a tricubic spline with its exact derivatives
+    (ll_sim.core.gridded; the formats: ll_sim.flow_files; docs/flows.md)."""
+
+    file: str = setting("", "flow data file: CF NetCDF (.nc) or .npz (docs/flows.md)")
+    origin: str = setting("", "odom's origin as 'lat,lon' [deg], for a longitude/latitude grid")
+    depth: float = flow_field(0.0, "depth of the level [m, down], for a file with a depth axis", 0.0, 12000.0)
+    time_origin: str = setting("", "the file's time at the run's t = 0 (ISO 8601); '': its first time")
+    outside: str = setting(
+        "error", "outside the grid: error, hold (the nearest edge's value) or uniform (u0, v0)", choices=POLICIES
+    )
+    u0: float = flow_field(0.0, "outside:=uniform: current towards odom x [m/s]", -10.0, 10.0)
+    v0: float = flow_field(0.0, "outside:=uniform: current towards odom y [m/s]", -10.0, 10.0)
+
+    def __post_init__(self) -> None:
+        if not self.file:
+            raise ValueError("flow 'gridded' needs a file (gridded.file, --flow-file)")
+        field = load_field(self.file, self.origin, self.depth, self.time_origin, self.outside, self.u0, self.v0)
+        object.__setattr__(self, "field", field)
+
+    def check_span(self, t0: float, t1: float) -> None:
+        self.field.check_span(t0, t1)
+
+    def sample(self, x, y, t: float) -> FlowSample:
+        return self.field.sample(x, y, t)
+
+    def along(self, x, y, xd, yd, t):
+        return self.field.along(x, y, xd, yd, t)
+
+
 # The registry: a flow is one class above plus one entry here.
 FLOWS: dict[str, type] = {
     "double_gyre": DoubleGyre,
     "karman_street": KarmanStreet,
     "uniform": UniformFlow,
     "none": StillWater,
+    "gridded": GriddedFlow,
 }
 
 
@@ -304,9 +340,14 @@ def stack_flows(flows: list) -> Flow:
     return out
 
 
-def flow_parameters(name: str) -> list[tuple[str, float, str, float | None, float | None]]:
-    """(field, default, description, lo, hi) of each parameter of a registered flow."""
+def flow_parameters(name: str) -> list[tuple[str, float | str, str, float | None, float | None]]:
+    """(field, default, description, lo, hi) of each parameter of a registered flow (a number, or a
+    string: a file name, an origin, a choice)."""
     return [(s.name, s.default, s.setting.description, s.setting.lo, s.setting.hi) for s in specs(FLOWS[name])]
+
+
+def flow_choices(name: str, field: str) -> tuple[str, ...] | None:
+    return next(s.setting.choices for s in specs(FLOWS[name]) if s.name == field)
 
 
 def make_flow(name: str, **params: float) -> Flow:

@@ -34,7 +34,7 @@ from ll_common.qos import LIVELINESS_LEASE, PROBE_QOS
 from ll_common.time_checks import ns_stamp, stamp_ns, watch_clock
 from ll_description.core.settings import build
 from ll_sensors.cloud_msg import pressure_cloud_msg
-from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
+from ll_sim.core.flow import FLOWS, flow_choices, flow_parameters, make_flow
 from ll_sim.core.simulator import SimConfig, Simulator
 
 # The graph's topics whose publishers (other nodes) the sim waits for, typed, so that their probes
@@ -48,7 +48,14 @@ PARAMS = [
     Param("flow", "double_gyre", "background flow (ll_sim.core.flow.FLOWS)", choices=tuple(FLOWS)),
     # Each registered flow's own fields, as '<flow>.<field>' (only the selected flow's are used).
     *[
-        Param(f"{name}.{field}", float(default), f"{name}: {doc}", lo=lo, hi=hi)
+        Param(
+            f"{name}.{field}",
+            default if isinstance(default, str) else float(default),
+            f"{name}: {doc}",
+            lo=lo,
+            hi=hi,
+            choices=flow_choices(name, field),
+        )
         for name in FLOWS
         for field, default, doc, lo, hi in flow_parameters(name)
     ],
@@ -135,7 +142,15 @@ class SimNode(Node):
             if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
                 raise ParameterError(f"parameter 'wait_for': '{item}' is not 'topic:min_publishers:min_subscribers'")
             self.wait_for.append((parts[0], int(parts[1]), int(parts[2])))
-        flow = make_flow(p.flow, **{f: vars(p)[f"{p.flow}.{f}"] for f, *_ in flow_parameters(p.flow)})
+        try:
+            flow = make_flow(p.flow, **{f: vars(p)[f"{p.flow}.{f}"] for f, *_ in flow_parameters(p.flow)})
+            if hasattr(flow, "check_span") and p.duration > 0:
+                flow.check_span(0.0, p.duration)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"parameter '{p.flow}': {exc}") from None
+        self.flow = flow
+        self._outside = 0
+        self.failed = False
         try:
             config = build(SimConfig, vars(p))
         except ValueError as exc:
@@ -337,7 +352,8 @@ class SimNode(Node):
             if not got and self.log_ok("missed_command", 1.0):
                 self.get_logger().warning(f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s")
             if self.n_steps is None or self.k < self.n_steps:
-                self.sim.step()
+                if not self.step():
+                    break
             self.k += 1
             if self.k % 100 == 0:
                 self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
@@ -358,15 +374,40 @@ class SimNode(Node):
             if self.n_steps is not None and self.k >= self.n_steps:
                 self.k += 1
                 break
-            self.sim.step()
+            if not self.step():
+                break
             self.k += 1
             t_ns = self.publish_sample()
         return self.finish()
 
+    def step(self) -> bool:
+        """One step of the sim; False (an ERROR, the run ends) when the flow refuses a point (a
+        gridded flow with outside:=error). A point outside a gridded flow's grid is said (WARN)."""
+        try:
+            self.sim.step()
+        except ValueError as exc:
+            msg = f"flow: {exc}"
+            self.get_logger().error(msg)
+            self.diag.set(ERROR, msg, force=True)
+            self.failed = True
+            return False
+        field = getattr(self.flow, "field", None)
+        if field is not None and field.outside != self._outside:
+            self._outside = field.outside
+            self.diag.counters["flow_points_outside_grid"] = field.outside
+            x, y, t = field.last_outside
+            msg = f"the hull left the flow's grid at x = {x:.3f} m, y = {y:.3f} m, t = {t:.3f} s (outside:={field.policy})"
+            if self.log_ok("outside_grid", 1.0):
+                self.get_logger().warning(msg)
+            self.diag.set(WARN, msg)
+        return True
+
     def finish(self) -> int:
         self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
         self.diag.counters["steps"] = self.k
-        level = OK if self.misses == 0 else WARN
+        level = OK if self.misses == 0 and not self._outside else WARN
+        if self.failed:
+            level = ERROR
         self.diag.set(level, f"finished: {self.k} samples, {self.misses} missed command(s)", force=True)
         self.get_logger().info(f"finished: {self.k} samples, {self.misses} missed command(s)")
         pubs = [self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true, self.diag.pub]
@@ -376,7 +417,7 @@ class SimNode(Node):
             self.get_logger().error(msg)
             self.diag.set(ERROR, msg, force=True)
         time.sleep(0.1)
-        return 0
+        return 1 if self.failed else 0
 
 
 def main(args: list[str] | None = None) -> int:
