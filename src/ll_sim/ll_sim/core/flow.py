@@ -310,7 +310,7 @@ class GriddedFlow:
         return self.field.sample(x, y, t)
 
     def along(self, x, y, xd, yd, t):
-        return self.field.along(x, y, xd, yd, t)
+        return _along(self.sample(x, y, t), xd, yd)
 
 
 # The registry: a flow is one class above plus one entry here.

@@ -175,7 +175,7 @@ class Grid:
 
 
 class GriddedField:
-    """The interpolant of a Grid (see the module's docstring): sample() and along() as every flow."""
+    """The interpolant of a Grid (see the module's docstring); GriddedFlow (flow.py) wraps it."""
 
     def __init__(self, grid: Grid, policy: str = "error", u0: float = 0.0, v0: float = 0.0) -> None:
         if policy not in POLICIES:
@@ -221,10 +221,6 @@ class GriddedField:
                     f"t {g.t[0]:g} to {g.t[-1]:g} s); outside:=hold or uniform to go on"
                 )
         return FlowSample(*(out[r].reshape(shape) for r in range(8)))
-
-    def along(self, x, y, xd, yd, t):
-        f = self.sample(x, y, t)
-        return f.u, f.v, f.u_t + f.u_x * xd + f.u_y * yd, f.v_t + f.v_x * xd + f.v_y * yd
 
 
 _FIELDS: dict[tuple, GriddedField] = {}
