@@ -101,3 +101,34 @@ def test_same_seed_same_run():
     assert (a["eta"] == b["eta"]).all() and (a["readings"] == b["readings"]).all()
     c = run_offline("rise_ll", Scenario(duration=3.0).with_(seed=2))
     assert (a["readings"] != c["readings"]).any()
+
+
+def test_the_letters_table_in_the_gyre_read_from_a_grid_is_within_one_percent(records, tmp_path):
+    """Issue 19: the double gyre written to a CF NetCDF grid (h = 5 cm, 0.1 s; the finest of
+    docs/flows.md's sequence in space) and read back as `gridded` (outside:=error: the hull never
+    leaves it) gives every figure of the letter's table within 1 % of the analytic run. The signed
+    mean x errors are left out: near-zero signed means (0.02 cm for rise_ll), whose relative
+    change says nothing (1.3 % of 0.02 cm here)."""
+    import numpy as np
+
+    from ll_sim.core.flow import DoubleGyre
+    from ll_sim.flow_files import write_netcdf
+
+    path = write_netcdf(
+        DoubleGyre(),
+        tmp_path / "gyre.nc",
+        np.arange(-1.6, 1.6 + 1e-9, 0.05),
+        np.arange(-0.9, 0.9 + 1e-9, 0.05),
+        np.arange(0.0, 60.0 + 1e-9, 0.1),
+    )
+    sc = Scenario(flow="gridded", flow_params={"file": str(path)})
+    gridded = {c: run_offline(c, sc) for c in CONTROLLERS}
+    for c in CONTROLLERS:
+        a, g = position_metrics(records[c]), position_metrics(gridded[c])
+        for k in ("mean_error_m", "rms_error_m", "max_error_m"):
+            assert g[k] == pytest.approx(a[k], rel=0.01), (c, k, a[k], g[k])
+    a, g = lateral_line_metrics(records["rise_ll"]), lateral_line_metrics(gridded["rise_ll"])
+    for k in ("max_abs_error_N", "max_rel_error", "peak_force_N"):
+        assert g[k] == pytest.approx(a[k], rel=0.01), (k, a[k], g[k])
+    rms = {c: position_metrics(r)["rms_error_m"] for c, r in gridded.items()}
+    assert rms["rise_ll"] < rms["rise_baseline"] < rms["pd_ll"], rms

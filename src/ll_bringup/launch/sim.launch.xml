@@ -32,6 +32,8 @@
       <param from="$(var config)"/>
       <param name="duration" value="$(var duration)"/>
       <param name="flow" value="$(var flow)"/>
+      <!-- with a recorder: start once it has matched every writer on its own side (docs/decisions.md) -->
+      <param name="wait_for_recorder" value="$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')"/>
     </node>
   </group>
 </launch>

@@ -19,6 +19,7 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 # A recorder's counter per recorded topic: the writers its reader has matched, on its own side
 # (ll_recording's recorder publishes them; the lockstep sim's wait_for_recorder reads them).
 WRITERS_KEY = "writers_matched:"
+RECORDS_KEY = "records"  # 'all' (every topic it discovers) or 'listed' (its topics parameter)
 
 
 class Diagnostics:
@@ -76,14 +77,18 @@ class RecorderWatch:
                 self.values = {kv.key: kv.value for kv in st.values}
 
     def missing(self, wanted: list[tuple[str, int]]) -> list[str]:
-        """What is still missing of (absolute topic, writers) pairs; a topic the recorder does not
-        record is not waited for."""
+        """What is still missing of (absolute topic, writers) pairs. A topic a recorder of a listed
+        set does not count is one it does not record, and is not waited for; one that records every
+        topic it discovers will count it."""
         if self.values is None:
             return [f"no diagnostics from {self.recorder} yet"]
         out = []
+        every = self.values.get(RECORDS_KEY) == "all"
         for topic, n in wanted:
             got = self.values.get(WRITERS_KEY + topic)
-            if got is not None and int(got) < n:
+            if got is None and every:
+                out.append(f"{topic} (not yet subscribed by {self.recorder})")
+            elif got is not None and int(got) < n:
                 out.append(f"{topic} ({got}/{n} writers matched by {self.recorder})")
         return out
 

@@ -19,7 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ll_common.diagnostics import OK, WARN, WRITERS_KEY, Diagnostics
+from ll_common.diagnostics import OK, RECORDS_KEY, WARN, WRITERS_KEY, Diagnostics
 from ll_common.messages import message_class
 from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
@@ -190,7 +190,14 @@ class Recorder(Node):
         self.bag.write_metadata()
         matched = {f"{WRITERS_KEY}{name}": n for name, n in self.writers_matched().items()}
         changed = any(self.diag.counters.get(k) != v for k, v in matched.items())
-        self.diag.counters.update({"messages": self.bag.message_count, "topics": len(self.bag.topics), **matched})
+        self.diag.counters.update(
+            {
+                "messages": self.bag.message_count,
+                "topics": len(self.bag.topics),
+                RECORDS_KEY: "listed" if self.wanted else "all",  # all: a topic not yet counted is still to come
+                **matched,
+            }
+        )
         self.diag.set(WARN if self.ledger.total else OK, self.status(), force=changed)
 
     def close(self) -> None:

@@ -109,8 +109,8 @@ PARAMS = [
         "wait_for_recorder",
         "",
         "before starting, also wait until the recorder of this node name reports on /diagnostics that its "
-        "reader matched the wait_for publishers of each topic it records (its own side of the match: a "
-        "writer's samples sent before that are lost to it); '': do not wait",
+        "reader matched the wait_for publishers and this node's own of each topic it records (its own side "
+        "of the match: a writer's samples sent before that are lost to it); '': do not wait",
     ),
     Param(
         "imu_variance",
@@ -285,8 +285,10 @@ class SimNode(Node):
             pubs, subs = self.live_publishers(t), self.count_subscribers(t)
             if pubs < np_ or subs < ns:
                 out.append(f"{t} ({pubs}/{np_} live publishers, {subs}/{ns} subscribers)")
-        if self.recorder is not None:  # the recorder's names are absolute
-            out += self.recorder.missing([(self.resolve_topic_name(t), np_) for t, np_, _ in self.wait_for])
+        if self.recorder is not None:  # the recorder's names are absolute; the sim's own writers too
+            own = [self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true]
+            wanted = [(self.resolve_topic_name(t), np_) for t, np_, _ in self.wait_for]
+            out += self.recorder.missing(wanted + [(pub.topic_name, 1) for pub in own])
         return out
 
     def wait_for_graph(self, executor) -> bool:
