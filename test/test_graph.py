@@ -432,3 +432,41 @@ def test_the_completeness_check_wants_exactly_one_message_per_sample():
     assert count_mismatches({"/odom": 101, "/clock": 101}, want) == []
     assert count_mismatches({"/odom": 202, "/clock": 101}, want) == ["/odom 202 of 101"]
     assert count_mismatches({"/clock": 100}, want) == ["/odom 0 of 101", "/clock 100 of 101"]
+
+
+def test_a_gridded_flow_through_the_graph_equals_the_offline_loop_and_says_when_the_hull_leaves_it(tmp_path):
+    """Issue 19: the sim node reads the same file (gridded.* parameters from the scenario's
+    run configuration) and the graph equals the offline loop bit for bit. The grid starts at
+    y = -0.3 m, so the hull's tail (heading north from the origin, 0.45 m behind it) is outside:
+    outside:=hold, and the sim's diagnostics say where it left the grid."""
+    from ll_sim.core.flow import DoubleGyre
+    from ll_sim.flow_files import write_netcdf
+
+    path = write_netcdf(
+        DoubleGyre(),
+        tmp_path / "gyre.nc",
+        np.arange(-1.6, 1.6 + 1e-9, 0.1),
+        np.arange(-0.3, 0.9 + 1e-9, 0.1),
+        np.arange(0.0, 2.5 + 1e-9, 0.1),
+    )
+    sc = Scenario(duration=2.0, flow="gridded", flow_params={"file": str(path), "outside": "hold"})
+    bag = run_graph("rise_ll", sc, tmp_path / "run", new_domain_id(), timeout=300)
+    graph, offline = records_from_bag(bag), run_offline("rise_ll", sc)
+    assert graph["t"].shape == offline["t"].shape == (201,)
+    assert differences(graph, offline) == {k: 0.0 for k in FIELDS}
+    said = [m for m in node_statuses(bag, "sim_node") if "left the flow's grid" in m]
+    assert said and "outside:=hold" in said[0], node_statuses(bag, "sim_node")[:5]
+    assert float(said[0].split("y = ")[1].split(" m")[0]) < -0.3
+
+
+def test_a_gridded_flow_whose_times_do_not_cover_the_run_is_refused_by_the_sim_node(tmp_path):
+    from ll_experiment.graph_runner import Graph
+    from ll_sim.core.flow import DoubleGyre
+    from ll_sim.flow_files import write_netcdf
+
+    path = write_netcdf(DoubleGyre(), tmp_path / "g.nc", np.linspace(-1, 1, 5), np.linspace(-1, 1, 5), [0.0, 1.0])
+    with Graph(new_domain_id(), tmp_path / "logs") as g:
+        sim = g.start("ll_sim", "sim_node", {"flow": "gridded", "gridded": {"file": str(path)}, "duration": 5.0})
+        assert sim.wait(60) != 0
+    log = (tmp_path / "logs" / "sim_node.log").read_text()
+    assert "the run spans 0 to 5 s, the file's times 0 to 1 s" in log, log
