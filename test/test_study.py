@@ -137,3 +137,33 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
             assert y is None or y == x
             kept += y is not None
     assert kept == b["runs_finished"]
+
+
+def test_the_batched_study_runs_a_gridded_flow(tmp_path):
+    """Issue 19: a batch of draws in the double gyre (phase 0, the letter's) read from a grid gives
+    each run's figures within 1 % of the same draws in the analytic gyre; `scripts/study
+    --flow-file` runs it and says so in study.json; a flow_amplitude sweep is refused (the
+    gyre's)."""
+    from ll_experiment.loop import run_batch
+    from ll_sim.core.flow import DoubleGyre
+    from ll_sim.flow_files import write_netcdf
+    from ll_study.monte_carlo import SECTIONS, base_scenario, draw, scenario
+
+    path = write_netcdf(
+        DoubleGyre(),
+        tmp_path / "gyre.nc",
+        np.arange(-1.6, 1.6 + 1e-9, 0.05),
+        np.arange(-0.9, 0.9 + 1e-9, 0.05),
+        np.arange(0.0, 5.0 + 1e-9, 0.1),
+    )
+    draws = [draw(2026, i) for i in range(3)]
+    gridded = [scenario(d, base_scenario(5.0, SECTIONS, str(path))) for d in draws]
+    analytic = [sc.with_(flow="double_gyre", flow_params={}) for sc in gridded]
+    assert all(sc.flow == "gridded" and sc.flow_params == {"file": str(path)} for sc in gridded)
+    a, g = run_batch("rise_ll", analytic), run_batch("rise_ll", gridded)
+    for k in ("mean_error_m", "rms_error_m", "max_error_m"):
+        np.testing.assert_allclose(g[k], a[k], rtol=0.01, err_msg=k)
+    res = run_study(2, tmp_path / "study", duration=2.0, progress=False, figures=False, flow_file=str(path))
+    assert res.data["complete"] and res.data["flow"] == {"name": "gridded", "file": str(path)}
+    with pytest.raises(ValueError, match="flow_amplitude sweep is the double gyre's"):
+        run_study(2, tmp_path / "s2", duration=2.0, sweeps=["flow_amplitude"], progress=False, flow_file=str(path))

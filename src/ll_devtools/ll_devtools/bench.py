@@ -44,6 +44,42 @@ def bench_offline(duration: float) -> dict:
     return res
 
 
+def bench_gridded(duration: float, tmp: Path) -> None:
+    """The offline loop in the double gyre read from a grid (h = 5 cm, 0.1 s; docs/flows.md) against
+    the analytic gyre, back to back, each the faster of two runs; the file's load (reading, the
+    splines) timed on its own. Issue 19's target: no slower than 2x."""
+    from ll_sim.core import gridded
+    from ll_sim.core.flow import DoubleGyre, make_flow
+    from ll_sim.flow_files import write_netcdf
+
+    path = write_netcdf(
+        DoubleGyre(),
+        tmp / "gyre.nc",
+        np.arange(-1.6, 1.6 + 1e-9, 0.05),
+        np.arange(-0.9, 0.9 + 1e-9, 0.05),
+        np.arange(0.0, duration + 1e-9, 0.1),
+    )
+    gridded._FIELDS.clear()
+    t0 = time.perf_counter()
+    make_flow("gridded", file=str(path))
+    load = time.perf_counter() - t0
+    print(f"gridded flow  load of a {path.stat().st_size / 1e6:.0f} MB file (read, splines): {load:6.2f} s", flush=True)
+    for name in ("rise_ll", "pd"):
+        walls = {}
+        for flow, params in (("double_gyre", {}), ("gridded", {"file": str(path)})):
+            runs = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                run_offline(name, Scenario(duration=duration, flow=flow, flow_params=params))
+                runs.append(time.perf_counter() - t0)
+            walls[flow] = min(runs)
+        print(
+            f"gridded flow  offline loop {name:8s} {duration:.0f} s: analytic {walls['double_gyre']:6.2f} s, "
+            f"gridded {walls['gridded']:6.2f} s wall: {walls['gridded'] / walls['double_gyre']:4.2f}x",
+            flush=True,
+        )
+
+
 def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
     """The batched loop (scripts/study's): runs per second and simulated seconds per wall second
     per batch size, rise_ll on the study's draws, one process (one core), set-up included; at the
@@ -440,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
     ap.add_argument(
         "--only",
-        choices=["offline", "cores", "batch", "study", "graph", "latency", "driver", "vehicle"],
+        choices=["offline", "cores", "batch", "gridded", "study", "graph", "latency", "driver", "vehicle"],
         help="run one group only",
     )
     ap.add_argument("--batch-seconds", type=float, default=10.0, help="simulated seconds per run of the batch figures")
@@ -468,6 +504,8 @@ def main(argv: list[str] | None = None) -> int:
                 if args.against:
                     run_against(args.against, group, args, Path(tmp))
     with tempfile.TemporaryDirectory(prefix="ll_bench_") as tmp:
+        if args.only in (None, "gridded"):
+            bench_gridded(args.duration, Path(tmp))
         if args.only in (None, "study"):
             bench_study(args.study_draws, args.study_workers, Path(tmp))
         if args.only in (None, "graph"):

@@ -28,6 +28,7 @@ import numpy as np
 from ll_control.core.controllers import CONTROLLERS
 from ll_experiment.loop import run_batch
 from ll_experiment.scenario import Scenario, batch_key
+from ll_sim.core.flow import make_flow
 
 from .malloc import keep_freed_memory
 
@@ -73,13 +74,16 @@ def draw(seed: int, i: int) -> dict:
 def scenario(d: dict, base: Scenario | None = None, **sweep) -> Scenario:
     """The Scenario of draw d, with a sweep's parameter set (one of SWEEPS' names) if given."""
     base = base or Scenario()
-    flow = {k: d[k] for k in ("A", "epsilon", "omega", "phase")}
+    gyre = base.flow == "double_gyre"  # another flow (a gridded one) is the base's, not drawn
+    flow = {k: d[k] for k in ("A", "epsilon", "omega", "phase")} if gyre else dict(base.flow_params)
     sensors: dict = {}
     traj = base.trajectory
     dead: tuple[int, ...] = ()
     period = base.control_period
     for name, value in sweep.items():
         if name == "flow_amplitude":
+            if not gyre:
+                raise ValueError(f"the flow_amplitude sweep is the double gyre's; the study's flow is '{base.flow}'")
             flow["A"] = float(value)
         elif name == "sensor_noise":
             sensors["noise_std"] = float(value)
@@ -95,7 +99,7 @@ def scenario(d: dict, base: Scenario | None = None, **sweep) -> Scenario:
     eta0 = ref.eta + np.array([d["dx"], d["dy"], d["dpsi"]])
     return base.with_(
         seed=d["sensor_seed"],
-        flow="double_gyre",
+        flow=base.flow,
         flow_params=flow,
         sensor_overrides=sensors,
         trajectory=traj,
@@ -113,10 +117,16 @@ class Unit:
     jobs: list[tuple[str, float | None, dict]]  # (sweep name or "draws", value, draw)
     duration: float
     sections: int = SECTIONS
+    flow_file: str = ""  # a gridded flow's file instead of the drawn double gyre
 
     def scenarios(self) -> list[Scenario]:
-        base = Scenario(duration=self.duration).with_(n_sections=self.sections)
-        return [job_scenario(j, base) for j in self.jobs]
+        return [job_scenario(j, base_scenario(self.duration, self.sections, self.flow_file)) for j in self.jobs]
+
+
+def base_scenario(duration: float, sections: int, flow_file: str = "") -> Scenario:
+    """The scenario every run of a study starts from: the letter's, or a gridded flow's file."""
+    base = Scenario(duration=duration).with_(n_sections=sections)
+    return base.with_(flow="gridded", flow_params={"file": flow_file}) if flow_file else base
 
 
 def job_scenario(job: tuple[str, float | None, dict], base: Scenario) -> Scenario:
@@ -133,14 +143,20 @@ def run_unit(unit: Unit) -> dict[str, list]:
 
 
 def plan(
-    draws: list[dict], sweep_draws: int, sweeps: list[str], batch: int, duration: float, sections: int = SECTIONS
+    draws: list[dict],
+    sweep_draws: int,
+    sweeps: list[str],
+    batch: int,
+    duration: float,
+    sections: int = SECTIONS,
+    flow_file: str = "",
 ) -> list[Unit]:
     """The units of a study, in a fixed order (the order they are reported in, wherever they run)."""
     jobs: list[tuple[str, float | None, dict]] = [("draws", None, d) for d in draws]
     for s in sweeps:
         for v in SWEEPS[s][1]:
             jobs += [(s, v, d) for d in draws[:sweep_draws]]
-    base = Scenario(duration=duration).with_(n_sections=sections)
+    base = base_scenario(duration, sections, flow_file)
     groups: dict[tuple, list] = {}  # the same for every controller: the law is not in the key
     for j in jobs:
         groups.setdefault(batch_key(job_scenario(j, base)), []).append(j)
@@ -148,7 +164,7 @@ def plan(
     for c in CONTROLLERS:
         for group in groups.values():
             for k in range(0, len(group), batch):
-                units.append(Unit(c, group[k : k + batch], duration, sections))
+                units.append(Unit(c, group[k : k + batch], duration, sections, flow_file))
     return units
 
 
@@ -294,6 +310,7 @@ def run_study(
     progress: bool = True,
     figures: bool = True,
     log: Callable[[str], None] = print,
+    flow_file: str = "",
 ) -> StudyResult:
     sweeps = list(sweeps or [])
     for s in sweeps:
@@ -302,7 +319,9 @@ def run_study(
     if n_draws < 1 or batch < 1 or sweep_draws < 0 or not duration > 0 or sections < 2:
         raise ValueError("draws and batch must be >= 1, sweep draws >= 0, duration > 0, sections >= 2")
     draws = [draw(seed, i) for i in range(n_draws)]
-    units = plan(draws, min(sweep_draws, n_draws), sweeps, batch, duration, sections)
+    if flow_file:  # refused here, in one line, before any batch: a bad file, or times that do not cover a run
+        make_flow("gridded", file=flow_file).check_span(0.0, duration)
+    units = plan(draws, min(sweep_draws, n_draws), sweeps, batch, duration, sections, flow_file)
     total = sum(len(u.jobs) for u in units)
     log(
         f"study: {n_draws} draws x {len(CONTROLLERS)} controllers"
@@ -323,6 +342,7 @@ def run_study(
         "draws": n_draws,
         "duration_s": duration,
         "hull_sections": sections,
+        "flow": {"name": "gridded", "file": flow_file} if flow_file else {"name": "double_gyre", "drawn": True},
         "batch": batch,
         "ranges": {k: {"low": lo, "high": hi, "what": what} for k, (lo, hi, what) in RANGES.items()}
         | {"sensor_seed": {"low": SEED_RANGE[0], "high": SEED_RANGE[1], "what": "sensors' bias and noise seed"}},
@@ -435,6 +455,12 @@ def main(argv: list[str] | None = None) -> int:
     where = ap.add_mutually_exclusive_group()
     where.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786) to send the batches to")
     where.add_argument("--workers", type=int, help="start a local Dask cluster of K worker processes")
+    ap.add_argument(
+        "--flow-file",
+        type=Path,
+        help="run every draw in this gridded flow (CF NetCDF or .npz, docs/flows.md) instead of the drawn double "
+        "gyre; the draws still set the start, the sensors and the sweeps (not flow_amplitude)",
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--no-figures", action="store_true", help="study.json only")
     a = ap.parse_args(argv)
@@ -465,6 +491,7 @@ def main(argv: list[str] | None = None) -> int:
             client=client,
             progress=not a.no_progress,
             figures=not a.no_figures,
+            flow_file=str(a.flow_file.resolve()) if a.flow_file else "",
         )
     except ValueError as exc:
         print(f"study: {exc}", file=sys.stderr)
