@@ -222,3 +222,67 @@ def test_npz_exports_read_as_the_netcdf_of_the_same_grid(tmp_path):
     with pytest.raises(ValueError, match="missing array"):
         np.savez(tmp_path / "bad.npz", x=t)
         read_flow_file(tmp_path / "bad.npz")
+
+
+def _gazebo_csv(path, t, z, y, x, u, v, names=("x", "y"), shuffle=True):
+    """Rows as Gazebo's environment preload reads them: one per (t, z, y, x) point, any order."""
+    T, Z, Y, X = np.meshgrid(t, z, y, x, indexing="ij")
+    rows = np.column_stack([T.ravel(), X.ravel(), Y.ravel(), Z.ravel(), u.ravel(), v.ravel()])
+    if shuffle:
+        rows = rows[np.random.default_rng(3).permutation(len(rows))]
+    head = f"timestamp,{names[0]},{names[1]},z,eastward_sea_water_velocity_meter_per_sec,northward_sea_water_velocity_meter_per_sec"
+    np.savetxt(path, rows, delimiter=",", header=head, comments="", fmt="%.17g")
+    return path
+
+
+def test_a_gazebo_environment_csv_reads_as_the_grid_it_samples(tmp_path):
+    t, z, y, x = np.array([100.0, 101.0, 102.0]), np.array([-4.0, 0.0]), np.linspace(-1, 1, 5), np.linspace(0, 2, 6)
+    T, Z, Y, X = np.meshgrid(t, z, y, x, indexing="ij")
+    u, v = X + Y * T + Z, X * Y - 0.1 * Z
+    g = read_flow_file(_gazebo_csv(tmp_path / "env.csv", t, z, y, x, u, v), depth=1.0)  # z = -1: 3/4 up
+    np.testing.assert_array_equal(g.t, [0.0, 1.0, 2.0])  # run seconds from the first time
+    np.testing.assert_array_equal(g.x, x)
+    np.testing.assert_allclose(g.u, 0.25 * u[:, 0] + 0.75 * u[:, 1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g.v, 0.25 * v[:, 0] + 0.75 * v[:, 1], rtol=0, atol=1e-12)
+    surface = read_flow_file(tmp_path / "env.csv", depth=0.0)
+    np.testing.assert_array_equal(surface.u, u[:, 1])
+    lat0, lon0 = 36.8, -121.79
+    dlon, dlat = degrees_per_metre(lat0)
+    ll = _gazebo_csv(
+        tmp_path / "ll.csv", t, z, lat0 + y * 10 * dlat, lon0 + x * 10 * dlon, u, v, ("longitude", "latitude")
+    )
+    g2 = read_flow_file(ll, origin=f"{lat0},{lon0}", depth=1.0)
+    np.testing.assert_allclose(g2.x, x * 10, atol=1e-3)
+    np.testing.assert_allclose(g2.y, y * 10, atol=1e-3)
+    np.testing.assert_allclose(g2.u, g.u, rtol=0, atol=1e-12)
+    lines = (tmp_path / "env.csv").read_text().splitlines()
+    (tmp_path / "short.csv").write_text("\n".join(lines[:-1]) + "\n")
+    with pytest.raises(ValueError, match="rows do not make a full grid"):
+        read_flow_file(tmp_path / "short.csv")
+    with pytest.raises(ValueError, match=r"depth 9 m \(z = -9 m\) is outside the levels"):
+        read_flow_file(tmp_path / "env.csv", depth=9.0)
+
+
+def test_scripts_reproduce_takes_a_flow_file_and_refuses_one_that_does_not_cover_the_run(tmp_path):
+    import subprocess
+    import sys
+
+    path = _gyre_file(tmp_path, 0.1, "gyre.nc")  # 0 to 4 s
+    cmd = [sys.executable, "-m", "ll_experiment.reproduce", "--offline", "--no-study", "--controllers", "rise_ll"]
+    cmd += ["--flow", "gridded", "--flow-file", str(path)]
+    ok = subprocess.run(
+        [*cmd, "--duration", "2", "--out", str(tmp_path / "a")], capture_output=True, text=True, timeout=600
+    )
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert "rise_ll: mean position error" in (tmp_path / "a" / "table.md").read_text()
+    bad = subprocess.run(
+        [*cmd, "--duration", "10", "--out", str(tmp_path / "b")], capture_output=True, text=True, timeout=600
+    )
+    assert bad.returncode == 1 and "the run spans 0 to 10 s, the file's times 0 to 4 s" in bad.stderr, bad.stderr
+    hold = subprocess.run(
+        [*cmd, "--duration", "2", "--flow-param", "outside=sideways", "--out", str(tmp_path / "c")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert hold.returncode != 0 and "outside policy 'sideways'" in hold.stderr, hold.stderr

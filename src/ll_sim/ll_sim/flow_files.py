@@ -6,8 +6,9 @@ or by the common names (HYCOM water_u/water_v, Copernicus uo/vo, plain u/v), its
 the attributes and converted to m/s; time decoded as CF time and taken as run seconds from a time
 origin (the file's first time unless given); a longitude/latitude grid mapped to odom metres about
 a declared origin (pyproj, azimuthal equidistant: a local tangent plane), a metric grid taken as
-it is; a depth axis interpolated (linearly) to the chosen depth. Also a plain .npz (x, y [m],
-optional t [s], u, v [m/s] of shape (nt, ny, nx) or (ny, nx)) for CFD and PIV exports.
+it is; a depth axis interpolated (linearly) to the chosen depth. Also Gazebo's environment-preload
+CSV (read_csv) and a plain .npz (x, y [m], optional t [s], u, v [m/s] of shape (nt, ny, nx) or
+(ny, nx)) for CFD and PIV exports.
 
 Refused at load, each with one line naming the place: a file that cannot be read, a variable
 missing, an axis that is not monotonic, a unit not known, a fill value or NaN (land) cell, a depth
@@ -226,6 +227,93 @@ def read_npz(path: Path) -> Grid:
     return _grid(t, y, x, U, V, where, ("t", "y", "x"), (t, y, x))
 
 
+CSV_TIME = ("timestamp", "time", "t")
+CSV_SUFFIX = {"_meter_per_sec": 1.0, "_m_per_s": 1.0, "_m_s": 1.0, "_cm_per_sec": 0.01, "_cm_per_s": 0.01, "": 1.0}
+
+
+def _csv_column(names: list[str], standard: tuple[str, ...], plain: tuple[str, ...], what: str, where: str):
+    """(column, scale to m/s): a CF standard name with an optional unit suffix
+    (eastward_sea_water_velocity_meter_per_sec, as Gazebo's ocean-current worlds), or a plain name (m/s)."""
+    for n in names:
+        for sn in standard:
+            if n.startswith(sn) and n[len(sn) :] in CSV_SUFFIX:
+                return n, CSV_SUFFIX[n[len(sn) :]]
+    for n in names:
+        if n in plain:
+            return n, 1.0
+    raise ValueError(
+        f"{where}: no {what} velocity column ({standard[0]}[_meter_per_sec] or {', '.join(plain)}); "
+        f"columns: {', '.join(names)}"
+    )
+
+
+def read_csv(path: Path, origin: str = "", depth: float = 0.0, time_origin: str = "") -> Grid:
+    """Gazebo's environment-preload CSV (gz-sim EnvironmentPreload): a header row, then one row per
+    point of a full grid, in any order: a time column [s] (timestamp, time or t), x, y, z [m] (z up,
+    so the level is taken at z = -depth) or latitude, longitude [deg] (and altitude or z), and the
+    velocity columns."""
+    where = str(path)
+    try:
+        with open(path, newline="") as fh:
+            header = [h.strip() for h in fh.readline().split(",")]
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{where}: cannot read as CSV ({type(exc).__name__}: {exc})") from None
+    if data.shape[1] != len(header):
+        raise ValueError(f"{where}: {len(header)} column names but {data.shape[1]} values per row")
+    col = {h: data[:, i] for i, h in enumerate(header)}
+    low = {h.lower(): h for h in header}
+    tname = next((low[n] for n in CSV_TIME if n in low), None)
+    spherical = "latitude" in low and "longitude" in low
+    yname, xname = (low["latitude"], low["longitude"]) if spherical else (low.get("y"), low.get("x"))
+    if xname is None or yname is None:
+        raise ValueError(f"{where}: no x and y (or latitude and longitude) columns; columns: {', '.join(header)}")
+    zname = next((low[n] for n in ("z", "altitude") if n in low), None)
+    uname, su = _csv_column(header, EAST, U_NAMES, "eastward", where)
+    vname, sv = _csv_column(header, NORTH, V_NAMES, "northward", where)
+    axes = [np.unique(col[n]) if n else np.zeros(1) for n in (tname, zname, yname, xname)]
+    shape = tuple(len(a) for a in axes)
+    if data.shape[0] != int(np.prod(shape)):
+        raise ValueError(
+            f"{where}: {data.shape[0]} rows do not make a full grid of {' x '.join(map(str, shape))} "
+            "(time, z, y, x) points: every combination once"
+        )
+    idx = tuple(
+        np.searchsorted(a, col[n]) if n else np.zeros(data.shape[0], int)
+        for a, n in zip(axes, (tname, zname, yname, xname))
+    )
+    seen = np.zeros(shape, dtype=bool)
+    seen[idx] = True
+    if not seen.all():
+        k = tuple(int(q) for q in np.argwhere(~seen)[0])
+        raise ValueError(f"{where}: the point {k} (time, z, y, x indices) is missing and another repeated")
+    U = np.empty(shape)
+    V = np.empty(shape)
+    U[idx], V[idx] = col[uname] * su, col[vname] * sv
+    t, z, yv, xv = axes
+    if len(z) > 1:
+        level = -depth
+        if not (z[0] <= level <= z[-1]):
+            raise ValueError(
+                f"{where}: depth {depth:g} m (z = {level:g} m) is outside the levels z {z[0]:g} to {z[-1]:g} m"
+            )
+        j = min(int(np.searchsorted(z, level, side="right")) - 1, len(z) - 2)
+        w = (level - z[j]) / (z[j + 1] - z[j])
+        U, V = (1 - w) * U[:, j] + w * U[:, j + 1], (1 - w) * V[:, j] + w * V[:, j + 1]
+    else:
+        U, V = U[:, 0], V[:, 0]
+    t = t - (float(time_origin) if time_origin else t[0])
+    if spherical:
+        lat0, lon0 = _origin(origin, where)
+        fwd = tangent_plane(lat0, lon0)
+        x = np.asarray(fwd(xv, np.full_like(xv, lat0))[0])
+        y = np.asarray(fwd(np.full_like(yv, lon0), yv)[1])
+        names = ("time", "latitude", "longitude")
+    else:
+        x, y, names = xv, yv, ("time", "y", "x")
+    return _grid(t, y, x, U, V, where, names, (t, yv, xv))
+
+
 def read_flow_file(path: str | Path, origin: str = "", depth: float = 0.0, time_origin: str = "") -> Grid:
     path = Path(path)
     if not path.is_file():
@@ -234,7 +322,9 @@ def read_flow_file(path: str | Path, origin: str = "", depth: float = 0.0, time_
         return read_npz(path)
     if path.suffix in (".nc", ".nc4", ".netcdf", ".cdf"):
         return read_netcdf(path, origin, depth, time_origin)
-    raise ValueError(f"flow file '{path}': unknown format '{path.suffix}' (.nc NetCDF, .npz)")
+    if path.suffix == ".csv":
+        return read_csv(path, origin, depth, time_origin)
+    raise ValueError(f"flow file '{path}': unknown format '{path.suffix}' (.nc NetCDF, .csv Gazebo, .npz)")
 
 
 def write_netcdf(flow, path: str | Path, x, y, t, time_origin: str = "2000-01-01T00:00:00") -> Path:
