@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ll_experiment.scenario import Scenario
+from ll_sim.core.dynamics import VehicleDynamics
 from ll_sim.core.flow import DoubleGyre, make_flow
 from ll_sim.core.gridded import Grid, GriddedField
 from ll_sim.flow_files import degrees_per_metre, read_flow_file, write_netcdf
@@ -68,9 +70,20 @@ def test_the_double_gyre_read_back_converges_at_the_splines_order(tmp_path):
     rng = np.random.default_rng(0)
     xp, yp = rng.uniform(-1.2, 1.2, 300), rng.uniform(-0.6, 0.6, 300)
     gyre = DoubleGyre()
-    errs = []
+    errs, hull_errs = [], []
+    vehicle = Scenario().vehicle()
+    states = np.column_stack(  # hull poses and velocities inside the grid (the hull is 0.9 m long)
+        [rng.uniform(-0.9, 0.9, 50), rng.uniform(-0.35, 0.35, 50), rng.uniform(-np.pi, np.pi, 50)]
+        + [rng.uniform(-0.3, 0.3, 50) for _ in range(2)]
+        + [rng.uniform(-0.5, 0.5, 50)]
+    )
+
+    def hull(flow, t):  # the acceleration-free hydrodynamic wrench [X, Y, N] on the hull (eq. 13-17)
+        return VehicleDynamics(vehicle, flow).state_forces(t, states)[1]
+
     for h in (0.1, 0.05, 0.025):
         flow = make_flow("gridded", file=str(_gyre_file(tmp_path, h, f"gyre_{h}.nc")))
+        hull_errs.append(max(np.abs(hull(flow, t) - hull(gyre, t)).max() for t in (0.7, 1.9, 3.1)))
         errs.append(
             [
                 max(
@@ -87,6 +100,9 @@ def test_the_double_gyre_read_back_converges_at_the_splines_order(tmp_path):
     assert np.all((values > 3.7) & (values < 4.4)), order  # h^4
     assert np.all((derivs > 2.8) & (derivs < 4.6)), order  # h^3 in theory; the time derivatives faster here
     assert errs[-1, :2].max() < 1e-4 and errs[-1, 2:].max() < 1e-2, errs[-1]
+    hull_order = np.log2(hull_errs[0] / hull_errs[-1]) / 2  # set by the derivatives (dW/dt in eq. 17)
+    print("hull wrench max error per h [N, N m]:", hull_errs, "order", hull_order)
+    assert 2.8 < hull_order < 4.6, (hull_errs, hull_order)
 
 
 def _lonlat_dataset(names, unit_scale, unit, lat0=43.1, lon0=5.9, land=False):

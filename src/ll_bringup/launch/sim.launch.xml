@@ -9,7 +9,8 @@
   <arg name="namespace" default="" description="namespace of the whole graph, e.g. cephalobot (topics are relative)"/>
   <arg name="record" default="" description="bag directory to record every topic to; empty: no recording"/>
   <arg name="duration" default="60.0" description="simulated seconds; the graph stops when the sim is done"/>
-  <arg name="flow" default="double_gyre" description="background flow: double_gyre, karman_street, uniform or none"/>
+  <arg name="flow" default="double_gyre" description="background flow: double_gyre, karman_street, uniform, none or gridded"/>
+  <arg name="flow_file" default="" description="flow:=gridded: the flow's data file (CF NetCDF, Gazebo CSV or .npz; docs/flows.md)"/>
   <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
 
   <group>
@@ -32,6 +33,7 @@
       <param from="$(var config)"/>
       <param name="duration" value="$(var duration)"/>
       <param name="flow" value="$(var flow)"/>
+      <param name="gridded.file" value="$(var flow_file)"/>
       <!-- with a recorder: start once it has matched every writer on its own side (docs/decisions.md) -->
       <param name="wait_for_recorder" value="$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')"/>
     </node>

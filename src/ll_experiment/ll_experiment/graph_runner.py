@@ -260,6 +260,7 @@ def run_graph(
             "record": str(bag),
             "duration": repr(float(scenario.duration)),
             "flow": scenario.flow,
+            "flow_file": str(scenario.flow_params.get("file", "")) if scenario.flow == "gridded" else "",
             "namespace": namespace,
         },
     )
