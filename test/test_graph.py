@@ -470,3 +470,24 @@ def test_a_gridded_flow_whose_times_do_not_cover_the_run_is_refused_by_the_sim_n
         assert sim.wait(60) != 0
     log = (tmp_path / "logs" / "sim_node.log").read_text()
     assert "the run spans 0 to 5 s, the file's times 0 to 1 s" in log, log
+
+
+def test_outside_error_ends_the_sims_run_with_an_error_naming_the_point(tmp_path):
+    """outside:=error: the first sample the hull takes outside the grid ends the run (exit 1) with
+    an ERROR that names the point and the grid, not a traceback."""
+    from ll_experiment.graph_runner import Graph
+    from ll_sim.core.flow import DoubleGyre
+    from ll_sim.flow_files import write_netcdf
+
+    # y from -0.3 m: the hull (heading north from the origin, 0.45 m behind it) pokes out of it
+    path = write_netcdf(DoubleGyre(), tmp_path / "g.nc", np.linspace(-1, 1, 11), np.linspace(-0.3, 1, 11), [0.0, 2.0])
+    with Graph(new_domain_id(), tmp_path / "logs") as g:
+        sim = g.start(
+            "ll_sim",
+            "sim_node",
+            {"flow": "gridded", "gridded": {"file": str(path)}, "duration": 1.0, "mode": "realtime", "wait_for": [""]},
+        )
+        assert sim.wait(60) == 1
+    log = (tmp_path / "logs" / "sim_node.log").read_text()
+    assert "is outside the grid (x -1 to 1 m, y -0.3 to 1 m, t 0 to 2 s); outside:=hold or uniform to go on" in log, log
+    assert "Traceback" not in log

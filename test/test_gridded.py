@@ -222,6 +222,9 @@ def test_outside_the_grid_each_policy_does_what_it_says(tmp_path):
     b = uni.sample(xs, ys, 1.0)
     assert (b.u[1], b.v[1], b.u_x[1], b.v_t[1]) == (0.2, -0.05, 0.0, 0.0)
     assert b.u[0] == a.u[0]  # inside: the interpolant, whatever the policy
+    with pytest.raises(ValueError, match="x = nan m"):  # a NaN position is outside, never a finite guess
+        make_flow("gridded", file=path).sample(np.array([np.nan]), np.array([0.3]), 1.0)
+    assert np.isnan(held.sample(np.array([np.nan]), np.array([0.3]), 1.0).u[0])
 
 
 def test_npz_exports_read_as_the_netcdf_of_the_same_grid(tmp_path):

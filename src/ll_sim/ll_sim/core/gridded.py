@@ -51,7 +51,7 @@ def _basis(axis, p):
     """Cell, Hermite weights (value and d/dp) of the two end values and two end slopes at p, and
     whether p lies outside the axis (p is clamped to it)."""
     n = axis.shape[0]
-    out = p < axis[0] or p > axis[n - 1]
+    out = not (axis[0] <= p <= axis[n - 1])  # NaN too: refused under outside:=error, NaN under hold
     p = min(max(p, axis[0]), axis[n - 1])
     i = np.searchsorted(axis, p) - 1
     i = min(max(i, 0), n - 2)
@@ -146,6 +146,10 @@ def _evaluate(t_axis, y_axis, x_axis, coef, xs, ys, t, policy, u0, v0, out):
     return n_out, first
 
 
+class OutsideGrid(ValueError):
+    """A point outside the grid under outside:=error (the sim node ends its run with an ERROR)."""
+
+
 class Grid:
     """Velocity on a grid: axes t [s] (run time), y, x [m] (odom), strictly increasing; u, v
     (nt, ny, nx) [m/s], finite. `where` names the source in messages."""
@@ -215,7 +219,7 @@ class GriddedField:
             self.outside += n_out
             self.last_outside = (float(xs[first]), float(ys[first]), float(t))
             if self._policy == 0:
-                raise ValueError(
+                raise OutsideGrid(
                     f"{g.where}: the point x = {xs[first]:.4g} m, y = {ys[first]:.4g} m at t = {float(t):.4g} s is "
                     f"outside the grid (x {g.x[0]:g} to {g.x[-1]:g} m, y {g.y[0]:g} to {g.y[-1]:g} m, "
                     f"t {g.t[0]:g} to {g.t[-1]:g} s); outside:=hold or uniform to go on"

@@ -35,6 +35,7 @@ from ll_common.time_checks import ns_stamp, stamp_ns, watch_clock
 from ll_description.core.settings import build
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sim.core.flow import FLOWS, flow_choices, flow_parameters, make_flow
+from ll_sim.core.gridded import OutsideGrid
 from ll_sim.core.simulator import SimConfig, Simulator
 
 # The graph's topics whose publishers (other nodes) the sim waits for, typed, so that their probes
@@ -326,9 +327,16 @@ class SimNode(Node):
         if not self.wait_for_graph(executor):
             return 1
         self.diag.set(OK, f"running ({self.p.mode})", force=True)
-        if self.p.mode == "lockstep":
-            return self.run_lockstep(executor)
-        return self.run_realtime(executor)
+        try:
+            if self.p.mode == "lockstep":
+                return self.run_lockstep(executor)
+            return self.run_realtime(executor)
+        except OutsideGrid as exc:  # outside:=error: the run ends here, said, not a traceback
+            msg = f"flow: {exc}"
+            self.get_logger().error(msg)
+            self.diag.set(ERROR, msg, force=True)
+            self.failed = True
+            return self.finish()
 
     def _finished(self) -> bool:
         return self.n_steps is not None and self.k > self.n_steps
@@ -354,8 +362,7 @@ class SimNode(Node):
             if not got and self.log_ok("missed_command", 1.0):
                 self.get_logger().warning(f"lockstep: no command for t = {t_ns * 1e-9:.3f} s within {timeout} s")
             if self.n_steps is None or self.k < self.n_steps:
-                if not self.step():
-                    break
+                self.step()
             self.k += 1
             if self.k % 100 == 0:
                 self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
@@ -376,23 +383,15 @@ class SimNode(Node):
             if self.n_steps is not None and self.k >= self.n_steps:
                 self.k += 1
                 break
-            if not self.step():
-                break
+            self.step()
             self.k += 1
             t_ns = self.publish_sample()
         return self.finish()
 
-    def step(self) -> bool:
-        """One step of the sim; False (an ERROR, the run ends) when the flow refuses a point (a
-        gridded flow with outside:=error). A point outside a gridded flow's grid is said (WARN)."""
-        try:
-            self.sim.step()
-        except ValueError as exc:
-            msg = f"flow: {exc}"
-            self.get_logger().error(msg)
-            self.diag.set(ERROR, msg, force=True)
-            self.failed = True
-            return False
+    def step(self) -> None:
+        """One step of the sim. A point outside a gridded flow's grid is said (WARN); under
+        outside:=error the flow raises OutsideGrid, which ends the run (run())."""
+        self.sim.step()
         field = getattr(self.flow, "field", None)
         if field is not None and field.outside != self._outside:
             self._outside = field.outside
@@ -402,7 +401,6 @@ class SimNode(Node):
             if self.log_ok("outside_grid", 1.0):
                 self.get_logger().warning(msg)
             self.diag.set(WARN, msg)
-        return True
 
     def finish(self) -> int:
         self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
