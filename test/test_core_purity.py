@@ -31,6 +31,7 @@ def test_there_are_cores():
         "ll_fusion",
         "ll_control",
         "ll_recording",
+        "ll_thrusters",
     }
 
 

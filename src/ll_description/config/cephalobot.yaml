@@ -65,11 +65,20 @@ thrusters:
   # The four vortex-ring thrusters (VRTs) each jet through one side port, so each pushes one way
   # only: "vrt_bow_port" exhausts to starboard and pushes the bow towards port (+y).
   # The order here is the order of thrusters/command (sensor_msgs/JointState).
-  - {name: propeller,           position: [-0.45, 0.0], direction: [1.0, 0.0],  min: -10.0, max: 10.0}
-  - {name: vrt_bow_port,        position: [0.30, 0.0],  direction: [0.0, 1.0],  min: 0.0,   max: 10.0}
-  - {name: vrt_bow_starboard,   position: [0.30, 0.0],  direction: [0.0, -1.0], min: 0.0,   max: 10.0}
-  - {name: vrt_stern_port,      position: [-0.30, 0.0], direction: [0.0, 1.0],  min: 0.0,   max: 10.0}
-  - {name: vrt_stern_starboard, position: [-0.30, 0.0], direction: [0.0, -1.0], min: 0.0,   max: 10.0}
+  # esc: the thruster bus's calibration, which the thruster driver inverts (ll_thrusters; ThrustCurve
+  # in ll_description/core/vehicle.py): thrust k_forward s^2 forward, -k_reverse s^2 in reverse, s the
+  # normalised speed past the throttle deadband, spun up with time_constant. Assumed figures (a
+  # 12 N-class propeller, VRTs one-way); measure them on the bench (docs/hardware.md).
+  - {name: propeller,           position: [-0.45, 0.0], direction: [1.0, 0.0],  min: -10.0, max: 10.0,
+     esc: {k_forward: 12.0, k_reverse: 10.5, deadband: 0.05, max_speed: 3000.0, time_constant: 0.08}}
+  - {name: vrt_bow_port,        position: [0.30, 0.0],  direction: [0.0, 1.0],  min: 0.0,   max: 10.0,
+     esc: {k_forward: 11.0, k_reverse: 11.0, deadband: 0.08, max_speed: 4000.0, time_constant: 0.05}}
+  - {name: vrt_bow_starboard,   position: [0.30, 0.0],  direction: [0.0, -1.0], min: 0.0,   max: 10.0,
+     esc: {k_forward: 11.0, k_reverse: 11.0, deadband: 0.08, max_speed: 4000.0, time_constant: 0.05}}
+  - {name: vrt_stern_port,      position: [-0.30, 0.0], direction: [0.0, 1.0],  min: 0.0,   max: 10.0,
+     esc: {k_forward: 11.0, k_reverse: 11.0, deadband: 0.08, max_speed: 4000.0, time_constant: 0.05}}
+  - {name: vrt_stern_starboard, position: [-0.30, 0.0], direction: [0.0, -1.0], min: 0.0,   max: 10.0,
+     esc: {k_forward: 11.0, k_reverse: 11.0, deadband: 0.08, max_speed: 4000.0, time_constant: 0.05}}
 
 limits:
   # What CephaloBot cannot do, so what its controller refuses to believe: an odom or a lateral-line

@@ -25,12 +25,27 @@ class VehicleConfigError(ValueError):
 
 
 @dataclass(frozen=True)
+class ThrustCurve:
+    """A thruster's electronics and propeller, as the driver inverts them: normalised speed
+    s = sign(c) (|c| - deadband) / (1 - deadband) for a throttle c beyond the deadband (0 inside),
+    reached with the first-order time constant; thrust k_forward s^2 forward, -k_reverse s^2 in
+    reverse (N at full throttle)."""
+
+    k_forward: float  # [N] at full forward throttle
+    k_reverse: float  # [N] at full reverse throttle (a magnitude)
+    deadband: float  # throttle fraction in [0, 0.5) that gives no speed
+    max_speed: float  # [rpm] at full throttle
+    time_constant: float  # [s] of the spin-up
+
+
+@dataclass(frozen=True)
 class Thruster:
     name: str
     position: tuple[float, float]  # point of action in base_link [m]
     direction: tuple[float, float]  # unit force direction in base_link
     min: float  # [N]
     max: float  # [N]
+    curve: ThrustCurve | None = None  # the driver's calibration (thruster bus); None: not described
 
 
 @dataclass(frozen=True)
@@ -161,7 +176,16 @@ SCHEMA: dict[str, Any] = {
         "modules": None,
         "sensor": {"full_scale": 0, "resolution": 0, "noise_std": 0, "bias_std": 0, "rate": 0},
     },
-    "thrusters": [{"name": 0, "position": 0, "direction": 0, "min": 0, "max": 0}],
+    "thrusters": [
+        {
+            "name": 0,
+            "position": 0,
+            "direction": 0,
+            "min": 0,
+            "max": 0,
+            "esc": {"k_forward": 0, "k_reverse": 0, "deadband": 0, "max_speed": 0, "time_constant": 0},
+        }
+    ],
     "limits": {name: 0 for name in InputLimits.__dataclass_fields__},
 }
 
@@ -252,8 +276,30 @@ def vehicle_from_dict(tree: Mapping[str, Any], source: str = "<dict>") -> Vehicl
         hi = _number(sub, "t.max")
         if lo >= hi:
             raise VehicleConfigError(f"vehicle config: thruster '{name}' needs min < max, got {lo} >= {hi}")
+        curve = None
+        if "esc" in t:
+            e = "t.esc"
+            curve = ThrustCurve(
+                k_forward=_number(sub, f"{e}.k_forward"),
+                k_reverse=_number(sub, f"{e}.k_reverse"),
+                deadband=_number(sub, f"{e}.deadband", nonnegative=True),
+                max_speed=_number(sub, f"{e}.max_speed"),
+                time_constant=_number(sub, f"{e}.time_constant"),
+            )
+            if curve.deadband >= 0.5:
+                raise VehicleConfigError(
+                    f"vehicle config: thruster '{name}' esc.deadband must be < 0.5, got {curve.deadband}"
+                )
+            if curve.k_forward < hi:
+                raise VehicleConfigError(
+                    f"vehicle config: thruster '{name}' esc.k_forward {curve.k_forward} N cannot reach its max {hi} N"
+                )
+            if lo < 0 and curve.k_reverse < -lo:
+                raise VehicleConfigError(
+                    f"vehicle config: thruster '{name}' esc.k_reverse {curve.k_reverse} N cannot reach its min {lo} N"
+                )
         thrusters.append(
-            Thruster(name, (float(pos[0]), float(pos[1])), (float(direction[0]), float(direction[1])), lo, hi)
+            Thruster(name, (float(pos[0]), float(pos[1])), (float(direction[0]), float(direction[1])), lo, hi, curve)
         )
     if len({t.name for t in thrusters}) != len(thrusters):
         raise VehicleConfigError("vehicle config: thruster names must be distinct")
