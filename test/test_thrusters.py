@@ -176,3 +176,110 @@ def test_the_vehicle_description_holds_a_valid_curve_per_thruster_and_names_a_ba
     bad.write_text(text.replace("deadband: 0.05", "deadband: 0.6", 1))
     with pytest.raises(VehicleConfigError, match="esc.deadband must be < 0.5"):
         load_vehicle(bad)
+
+
+def _start_emulator(tmp_path, *extra):
+    import subprocess
+    import sys
+    import time
+
+    from conftest import source_env
+
+    link = tmp_path / "thrusters"
+    cmd = [
+        sys.executable,
+        "-m",
+        "ll_thrusters.bus_emulator",
+        "--link",
+        str(link),
+        "--vehicle",
+        str(REPO / "src/ll_description/config/cephalobot.yaml"),
+        "--log",
+        str(tmp_path / "bus.jsonl"),
+        "--state",
+        str(tmp_path / "state.jsonl"),
+        *extra,
+    ]
+    proc = subprocess.Popen(cmd, env=source_env(), stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 30
+    while not link.exists() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert link.exists(), proc.stderr.read() if proc.poll() is not None else "no pty"
+    return proc, link
+
+
+def _lines(path):
+    import json
+
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_the_bus_emulator_answers_every_command_and_stops_on_its_own_timeout(tmp_path):
+    """A driver that stops writing (SIGSTOPped, killed): the emulated electronics zero their
+    thrust esc_timeout after the last valid frame, on their own clock, read from the thrust they
+    report giving, not from any driver."""
+    import time
+
+    import serial
+
+    proc, link = _start_emulator(tmp_path, "--esc-timeout", "0.25", "--stalled", "4")
+    try:
+        port = serial.Serial(str(link), 921600, timeout=0)
+        dec = BusDecoder(5, TELEMETRY)
+        want = np.array([6.0, 4.0, 0.0, 0.0, 5.0])  # vrt_stern_starboard (4) is stalled
+        vehicle = load_vehicle(REPO / "src/ll_description/config/cephalobot.yaml")
+        thr = np.array([float(throttle_for_thrust(t.curve, w)) for t, w in zip(vehicle.thrusters, want)])
+        got = []
+        for k in range(50):  # 0.5 s at 100 Hz
+            port.write(encode_command(k + 1, True, thr))
+            time.sleep(0.01)
+            got += dec.feed(port.read(65536))
+        last_sent = time.monotonic()
+        time.sleep(0.8)
+        got += dec.feed(port.read(65536))
+        port.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    frames = _lines(tmp_path / "bus.jsonl")
+    assert [f["seq"] for f in frames] == list(range(1, 51))  # every frame arrived, in order
+    assert len(got) >= 45 and got[-1].armed and got[-1].faults[4] & STALLED and got[-1].faults[0] == 0
+    assert got[-1].speed_rpm[0] > 0.9 * 3000 * speed_for_throttle(CURVE, thr[0])
+    state = _lines(tmp_path / "state.jsonl")
+    before = [s for s in state if s["t"] < frames[-1]["t"]]
+    assert before[-1]["thrust"][0] == pytest.approx(6.0, rel=0.02) and before[-1]["thrust"][4] == 0.0
+    # the electronics' own timeout: no_command from 0.25 s after the last frame, thrust zero soon after
+    first_off = next(s["t"] for s in state if s["no_command"] and s["t"] > frames[-1]["t"])
+    # (the state is sampled every 10 ms by a process that a loaded machine may delay: upper bound loose)
+    assert 0.25 <= first_off - frames[-1]["t"] <= 0.25 + 0.15, first_off - frames[-1]["t"]
+    after = [s for s in state if s["t"] > frames[-1]["t"] + 0.25 + 0.5]
+    assert after and max(abs(x) for x in after[-1]["thrust"]) < 0.01
+    assert last_sent - frames[-1]["t"] < 0.1
+
+
+def test_the_bus_emulator_faults_no_reply_and_corrupt_replies(tmp_path):
+    import time
+
+    import serial
+
+    for extra, check in (
+        (("--no-reply",), lambda got, dec: got == [] and dec.stats.noise_bytes == 0),
+        (("--corrupt-every", "3"), lambda got, dec: dec.stats.bad_crc >= 5 and 10 <= len(got) <= 14),
+    ):
+        proc, link = _start_emulator(tmp_path, *extra)
+        try:
+            port = serial.Serial(str(link), 921600, timeout=0)
+            dec, got = BusDecoder(5, TELEMETRY), []
+            for k in range(18):
+                port.write(encode_command(k + 1, False, np.zeros(5)))
+                time.sleep(0.01)
+                got += dec.feed(port.read(65536))
+            time.sleep(0.1)
+            got += dec.feed(port.read(65536))
+            port.close()
+        finally:
+            proc.terminate()
+            proc.wait(10)
+        assert check(got, dec), (extra, len(got), dec.stats)
+        (tmp_path / "bus.jsonl").unlink()
+        (tmp_path / "state.jsonl").unlink()

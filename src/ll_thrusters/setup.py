@@ -3,7 +3,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_thrusters"
-NODES: list[str] = []  # the thruster driver node comes with its bus emulator (issue 18, not built yet)
+NODES = ["thruster_emulator = ll_thrusters.bus_emulator:main"]  # the driver node: issue 18, not built yet
 
 setup(
     name=PACKAGE,
