@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 from conftest import REPO, source_env
-from ll_common.interfaces import TOPICS, by_name, topic_table, typed_topics
+from ll_common.interfaces import HARDWARE_TOPICS, TOPICS, by_name, topic_table, typed_topics
 from rosutil import new_domain_id
 
 RENAME = """
@@ -86,12 +86,14 @@ def test_no_file_of_the_workspace_spells_a_topic_outside_the_table():
 
 
 def test_the_table_gives_each_topic_once_with_a_type_a_qos_and_both_ends():
-    assert len({t.name for t in TOPICS}) == len(TOPICS)
-    for t in TOPICS:
+    every = TOPICS + HARDWARE_TOPICS  # the sim's graph, and the vehicle's drivers' own topics
+    assert len({t.name for t in every}) == len(every)
+    for t in every:
         assert t.type.count("/") == 2 and "/msg/" in t.type, t
         assert t.qos in ("data", "clock", "diagnostics"), t
         assert t.publishers and t.subscribers and t.content, t
         assert by_name(t.name) is t and by_name(t.resolved()) is t
     assert typed_topics("/cephalobot/")["/cephalobot/odom"] == "nav_msgs/msg/Odometry"
     assert "/clock" in typed_topics("cephalobot") and "/diagnostics" in typed_topics("cephalobot")
-    assert topic_table().count("\n") == len(TOPICS) + 1
+    assert topic_table().count("\n") == len(every) + 1
+    assert not set(HARDWARE_TOPICS) & set(TOPICS)  # a sim run's completeness checks never wait for them

@@ -156,9 +156,22 @@ def test_an_intruder_on_thrusters_command_disarms_naming_it():
     g = _guard()
     g.command(NAMES, [1.0, 0, 0, 0, 0], 0, 0, now=0.0)
     g.arm(True, now=0.0)
-    assert g.publishers(["controller_node"]) == "" and g.armed
-    why = g.publishers(["controller_node", "teleop_twist"])
+    assert g.publishers(["controller_node"], 0.0) == "" and g.armed
+    why = g.publishers(["controller_node", "teleop_twist"], 0.0)
     assert "teleop_twist" in why and not g.armed and np.array_equal(g.output(0.01), np.zeros(5))
+
+
+def test_a_writer_not_yet_named_by_discovery_trips_only_once_it_stays_unnamed():
+    from ll_thrusters.core.failsafe import UNKNOWN_NODE
+
+    g = _guard()
+    g.command(NAMES, [1.0, 0, 0, 0, 0], 0, 0, now=0.0)
+    g.arm(True, now=0.0)
+    assert g.publishers(["controller_node", UNKNOWN_NODE], 0.0) == "" and g.armed  # discovery catching up
+    assert g.publishers(["controller_node", UNKNOWN_NODE], 0.49) == "" and g.armed
+    assert g.publishers(["controller_node"], 0.5) == ""  # it got its name (the controller): forgotten
+    assert g.publishers(["controller_node", UNKNOWN_NODE], 0.6) == "" and g.armed
+    assert UNKNOWN_NODE in g.publishers(["controller_node", UNKNOWN_NODE], 1.1) and not g.armed
 
 
 def test_the_vehicle_description_holds_a_valid_curve_per_thruster_and_names_a_bad_value(tmp_path):

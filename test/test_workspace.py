@@ -40,6 +40,7 @@ ROS = {
     "sensor_msgs",
     "rosgraph_msgs",
     "std_msgs",
+    "std_srvs",
     "ament_index_python",
 }
 

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>ll_experiment</exec_depend>
+  <exec_depend>ll_sim</exec_depend>
   <exec_depend>ll_study</exec_depend>
   <exec_depend>ll_recording</exec_depend>
   <exec_depend>ll_common</exec_depend>

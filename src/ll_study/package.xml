@@ -9,6 +9,7 @@
 
   <exec_depend>ll_control</exec_depend>
   <exec_depend>ll_experiment</exec_depend>
+  <exec_depend>ll_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-dask</exec_depend>

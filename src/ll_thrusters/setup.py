@@ -3,7 +3,10 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_thrusters"
-NODES = ["thruster_emulator = ll_thrusters.bus_emulator:main"]  # the driver node: issue 18, not built yet
+NODES = [
+    "thruster_driver = ll_thrusters.nodes.thruster_driver:main",
+    "thruster_emulator = ll_thrusters.bus_emulator:main",
+]
 
 setup(
     name=PACKAGE,

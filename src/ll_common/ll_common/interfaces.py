@@ -107,7 +107,7 @@ COMMAND = Topic(
     "sensor_msgs/msg/JointState",
     "data",
     ("controller_node",),
-    ("sim_node (on the vehicle: its thruster driver)", "recorder"),
+    ("sim_node (on the vehicle: thruster_driver)", "recorder"),
     "`effort` in N, `name` in the fixed order `propeller, vrt_bow_port, vrt_bow_starboard, vrt_stern_port, "
     "vrt_stern_starboard`; propeller +-10 N, each VRT 0..10 N (it pushes one way: `vrt_bow_port` pushes the bow "
     "to port, +y); stamp = the odom sample it answers",
@@ -137,6 +137,17 @@ DIAGNOSTICS = Topic(
     "level, message and counters (missed commands, dropped or invalid samples, fits without modules, saturation)",
 )
 
+THRUSTER_STATE = Topic(
+    "thrusters/state",
+    "sensor_msgs/msg/JointState",
+    "data",
+    ("thruster_driver",),
+    ("recorder",),
+    "the thruster electronics' telemetry, SI, per thruster in the command's order: `velocity` the shaft speed "
+    "[rad/s], `effort` the thrust that speed gives through the calibration [N], `position` unused (empty); "
+    "on the vehicle only",
+)
+
 # Every topic of the graph, in the docs' order.
 TOPICS: tuple[Topic, ...] = (
     CLOCK,
@@ -153,8 +164,11 @@ TOPICS: tuple[Topic, ...] = (
 )
 
 
+# Topics of the vehicle's hardware drivers only (not in the sim's graph, its runs and their checks).
+HARDWARE_TOPICS: tuple[Topic, ...] = (THRUSTER_STATE,)
+
 # The graph's node names (each node's default name; a launch file may rename one).
-NODE_NAMES = ("sim_node", "fusion_node", "controller_node", "module_driver", "recorder", "replay")
+NODE_NAMES = ("sim_node", "fusion_node", "controller_node", "module_driver", "thruster_driver", "recorder", "replay")
 
 
 def typed_topics(namespace: str = "") -> dict[str, str]:
@@ -164,7 +178,7 @@ def typed_topics(namespace: str = "") -> dict[str, str]:
 
 def by_name(name: str) -> Topic:
     """The topic of a relative or absolute name of the root namespace."""
-    for t in TOPICS:
+    for t in TOPICS + HARDWARE_TOPICS:
         if name in (t.name, t.resolved()):
             return t
     raise KeyError(f"'{name}' is not a topic of the graph (ll_common.interfaces.TOPICS)")
@@ -173,7 +187,7 @@ def by_name(name: str) -> Topic:
 def topic_table() -> str:
     """The docs' topic table (Markdown)."""
     rows = ["| topic | type | QoS | published by | subscribed by | content |", "|---|---|---|---|---|---|"]
-    for t in TOPICS:
+    for t in TOPICS + HARDWARE_TOPICS:
         rows.append(
             f"| `{t.name}` | {t.msg} | {t.qos} | {', '.join(t.publishers)} | {', '.join(t.subscribers)} | {t.content} |"
         )

@@ -29,6 +29,7 @@ NODES = [
     ("ll_recording", "recorder"),
     ("ll_recording", "replay"),
     ("ll_sensors", "module_driver"),
+    ("ll_thrusters", "thruster_driver"),
 ]
 LETTER = "src/ll_bringup/config/letter.yaml"
 LETTER_HEAD = """\

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name for a writer whose node discovery has not named yet
+
 
 @dataclass
 class GuardConfig:
@@ -30,6 +32,7 @@ class GuardConfig:
     future_tolerance: float = 0.02  # [s] it may lead it
     refusal_limit: int = 5  # refused commands in a row that trip the watchdog
     allowed_publishers: tuple[str, ...] = ("controller_node",)
+    unknown_grace: float = 0.5  # [s] a writer of a node not named yet may stay unnamed this long
 
     def __post_init__(self) -> None:
         for name, v in (
@@ -54,6 +57,7 @@ class ThrusterGuard:
     _run: int = 0  # refusals in a row
     _last_ok: float | None = None  # monotonic time of the last valid command
     _thrust: np.ndarray | None = None
+    _unknown_since: float | None = None
 
     def _refuse(self, reason: str, key: str) -> tuple[bool, str]:
         self.refused[key] = self.refused.get(key, 0) + 1
@@ -104,10 +108,20 @@ class ThrusterGuard:
         self.armed, self.tripped = True, ""
         return True, "armed"
 
-    def publishers(self, nodes: list[str]) -> str:
+    def publishers(self, nodes: list[str], now: float) -> str:
         """The nodes publishing thrusters/command now (the graph's view): an ERROR text when one is
-        not allowed (and the guard disarms), else ''."""
-        intruders = sorted(n for n in nodes if n not in self.cfg.allowed_publishers)
+        not allowed (and the guard disarms), else ''. A writer whose node is not known yet
+        (UNKNOWN_NODE: discovery has its endpoint, not yet its node's name, for a moment) counts as
+        an intruder once it has stayed unnamed for `unknown_grace`."""
+        unknown = UNKNOWN_NODE in nodes
+        if not unknown:
+            self._unknown_since = None
+        elif self._unknown_since is None:
+            self._unknown_since = now
+        grace_over = unknown and now - self._unknown_since >= self.cfg.unknown_grace
+        intruders = sorted(
+            {n for n in nodes if n not in self.cfg.allowed_publishers and (n != UNKNOWN_NODE or grace_over)}
+        )
         if not intruders:
             return ""
         why = f"thrusters/command published by {', '.join(intruders)}, not in the allow-list {list(self.cfg.allowed_publishers)}"
