@@ -19,6 +19,7 @@
   <exec_depend>ll_bringup</exec_depend>
   <exec_depend>ll_control</exec_depend>
   <exec_depend>ll_description</exec_depend>
+  <exec_depend>ll_thrusters</exec_depend>
   <exec_depend>ll_fusion</exec_depend>
   <exec_depend>ll_sensors</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>

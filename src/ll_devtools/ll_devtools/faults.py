@@ -412,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         "--only",
         default="",
         help="comma-separated: clean, recorder-stop, fusion-stop, fusion-kill, "
-        "controller-kill, recorder-kill, namespace, runner-kill, busy-domain, bytes, truncate",
+        "controller-kill, recorder-kill, namespace, runner-kill, busy-domain, bytes, truncate, thrusters",
     )
     ap.add_argument(
         "--domain-id",
@@ -432,6 +432,10 @@ def main(argv: list[str] | None = None) -> int:
         rows, clean = graph_rows(tmp, args.duration, only)
         if clean is not None and (not only or only & {"bytes", "truncate"}):
             rows += file_rows(clean, tmp, only)
+        if not only or "thrusters" in only:  # the thruster bus: time to zero thrust, from the bus
+            from .thruster_faults import thruster_rows
+
+            rows += [Row(r.fault, r.expected, r.observed, 0, r.ok) for r in thruster_rows(tmp / "thrusters", _domain())]
     except KeyboardInterrupt:
         print("faults: interrupted", file=sys.stderr)
         return 130
