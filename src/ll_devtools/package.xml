@@ -20,6 +20,8 @@
   <exec_depend>ll_control</exec_depend>
   <exec_depend>ll_description</exec_depend>
   <exec_depend>ll_thrusters</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>ll_fusion</exec_depend>
   <exec_depend>ll_sensors</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ll_common.interfaces import COMMAND, DIAGNOSTICS
 from ll_description.core.vehicle import default_config_path, load_vehicle
 from ll_experiment.graph_runner import Graph, ros_env
 
@@ -94,7 +95,7 @@ class ThrusterBench:
         from ll_common.qos import DATA_QOS
 
         self.JointState = JointState
-        self.pub = self.node.create_publisher(JointState, "/thrusters/command", DATA_QOS)
+        self.pub = self.node.create_publisher(JointState, COMMAND.resolved(), DATA_QOS)
         from diagnostic_msgs.msg import DiagnosticArray
         from std_srvs.srv import SetBool
 
@@ -103,9 +104,9 @@ class ThrusterBench:
         self.arm_client = self.node.create_client(SetBool, "/thruster_driver/arm")
         self.counters: dict[str, str] = {}  # the driver's latest /diagnostics counters
         self.statuses: list[tuple[int, str]] = []  # its (level, message) as they came
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, DIAG_QOS)
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diag, DIAG_QOS)
         end = time.monotonic() + 30
-        while self.node.count_subscribers("/thrusters/command") < 1 and time.monotonic() < end:
+        while self.node.count_subscribers(COMMAND.resolved()) < 1 and time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.05)
         return self
 
@@ -143,7 +144,7 @@ class ThrusterBench:
         rclpy.init(context=ctx, domain_id=self.domain)
         node = rclpy.create_node(name, context=ctx)
         try:
-            node.create_publisher(self.JointState, "/thrusters/command", DATA_QOS)
+            node.create_publisher(self.JointState, COMMAND.resolved(), DATA_QOS)
             yield node
         finally:
             node.destroy_node()

@@ -77,7 +77,7 @@ def _main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--flow-file",
         type=Path,
-        help="with --flow gridded: the flow's data file (CF NetCDF or .npz; docs/flows.md); the "
+        help="with --flow gridded: the flow's data file (CF NetCDF, Gazebo CSV or .npz; docs/flows.md); the "
         "origin, depth, time origin and outside policy as --flow-param gridded fields",
     )
     ap.add_argument(
