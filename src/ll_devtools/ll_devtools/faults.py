@@ -258,6 +258,11 @@ def busy_domain_row(tmp: Path, duration: float) -> Row:
     from ll_experiment.graph_runner import DomainBusy, check_domain
 
     d = _domain()
+    # The first graph must still run when the probe has watched it for its whole wait: a graph that
+    # ends meanwhile has left the domain, and the probe rightly calls it free (seen once here: a 20 s
+    # run at 2x real time ended 14.8 s into the probe's 20 s). So a run of at least 40 s, and a 10 s
+    # wait (the graph runner's 20 s is for a dead participant's lease, not needed here).
+    duration = max(duration, 40.0)
     first = _reproduce(tmp / "busy_first", duration, d, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     end = time.monotonic() + 120
     while time.monotonic() < end and not (tmp / "busy_first" / "rise_ll" / "logs" / "sim_node.log").exists():
@@ -265,8 +270,8 @@ def busy_domain_row(tmp: Path, duration: float) -> Row:
     time.sleep(3.0)  # its graph up and running
     t0 = time.monotonic()
     try:
-        check_domain(d)
-        said, refused = "not refused", False
+        check_domain(d, wait=10.0)
+        said, refused = "not refused: the first graph had left", False
     except DomainBusy as exc:
         said, refused = str(exc), True
     took = time.monotonic() - t0
