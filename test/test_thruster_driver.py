@@ -63,8 +63,7 @@ def test_the_driver_fails_safe_on_the_bus(tmp_path):
                 b.send(0.05)
             zero = next(f for f in b.frames(t_in) if not f["armed"])
             print(f"intruder -> zero-thrust frame after {(zero['t'] - t_in) * 1e3:.0f} ms (discovery included)")
-            b.send(1.2)
-            assert any(level == 2 and "intruder" in text for level, text in b.statuses), b.statuses[-3:]
+            assert b.said("intruder"), b.statuses[-3:]
     assert not b.frames()[-1]["armed"]  # the driver's last frame on its way out: disarmed
 
 

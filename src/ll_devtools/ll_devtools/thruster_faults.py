@@ -133,6 +133,17 @@ class ThrusterBench:
                 level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
                 self.statuses.append((level, st.message))
 
+    def said(self, words: str, level: int = 2, wait: float = 5.0) -> bool:
+        """Whether the driver's /diagnostics said `words` at `level` (2: ERROR) within `wait` s,
+        commanding meanwhile. A writer that discovery had not named yet trips the driver as
+        _NODE_NAME_UNKNOWN_ first; the status names the node once discovery does."""
+        end = time.monotonic() + wait
+        while time.monotonic() < end:
+            if any(lv == level and words in text for lv, text in self.statuses):
+                return True
+            self.send(0.05)
+        return any(lv == level and words in text for lv, text in self.statuses)
+
     @contextmanager
     def intruder(self, name: str = "intruder"):
         """Another node publishing thrusters/command (not in the driver's allow-list), while inside."""
@@ -307,8 +318,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
             while zero is None and time.monotonic() < t_in + 10.0:
                 b.send(0.05)
                 zero = next((f for f in b.frames(t_in) if not f["armed"]), None)
-            log = (tmp / "bench" / "logs" / "thruster_driver.log").read_text()
-            named = "intruder" in log
+            named = b.said("intruder")
             rows.append(
                 ThrusterRow(
                     "thrusters: intruder on thrusters/command",
