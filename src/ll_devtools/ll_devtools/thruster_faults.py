@@ -236,7 +236,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
                 "thrusters: disarmed at start",
                 "zero-thrust frames, not silence",
                 f"{len(start)} frames in 0.5 s, {sum(f['armed'] for f in start)} armed",
-                len(start) > 20 and not any(f["armed"] or any(f["throttle"]) for f in start),
+                len(start) >= 5 and not any(f["armed"] or any(f["throttle"]) for f in start),  # frames, not a rate
             )
         )
         armed_ok = b.arm()  # the stream is fresh: this arms
