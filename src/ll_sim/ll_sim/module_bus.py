@@ -8,7 +8,6 @@ from __future__ import annotations
 import itertools
 import os
 import time
-import tty
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
@@ -17,6 +16,7 @@ import numpy as np
 
 from ll_sensors.core.calibration import Calibration
 from ll_sensors.core.wire import encode
+from ll_sensors.pty_link import PtyLink
 
 
 @dataclass
@@ -33,57 +33,14 @@ class Faults:
     vanish_for: float = 0.0  # ... for this long
 
 
-class BusEmulator:
+class BusEmulator(PtyLink):
     def __init__(self, link: Path, faults: Faults | None = None, seed: int = 0, wall_clock: bool = False) -> None:
-        self.link = Path(link)
+        super().__init__(link)
         self.wall_clock = wall_clock  # stamp frames with time.time() at writing instead of the source's time
         self.faults = faults or Faults()
         self.rng = np.random.default_rng(seed)
-        self.master = self.slave = -1
         self.sent = 0
         self.open()
-
-    def open(self) -> None:
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        os.set_blocking(self.master, False)
-        tmp = self.link.with_name(self.link.name + ".tmp")
-        if tmp.is_symlink() or tmp.exists():
-            tmp.unlink()
-        tmp.symlink_to(os.ttyname(self.slave))
-        os.replace(tmp, self.link)
-
-    def close(self) -> None:
-        for fd in (self.master, self.slave):
-            if fd >= 0:
-                os.close(fd)
-        self.master = self.slave = -1
-        if self.link.is_symlink():
-            self.link.unlink()
-
-    def reader_attached(self) -> bool:
-        """Whether another process has the pty open (Linux /proc): pyserial flushes the input on
-        open, so frames written before the driver opened the port would be lost."""
-        target = os.ttyname(self.slave)
-        me = str(os.getpid())
-        for pid in os.listdir("/proc"):
-            if not pid.isdigit() or pid == me:
-                continue
-            try:
-                for fd in os.listdir(f"/proc/{pid}/fd"):
-                    if os.readlink(f"/proc/{pid}/fd/{fd}") == target:
-                        return True
-            except OSError:
-                continue
-        return False
-
-    def wait_for_reader(self, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if self.reader_attached():
-                return True
-            time.sleep(0.05)
-        return False
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)

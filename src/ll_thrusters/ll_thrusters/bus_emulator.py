@@ -14,11 +14,11 @@ import os
 import signal
 import sys
 import time
-import tty
 from dataclasses import dataclass
 from pathlib import Path
 
 from ll_description.core.vehicle import load_vehicle
+from ll_sensors.pty_link import PtyLink
 
 from .core.esc import EscBank
 from .core.wire import COMMAND, BusDecoder
@@ -33,38 +33,19 @@ class Faults:
     vanish_for: float = 0.0  # ... for this long
 
 
-class ThrusterBusEmulator:
+class ThrusterBusEmulator(PtyLink):
     def __init__(self, link: Path, bank: EscBank, faults: Faults | None = None, log: Path | None = None) -> None:
-        self.link = Path(link)
+        super().__init__(link)
         self.bank = bank
         self.faults = faults or Faults()
         self.bank.stalled[list(self.faults.stalled)] = True
         self.decoder = BusDecoder(bank.n, COMMAND)
         self.log = open(log, "a", buffering=1) if log else None  # noqa: SIM115 - closed in close()
-        self.master = self.slave = -1
         self.replies = 0
         self.open()
 
-    def open(self) -> None:
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        os.set_blocking(self.master, False)
-        tmp = self.link.with_name(self.link.name + ".tmp")
-        if tmp.is_symlink() or tmp.exists():
-            tmp.unlink()
-        tmp.symlink_to(os.ttyname(self.slave))
-        os.replace(tmp, self.link)
-
-    def close_port(self) -> None:
-        for fd in (self.master, self.slave):
-            if fd >= 0:
-                os.close(fd)
-        self.master = self.slave = -1
-        if self.link.is_symlink():
-            self.link.unlink()
-
     def close(self) -> None:
-        self.close_port()
+        super().close()
         if self.log is not None:
             self.log.close()
             self.log = None
@@ -106,7 +87,7 @@ class ThrusterBusEmulator:
                 f = self.faults
                 gone = f.vanish_at >= 0 and f.vanish_at <= now - t0 < f.vanish_at + f.vanish_for
                 if gone and not vanished:
-                    self.close_port()
+                    PtyLink.close(self)  # the port vanishes; the log stays open
                     vanished = True
                 elif not gone and vanished:
                     self.open()

@@ -50,6 +50,21 @@ def crc16(data: bytes | bytearray | memoryview) -> int:
     return crc
 
 
+def align(buf: bytearray, sync: bytes, size: int) -> tuple[bool, int]:
+    """Drop the bytes before the first sync word in buf (keeping a sync word split across reads):
+    whether a whole frame of `size` bytes now starts buf, and how many bytes were dropped (noise).
+    The module bus's decoder and the thruster bus's share it."""
+    i = buf.find(sync)
+    if i < 0:
+        keep = 1 if buf[-1:] == sync[:1] else 0
+        dropped = len(buf) - keep
+        del buf[:dropped]
+        return False, dropped
+    if i:
+        del buf[:i]
+    return len(buf) >= size, i
+
+
 def frame_size(n: int) -> int:
     return 22 + 2 * n
 
@@ -119,16 +134,9 @@ class FrameDecoder:
         out: list[Frame] = []
         buf, size = self._buf, self._size
         while True:
-            i = buf.find(SYNC)
-            if i < 0:
-                keep = 1 if buf[-1:] == SYNC[:1] else 0  # a sync word may be split across reads
-                self.stats.noise_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                break
-            if i:
-                self.stats.noise_bytes += i
-                del buf[:i]
-            if len(buf) < size:
+            ready, dropped = align(buf, SYNC, size)
+            self.stats.noise_bytes += dropped
+            if not ready:
                 break
             _, version, n, seq, t_us = HEADER.unpack_from(buf, 0)
             if version != VERSION or n != self.n_modules:

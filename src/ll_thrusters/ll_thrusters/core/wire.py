@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ll_sensors.core.wire import crc16
+from ll_sensors.core.wire import align, crc16
 
 SYNC = b"\xc3\x3c"
 VERSION = 1
@@ -136,16 +136,9 @@ class BusDecoder:
         self._buf += data
         buf, size, out = self._buf, self._size, []
         while True:
-            i = buf.find(SYNC)
-            if i < 0:
-                keep = 1 if buf[-1:] == SYNC[:1] else 0  # a sync word split across reads
-                self.stats.noise_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                break
-            if i:
-                self.stats.noise_bytes += i
-                del buf[:i]
-            if len(buf) < size:
+            ready, dropped = align(buf, SYNC, size)
+            self.stats.noise_bytes += dropped
+            if not ready:
                 break
             _, version, kind, n, flags, seq = HEAD.unpack_from(buf, 0)
             if version != VERSION or kind != self.kind or n != self.n:
