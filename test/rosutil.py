@@ -69,7 +69,20 @@ class Listener:
         return predicate()
 
     def wait_for_subscriber(self, pub, timeout: float = 20.0) -> bool:
+        """The writer's side of a match only: the node's reader may match this writer seconds later
+        under load, and what is published meanwhile is lost to it (wait_for_recorder)."""
         return self.wait_until(lambda: pub.get_subscription_count() > 0, timeout)
+
+    def wait_for_recorder(self, topic: str, writers: int = 1, recorder: str = "recorder", timeout: float = 20.0) -> bool:
+        """The recorder's own side of the match: its /diagnostics count of the writers its reader of
+        `topic` has matched (the listener must subscribe to /diagnostics)."""
+        from ll_common.diagnostics import WRITERS_KEY
+
+        def matched() -> bool:
+            n = counter_of(self, recorder, WRITERS_KEY + topic)
+            return n is not None and int(n) >= writers
+
+        return self.wait_until(matched, timeout)
 
     def close(self) -> None:
         self._stop = True

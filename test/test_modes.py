@@ -75,11 +75,12 @@ def test_recorder_without_topics_records_every_topic_it_discovers(tmp_path):
     from ll_recording.bag import iter_raw
 
     d = new_domain_id()
-    with Graph(d, tmp_path / "logs") as g, Listener(d) as lis:
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
         g.start("ll_recording", "recorder", {"output": str(tmp_path / "bag"), "discovery_period": 0.1})
         a = lis.publisher(String, "/notes")
         b = lis.publisher(WrenchStamped, "/some/wrench")
         assert lis.wait_for_subscriber(a) and lis.wait_for_subscriber(b)
+        assert lis.wait_for_recorder("/notes") and lis.wait_for_recorder("/some/wrench")
         time.sleep(0.3)
         for k in range(20):
             a.publish(String(data=f"note {k}"))
@@ -118,7 +119,7 @@ def test_recorder_says_how_many_messages_a_writer_sent_before_it_matched(tmp_pat
         for k in range(1, 41):
             pub.publish(Header(stamp=ns_stamp(k)))
         g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS})
-        assert lis.wait_for_subscriber(pub)
+        assert lis.wait_for_subscriber(pub) and lis.wait_for_recorder("/ticks")
         time.sleep(0.5)
         for k in range(41, 81):
             pub.publish(Header(stamp=ns_stamp(k)))
@@ -144,10 +145,10 @@ def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_
 
     d = new_domain_id()
     bag = tmp_path / "bag"
-    with Graph(d, tmp_path / "logs") as g, Listener(d) as lis:
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
         pub = lis.publisher(Header, "/ticks")
         g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS, "depth": 1})
-        assert lis.wait_for_subscriber(pub)
+        assert lis.wait_for_subscriber(pub) and lis.wait_for_recorder("/ticks")
         time.sleep(0.5)
         pid = g.procs["recorder"].pid
         os.killpg(pid, sg.SIGSTOP)
