@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from ll_control.core.trajectory import SineSway
+from ll_control.core.trajectory import SineSway, StartedAt
 from ll_sim.core.flow import UniformFlow
 from ll_sim.core.hydro import dynamic_pressure, pressure_modes
 from ll_sim.core.simulator import SimConfig, Simulator
@@ -104,6 +104,23 @@ def test_the_reference_is_the_letters_sine_with_its_two_derivatives(t):
     lo, hi = ref(t - h), ref(t + h)
     np.testing.assert_allclose((hi.eta - lo.eta) / (2 * h), r.eta_dot, atol=1e-8)
     np.testing.assert_allclose((hi.eta_dot - lo.eta_dot) / (2 * h), r.eta_ddot, atol=1e-8)
+
+
+def test_a_reference_started_at_a_stamp_is_the_sine_after_it_and_the_start_pose_held_before():
+    """StartedAt(ref, s): eta_d(t - s) from the stamp s on (bit for bit), and before s the start
+    pose eta_d(0) with zero derivatives (the vehicle held at the start waits with zero error)."""
+    ref = SineSway(amplitude=0.8, half_period=6.0, heading=1.2, y_offset=-0.3)
+    s = 1_766_000_000.25  # a wall-clock stamp [s]
+    started = StartedAt(ref, s)
+    for dt in (0.0, 0.01, 2.5, 59.99):
+        a, b = started(s + dt), ref((s + dt) - s)
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+    before = started(s - 3.0)
+    np.testing.assert_array_equal(before.eta, ref(0.0).eta)
+    np.testing.assert_array_equal(before.eta_dot, np.zeros(3))
+    np.testing.assert_array_equal(before.eta_ddot, np.zeros(3))
+    assert StartedAt(ref)(2.5).eta.tolist() == ref(2.5).eta.tolist()  # start 0: the sim's stamps
 
 
 def test_the_letters_reference_defaults():

@@ -11,6 +11,7 @@
   <exec_depend>ll_common</exec_depend>
   <exec_depend>ll_sensors</exec_depend>
   <exec_depend>ll_recording</exec_depend>
+  <exec_depend>ll_thrusters</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

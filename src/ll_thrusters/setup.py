@@ -6,6 +6,7 @@ PACKAGE = "ll_thrusters"
 NODES = [
     "thruster_driver = ll_thrusters.nodes.thruster_driver:main",
     "thruster_emulator = ll_thrusters.bus_emulator:main",
+    "thruster_arm = ll_thrusters.arm:main",
 ]
 
 setup(

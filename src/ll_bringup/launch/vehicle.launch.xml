@@ -1,12 +1,16 @@
 <?xml version="1.0"?>
 <!-- On CephaloBot: the module driver instead of the sim, in real time (no use_sim_time), with the
      fusion, the controller (newest wrench within wrench_timeout) and the recorder. The vehicle's
-     navigation publishes odom and its thruster driver takes thrusters/command (README).
+     navigation publishes odom; thruster_port set: the thruster driver takes thrusters/command to the
+     thruster bus (it starts disarmed: ros2 service call /thruster_driver/arm std_srvs/srv/SetBool
+     "{data: true}"; docs/hardware.md). reference_start: the mission's start stamp (wall clock, s).
      composed:=true runs the driver, fusion and controller as one process (ll_bringup's vehicle:
      the same nodes, names, parameters and topics; the hand-over between them a direct call).
-       ros2 launch ll_bringup vehicle.launch.xml port:=/dev/ttyUSB0 record:=/data/run1 -->
+       ros2 launch ll_bringup vehicle.launch.xml port:=/dev/ttyUSB0 thruster_port:=/dev/ttyUSB1 record:=/data/run1 -->
 <launch>
   <arg name="port" description="serial device of the module bus (or module_emulator's link)"/>
+  <arg name="thruster_port" default="" description="serial device of the thruster bus (or thruster_emulator's link); empty: no thruster driver"/>
+  <arg name="reference_start" default="0.0" description="wall-clock stamp [s] at which the reference starts (the mission's start)"/>
   <arg name="namespace" default="" description="namespace of the whole graph"/>
   <arg name="record" default="" description="bag directory to record every topic to; empty: no recording"/>
   <arg name="controller" default="rise_ll" description="control law: rise_ll, rise_baseline, pd_ll or pd"/>
@@ -21,7 +25,7 @@
     </node>
     <!-- composed: no name (it would rename all three nodes); each node's parameters by its name -->
     <node pkg="ll_bringup" exec="vehicle" if="$(var composed)"
-          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=latest -p controller_node:wrench_timeout:=0.1">
+          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=latest -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
     </node>
@@ -41,6 +45,11 @@
       <param name="controller" value="$(var controller)"/>
       <param name="input_sync" value="latest"/>
       <param name="wrench_timeout" value="0.1"/>
+      <param name="reference_start" value="$(var reference_start)"/>
+    </node>
+    <node pkg="ll_thrusters" exec="thruster_driver" name="thruster_driver" if="$(eval '&quot;$(var thruster_port)&quot; != &quot;&quot;')">
+      <param name="port" value="$(var thruster_port)"/>
+      <env name="LL_EXECUTOR" value="events"/>
     </node>
   </group>
 </launch>

@@ -39,12 +39,38 @@ def read_messages(bag: Path, topics: set[str]) -> dict[str, dict[int, object]]:
     return out
 
 
-def records_from_bag(bag: Path, vehicle: Vehicle | None = None, namespace: str = "") -> dict[str, np.ndarray]:
-    """The offline loop's record fields, one row per odom sample of the bag."""
+def nearest(series: dict[int, object], tolerance_ns: int) -> dict[int, object]:
+    """A lookup {stamp: message} that also answers a stamp within tolerance_ns of one it holds
+    (the nearest): the cloud of a hardware bus is stamped by the bus's clock (module_driver's
+    bus_offset), a little after the odom of the same sample."""
+    keys = np.array(sorted(series), dtype=np.int64)
+
+    class Near(dict):
+        def get(self, t, default=None):
+            if t in series:
+                return series[t]
+            i = int(np.searchsorted(keys, t))
+            best = min((j for j in (i - 1, i) if 0 <= j < keys.size), key=lambda j: abs(int(keys[j]) - t), default=None)
+            if best is None or abs(int(keys[best]) - t) > tolerance_ns:
+                return default
+            return series[int(keys[best])]
+
+    return Near(series)
+
+
+def records_from_bag(
+    bag: Path, vehicle: Vehicle | None = None, namespace: str = "", bus_tolerance_ns: int = 0
+) -> dict[str, np.ndarray]:
+    """The offline loop's record fields, one row per odom sample of the bag. Every topic is matched
+    to the odom by its stamp, exactly; bus_tolerance_ns > 0 (a run on the module bus: the HIL
+    bench, the vehicle) matches the cloud and the lateral-line wrench to the nearest stamp within it."""
     v = vehicle or load_vehicle()
     ns = namespace.rstrip("/")
     names = {t: t.resolved(ns) for t in (ODOM, REFERENCE, TRUE_WRENCH, LL_WRENCH, CONTROL_WRENCH, COMMAND, PRESSURE)}
     m = read_messages(bag, set(names.values()))
+    if bus_tolerance_ns > 0:
+        for t in (LL_WRENCH, PRESSURE):
+            m[names[t]] = nearest(m[names[t]], bus_tolerance_ns)
     odom = m[names[ODOM]]
     if not odom:
         raise ValueError(f"{bag}: no messages on {names[ODOM]}")

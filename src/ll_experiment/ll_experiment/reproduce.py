@@ -4,6 +4,9 @@ scripts/reproduce --out DIR              the node graph (sim, fusion, controller
                                          separate processes, lockstep), each run recorded to
                                          DIR/<controller>/bag/; the summary comes from the bags
 scripts/reproduce --offline --out DIR    the cores in one Python loop (no ROS)
+scripts/reproduce --hil --out DIR        hardware in the loop: vehicle.launch.xml on the two
+                                         emulated buses in real time (ll_experiment.hil), beside
+                                         the lockstep figures (the offline loop's, bit for bit)
 """
 
 from __future__ import annotations
@@ -87,6 +90,17 @@ def _main(argv: list[str] | None = None) -> int:
         metavar="NAME=VALUE",
         help="a parameter of the flow (repeatable), e.g. origin=43.1,5.9 or outside=hold",
     )
+    ap.add_argument(
+        "--hil",
+        action="store_true",
+        help="hardware in the loop: the vehicle stack on the emulated module and thruster buses, real time",
+    )
+    ap.add_argument(
+        "--hil-warmup",
+        type=float,
+        default=12.0,
+        help="--hil: wall seconds from the launch to the run's start (the stack starts, the thrusters are armed)",
+    )
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
     ap.add_argument(
@@ -105,6 +119,8 @@ def _main(argv: list[str] | None = None) -> int:
     if not 0 <= args.domain_id <= 101:
         ap.error("--domain-id must be in 0..101")
     out = args.out
+    if args.hil and args.offline:
+        ap.error("--hil and --offline exclude each other")
     if not args.offline:
         taken = [str(out / n / "bag") for n in names if (out / n / "bag").exists()]
         if taken:
@@ -124,7 +140,11 @@ def _main(argv: list[str] | None = None) -> int:
     if args.flow == "gridded":
         make_flow(args.flow, **flow_params).check_span(0.0, args.duration)  # refused here, with both ranges
     scenario = Scenario(duration=args.duration, flow=args.flow, flow_params=flow_params)
-    mode = "offline loop" if args.offline else f"node graph (lockstep, ROS_DOMAIN_ID {args.domain_id})"
+    mode = (
+        "offline loop"
+        if args.offline
+        else f"{'HIL (real time, emulated buses)' if args.hil else 'node graph (lockstep'}, ROS_DOMAIN_ID {args.domain_id})"
+    )
     print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, {mode} -> {out}/", flush=True)
     records, wall = {}, {}
     if args.offline:
@@ -134,6 +154,9 @@ def _main(argv: list[str] | None = None) -> int:
                 (out / name).mkdir(exist_ok=True)
                 np.savez_compressed(out / name / "offline.npz", **rec)
                 print(f"  {name}: done in {dt:.1f} s ({args.duration / dt:.0f}x real time)", flush=True)
+    elif args.hil:
+        signal.signal(signal.SIGTERM, _interrupt)
+        return _hil(names, scenario, out, args)
     else:
         # SIGTERM (e.g. a CI timeout) unwinds like Ctrl-C, so every process started is stopped.
         signal.signal(signal.SIGTERM, _interrupt)
@@ -176,6 +199,47 @@ def _main(argv: list[str] | None = None) -> int:
     (out / "table.md").write_text(text + "\n")
     print("\n" + text + "\n")
     print(f"reproduce: wrote {out / 'summary.json'}, {out / 'table.md'}, " + ", ".join(str(p) for p in figs))
+    return 0
+
+
+def _hil(names: list[str], scenario: Scenario, out: Path, args) -> int:
+    """The HIL runs, their table beside the lockstep figures (the offline loop's, which are the
+    lockstep graph's bit for bit), their plots, and a failure if a bag lost a message."""
+    from .hil import hil_records, lost, run_hil
+    from .summary import hil_table
+
+    print("reproduce: the lockstep figures (offline loop, bit for bit the graph's)", flush=True)
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as ex:
+        lockstep = {n: rec for n, rec, _ in ex.map(_offline_job, [(n, scenario) for n in names])}
+    records, info = {}, {}
+    for name in names:
+        bag, info[name] = run_hil(
+            name,
+            scenario,
+            out / name,
+            args.domain_id,
+            warmup=args.hil_warmup,
+            progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
+        )
+        records[name] = hil_records(bag, info[name]["start_stamp"], scenario.control_period)
+        i = info[name]
+        print(
+            f"  {name}: recorded {bag}; command latency median {i.get('latency_median_ms')} ms, "
+            f"p99 {i.get('latency_p99_ms')} ms, max {i.get('latency_max_ms')} ms, {i['deadline_misses']} deadline misses",
+            flush=True,
+        )
+    summary = summarize(records, meta={"mode": "hil", "duration_s": args.duration, "hil": info})
+    summary["lockstep"] = summarize(lockstep)["controllers"]
+    summary["within_factor_2"] = within_factor(summary)
+    write_summary(summary, out)
+    figs = plots(records, out, flow=make_flow(scenario.flow, **scenario.flow_params))
+    text = table(summary) + "\n\nHIL beside lockstep:\n\n" + hil_table(summary)
+    (out / "table.md").write_text(text + "\n")
+    print("\n" + text + "\n")
+    print(f"reproduce: wrote {out / 'summary.json'}, {out / 'table.md'}, " + ", ".join(str(p) for p in figs))
+    short = {n: lost(i) for n, i in info.items() if lost(i)}
+    if short:
+        raise RuntimeError("HIL bag(s) lost messages: " + "; ".join(f"{n}: {', '.join(v)}" for n, v in short.items()))
     return 0
 
 

@@ -117,6 +117,34 @@ def table(summary: dict) -> str:
     return "\n".join(rows)
 
 
+def hil_table(summary: dict, tolerance: float = 0.25) -> str:
+    """Markdown: each controller's RMS position error in HIL beside its lockstep figure (within
+    `tolerance` of it?), the order of the controllers by RMS in both, and the loop's figures."""
+    lock, hil, info = summary["lockstep"], summary["controllers"], summary["meta"]["hil"]
+    rows = [
+        "| controller | lockstep RMS (cm) | HIL RMS (cm) | HIL / lockstep | within 25 % | command latency "
+        "median / p99 / max (ms) | deadline misses | bag: odom, clouds, not received |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name in hil:
+        a, b, i = lock[name]["rms_error_m"], hil[name]["rms_error_m"], info[name]
+        ok = a is not None and b is not None and abs(b / a - 1.0) <= tolerance
+        rows.append(
+            f"| {name} | {_f(a, 100)} | {_f(b, 100)} | {_ratio(b, a)} | {'yes' if ok else 'no'} | "
+            f"{i.get('latency_median_ms', '-')} / {i.get('latency_p99_ms', '-')} / {i.get('latency_max_ms', '-')} | "
+            f"{i['deadline_misses']} of {i['samples']} | {i['odom_recorded']}/{i['odom_published']}, "
+            f"{i['clouds_recorded']}/{i['frames_sent']}, {i['not_received_by_recorder']} |"
+        )
+    order = lambda d: [n for n, _ in sorted(((n, d[n]["rms_error_m"]) for n in hil), key=lambda x: x[1])]
+    same = order(lock) == order(hil)
+    rows.append("")
+    rows.append(
+        f"Order by RMS: lockstep {' < '.join(order(lock))}; HIL {' < '.join(order(hil))} "
+        f"({'kept' if same else 'NOT kept'})."
+    )
+    return "\n".join(rows)
+
+
 def within_factor(summary: dict, factor: float = 2.0) -> dict[str, bool]:
     """For each reported figure: is ours within `factor` of the letter's?"""
     res = {}

@@ -50,3 +50,20 @@ class SineSway:
             stack_last(a * w * cw, z, z),
             stack_last(-a * w * w * sw, z, z),
         )
+
+
+@dataclass(frozen=True)
+class StartedAt:
+    """A reference whose clock starts at the stamp `start` [s] (the run's t = 0): eta_d(t - start),
+    and before the start the start pose, held still (eta_d(0), zero derivatives). In a sim the
+    stamps begin at 0 and start is 0, which is the trajectory itself; on the vehicle (and on the
+    HIL bench) the stamps are the wall clock's, and start is the mission's start."""
+
+    trajectory: SineSway
+    start: float = 0.0
+
+    def __call__(self, t: float) -> Reference:
+        if t >= self.start:
+            return self.trajectory(t - self.start)
+        r = self.trajectory(0.0)
+        return Reference(r.eta, np.zeros_like(r.eta_dot), np.zeros_like(r.eta_ddot))

@@ -41,7 +41,7 @@ from ll_control.core.controllers import (
     make_controller,
 )
 from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
-from ll_control.core.trajectory import TRAJECTORY, SineSway
+from ll_control.core.trajectory import TRAJECTORY, SineSway, StartedAt
 from ll_description.core.frames import quaternion_to_yaw
 from ll_description.core.settings import build
 
@@ -75,6 +75,14 @@ PARAMS = [
         hi=3600.0,
     ),
     Param("max_pending", 100, "exact: samples kept while waiting for their partner", lo=1, hi=100000),
+    Param(
+        "reference_start",
+        0.0,
+        "the stamp at which the reference's clock starts (t = 0 of eta_d; the start pose held before it) [s]: "
+        "0 in the sim, whose stamps start at 0; the mission's start (wall clock) on the vehicle and the HIL bench",
+        lo=0.0,
+        hi=1e10,
+    ),
     Param("odom_frame", "odom", "frame of the reference pose"),
     Param("base_frame", "base_link", "frame of the wrenches"),
     Param(
@@ -92,7 +100,7 @@ class ControllerNode(Node):
         self.vehicle = vehicle_from_param(p.vehicle_config)
         try:
             settings = build(ControllerSettings, vars(p))
-            trajectory = build(SineSway, vars(p), TRAJECTORY)
+            trajectory = StartedAt(build(SineSway, vars(p), TRAJECTORY), p.reference_start)
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
 

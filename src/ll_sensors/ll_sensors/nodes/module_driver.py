@@ -38,6 +38,7 @@ from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sensors.core.calibration import load_calibration
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
+from ll_sensors.core.bus_clock import BusClock
 from ll_sensors.core.wire import FrameDecoder
 
 PARAMS = [
@@ -48,8 +49,8 @@ PARAMS = [
     Param(
         "stamp",
         "bus_offset",
-        "receive: the node clock when a frame is read; bus_offset: the bus timestamp "
-        "shifted so the first frame after (re)connecting is stamped at its receipt; bus: the bus timestamp as is "
+        "receive: the node clock when a frame is read; bus_offset: the bus timestamp on the node clock "
+        "(the least-delayed frame's offset over the last 10 s, slewed: ll_sensors.core.bus_clock); bus: the bus timestamp as is "
         "(modules synchronised to ROS time, or the emulator)",
         choices=("receive", "bus_offset", "bus"),
     ),
@@ -90,7 +91,7 @@ class ModuleDriver(Node):
         self.variance = sensor_variance(v.sensor, q)
         self.pub = publisher(self, PRESSURE)
         self.serial = None
-        self.offset_ns: int | None = None
+        self.bus_clock = BusClock()
         self.last_open_try = 0.0
         self.connected_once = False
         wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -145,7 +146,7 @@ class ModuleDriver(Node):
             self.diag.set(ERROR, f"cannot open {self.p.port}: {exc}")
             return
         self.decoder.reset_sequence()
-        self.offset_ns = None
+        self.bus_clock.reset()
         if self.connected_once:
             self.diag.count("reconnects")
             self.get_logger().info(f"{self.p.port} is back")
@@ -177,7 +178,7 @@ class ModuleDriver(Node):
             return
         for frame in self.decoder.feed(data):
             if frame.resync:  # a module reset: its bus clock restarted with its sequence
-                self.offset_ns = None
+                self.bus_clock.reset()
                 self.diag.count("resyncs")
             self.publish(frame)
 
@@ -191,9 +192,7 @@ class ModuleDriver(Node):
             if self.p.stamp == "bus":
                 t_ns = bus_ns
             else:
-                if self.offset_ns is None:
-                    self.offset_ns = now - bus_ns
-                t_ns = bus_ns + self.offset_ns
+                t_ns = self.bus_clock.stamp(bus_ns, now)
         readings = self.cal.to_pascal(frame.raw)
         invalid = np.empty(v.n_modules, bool)
         invalid[self.cal.module_index] = frame.invalid

@@ -9,6 +9,13 @@ advances one control period; a missed command is counted, reported and the last 
 the run's numbers never depend on machine load.
 realtime: a wall-clock timer advances the sim every control period; a command that has not arrived
 by then is a deadline miss (counted; the last thrust is held).
+hil: the hardware-in-the-loop bench. The physics runs on the wall clock and reaches the vehicle stack
+(vehicle.launch.xml) only through two emulated buses (ll_sim.hil_buses): the readings go out as
+module-bus frames on module_link, the thrust comes back from the thruster-bus emulator's spun-up
+thrust on thruster_link. It publishes what the vehicle's navigation would (odom, imu/data) and the
+true wrench, stamped with the wall clock; no /clock and no cloud (the module driver publishes it).
+Until start_stamp the vehicle is held at its initial state (on the bench's cradle: the stack starts,
+the thruster driver is armed); from start_stamp on, t = stamp - start_stamp.
 """
 
 from __future__ import annotations
@@ -65,9 +72,23 @@ PARAMS = [
     Param(
         "mode",
         "lockstep",
-        "lockstep: wait for each command; realtime: pace to the wall clock",
-        choices=("lockstep", "realtime"),
+        "lockstep: wait for each command; realtime: pace to the wall clock; hil: the hardware-in-the-loop "
+        "bench (the two emulated buses, the wall clock)",
+        choices=("lockstep", "realtime", "hil"),
     ),
+    Param("module_link", "", "hil: the module bus's pty symlink to create (module_driver's port)"),
+    Param("thruster_link", "", "hil: the thruster bus's pty symlink to create (thruster_driver's port)"),
+    Param("esc_timeout", 0.25, "hil: the emulated thruster electronics' own timeout [s, monotonic]", lo=1e-3, hi=10.0),
+    Param(
+        "start_stamp",
+        0.0,
+        "hil: the wall-clock stamp [s] of the run's t = 0 (the controller's reference_start); the vehicle is "
+        "held at its initial state before it",
+        lo=0.0,
+        hi=1e10,
+    ),
+    Param("calibration", "", "hil: the module calibration YAML the frames are encoded with; empty: the installed one"),
+    Param("thruster_log", "", "hil: JSON lines of every command frame the thruster bus received; empty: none"),
     Param(
         "command_timeout",
         5.0,
@@ -160,16 +181,20 @@ class SimNode(Node):
         self.n_steps = int(round(p.duration / p.control_period)) if p.duration > 0 else None
         self.names = self.vehicle.thruster_names
         self.ports = self.vehicle.port_positions()
-        self.pub_clock = publisher(self, CLOCK)
+        self.hil = p.mode == "hil"
+        self.buses = self._hil_buses() if self.hil else None
+        # hil: no /clock (the stack runs on the wall clock) and no cloud (the module driver's)
+        self.pub_clock = None if self.hil else publisher(self, CLOCK)
         self.pub_imu = publisher(self, IMU)
-        self.pub_cloud = publisher(self, PRESSURE)
+        self.pub_cloud = None if self.hil else publisher(self, PRESSURE)
         self.pub_odom = publisher(self, ODOM)
         self.pub_true = publisher(self, TRUE_WRENCH)
-        subscription(self, COMMAND, self.on_command)
+        self.latency_ns: list[int] = []  # hil: command receipt minus its sample's stamp (= when it was due)
+        # hil: the thrust comes from the thruster bus; the topic is only timed (the loop's latency)
+        subscription(self, COMMAND, self.on_command_seen if self.hil else self.on_command)
         self._wrench_ns: int | None = None
-        watch_clock(
-            self, self.diag, own=1, owned=[t.name for t in (IMU, PRESSURE, ODOM, TRUE_WRENCH)]
-        )  # a second sim: ERROR
+        owned = (IMU, ODOM, TRUE_WRENCH) if self.hil else (IMU, PRESSURE, ODOM, TRUE_WRENCH)
+        watch_clock(self, self.diag, own=1, owned=[t.name for t in owned])  # a second sim: ERROR
         if p.wait_for_fusion and p.mode == "lockstep":
             subscription(self, LL_WRENCH, self.on_wrench)
         self._cmd_ns: int | None = None
@@ -181,6 +206,27 @@ class SimNode(Node):
         for t, np_, _ in self.wait_for:
             if np_ > 0 and t in KNOWN_TYPES:
                 self._probe(t)
+
+    def _hil_buses(self):
+        from ll_sensors.core.calibration import load_calibration
+        from ll_sim.hil_buses import HilBuses
+
+        p = self.p
+        if not (p.module_link and p.thruster_link):
+            raise ParameterError("mode hil: give module_link and thruster_link (the two buses' pty symlinks)")
+        if not p.start_stamp > 0:
+            raise ParameterError(
+                "parameter 'start_stamp': mode hil needs the wall-clock stamp of the run's t = 0 "
+                "(the controller's reference_start)"
+            )
+        try:
+            cal = load_calibration(p.calibration or None, self.vehicle)
+            return HilBuses(p.module_link, p.thruster_link, self.vehicle, cal, p.esc_timeout, p.thruster_log or None)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"mode hil: {exc}") from None
+
+    def own_publishers(self) -> list:
+        return [pub for pub in (self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true) if pub]
 
     # --- commands -------------------------------------------------------------------------
     def on_command(self, msg: JointState) -> None:
@@ -198,6 +244,27 @@ class SimNode(Node):
             return
         self._cmd_ns, self._cmd = stamp_ns(msg.header.stamp), effort
 
+    def on_command_seen(self, msg: JointState, info: dict) -> None:
+        """hil: when each command of the run reached this node [wall ns]; a measurement tap, the
+        thrust the sim applies is the thruster bus's."""
+        t = stamp_ns(msg.header.stamp)
+        if t >= self.p.start_stamp * 1e9:
+            self.latency_ns.append(int(info["received_timestamp"]) - t)
+
+    def latency_counters(self) -> dict:
+        """hil: the loop's figures, from module frame written to thrusters/command received."""
+        lat = np.array(self.latency_ns, dtype=float) * 1e-6  # ms
+        period_ms = self.p.control_period * 1e3
+        if lat.size == 0:
+            return {"commands_seen": 0}
+        return {
+            "commands_seen": int(lat.size),
+            "latency_median_ms": round(float(np.median(lat)), 3),
+            "latency_p99_ms": round(float(np.percentile(lat, 99)), 3),
+            "latency_max_ms": round(float(lat.max()), 3),
+            "deadline_misses": int(np.sum(lat > period_ms)) + max(0, self.k - int(lat.size)),
+        }
+
     def on_wrench(self, msg: WrenchStamped) -> None:
         self._wrench_ns = stamp_ns(msg.header.stamp)
 
@@ -210,28 +277,34 @@ class SimNode(Node):
         )
 
     # --- publishing -----------------------------------------------------------------------
-    def publish_sample(self) -> int:
+    def publish_sample(self, stamp_ns: int | None = None) -> int:
+        """Publish the sim's sample, stamped with its time (hil: stamp_ns, the wall clock's; the
+        readings go out on the module bus instead of the cloud topic)."""
         smp = self.sim.sample()
-        stamp = ns_stamp(smp.t_ns)
-        self.pub_clock.publish(Clock(clock=stamp))
+        stamp = ns_stamp(smp.t_ns if stamp_ns is None else stamp_ns)
         p = self.p
         m = smp.measurement
+        if self.buses is not None:
+            self.buses.write_frame(stamp_ns, m.readings)
+        else:
+            self.pub_clock.publish(Clock(clock=stamp))
         # imu/data before the cloud, so that the fusion has the sample's attitude when the cloud comes
         self.pub_imu.publish(
             imu_msg(stamp, p.base_frame, smp.attitude, smp.attitude_rate, smp.state[2], smp.state[5], p.imu_variance)
         )
-        self.pub_cloud.publish(
-            pressure_cloud_msg(
-                stamp, p.base_frame, self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status
+        if self.pub_cloud is not None:
+            self.pub_cloud.publish(
+                pressure_cloud_msg(
+                    stamp, p.base_frame, self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status
+                )
             )
-        )
         self.pub_odom.publish(
             odometry_msg(
                 stamp, p.odom_frame, p.base_frame, smp.state[:3], smp.state[3:], -self.vehicle.depth, smp.attitude
             )
         )
         self.pub_true.publish(wrench_msg(stamp, p.base_frame, smp.true_wrench))
-        return smp.t_ns
+        return smp.t_ns if stamp_ns is None else stamp_ns
 
     def apply_command(self, t_ns: int) -> bool:
         """Take the command for sample t_ns if it arrived; else hold the last thrust."""
@@ -287,9 +360,10 @@ class SimNode(Node):
             if pubs < np_ or subs < ns:
                 out.append(f"{t} ({pubs}/{np_} live publishers, {subs}/{ns} subscribers)")
         if self.recorder is not None:  # the recorder's names are absolute; the sim's own writers too
-            own = [self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true]
             wanted = [(self.resolve_topic_name(t), np_) for t, np_, _ in self.wait_for]
-            out += self.recorder.missing(wanted + [(pub.topic_name, 1) for pub in own])
+            out += self.recorder.missing(wanted + [(pub.topic_name, 1) for pub in self.own_publishers()])
+        if self.buses is not None:
+            out += self.buses.readers_missing()
         return out
 
     def wait_for_graph(self, executor) -> bool:
@@ -330,6 +404,8 @@ class SimNode(Node):
         try:
             if self.p.mode == "lockstep":
                 return self.run_lockstep(executor)
+            if self.hil:
+                return self.run_hil(executor)
             return self.run_realtime(executor)
         except OutsideGrid as exc:  # outside:=error: the run ends here, said, not a traceback
             msg = f"flow: {exc}"
@@ -388,6 +464,59 @@ class SimNode(Node):
             t_ns = self.publish_sample()
         return self.finish()
 
+    def run_hil(self, executor) -> int:
+        """The bench's loop: tick k at the wall-clock stamp start_stamp + k period (k < 0: held at
+        the initial state); between ticks the thruster bus is served every millisecond; at tick
+        k > 0 the sim advances from k - 1 to k under the mean thrust the electronics gave."""
+        b, p = self.buses, self.p
+        period_ns = self.sim.period_ns
+        start_ns = int(round(p.start_stamp * 1e9))
+        wall_minus_mono = time.time() - time.monotonic()
+        k = -((start_ns - time.time_ns()) // period_ns)  # the first tick still ahead (ceil)
+        if k > 0:
+            return self._hil_failed(
+                f"the graph was ready {(time.time_ns() - start_ns) * 1e-9:.2f} s after start_stamp: start it earlier"
+            )
+        self.diag.counters["held_ticks"] = -k
+        while not (self.n_steps is not None and k > self.n_steps):
+            stamp = start_ns + k * period_ns
+            due = stamp * 1e-9 - wall_minus_mono
+            while (now := time.monotonic()) < due:
+                b.poll(now)
+                executor.spin_once(timeout_sec=min(0.001, due - now))
+            if time.monotonic() - due > 0.5 * p.control_period:
+                self.diag.count("late_ticks")  # the bench itself was late
+            b.poll(time.monotonic())
+            if k == 0:
+                b.take_thrust()  # the cradle took what the thrusters gave while held
+                if not b.bank.armed:
+                    return self._hil_failed("the thrusters were not armed at start_stamp (thruster_driver ~/arm)")
+                self.get_logger().info("start: the vehicle leaves the cradle")
+            elif k > 0:
+                self.sim.set_thrust(b.take_thrust())
+                self.step()
+            self.publish_sample(stamp)
+            if k >= 0:
+                self.k += 1
+            k += 1
+            if self.k % 100 == 0:
+                self.diag.counters.update(sim_time_s=round(self.sim.t, 3), frames_sent=b.frames_sent)
+                self.diag.set(self.diag.level, self.diag.message)
+        for _ in range(20):  # the last commands in flight
+            executor.spin_once(timeout_sec=0.01)
+        self.diag.counters.update(frames_sent=b.frames_sent, short_writes=b.short_writes, **self.latency_counters())
+        self.get_logger().info(
+            "hil: " + ", ".join(f"{k} {self.diag.counters[k]}" for k in ("held_ticks", "frames_sent"))
+            + ", " + ", ".join(f"{k} {v}" for k, v in self.latency_counters().items())
+        )
+        return self.finish()
+
+    def _hil_failed(self, msg: str) -> int:
+        self.get_logger().error(msg)
+        self.diag.set(ERROR, msg, force=True)
+        self.failed = True
+        return self.finish()
+
     def step(self) -> None:
         """One step of the sim. A point outside a gridded flow's grid is said (WARN); under
         outside:=error the flow raises OutsideGrid, which ends the run (run())."""
@@ -410,14 +539,18 @@ class SimNode(Node):
             level = ERROR
         self.diag.set(level, f"finished: {self.k} samples, {self.misses} missed command(s)", force=True)
         self.get_logger().info(f"finished: {self.k} samples, {self.misses} missed command(s)")
-        pubs = [self.pub_clock, self.pub_imu, self.pub_cloud, self.pub_odom, self.pub_true, self.diag.pub]
-        left = drain(pubs, self.p.drain_timeout)
+        left = drain(self.own_publishers() + [self.diag.pub], self.p.drain_timeout)
         if left:
             msg = f"exiting with samples not acknowledged by every reader on {', '.join(left)}"
             self.get_logger().error(msg)
             self.diag.set(ERROR, msg, force=True)
         time.sleep(0.1)
         return 1 if self.failed else 0
+
+
+    def close(self) -> None:
+        if self.buses is not None:  # the links vanish: the drivers see their ports gone
+            self.buses.close()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,6 +1,7 @@
 """thruster_driver: thrusters/command -> the thruster bus, failing safe (docs/hardware.md).
 
-Every `period` (a monotonic timer) it writes one command frame (ll_thrusters.core.wire) with the
+Each accepted command goes out at once as a command frame (ll_thrusters.core.wire), and a monotonic
+timer writes one every `period` in which none went out (so the frames never stop), with the
 throttle that gives each thruster its commanded thrust through its calibration (the vehicle
 YAML's `esc`), or zero throttle, disarmed, whenever the fail-safe says so (ll_thrusters.core.
 failsafe): it starts disarmed, ~/arm (std_srvs/SetBool) arms, the watchdog disarms on a stale
@@ -36,7 +37,9 @@ PARAMS = [
     Param("port", "", "serial device of the thruster bus (e.g. /dev/ttyUSB1, or thruster_emulator's --link)"),
     Param("baud", 921600, "baud rate", lo=1200, hi=12_000_000),
     VEHICLE_CONFIG,
-    Param("period", 0.01, "one command frame every period [s, monotonic]", lo=1e-3, hi=1.0),
+    Param(
+        "period", 0.01, "a command frame at least every period (and one per accepted command) [s, monotonic]", lo=1e-3, hi=1.0
+    ),
     Param("command_timeout", 0.2, "no valid command this long: zero thrust, disarmed [s, monotonic]", lo=1e-3, hi=10.0),
     Param("max_age", 0.1, "a command stamped longer ago than this is refused [s]", lo=1e-3, hi=10.0),
     Param("future_tolerance", 0.02, "a command stamped further ahead than this is refused [s]", lo=1e-4, hi=10.0),
@@ -94,6 +97,7 @@ class ThrusterDriver(Node):
         self.last_open_try = -math.inf
         self._said = None
         self._last_check = -math.inf
+        self._sent_at = -math.inf
         self.command_topic = self.resolve_topic_name(COMMAND.name)
         self.pub_state = publisher(self, THRUSTER_STATE)
         subscription(self, COMMAND, self.on_command)
@@ -112,10 +116,12 @@ class ThrusterDriver(Node):
             self.get_clock().now().nanoseconds,
             time.monotonic(),
         )
-        if not ok:
-            if self.log_ok("refused", 1.0):
-                self.get_logger().warning(f"thrusters/command refused: {why}")
-            self.diag.counters.update({f"refused_{k}": v for k, v in self.guard.refused.items()})
+        if ok:  # on the bus now, not at the next period: the timer only keeps the frames flowing
+            self.send()
+            return
+        if self.log_ok("refused", 1.0):
+            self.get_logger().warning(f"thrusters/command refused: {why}")
+        self.diag.counters.update({f"refused_{k}": v for k, v in self.guard.refused.items()})
 
     def faults(self, now: float) -> list[str]:
         """Thruster faults from the last telemetry; no telemetry for telemetry_timeout is one."""
@@ -157,9 +163,14 @@ class ThrusterDriver(Node):
         self.serial = None
 
     def tick(self) -> None:
+        """The period's frame, unless a command's own went out in the last half period."""
+        if time.monotonic() - self._sent_at >= 0.5 * self.p.period:
+            self.send()
+
+    def send(self) -> None:
         import serial
 
-        now = time.monotonic()
+        now = self._sent_at = time.monotonic()
         if now - self._last_check >= self.p.publisher_check_period:
             self._last_check = now
             nodes = [i.node_name for i in self.get_publishers_info_by_topic(self.command_topic)]

@@ -1,0 +1,191 @@
+"""The letter's run through both drivers in real time (scripts/reproduce --hil): the vehicle stack of
+vehicle.launch.xml, unchanged (module_driver, fusion, controller, thruster_driver, recorder, on
+the wall clock), on the two emulated buses of the sim's hil mode (ll_sim.hil_buses). The sim holds
+the vehicle at its initial state until the run's start stamp (the controller's reference_start),
+while the stack starts and the thruster driver is armed (thruster_arm); from then on the physics
+runs on the wall clock under the thrust the emulated electronics give.
+
+The bag is the vehicle's: every topic the stack publishes, and the sim's odom, imu/data and true
+wrench. The held ticks before the start are recorded too; the report takes the samples from the
+start on (t = stamp - start)."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ll_bringup.launch_xml import load_launch
+from ll_common.interfaces import COMMAND, DIAGNOSTICS, IMU, LL_WRENCH, ODOM, PRESSURE, THRUSTER_STATE, TRUE_WRENCH
+from ll_recording.bag import iter_raw
+
+from .bag_series import records_from_bag
+from .graph_runner import Graph, check_domain, executable, recorded_counts, ros_env, share
+from .scenario import Scenario, run_configuration
+
+STACK = ("recorder", "module_driver", "fusion_node", "controller_node", "thruster_driver")
+
+
+def last_counters(bag: Path, node: str) -> dict[str, str]:
+    """The key/values of a node's last /diagnostics status recorded in a bag."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, str] = {}
+    with AnyReader([Path(bag)]) as r:
+        conns = [c for c in r.connections if c.topic == DIAGNOSTICS.resolved("")]
+        for c, _, raw in r.messages(connections=conns):
+            for st in r.deserialize(raw, c.msgtype).status:
+                if st.name == node:
+                    out = {kv.key: kv.value for kv in st.values}
+    return out
+
+
+def _count_from(bag: Path, topic: str, start_ns: int) -> int:
+    """Messages of a stamped topic whose stamp is at or after start_ns (the log time is the stamp)."""
+    return sum(1 for t, _ty, log_ns, _ in iter_raw(bag) if t == topic and log_ns >= start_ns)
+
+
+def _wait_settled(bag: Path, timeout: float, quiet: float = 1.0) -> None:
+    """Until the recorder's counts (metadata.yaml, rewritten every 0.2 s) stop changing for `quiet` s."""
+    end = time.monotonic() + timeout
+    last, since = None, time.monotonic()
+    while time.monotonic() < end:
+        counts = recorded_counts(bag)
+        if counts != last:
+            last, since = counts, time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return
+        time.sleep(0.1)
+
+
+def run_hil(
+    controller: str,
+    scenario: Scenario,
+    out_dir: Path,
+    domain_id: int,
+    warmup: float = 12.0,
+    timeout: float = 600.0,
+    progress=None,
+) -> tuple[Path, dict]:
+    """One HIL run, recorded to out_dir/bag; returns the bag and the run's figures (the loop's
+    latency, the held ticks, what was published and what the bag holds). Raises RuntimeError
+    naming the log to read when a node fails, the arming is refused or the bag is short."""
+    out_dir = Path(out_dir)
+    bag, links = out_dir / "bag", out_dir / "links"
+    if bag.exists():
+        raise FileExistsError(f"{bag} exists: choose another --out or remove it")
+    check_domain(domain_id)
+    links.mkdir(parents=True, exist_ok=True)
+    module_link, thruster_link = links / "module_bus", links / "thruster_bus"
+    start = round(time.time() + warmup, 2)  # on the control period's 10 ms grid
+    start_ns = int(round(start * 1e9))
+    cfg = run_configuration(scenario, controller)
+    common = {"vehicle_config": scenario.vehicle_path or ""}
+    desc = load_launch(
+        share("ll_bringup", "launch/vehicle.launch.xml"),
+        {
+            "port": str(module_link),
+            "thruster_port": str(thruster_link),
+            "record": str(bag),
+            "controller": controller,
+            "reference_start": repr(float(start)),
+        },
+    )
+    overrides = {
+        "controller_node": dict(common, **cfg["controller_node"]),
+        "fusion_node": dict(common, **cfg["fusion_node"]),
+        "thruster_driver": dict(common),
+        "recorder": {"metadata_period": 0.2},
+    }
+    subscribers = {ODOM: 2, IMU: 2, TRUE_WRENCH: 1}  # the recorder and the stack's readers
+    publishers = {PRESSURE: 1, LL_WRENCH: 1, COMMAND: 1, THRUSTER_STATE: 1}  # the stack is up
+    sim = dict(
+        common,
+        **cfg["sim_node"],
+        mode="hil",
+        module_link=str(module_link),
+        thruster_link=str(thruster_link),
+        start_stamp=float(start),
+        thruster_log=str(out_dir / "thruster_bus.jsonl"),
+        wait_for=[f"{t.name}:0:{n}" for t, n in subscribers.items()] + [f"{t.name}:{n}:0" for t, n in publishers.items()],
+        wait_for_recorder="recorder",
+        settle_time=1.0,
+        startup_timeout=max(1.0, warmup - 1.0),
+    )
+    with Graph(domain_id, out_dir / "logs") as g:
+        g.start("ll_sim", "sim_node", sim)  # first: it creates the two ports the drivers open
+        for node in desc.nodes:
+            g.start_node(node, overrides.get(node.name))
+        arm = subprocess.run(
+            [str(executable("ll_thrusters", "thruster_arm")), "--timeout", f"{max(1.0, start - time.time() - 1.0):.2f}"],
+            env=ros_env(domain_id),
+            capture_output=True,
+            text=True,
+        )
+        (out_dir / "logs" / "thruster_arm.log").write_text(arm.stdout + arm.stderr)
+        if arm.returncode != 0:
+            raise RuntimeError(
+                f"HIL {controller}: the thruster driver was not armed before the start ({arm.stderr.strip()}); "
+                f"see {out_dir / 'logs'}"
+            )
+        proc = g.procs["sim_node"]
+        t0 = last = time.monotonic()
+        while proc.poll() is None:
+            for name in STACK:
+                if not g.alive(name):
+                    raise RuntimeError(
+                        f"{name} exited early (code {g.procs[name].returncode}); see {out_dir / 'logs' / (name + '.log')}"
+                    )
+            if time.monotonic() - t0 > timeout:
+                raise TimeoutError(f"HIL run of {controller} exceeded {timeout} s")
+            if progress is not None and time.monotonic() - last > 5.0:
+                last = time.monotonic()
+                progress(time.monotonic() - t0)
+            time.sleep(0.05)
+        if proc.returncode != 0:
+            raise RuntimeError(f"sim_node (hil) failed (code {proc.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
+        _wait_settled(bag, timeout=30.0)  # the last messages in flight reach the bag
+        g.stop_all(["controller_node", "thruster_driver", "fusion_node", "module_driver", "recorder"])
+    sim_c, rec_c = last_counters(bag, "sim_node"), last_counters(bag, "recorder")
+    counts = recorded_counts(bag)
+    steps, held = int(sim_c.get("steps", 0)), int(sim_c.get("held_ticks", 0))
+    info = {
+        "start_stamp": start,
+        "held_ticks": held,
+        "samples": steps,
+        "odom_published": held + steps,
+        "odom_recorded": counts.get(ODOM.resolved(""), 0),
+        "frames_sent": int(sim_c.get("frames_sent", 0)),
+        "clouds_recorded": counts.get(PRESSURE.resolved(""), 0),
+        "commands_in_run": _count_from(bag, COMMAND.resolved(""), start_ns),
+        "not_received_by_recorder": int(rec_c.get("not_received", 0)),
+        "late_ticks": int(sim_c.get("late_ticks", 0)),
+        **{k: float(sim_c[k]) for k in sim_c if k.startswith("latency_")},
+        "deadline_misses": int(sim_c.get("deadline_misses", -1)),
+        "commands_seen": int(sim_c.get("commands_seen", 0)),
+    }
+    return bag, info
+
+
+def hil_records(bag: Path, start: float, period: float = 0.01) -> dict[str, np.ndarray]:
+    """The run's records from its start on, t = stamp - start; the cloud and the lateral-line
+    wrench matched to the odom within half a period (their stamps are the module bus's)."""
+    rec = records_from_bag(bag, bus_tolerance_ns=int(period * 0.5e9))
+    keep = rec["t"] >= start - 1e-6
+    out = {k: v[keep] for k, v in rec.items()}
+    out["t"] = out["t"] - start
+    return out
+
+
+def lost(info: dict) -> list[str]:
+    """What the HIL bag lacks of what was published (empty: nothing lost)."""
+    out = []
+    if info["odom_recorded"] != info["odom_published"]:
+        out.append(f"odom {info['odom_recorded']} of {info['odom_published']}")
+    if info["clouds_recorded"] != info["frames_sent"]:
+        out.append(f"clouds {info['clouds_recorded']} of {info['frames_sent']} module frames")
+    if info["not_received_by_recorder"]:
+        out.append(f"{info['not_received_by_recorder']} message(s) the recorder counts as not received")
+    return out
