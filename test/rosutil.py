@@ -73,7 +73,9 @@ class Listener:
         under load, and what is published meanwhile is lost to it (wait_for_recorder)."""
         return self.wait_until(lambda: pub.get_subscription_count() > 0, timeout)
 
-    def wait_for_recorder(self, topic: str, writers: int = 1, recorder: str = "recorder", timeout: float = 20.0) -> bool:
+    def wait_for_recorder(
+        self, topic: str, writers: int = 1, recorder: str = "recorder", timeout: float = 20.0
+    ) -> bool:
         """The recorder's own side of the match: its /diagnostics count of the writers its reader of
         `topic` has matched (the listener must subscribe to /diagnostics)."""
         from ll_common.diagnostics import WRITERS_KEY

@@ -192,3 +192,24 @@ def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones()
         s for s in load_launch(LAUNCH_DIR / "vehicle.launch.xml", {**args, "record": "r"}).nodes if s.name == "recorder"
     ]
     assert rec and rec[0].env == {}
+
+
+def test_the_vehicle_launch_starts_the_thruster_driver_on_its_port_and_the_reference_at_its_start():
+    """thruster_port given: a thruster_driver on it (events executor), in the separate and the
+    composed layout; not given: none. reference_start reaches the controller as a float, in both."""
+    args = {"port": "/dev/ttyUSB0", "reference_start": "1797000000.5"}
+    assert "thruster_driver" not in [s.name for s in load_launch(LAUNCH_DIR / "vehicle.launch.xml", args).nodes]
+    for composed in ("false", "true"):
+        nodes = load_launch(
+            LAUNCH_DIR / "vehicle.launch.xml", {**args, "thruster_port": "/dev/ttyUSB1", "composed": composed}
+        ).nodes
+        (drv,) = [s for s in nodes if s.name == "thruster_driver"]
+        assert (drv.pkg, drv.exec) == ("ll_thrusters", "thruster_driver")
+        assert {k: v for p in drv.params if isinstance(p, dict) for k, v in p.items()} == {"port": "/dev/ttyUSB1"}
+        assert drv.env == {"LL_EXECUTOR": "events"}
+    separate = load_launch(LAUNCH_DIR / "vehicle.launch.xml", args).nodes
+    (ctl,) = [s for s in separate if s.name == "controller_node"]
+    inline = {k: v for p in ctl.params if isinstance(p, dict) for k, v in p.items()}
+    assert inline["reference_start"] == 1797000000.5
+    (veh,) = load_launch(LAUNCH_DIR / "vehicle.launch.xml", {**args, "composed": "true"}).nodes
+    assert "controller_node:reference_start:=1797000000.5" in veh.extra_ros_args

@@ -88,3 +88,21 @@ def test_a_stalled_driver_leaves_the_electronics_to_stop_on_their_own_timeout(tm
         assert ESC_TIMEOUT <= off["t"] - last <= ESC_TIMEOUT + 0.15
         tail = b.thrust_states(last + ESC_TIMEOUT + 0.4)
         assert tail and max(abs(v) for v in tail[-1]["thrust"]) < 0.05
+
+
+def test_each_thruster_has_its_own_diagnostic_status(tmp_path):
+    """thruster_driver/<thruster> on /diagnostics, from the telemetry: a stalled thruster (the
+    emulator holds vrt_bow_starboard at zero speed) is ERROR 'stalled' with its values, the others
+    OK with their speed; and arming is refused while a thruster reports a fault."""
+    with ThrusterBench(tmp_path, new_domain_id(), vehicle=YAML, emulator=("--stalled", "2")) as b:
+        end = time.monotonic() + 10.0
+        while len(b.parts) < 5 and time.monotonic() < end:
+            b.send(0.1)
+        names = [t.name for t in b.vehicle.thrusters]
+        assert sorted(b.parts) == sorted(names), b.parts
+        level, message, values = b.parts["vrt_bow_starboard"]
+        assert (level, message) == (2, "stalled") and values["faults"] == "1" and values["speed_rpm"] == "0"
+        assert all(b.parts[n][0] == 0 and b.parts[n][1] == "ok" for n in names if n != "vrt_bow_starboard")
+        assert set(b.parts["propeller"][2]) == {"speed_rpm", "current_a", "temperature_c", "faults"}
+        res = b.arm()
+        assert not res.success and "vrt_bow_starboard: stalled" in res.message

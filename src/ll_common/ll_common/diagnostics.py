@@ -24,7 +24,9 @@ RECORDS_KEY = "records"  # 'all' (every topic it discovers) or 'listed' (its top
 
 class Diagnostics:
     """One DiagnosticStatus per node on /diagnostics: level, message and counters, published on
-    every change of level or message and otherwise at most once per `period` of wall time."""
+    every change of level or message and otherwise at most once per `period` of wall time; and
+    one more per part of the hardware a node drives (`parts`: name -> (level, message, values),
+    published as '<node>/<name>', e.g. thruster_driver/propeller)."""
 
     def __init__(self, node: Node, hardware_id: str = "cephalobot", period: float = 1.0) -> None:
         self.node = node
@@ -33,6 +35,7 @@ class Diagnostics:
         self.hardware_id = hardware_id
         self.period = period
         self.counters: dict[str, Any] = {}
+        self.parts: dict[str, tuple[int, str, dict[str, Any]]] = {}
         self.level, self.message = OK, "starting"
         self._last_pub = 0.0
         # The stamp of a status without one of its own: the node's clock. A node that is the clock
@@ -54,7 +57,16 @@ class Diagnostics:
         msg.header.stamp = stamp if stamp is not None else self.now()
         st = DiagnosticStatus(level=self.level, name=self.name, message=self.message, hardware_id=self.hardware_id)
         st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
-        msg.status = [st]
+        msg.status = [st] + [
+            DiagnosticStatus(
+                level=level,
+                name=f"{self.name}/{part}",
+                message=text,
+                hardware_id=self.hardware_id,
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+            )
+            for part, (level, text, values) in self.parts.items()
+        ]
         self.pub.publish(msg)
         self._last_pub = time.monotonic()
 

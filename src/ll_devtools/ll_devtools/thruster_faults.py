@@ -38,7 +38,10 @@ class ThrusterBench:
     commands at 100 Hz (or another name: an intruder). A context manager: every process started
     is stopped on exit."""
 
-    def __init__(self, tmp: Path, domain: int, vehicle: Path | None = None, driver: dict | None = None) -> None:
+    def __init__(
+        self, tmp: Path, domain: int, vehicle: Path | None = None, driver: dict | None = None, emulator: tuple = ()
+    ) -> None:
+        self.emulator_args = list(emulator)  # more thruster_emulator arguments (its faults)
         self.tmp = Path(tmp)
         self.tmp.mkdir(parents=True, exist_ok=True)
         self.domain = domain
@@ -76,6 +79,7 @@ class ThrusterBench:
                 str(self.state),
                 "--esc-timeout",
                 str(ESC_TIMEOUT),
+                *self.emulator_args,
             ],
             env=env,
         )
@@ -104,6 +108,7 @@ class ThrusterBench:
         self.arm_client = self.node.create_client(SetBool, "/thruster_driver/arm")
         self.counters: dict[str, str] = {}  # the driver's latest /diagnostics counters
         self.statuses: list[tuple[int, str]] = []  # its (level, message) as they came
+        self.parts: dict[str, tuple[int, str, dict]] = {}  # per thruster: its latest (level, message, values)
         self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self._on_diag, DIAG_QOS)
         end = time.monotonic() + 30
         while self.node.count_subscribers(COMMAND.resolved()) < 1 and time.monotonic() < end:
@@ -128,6 +133,9 @@ class ThrusterBench:
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:
+            if st.name.startswith("thruster_driver/"):  # one status per thruster
+                level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+                self.parts[st.name.split("/", 1)[1]] = (level, st.message, {kv.key: kv.value for kv in st.values})
             if st.name == "thruster_driver":
                 self.counters = {kv.key: kv.value for kv in st.values}
                 level = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)

@@ -48,11 +48,13 @@ def _count_from(bag: Path, topic: str, start_ns: int) -> int:
 
 
 def _wait_settled(bag: Path, timeout: float, quiet: float = 1.0) -> None:
-    """Until the recorder's counts (metadata.yaml, rewritten every 0.2 s) stop changing for `quiet` s."""
+    """Until the recorder's counts of the run's topics (metadata.yaml, rewritten every 0.2 s) stop
+    changing for `quiet` s (the diagnostics and the thruster telemetry go on while the stack runs)."""
+    topics = [t.resolved("") for t in (ODOM, IMU, TRUE_WRENCH, PRESSURE, LL_WRENCH, COMMAND)]
     end = time.monotonic() + timeout
     last, since = None, time.monotonic()
     while time.monotonic() < end:
-        counts = recorded_counts(bag)
+        counts = [recorded_counts(bag).get(t, 0) for t in topics]
         if counts != last:
             last, since = counts, time.monotonic()
         elif time.monotonic() - since >= quiet:
@@ -109,7 +111,8 @@ def run_hil(
         thruster_link=str(thruster_link),
         start_stamp=float(start),
         thruster_log=str(out_dir / "thruster_bus.jsonl"),
-        wait_for=[f"{t.name}:0:{n}" for t, n in subscribers.items()] + [f"{t.name}:{n}:0" for t, n in publishers.items()],
+        wait_for=[f"{t.name}:0:{n}" for t, n in subscribers.items()]
+        + [f"{t.name}:{n}:0" for t, n in publishers.items()],
         wait_for_recorder="recorder",
         settle_time=1.0,
         startup_timeout=max(1.0, warmup - 1.0),
@@ -119,7 +122,11 @@ def run_hil(
         for node in desc.nodes:
             g.start_node(node, overrides.get(node.name))
         arm = subprocess.run(
-            [str(executable("ll_thrusters", "thruster_arm")), "--timeout", f"{max(1.0, start - time.time() - 1.0):.2f}"],
+            [
+                str(executable("ll_thrusters", "thruster_arm")),
+                "--timeout",
+                f"{max(1.0, start - time.time() - 1.0):.2f}",
+            ],
             env=ros_env(domain_id),
             capture_output=True,
             text=True,
@@ -145,7 +152,9 @@ def run_hil(
                 progress(time.monotonic() - t0)
             time.sleep(0.05)
         if proc.returncode != 0:
-            raise RuntimeError(f"sim_node (hil) failed (code {proc.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
+            raise RuntimeError(
+                f"sim_node (hil) failed (code {proc.returncode}); see {out_dir / 'logs' / 'sim_node.log'}"
+            )
         _wait_settled(bag, timeout=30.0)  # the last messages in flight reach the bag
         g.stop_all(["controller_node", "thruster_driver", "fusion_node", "module_driver", "recorder"])
     sim_c, rec_c = last_counters(bag, "sim_node"), last_counters(bag, "recorder")

@@ -101,6 +101,7 @@ def _main(argv: list[str] | None = None) -> int:
         default=12.0,
         help="--hil: wall seconds from the launch to the run's start (the stack starts, the thrusters are armed)",
     )
+    ap.add_argument("--vehicle", type=Path, help="vehicle YAML instead of the installed description")
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
     ap.add_argument(
@@ -139,7 +140,8 @@ def _main(argv: list[str] | None = None) -> int:
         flow_params["file"] = str(args.flow_file.resolve())
     if args.flow == "gridded":
         make_flow(args.flow, **flow_params).check_span(0.0, args.duration)  # refused here, with both ranges
-    scenario = Scenario(duration=args.duration, flow=args.flow, flow_params=flow_params)
+    vehicle = str(args.vehicle.resolve()) if args.vehicle else None
+    scenario = Scenario(duration=args.duration, flow=args.flow, flow_params=flow_params, vehicle_path=vehicle)
     mode = (
         "offline loop"
         if args.offline

@@ -9,6 +9,7 @@ it opens the real serial ports. Not a ROS node."""
 from __future__ import annotations
 
 import os
+import select
 import time
 from pathlib import Path
 
@@ -86,6 +87,13 @@ class HilBuses:
             self._impulse += 0.5 * (thrust + self.bank.thrust()) * dt  # trapezoid over the spin-up
             self._span += dt
         self._last = now
+
+    def wait(self, timeout: float) -> None:
+        """Sleep until the driver writes to the thruster bus or `timeout` [s] passes."""
+        if self.thrusters.master >= 0:
+            select.select([self.thrusters.master], [], [], max(0.0, timeout))
+        else:
+            time.sleep(max(0.0, timeout))
 
     def take_thrust(self) -> np.ndarray:
         """The mean thrust [N] since the last call (what the hull felt over that control period)."""

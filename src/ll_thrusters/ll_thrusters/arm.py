@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
             said = resp.message if resp is not None else "no answer"
             time.sleep(0.2)
-        print(f"thruster_arm: not {'disarmed' if a.disarm else 'armed'} within {a.timeout:g} s: {said}", file=sys.stderr)
+        print(
+            f"thruster_arm: not {'disarmed' if a.disarm else 'armed'} within {a.timeout:g} s: {said}", file=sys.stderr
+        )
         return 1
     finally:
         node.destroy_node()

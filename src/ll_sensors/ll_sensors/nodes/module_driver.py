@@ -36,9 +36,9 @@ from ll_common.time_checks import ns_stamp
 from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.cloud_msg import pressure_cloud_msg
+from ll_sensors.core.bus_clock import BusClock
 from ll_sensors.core.calibration import load_calibration
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
-from ll_sensors.core.bus_clock import BusClock
 from ll_sensors.core.wire import FrameDecoder
 
 PARAMS = [

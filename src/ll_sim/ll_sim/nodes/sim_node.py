@@ -21,6 +21,7 @@ the thruster driver is armed); from start_stamp on, t = stamp - start_stamp.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 import numpy as np
@@ -183,6 +184,8 @@ class SimNode(Node):
         self.ports = self.vehicle.port_positions()
         self.hil = p.mode == "hil"
         self.buses = self._hil_buses() if self.hil else None
+        if self.hil:  # the wall clock is the graph's: diagnostics too (a sim-time stamp would start the bag at 0)
+            self.diag.now = lambda: self.get_clock().now().to_msg()
         # hil: no /clock (the stack runs on the wall clock) and no cloud (the module driver's)
         self.pub_clock = None if self.hil else publisher(self, CLOCK)
         self.pub_imu = publisher(self, IMU)
@@ -466,7 +469,8 @@ class SimNode(Node):
 
     def run_hil(self, executor) -> int:
         """The bench's loop: tick k at the wall-clock stamp start_stamp + k period (k < 0: held at
-        the initial state); between ticks the thruster bus is served every millisecond; at tick
+        the initial state); between ticks the thruster bus is served as its bytes come, and at least
+        every millisecond (the electronics' spin-up is integrated at that step); at tick
         k > 0 the sim advances from k - 1 to k under the mean thrust the electronics gave."""
         b, p = self.buses, self.p
         period_ns = self.sim.period_ns
@@ -478,12 +482,31 @@ class SimNode(Node):
                 f"the graph was ready {(time.time_ns() - start_ns) * 1e-9:.2f} s after start_stamp: start it earlier"
             )
         self.diag.counters["held_ticks"] = -k
+        # The executor spins in a thread of its own (it blocks while nothing comes): the loop's
+        # thread only serves the bus, waking on its bytes or every millisecond, so that the bench
+        # takes little of the CPU the stack under test runs on.
+        done = threading.Event()
+
+        def spin() -> None:
+            while not done.is_set():
+                executor.spin_once(timeout_sec=0.05)
+
+        spinner = threading.Thread(target=spin, name="hil_executor", daemon=True)
+        spinner.start()
+        try:
+            return self._hil_loop(b, k, start_ns, period_ns, wall_minus_mono)
+        finally:
+            done.set()
+            spinner.join(2.0)
+
+    def _hil_loop(self, b, k: int, start_ns: int, period_ns: int, wall_minus_mono: float) -> int:
+        p = self.p
         while not (self.n_steps is not None and k > self.n_steps):
             stamp = start_ns + k * period_ns
             due = stamp * 1e-9 - wall_minus_mono
             while (now := time.monotonic()) < due:
                 b.poll(now)
-                executor.spin_once(timeout_sec=min(0.001, due - now))
+                b.wait(min(0.001, due - now))
             if time.monotonic() - due > 0.5 * p.control_period:
                 self.diag.count("late_ticks")  # the bench itself was late
             b.poll(time.monotonic())
@@ -502,12 +525,13 @@ class SimNode(Node):
             if self.k % 100 == 0:
                 self.diag.counters.update(sim_time_s=round(self.sim.t, 3), frames_sent=b.frames_sent)
                 self.diag.set(self.diag.level, self.diag.message)
-        for _ in range(20):  # the last commands in flight
-            executor.spin_once(timeout_sec=0.01)
+        time.sleep(0.2)  # the last commands in flight reach the executor's thread
         self.diag.counters.update(frames_sent=b.frames_sent, short_writes=b.short_writes, **self.latency_counters())
         self.get_logger().info(
-            "hil: " + ", ".join(f"{k} {self.diag.counters[k]}" for k in ("held_ticks", "frames_sent"))
-            + ", " + ", ".join(f"{k} {v}" for k, v in self.latency_counters().items())
+            "hil: "
+            + ", ".join(f"{k} {self.diag.counters[k]}" for k in ("held_ticks", "frames_sent"))
+            + ", "
+            + ", ".join(f"{k} {v}" for k, v in self.latency_counters().items())
         )
         return self.finish()
 
@@ -546,7 +570,6 @@ class SimNode(Node):
             self.diag.set(ERROR, msg, force=True)
         time.sleep(0.1)
         return 1 if self.failed else 0
-
 
     def close(self) -> None:
         if self.buses is not None:  # the links vanish: the drivers see their ports gone

@@ -38,7 +38,11 @@ PARAMS = [
     Param("baud", 921600, "baud rate", lo=1200, hi=12_000_000),
     VEHICLE_CONFIG,
     Param(
-        "period", 0.01, "a command frame at least every period (and one per accepted command) [s, monotonic]", lo=1e-3, hi=1.0
+        "period",
+        0.01,
+        "a command frame at least every period (and one per accepted command) [s, monotonic]",
+        lo=1e-3,
+        hi=1.0,
     ),
     Param("command_timeout", 0.2, "no valid command this long: zero thrust, disarmed [s, monotonic]", lo=1e-3, hi=10.0),
     Param("max_age", 0.1, "a command stamped longer ago than this is refused [s]", lo=1e-3, hi=10.0),
@@ -217,6 +221,25 @@ class ThrusterDriver(Node):
         self.diag.counters.update(self.decoder.stats.as_dict())
         self.diag.counters.update({f"refused_{k}": v for k, v in self.guard.refused.items()})
         t = self.telemetry
+        stale = t is None or time.monotonic() - self.telemetry_at > self.p.telemetry_timeout
+        for i, name in enumerate(self.vehicle.thruster_names):  # one status per thruster
+            if stale:
+                self.diag.parts[name] = (WARN, f"no telemetry for {self.p.telemetry_timeout:g} s", {})
+                continue
+            bits = int(t.faults[i])
+            faults = [FAULTS[b] for b in FAULTS if bits >> b & 1]
+            hard = [f for f in faults if f != "no_command"]
+            level = ERROR if hard else WARN if faults else OK
+            self.diag.parts[name] = (
+                level,
+                ", ".join(faults) if faults else "ok",
+                {
+                    "speed_rpm": round(float(t.speed_rpm[i])),
+                    "current_a": round(float(t.current_a[i]), 3),
+                    "temperature_c": round(float(t.temperature_c[i]), 2),
+                    "faults": bits,
+                },
+            )
         if t is not None:
             for i, name in enumerate(self.vehicle.thruster_names):
                 self.diag.counters[f"{name}.speed_rpm"] = round(float(t.speed_rpm[i]))
