@@ -137,9 +137,10 @@ class Graph:
         self.procs[name] = proc
         return proc
 
-    def start_node(self, node, override: dict | None = None) -> subprocess.Popen:
+    def start_node(self, node, override: dict | Path | None = None) -> subprocess.Popen:
         """Start a node of a launch file (ll_bringup.launch_xml.NodeSpec) with the arguments
-        `ros2 launch` gives it; `override` adds parameters on top (a last params file)."""
+        `ros2 launch` gives it; `override` adds parameters on top (a last params file: a dict for
+        every node of the process, or the path of one keyed by node names)."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         files = []
         for i, layer in enumerate(node.params + ([override] if override else [])):

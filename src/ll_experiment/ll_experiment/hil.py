@@ -25,8 +25,6 @@ from .bag_series import records_from_bag
 from .graph_runner import Graph, check_domain, executable, recorded_counts, ros_env, share
 from .scenario import Scenario, run_configuration
 
-STACK = ("recorder", "module_driver", "fusion_node", "controller_node", "thruster_driver")
-
 
 def last_counters(bag: Path, node: str) -> dict[str, str]:
     """The key/values of a node's last /diagnostics status recorded in a bag."""
@@ -70,9 +68,11 @@ def run_hil(
     warmup: float = 12.0,
     timeout: float = 600.0,
     progress=None,
+    composed: bool = False,
 ) -> tuple[Path, dict]:
     """One HIL run, recorded to out_dir/bag; returns the bag and the run's figures (the loop's
-    latency, the held ticks, what was published and what the bag holds). Raises RuntimeError
+    latency, the held ticks, what was published and what the bag holds). composed: the launch's
+    composed:=true (module driver, fusion and controller in one process). Raises RuntimeError
     naming the log to read when a node fails, the arming is refused or the bag is short."""
     out_dir = Path(out_dir)
     bag, links = out_dir / "bag", out_dir / "links"
@@ -93,6 +93,7 @@ def run_hil(
             "record": str(bag),
             "controller": controller,
             "reference_start": repr(float(start)),
+            "composed": "true" if composed else "false",
         },
     )
     overrides = {
@@ -101,6 +102,14 @@ def run_hil(
         "thruster_driver": dict(common),
         "recorder": {"metadata_period": 0.2},
     }
+    if composed:  # one process: each node's parameters under its name, as the run configuration's
+        import yaml
+
+        (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+        layer = out_dir / "logs" / "vehicle.params.yaml"
+        by_node = {n: overrides.pop(n) for n in ("controller_node", "fusion_node")}
+        layer.write_text(yaml.safe_dump({f"/**/{n}": {"ros__parameters": ps} for n, ps in by_node.items()}))
+        overrides["vehicle"] = layer
     subscribers = {ODOM: 2, IMU: 2, TRUE_WRENCH: 1}  # the recorder and the stack's readers
     publishers = {PRESSURE: 1, LL_WRENCH: 1, COMMAND: 1, THRUSTER_STATE: 1}  # the stack is up
     sim = dict(
@@ -140,7 +149,7 @@ def run_hil(
         proc = g.procs["sim_node"]
         t0 = last = time.monotonic()
         while proc.poll() is None:
-            for name in STACK:
+            for name in [n for n in g.procs if n != "sim_node"]:
                 if not g.alive(name):
                     raise RuntimeError(
                         f"{name} exited early (code {g.procs[name].returncode}); see {out_dir / 'logs' / (name + '.log')}"

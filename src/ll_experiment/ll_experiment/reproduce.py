@@ -101,6 +101,11 @@ def _main(argv: list[str] | None = None) -> int:
         default=12.0,
         help="--hil: wall seconds from the launch to the run's start (the stack starts, the thrusters are armed)",
     )
+    ap.add_argument(
+        "--hil-composed",
+        action="store_true",
+        help="--hil: the launch's composed:=true (module driver, fusion and controller in one process)",
+    )
     ap.add_argument("--vehicle", type=Path, help="vehicle YAML instead of the installed description")
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
@@ -221,6 +226,7 @@ def _hil(names: list[str], scenario: Scenario, out: Path, args) -> int:
             out / name,
             args.domain_id,
             warmup=args.hil_warmup,
+            composed=args.hil_composed,
             progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
         )
         records[name] = hil_records(bag, info[name]["start_stamp"], scenario.control_period)

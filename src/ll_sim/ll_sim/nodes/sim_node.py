@@ -192,7 +192,8 @@ class SimNode(Node):
         self.pub_cloud = None if self.hil else publisher(self, PRESSURE)
         self.pub_odom = publisher(self, ODOM)
         self.pub_true = publisher(self, TRUE_WRENCH)
-        self.latency_ns: list[int] = []  # hil: command receipt minus its sample's stamp (= when it was due)
+        self.latency_ns: list[int] = []  # hil: command receipt minus when its sample's module frame was written
+        self.frame_written: dict[int, int] = {}  # hil: stamp -> wall ns the frame went on the bus
         # hil: the thrust comes from the thruster bus; the topic is only timed (the loop's latency)
         subscription(self, COMMAND, self.on_command_seen if self.hil else self.on_command)
         self._wrench_ns: int | None = None
@@ -251,8 +252,9 @@ class SimNode(Node):
         """hil: when each command of the run reached this node [wall ns]; a measurement tap, the
         thrust the sim applies is the thruster bus's."""
         t = stamp_ns(msg.header.stamp)
-        if t >= self.p.start_stamp * 1e9:
-            self.latency_ns.append(int(info["received_timestamp"]) - t)
+        written = self.frame_written.pop(t, None)
+        if written is not None and t >= self.p.start_stamp * 1e9:
+            self.latency_ns.append(int(info["received_timestamp"]) - written)
 
     def latency_counters(self) -> dict:
         """hil: the loop's figures, from module frame written to thrusters/command received."""
@@ -289,6 +291,7 @@ class SimNode(Node):
         m = smp.measurement
         if self.buses is not None:
             self.buses.write_frame(stamp_ns, m.readings)
+            self.frame_written[stamp_ns] = time.time_ns()
         else:
             self.pub_clock.publish(Clock(clock=stamp))
         # imu/data before the cloud, so that the fusion has the sample's attitude when the cloud comes
