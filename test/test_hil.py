@@ -120,7 +120,7 @@ def test_the_letters_run_through_both_buses_in_real_time_loses_nothing(tmp_path)
     from rosutil import new_domain_id
 
     sc = Scenario(duration=10.0)
-    bag, info = run_hil("rise_ll", sc, tmp_path / "run", new_domain_id(), warmup=12.0)
+    bag, info = run_hil("rise_ll", sc, tmp_path / "run", new_domain_id(), warmup=30.0)  # a cold machine starts slowly
     assert lost(info) == [], info
     assert info["odom_published"] == info["held_ticks"] + 1001 and info["held_ticks"] > 0
     assert info["commands_in_run"] == 1001

@@ -31,7 +31,7 @@ def test_the_driver_fails_safe_on_the_bus(tmp_path):
         # (not a rate: a loaded machine slows the driver's first timer ticks; 20 of 50 seen in the suite)
         assert len(a) >= 5 and not any(f["armed"] for f in a) and all(x == 0.0 for f in a for x in f["throttle"])
         # armed: each thruster's throttle for its thrust, through its calibration
-        res = b.arm()
+        res = b.arm_until()
         assert res.success, res.message
         t_b = time.monotonic()
         b.send(0.5)
@@ -52,7 +52,7 @@ def test_the_driver_fails_safe_on_the_bus(tmp_path):
         assert not res.success and "no valid thrusters/command" in res.message
         # a bad command is refused and counted; the good ones go on
         b.send(0.1)
-        assert b.arm().success
+        assert b.arm_until().success
         b.one(effort=(math.nan, 0, 0, 0, 0))
         b.send(0.2)
         assert b.frames()[-1]["armed"]  # one refusal does not trip it

@@ -192,6 +192,17 @@ class ThrusterBench:
             self.one(effort)
             self.ex.spin_once(timeout_sec=0.01)
 
+    def arm_until(self, tries: int = 5):
+        """Arm, feeding commands, and ask again (after 0.3 s more of them) while the driver
+        refuses: a machine loaded enough to starve the stream for command_timeout refuses once."""
+        res = self.arm()
+        for _ in range(tries - 1):
+            if res.success:
+                break
+            self.send(0.3)
+            res = self.arm()
+        return res
+
     def arm(self, on: bool = True, feed: bool = True):
         """Call ~/arm; with `feed`, the commands go on at 100 Hz meanwhile (as a running controller's
         would: the service's round trip is longer than command_timeout's share of it)."""
@@ -247,7 +258,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
                 len(start) >= 5 and not any(f["armed"] or any(f["throttle"]) for f in start),  # frames, not a rate
             )
         )
-        armed_ok = b.arm()  # the stream is fresh: this arms
+        armed_ok = b.arm_until()  # the stream is fresh: this arms
         b.send(0.4)
         last = b.last
         time.sleep(0.5)
@@ -278,7 +289,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
         ):
             b.send(1.1)  # a report (every second) since any earlier refusal: the count before
             before = int(b.counters.get(f"refused_{key}", "0"))
-            b.arm()
+            b.arm_until()  # the row is about refusals while armed (a loaded machine can refuse an arming)
             t_bad = time.monotonic()
             for _ in range(3):  # fewer than refusal_limit: refused, not tripping
                 b.one(**kwargs)
@@ -296,7 +307,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
                 )
             )
         b.send(0.2)
-        b.arm()
+        b.arm_until()
         b.send(0.2)
         os.killpg(b.driver.pid, signal.SIGSTOP)
         t_stop = time.monotonic()
@@ -318,7 +329,7 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
         )
         os.killpg(b.driver.pid, signal.SIGCONT)
         b.send(0.3)
-        b.arm()
+        b.arm_until()
         b.send(0.2)
         with b.intruder():
             t_in = time.monotonic()

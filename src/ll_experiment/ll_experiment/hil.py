@@ -65,7 +65,7 @@ def run_hil(
     scenario: Scenario,
     out_dir: Path,
     domain_id: int,
-    warmup: float = 12.0,
+    warmup: float = 20.0,
     timeout: float = 600.0,
     progress=None,
     composed: bool = False,

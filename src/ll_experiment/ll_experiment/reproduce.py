@@ -98,8 +98,9 @@ def _main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--hil-warmup",
         type=float,
-        default=12.0,
-        help="--hil: wall seconds from the launch to the run's start (the stack starts, the thrusters are armed)",
+        default=20.0,
+        help="--hil: wall seconds from the launch to the run's start (the stack starts, the thrusters are armed; "
+        "6-9 s were needed here)",
     )
     ap.add_argument(
         "--hil-composed",
