@@ -73,18 +73,22 @@ class Listener:
         under load, and what is published meanwhile is lost to it (wait_for_recorder)."""
         return self.wait_until(lambda: pub.get_subscription_count() > 0, timeout)
 
-    def wait_for_recorder(
-        self, topic: str, writers: int = 1, recorder: str = "recorder", timeout: float = 20.0
-    ) -> bool:
-        """The recorder's own side of the match: its /diagnostics count of the writers its reader of
-        `topic` has matched (the listener must subscribe to /diagnostics)."""
+    def wait_matched_by(self, node: str, topic: str, writers: int = 1, timeout: float = 20.0) -> bool:
+        """A node's own side of the match: its /diagnostics count of the writers its reader of
+        `topic` has matched (ll_common.diagnostics.WRITERS_KEY; the listener must subscribe to
+        /diagnostics)."""
         from ll_common.diagnostics import WRITERS_KEY
 
         def matched() -> bool:
-            n = counter_of(self, recorder, WRITERS_KEY + topic)
+            n = counter_of(self, node, WRITERS_KEY + topic)
             return n is not None and int(n) >= writers
 
         return self.wait_until(matched, timeout)
+
+    def wait_for_recorder(
+        self, topic: str, writers: int = 1, recorder: str = "recorder", timeout: float = 20.0
+    ) -> bool:
+        return self.wait_matched_by(recorder, topic, writers, timeout)
 
     def close(self) -> None:
         self._stop = True

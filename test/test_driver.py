@@ -202,6 +202,8 @@ def test_the_composed_vehicle_is_the_three_nodes_with_a_direct_hand_over(recorde
         assert lis.wait_until(lambda: lis.node.count_subscribers("/odom") >= 1, 30)
         names = {n for n, _ in lis.node.get_node_names_and_namespaces()}
         assert {"module_driver", "fusion_node", "controller_node"} <= names
+        # the controller's own side of the odom match (the suite saw it match after the whole stream)
+        assert lis.wait_matched_by("controller_node", "/odom")
         g.start(
             "ll_sim",
             "module_emulator",

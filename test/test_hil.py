@@ -129,7 +129,9 @@ def test_the_letters_run_through_both_buses_in_real_time_loses_nothing(tmp_path)
     everything = records_from_bag(bag)
     before = everything["t"] < info["start_stamp"] - 1e-6
     assert before.sum() == info["held_ticks"]
-    np.testing.assert_array_equal(everything["eta"][before], np.tile([0.0, 0.0, math.pi / 2], (before.sum(), 1)))
+    held = everything["eta"][before]
+    assert np.all(held[:, :2] == 0.0)  # not moved at all
+    np.testing.assert_allclose(held[:, 2], math.pi / 2, rtol=0, atol=1e-15)  # yaw through the quaternion: 1 ulp
     frames = (tmp_path / "run" / "thruster_bus.jsonl").read_text().splitlines()
     assert any('"armed": true' in f for f in frames)
     hil = position_metrics(hil_records(bag, info["start_stamp"]))["rms_error_m"]

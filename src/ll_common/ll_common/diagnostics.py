@@ -53,6 +53,12 @@ class Diagnostics:
             self.publish(stamp)
 
     def publish(self, stamp: Time | None = None) -> None:
+        # Each input's own side of its matches (WRITERS_KEY): a writer can match a reader seconds
+        # before the reader matches it, and what it sends meanwhile is lost to a volatile reader;
+        # a test or a node that feeds this one waits for this count, not for its own view.
+        for sub in list(getattr(self.node, "subscriptions", ())):
+            if sub.topic_name not in (DIAGNOSTICS.resolved(), "/parameter_events"):
+                self.counters[WRITERS_KEY + sub.topic_name] = sub.get_publisher_count()
         msg = DiagnosticArray()
         msg.header.stamp = stamp if stamp is not None else self.now()
         st = DiagnosticStatus(level=self.level, name=self.name, message=self.message, hardware_id=self.hardware_id)

@@ -192,6 +192,18 @@ class ThrusterBench:
             self.one(effort)
             self.ex.spin_once(timeout_sec=0.01)
 
+    def armed_on_bus(self, since: float, timeout: float = 2.0) -> float | None:
+        """The emulator's receipt time of the first armed frame after `since` (commanding
+        meanwhile), or None: the arming's reply can come before the last disarmed frames the
+        driver wrote have been read off the bus."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            f = next((f for f in self.frames(since) if f["armed"]), None)
+            if f is not None:
+                return f["t"]
+            self.send(0.02)
+        return None
+
     def arm_until(self, tries: int = 5):
         """Arm, feeding commands, and ask again (after 0.3 s more of them) while the driver
         refuses: a machine loaded enough to starve the stream for command_timeout refuses once."""
@@ -289,12 +301,13 @@ def thruster_rows(tmp: Path, domain: int) -> list[ThrusterRow]:
         ):
             b.send(1.1)  # a report (every second) since any earlier refusal: the count before
             before = int(b.counters.get(f"refused_{key}", "0"))
+            t_arm = time.monotonic()
             b.arm_until()  # the row is about refusals while armed (a loaded machine can refuse an arming)
-            t_bad = time.monotonic()
+            t_on = b.armed_on_bus(t_arm)  # armed on the bus (the suite saw disarmed frames still in flight)
             for _ in range(3):  # fewer than refusal_limit: refused, not tripping
                 b.one(**kwargs)
             b.send(0.1)
-            after = b.frames(t_bad)
+            after = b.frames(t_on) if t_on is not None else []
             kept = bool(after) and all(f["armed"] for f in after)
             throttle = np.round(np.asarray(after[-1]["throttle"]) if after else np.zeros(5), 4)
             counted = int(b.counter(f"refused_{key}", str(before + 3)) or 0) - before
