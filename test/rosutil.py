@@ -13,6 +13,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from ll_common.qos import DATA_QOS  # noqa: E402
@@ -33,6 +34,7 @@ class Listener:
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.ctx)
         self.msgs: dict[str, list] = defaultdict(list)
+        self.readers_matched: dict[str, int] = defaultdict(int)  # this listener's side of each match
         self.lock = threading.Lock()
         for topic, msg_type in (topics or {}).items():
             self.subscribe(topic, msg_type)
@@ -47,7 +49,13 @@ class Listener:
             with self.lock:
                 self.msgs[topic].append(msg)
 
-        self.node.create_subscription(msg_type, topic, cb, qos)
+        def on_matched(info, topic=topic):
+            with self.lock:
+                self.readers_matched[topic] = info.current_count
+
+        self.node.create_subscription(
+            msg_type, topic, cb, qos, event_callbacks=SubscriptionEventCallbacks(matched=on_matched)
+        )
 
     def _spin(self) -> None:
         while not self._stop and self.ctx.ok():
@@ -68,10 +76,22 @@ class Listener:
             time.sleep(period)
         return predicate()
 
-    def wait_for_subscriber(self, pub, timeout: float = 20.0) -> bool:
-        """The writer's side of a match only: the node's reader may match this writer seconds later
-        under load, and what is published meanwhile is lost to it (wait_for_recorder)."""
-        return self.wait_until(lambda: pub.get_subscription_count() > 0, timeout)
+    def wait_for_subscriber(self, pub, node: str | None = None, timeout: float = 20.0) -> bool:
+        """The writer's side of a match, and with `node` the node's side too: its reader may match
+        this writer seconds later under load, and what is published meanwhile is lost to it."""
+        if not self.wait_until(lambda: pub.get_subscription_count() > 0, timeout):
+            return False
+        return node is None or self.wait_matched_by(node, pub.topic_name, 1, timeout)
+
+    def wait_reading(self, topic: str, writers: int = 1, timeout: float = 20.0) -> bool:
+        """This listener's own reader of `topic` has matched `writers` writers: from then on it
+        misses nothing they send (a reader that matches late loses what was sent before)."""
+
+        def matched() -> bool:
+            with self.lock:
+                return self.readers_matched[topic] >= writers
+
+        return self.wait_until(matched, timeout)
 
     def wait_matched_by(self, node: str, topic: str, writers: int = 1, timeout: float = 20.0) -> bool:
         """A node's own side of the match: its /diagnostics count of the writers its reader of

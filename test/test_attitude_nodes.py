@@ -57,7 +57,8 @@ def graph(tmp_path):
         g.start("ll_fusion", "fusion_node", {"max_age": 0.0, "future_tolerance": 0.0})
         pc = lis.publisher(PointCloud2, "/lateral_line/pressure")
         pi = lis.publisher(Imu, "/imu/data")
-        assert lis.wait_for_subscriber(pc) and lis.wait_for_subscriber(pi)
+        assert lis.wait_for_subscriber(pc, "fusion_node") and lis.wait_for_subscriber(pi, "fusion_node")
+        assert lis.wait_reading("/lateral_line/wrench") and lis.wait_reading("/lateral_line/wrench_with_covariance")
         yield g, lis, pc, pi
 
 

@@ -252,12 +252,18 @@ def run_with_a_node_killed_and_restarted(tmp_path, params, victim: str, topic: s
                 "use_sim_time": True,
             },
         )
+        # The sim first: it waits for the fusion and the controller, and meanwhile this listener's
+        # reader matches its /clock writer; a reader that matched late saw the run only near its end
+        # (seen in CI: the kill landed 4 samples before the last, so only 4 were missed).
+        sim = g.start("ll_sim", "sim_node", params["sim"])
+        assert lis.wait_reading("/clock", timeout=60)
         g.start("ll_fusion", "fusion_node", params["fusion"])
         g.start("ll_control", "controller_node", params["controller"])
-        sim = g.start("ll_sim", "sim_node", params["sim"])
         assert lis.wait_until(lambda: any(c.clock.sec >= 1 for c in lis.got("/clock")[-1:]), 120, period=0.01)
+        killed_at = lis.got("/clock")[-1].clock.sec
         os.killpg(g.procs[victim].pid, sg.SIGKILL)
         g.procs[victim].wait(10)
+        assert killed_at < 3, f"the kill came late, at {killed_at} s of sim time"
         time.sleep(2.0)
         name, key = pkg[victim]
         g.start(name, victim, params[key], name=f"{victim}_2")

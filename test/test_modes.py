@@ -38,7 +38,8 @@ def test_latest_sync_takes_the_newest_fresh_wrench_and_falls_back_when_it_is_sta
         )
         odom = lis.publisher(Odometry, "/odom")
         wrench = lis.publisher(WrenchStamped, "/lateral_line/wrench")
-        assert lis.wait_for_subscriber(odom) and lis.wait_for_subscriber(wrench)
+        assert lis.wait_for_subscriber(odom, "controller_node") and lis.wait_for_subscriber(wrench, "controller_node")
+        assert lis.wait_reading("/thrusters/command") and lis.wait_reading("/control/wrench")
         time.sleep(0.5)
 
         def step(fy: float | None, wrench_age: float = 0.0) -> None:

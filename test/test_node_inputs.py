@@ -44,7 +44,7 @@ def fusion(tmp_path, vehicle):
     ):
         g.start("ll_fusion", "fusion_node", {"max_age": 0.5})  # wall clock: no use_sim_time
         pub = lis.publisher(PointCloud2, "/lateral_line/pressure")
-        assert lis.wait_for_subscriber(pub)
+        assert lis.wait_for_subscriber(pub, "fusion_node") and lis.wait_reading("/lateral_line/wrench")
         yield g, lis, pub
 
 
@@ -203,7 +203,10 @@ def test_controller_never_publishes_nan_and_sim_refuses_bad_commands(tmp_path, v
         g.start("ll_control", "controller_node", {"controller": "pd_ll", "pair_timeout": 10.0})
         odom_pub = lis.publisher(Odometry, "/odom")
         wrench_pub = lis.publisher(WrenchStamped, "/lateral_line/wrench")
-        assert lis.wait_for_subscriber(odom_pub) and lis.wait_for_subscriber(wrench_pub)
+        assert lis.wait_for_subscriber(odom_pub, "controller_node") and lis.wait_for_subscriber(
+            wrench_pub, "controller_node"
+        )
+        assert lis.wait_reading("/thrusters/command")
         now = now_ns(lis)
         for k, x in enumerate([0.1, float("nan"), 0.2]):
             o = Odometry()
@@ -312,7 +315,7 @@ def test_controller_refuses_future_and_stale_stamps_bad_quaternions_and_frames(t
     ):
         g.start("ll_control", "controller_node", {"controller": "rise_baseline"})
         pub = lis.publisher(Odometry, "/odom")
-        assert lis.wait_for_subscriber(pub)
+        assert lis.wait_for_subscriber(pub, "controller_node") and lis.wait_reading("/thrusters/command")
         now = now_ns(lis)
         pub.publish(_odom(now + 86_400 * 10**9))  # a day ahead
         pub.publish(_odom(now + 10_000_000))  # good: answered, not blocked by the first
@@ -349,7 +352,8 @@ def test_a_stale_wrench_is_refused_without_resetting_the_law(tmp_path):
     ):
         g.start("ll_control", "controller_node", {"controller": "rise_ll"})
         po, pw = lis.publisher(Odometry, "/odom"), lis.publisher(WrenchStamped, "/lateral_line/wrench")
-        assert lis.wait_for_subscriber(po) and lis.wait_for_subscriber(pw)
+        assert lis.wait_for_subscriber(po, "controller_node") and lis.wait_for_subscriber(pw, "controller_node")
+        assert lis.wait_reading("/thrusters/command")
         now = now_ns(lis)
         for k in range(1, 6):
             pw.publish(_wrench(now + k * 10_000_000, 2.0))
@@ -380,7 +384,8 @@ def test_the_controller_resets_when_its_clock_went_back(tmp_path):
     ):
         g.start("ll_control", "controller_node", {"controller": "rise_baseline", "use_sim_time": True})
         clock, pub = lis.publisher(Clock, "/clock"), lis.publisher(Odometry, "/odom")
-        assert lis.wait_for_subscriber(pub) and lis.wait_for_subscriber(clock)
+        assert lis.wait_for_subscriber(pub, "controller_node") and lis.wait_for_subscriber(clock, "controller_node")
+        assert lis.wait_reading("/thrusters/command")
         t0 = 100 * 10**9
         clock.publish(Clock(clock=ns_stamp(t0)))
         time.sleep(0.3)
@@ -540,5 +545,6 @@ def test_the_controller_says_on_diagnostics_while_it_has_no_odom(tmp_path):
 
         assert lis.wait_until(lambda: len(no_odom()) >= 3, 8), diagnostics_text(lis)
         assert all(lv == 1 for lv, _ in no_odom())
+        assert lis.wait_matched_by("controller_node", "/odom") and lis.wait_reading("/thrusters/command")
         pub.publish(_odom(now_ns(lis)))
         assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) == 1)

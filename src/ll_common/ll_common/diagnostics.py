@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .interfaces import DIAGNOSTICS
@@ -26,7 +28,9 @@ class Diagnostics:
     """One DiagnosticStatus per node on /diagnostics: level, message and counters, published on
     every change of level or message and otherwise at most once per `period` of wall time; and
     one more per part of the hardware a node drives (`parts`: name -> (level, message, values),
-    published as '<node>/<name>', e.g. thruster_driver/propeller)."""
+    published as '<node>/<name>', e.g. thruster_driver/propeller). A node with nothing new says
+    so again once per `period` (a heartbeat on the steady clock, as diagnostic_updater does): a
+    silent node looks dead to an aggregator, and its readers' match counts must stay current."""
 
     def __init__(self, node: Node, hardware_id: str = "cephalobot", period: float = 1.0) -> None:
         self.node = node
@@ -38,6 +42,8 @@ class Diagnostics:
         self.parts: dict[str, tuple[int, str, dict[str, Any]]] = {}
         self.level, self.message = OK, "starting"
         self._last_pub = 0.0
+        self._lock = threading.Lock()  # the heartbeat may run on an executor thread of its own
+        node.create_timer(period, self._heartbeat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         # The stamp of a status without one of its own: the node's clock. A node that is the clock
         # (the sim, the replay) passes its own time here, so that a sim-time recording holds no
         # wall-clock stamp (a bag would otherwise span decades).
@@ -52,7 +58,15 @@ class Diagnostics:
         if changed or force or time.monotonic() - self._last_pub >= self.period:
             self.publish(stamp)
 
+    def _heartbeat(self) -> None:
+        if time.monotonic() - self._last_pub >= 0.9 * self.period:
+            self.publish()
+
     def publish(self, stamp: Time | None = None) -> None:
+        with self._lock:
+            self._publish(stamp)
+
+    def _publish(self, stamp: Time | None) -> None:
         # Each input's own side of its matches (WRITERS_KEY): a writer can match a reader seconds
         # before the reader matches it, and what it sends meanwhile is lost to a volatile reader;
         # a test or a node that feeds this one waits for this count, not for its own view.
@@ -62,7 +76,7 @@ class Diagnostics:
         msg = DiagnosticArray()
         msg.header.stamp = stamp if stamp is not None else self.now()
         st = DiagnosticStatus(level=self.level, name=self.name, message=self.message, hardware_id=self.hardware_id)
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(dict(self.counters).items())]
         msg.status = [st] + [
             DiagnosticStatus(
                 level=level,
@@ -71,7 +85,7 @@ class Diagnostics:
                 hardware_id=self.hardware_id,
                 values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
             )
-            for part, (level, text, values) in self.parts.items()
+            for part, (level, text, values) in dict(self.parts).items()
         ]
         self.pub.publish(msg)
         self._last_pub = time.monotonic()
