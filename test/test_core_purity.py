@@ -32,6 +32,7 @@ def test_there_are_cores():
         "ll_control",
         "ll_recording",
         "ll_thrusters",
+        "ll_viz",
     }
 
 

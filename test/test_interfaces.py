@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 from conftest import REPO, source_env
-from ll_common.interfaces import HARDWARE_TOPICS, TOPICS, by_name, topic_table, typed_topics
+from ll_common.interfaces import HARDWARE_TOPICS, TOPICS, VIEW_TOPICS, by_name, topic_table, typed_topics
 from rosutil import new_domain_id
 
 RENAME = """
@@ -61,7 +61,7 @@ def test_renaming_a_topic_in_the_table_renames_it_in_the_nodes_the_recorder_list
 
 def _topic_literals(path):
     """String constants of a module that spell a topic of the table ('odom' as a frame parameter's
-    default or as odometry_msg's frame is a frame, not the topic)."""
+    default, a `*_frame` argument's default or odometry_msg's frame is a frame, not the topic)."""
     names = {t.name for t in TOPICS} | {t.resolved() for t in TOPICS}
     tree = ast.parse(path.read_text())
     frames = set()
@@ -72,6 +72,11 @@ def _topic_literals(path):
                 frames.add(id(node.args[1]))
         if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "odometry_msg":
             frames |= {id(a) for a in node.args}
+        if isinstance(node, ast.arguments):  # a function's frame argument's default
+            positional = node.posonlyargs + node.args
+            pairs = list(zip(positional[len(positional) - len(node.defaults) :], node.defaults))
+            pairs += [(a, d) for a, d in zip(node.kwonlyargs, node.kw_defaults) if d is not None]
+            frames |= {id(d) for a, d in pairs if a.arg.endswith("_frame")}
     return [
         f"{path.relative_to(REPO)}:{node.lineno}: {node.value!r}"
         for node in ast.walk(tree)
@@ -86,7 +91,7 @@ def test_no_file_of_the_workspace_spells_a_topic_outside_the_table():
 
 
 def test_the_table_gives_each_topic_once_with_a_type_a_qos_and_both_ends():
-    every = TOPICS + HARDWARE_TOPICS  # the sim's graph, and the vehicle's drivers' own topics
+    every = TOPICS + HARDWARE_TOPICS + VIEW_TOPICS  # the sim's graph, the vehicle's drivers', the viewer's
     assert len({t.name for t in every}) == len(every)
     for t in every:
         assert t.type.count("/") == 2 and "/msg/" in t.type, t
@@ -97,3 +102,4 @@ def test_the_table_gives_each_topic_once_with_a_type_a_qos_and_both_ends():
     assert "/clock" in typed_topics("cephalobot") and "/diagnostics" in typed_topics("cephalobot")
     assert topic_table().count("\n") == len(every) + 1
     assert not set(HARDWARE_TOPICS) & set(TOPICS)  # a sim run's completeness checks never wait for them
+    assert not set(VIEW_TOPICS) & set(TOPICS)  # nor for a viewer's

@@ -115,6 +115,7 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
             f"record:={bag}",
             "controller:=pd",
             "namespace:=cephalobot",
+            "view_port:=0",
         ],
         env=ros_env(new_domain_id()),
         capture_output=True,
@@ -123,7 +124,7 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "Traceback" not in r.stderr
-    for node in ("recorder", "fusion_node", "controller_node", "sim_node"):  # each node's exit, said
+    for node in ("recorder", "fusion_node", "controller_node", "live_view", "sim_node"):  # each node's exit, said
         assert f"[launch] /cephalobot/{node}: exit 0" in r.stdout, r.stdout
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}

@@ -29,6 +29,7 @@ THIRD_PARTY = {
     "dask": "python3-dask",
     "distributed": "python3-distributed",
     "cosmic_ray": "python3-cosmic-ray-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
 }
 ROS = {
     "rclpy",
@@ -41,6 +42,7 @@ ROS = {
     "rosgraph_msgs",
     "std_msgs",
     "std_srvs",
+    "visualization_msgs",
     "ament_index_python",
 }
 

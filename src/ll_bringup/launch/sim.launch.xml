@@ -12,6 +12,9 @@
   <arg name="flow" default="double_gyre" description="background flow: double_gyre, karman_street, uniform, none or gridded"/>
   <arg name="flow_file" default="" description="flow:=gridded: the flow's data file (CF NetCDF, Gazebo CSV or .npz; docs/flows.md)"/>
   <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
+  <arg name="view" default="true" description="start live_view: the scene on scene/markers (recorded with the run) and, with serve, a Foxglove WebSocket server"/>
+  <arg name="serve" default="true" description="view:=true: serve the graph and the scene to Foxglove or Lichtblick on ws://127.0.0.1:view_port"/>
+  <arg name="view_port" default="8765" description="the Foxglove server's port; 0: a free one (said in live_view's log)"/>
 
   <group>
     <push-ros-namespace namespace="$(var namespace)"/>
@@ -29,11 +32,18 @@
       <param name="controller" value="$(var controller)"/>
       <param name="use_sim_time" value="true"/>
     </node>
+    <node pkg="ll_viz" exec="live_view" name="live_view" if="$(var view)">
+      <param name="serve" value="$(var serve)"/>
+      <param name="port" value="$(var view_port)"/>
+      <param name="use_sim_time" value="true"/>
+    </node>
     <node pkg="ll_sim" exec="sim_node" name="sim_node" on_exit="shutdown">
       <param from="$(var config)"/>
       <param name="duration" value="$(var duration)"/>
       <param name="flow" value="$(var flow)"/>
       <param name="gridded.file" value="$(var flow_file)"/>
+      <!-- with the viewer: the flow about the hull on sim/flow, ten times a second of sim time -->
+      <param name="flow_view_period" value="$(eval '0.1 if &quot;$(var view)&quot; in (&quot;true&quot;, &quot;1&quot;) else 0.0')"/>
       <!-- with a recorder: start once it has matched every writer on its own side (docs/decisions.md) -->
       <param name="wait_for_recorder" value="$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')"/>
     </node>

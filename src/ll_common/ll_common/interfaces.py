@@ -148,6 +148,29 @@ THRUSTER_STATE = Topic(
     "on the vehicle only",
 )
 
+SCENE = Topic(
+    "scene/markers",
+    "visualization_msgs/msg/MarkerArray",
+    "data",
+    ("live_view (scene:=true)",),
+    ("recorder", "ROS viewers"),
+    "the scene, every `scene_period` of the stamps, each marker in `odom`: the hull (`hull` cylinder), the "
+    "modules coloured by their dynamic pressure (`modules` sphere list, the vehicle YAML's order; blue -, white 0, "
+    "red + `pressure_scale`), the estimated (id 0) and true (id 1) force as `wrench` arrows from base_link's "
+    "origin, the travelled (id 0) and reference (id 1) `path` (docs/viewing.md)",
+)
+
+SIM_FLOW = Topic(
+    "sim/flow",
+    "sensor_msgs/msg/PointCloud2",
+    "data",
+    ("sim_node (flow_view_period > 0)",),
+    ("live_view", "recorder"),
+    "the background flow on a square grid about the hull, every `flow_view_period` of sim time (sim only): "
+    "`x, y, z` in `odom` (m, float64; z the hull's), `u, v` the water's velocity along odom's x and y (m/s, "
+    "float64); live_view draws it as arrows",
+)
+
 # Every topic of the graph, in the docs' order.
 TOPICS: tuple[Topic, ...] = (
     CLOCK,
@@ -167,8 +190,20 @@ TOPICS: tuple[Topic, ...] = (
 # Topics of the vehicle's hardware drivers only (not in the sim's graph, its runs and their checks).
 HARDWARE_TOPICS: tuple[Topic, ...] = (THRUSTER_STATE,)
 
+# Topics of the viewer (ll_viz's live_view): recorded when it runs, never waited for.
+VIEW_TOPICS: tuple[Topic, ...] = (SIM_FLOW, SCENE)
+
 # The graph's node names (each node's default name; a launch file may rename one).
-NODE_NAMES = ("sim_node", "fusion_node", "controller_node", "module_driver", "thruster_driver", "recorder", "replay")
+NODE_NAMES = (
+    "sim_node",
+    "fusion_node",
+    "controller_node",
+    "module_driver",
+    "thruster_driver",
+    "recorder",
+    "replay",
+    "live_view",
+)
 
 
 def typed_topics(namespace: str = "") -> dict[str, str]:
@@ -178,7 +213,7 @@ def typed_topics(namespace: str = "") -> dict[str, str]:
 
 def by_name(name: str) -> Topic:
     """The topic of a relative or absolute name of the root namespace."""
-    for t in TOPICS + HARDWARE_TOPICS:
+    for t in TOPICS + HARDWARE_TOPICS + VIEW_TOPICS:
         if name in (t.name, t.resolved()):
             return t
     raise KeyError(f"'{name}' is not a topic of the graph (ll_common.interfaces.TOPICS)")
@@ -187,7 +222,7 @@ def by_name(name: str) -> Topic:
 def topic_table() -> str:
     """The docs' topic table (Markdown)."""
     rows = ["| topic | type | QoS | published by | subscribed by | content |", "|---|---|---|---|---|---|"]
-    for t in TOPICS + HARDWARE_TOPICS:
+    for t in TOPICS + HARDWARE_TOPICS + VIEW_TOPICS:
         rows.append(
             f"| `{t.name}` | {t.msg} | {t.qos} | {', '.join(t.publishers)} | {', '.join(t.subscribers)} | {t.content} |"
         )

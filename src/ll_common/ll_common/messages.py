@@ -1,11 +1,12 @@
-"""Builders of the graph's standard messages (wrench, odometry, IMU) and message classes by type name."""
+"""Builders of the graph's standard messages (wrench, odometry, IMU, the sim's flow view) and message
+classes by type name."""
 
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, PointCloud2, PointField
 
 from ll_description.core.frames import body_rates, rpy_to_quaternion
 
@@ -17,6 +18,27 @@ def wrench_msg(stamp: Time, frame_id: str, w6):
     w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(w6[0]), float(w6[1]), float(w6[2])
     w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(w6[3]), float(w6[4]), float(w6[5])
     return w
+
+
+FLOW_FIELDS = ("x", "y", "z", "u", "v")  # sim/flow's point layout: float64 each, in this order
+
+
+def flow_cloud_msg(stamp: Time, frame_id: str, x, y, z: float, u, v) -> PointCloud2:
+    """sim/flow: the flow (u, v) [m/s] at points (x, y, z) [m] of frame_id, float64 fields FLOW_FIELDS."""
+    import numpy as np
+
+    cols = np.column_stack([np.asarray(x, float), np.asarray(y, float), np.full(len(x), float(z)), u, v])
+    pc = PointCloud2()
+    pc.header.stamp, pc.header.frame_id = stamp, frame_id
+    pc.height, pc.width = 1, len(cols)
+    pc.fields = [
+        PointField(name=n, offset=8 * k, datatype=PointField.FLOAT64, count=1) for k, n in enumerate(FLOW_FIELDS)
+    ]
+    pc.is_bigendian = False
+    pc.point_step, pc.row_step = 8 * len(FLOW_FIELDS), 8 * len(FLOW_FIELDS) * len(cols)
+    pc.data = np.ascontiguousarray(cols, dtype="<f8").tobytes()
+    pc.is_dense = bool(np.all(np.isfinite(cols)))
+    return pc
 
 
 def odometry_msg(stamp: Time, odom_frame: str, base_frame: str, eta, nu, z: float, attitude=(0.0, 0.0)):

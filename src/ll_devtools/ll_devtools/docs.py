@@ -30,6 +30,7 @@ NODES = [
     ("ll_recording", "replay"),
     ("ll_sensors", "module_driver"),
     ("ll_thrusters", "thruster_driver"),
+    ("ll_viz", "live_view"),
 ]
 LETTER = "src/ll_bringup/config/letter.yaml"
 LETTER_HEAD = """\

@@ -26,6 +26,7 @@ from ll_common.interfaces import (
     PRESSURE,
     REFERENCE,
     TRUE_WRENCH,
+    VIEW_TOPICS,
     typed_topics,
 )
 from ll_control.core.controllers import CONTROLLERS
@@ -235,6 +236,8 @@ def run_graph(
     namespace: str = "",
     require_complete: bool = True,
     extra: dict[str, dict] | None = None,
+    view: bool = False,
+    serve: bool = False,
 ) -> Path:
     """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path.
     It fails naming each topic the recording is short of (require_complete; else it waits for the
@@ -243,7 +246,10 @@ def run_graph(
     recorder does not record): scripts/faults fires its faults at sample numbers, not wall times,
     so a loaded machine moves them in time, not in the run. A process the fault means to stop is
     named in graph.expected_dead.
-    extra: more parameters per node name, on top of everything else (scripts/bench)."""
+    extra: more parameters per node name, on top of everything else (scripts/bench).
+    view: live_view runs beside the graph and its scene is recorded (not waited for: the sim does
+    not wait for a viewer); serve: it also serves the run on a Foxglove WebSocket, on a free port
+    (its log says which)."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
     if bag.exists():
@@ -251,6 +257,8 @@ def run_graph(
     params = scenario_params(scenario, controller)
     check_domain(domain_id)
     params["sim"]["wait_for"] = wait_for_list(controller)
+    if view:  # the recorder holds every scene too: the sim starts once it has matched live_view's
+        params["sim"]["wait_for"] += [f"{t.name}:1:1" for t in VIEW_TOPICS]
     params["sim"]["settle_time"] = 1.5  # graph discovery done; let DDS finish matching the endpoints
     # The graph is the one of sim.launch.xml; the scenario's values and the lockstep's readiness
     # list go on top of each node's parameters from the launch file.
@@ -263,15 +271,21 @@ def run_graph(
             "flow": scenario.flow,
             "flow_file": str(scenario.flow_params.get("file", "")) if scenario.flow == "gridded" else "",
             "namespace": namespace,
+            "view": "true" if view else "false",
+            "serve": "true" if serve else "false",
+            "view_port": "0",
         },
     )
     topics = typed_topics(namespace)  # the recorder subscribes to each, typed, before the sim starts
+    recorded = dict(topics)
+    if view:
+        recorded.update({t.resolved(namespace): t.type for t in VIEW_TOPICS})
     overrides = {
         "sim_node": params["sim"],
         "fusion_node": params["fusion"],
         "controller_node": params["controller"],
         "recorder": {
-            "topics": [f"{k}:{v}" for k, v in topics.items()],
+            "topics": [f"{k}:{v}" for k, v in recorded.items()],
             "metadata_period": 0.2,
         },
     }
@@ -318,7 +332,7 @@ def run_graph(
                     else f" (fewer: see {out_dir / 'logs' / 'recorder.log'}, which counts what it did not receive)"
                 )
             )
-        g.stop_all(["controller_node", "fusion_node", "recorder"])
+        g.stop_all(["controller_node", "fusion_node", "live_view", "recorder"])
     return bag
 
 

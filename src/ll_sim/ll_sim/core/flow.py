@@ -41,6 +41,23 @@ def flow_field(default: float, doc: str, lo: float | None = None, hi: float | No
     return setting(default, doc, lo=lo, hi=hi)
 
 
+def sample_grid(flow, x: float, y: float, t: float, n: int, extent: float):
+    """The flow's (u, v) on an n x n grid of half-width `extent` [m] centred on (x, y), for a viewer:
+    (X, Y, U, V), each (n * n,). A gridded flow's count of points outside its grid is left as it was
+    (these are not the hull's points); a point its policy refuses raises as in a run."""
+    g = np.linspace(-extent, extent, n)
+    X, Y = np.meshgrid(x + g, y + g)
+    X, Y = X.ravel(), Y.ravel()
+    field = getattr(flow, "field", None)
+    kept = (field.outside, field.last_outside) if field is not None else None
+    try:
+        s = flow.sample(X, Y, t)
+    finally:
+        if kept is not None:
+            field.outside, field.last_outside = kept
+    return X, Y, np.broadcast_to(s.u, X.shape).astype(float), np.broadcast_to(s.v, X.shape).astype(float)
+
+
 class Flow(Protocol):
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample: ...
 

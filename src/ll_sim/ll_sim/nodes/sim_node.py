@@ -34,15 +34,15 @@ from sensor_msgs.msg import JointState
 from ll_common.delivery import drain
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle, RecorderWatch
 from ll_common.endpoints import publisher, subscription
-from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, TOPICS, TRUE_WRENCH
-from ll_common.messages import imu_msg, message_class, odometry_msg, wrench_msg
+from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, SIM_FLOW, TOPICS, TRUE_WRENCH
+from ll_common.messages import flow_cloud_msg, imu_msg, message_class, odometry_msg, wrench_msg
 from ll_common.node_main import main_for
 from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, params_of, vehicle_from_param
 from ll_common.qos import LIVELINESS_LEASE, PROBE_QOS
 from ll_common.time_checks import ns_stamp, stamp_ns, watch_clock
 from ll_description.core.settings import build
 from ll_sensors.cloud_msg import pressure_cloud_msg
-from ll_sim.core.flow import FLOWS, flow_choices, flow_parameters, make_flow
+from ll_sim.core.flow import FLOWS, flow_choices, flow_parameters, make_flow, sample_grid
 from ll_sim.core.gridded import OutsideGrid
 from ll_sim.core.simulator import SimConfig, Simulator
 
@@ -144,6 +144,15 @@ PARAMS = [
     ),
     Param("odom_frame", "odom", "frame of the pose"),
     Param("base_frame", "base_link", "frame of the twist, the pressure ports and the wrench"),
+    Param(
+        "flow_view_period",
+        0.0,
+        "publish sim/flow (the flow on a grid about the hull, for live_view) every this much sim time [s]; 0: off",
+        lo=0.0,
+        hi=3600.0,
+    ),
+    Param("flow_view_points", 9, "sim/flow: grid points per side", lo=2, hi=100),
+    Param("flow_view_extent", 1.5, "sim/flow: the grid's half-width about the hull [m]", lo=1e-3, hi=1e4),
 ]
 
 
@@ -192,6 +201,8 @@ class SimNode(Node):
         self.pub_cloud = None if self.hil else publisher(self, PRESSURE)
         self.pub_odom = publisher(self, ODOM)
         self.pub_true = publisher(self, TRUE_WRENCH)
+        self.pub_flow = publisher(self, SIM_FLOW) if p.flow_view_period > 0 else None
+        self._flow_view_ns: int | None = None
         self.latency_ns: list[int] = []  # hil: command receipt minus when its sample's module frame was written
         self.frame_written: dict[int, int] = {}  # hil: stamp -> wall ns the frame went on the bus
         # hil: the thrust comes from the thruster bus; the topic is only timed (the loop's latency)
@@ -310,7 +321,26 @@ class SimNode(Node):
             )
         )
         self.pub_true.publish(wrench_msg(stamp, p.base_frame, smp.true_wrench))
+        if self.pub_flow is not None:
+            self.publish_flow_view(smp, stamp)
         return smp.t_ns if stamp_ns is None else stamp_ns
+
+    def publish_flow_view(self, smp, stamp) -> None:
+        """sim/flow every flow_view_period of sim time; a flow that refuses a point of the view's grid
+        (outside:=error) only leaves that view out."""
+        last, t_ns = self._flow_view_ns, smp.t_ns
+        if last is not None and 0 <= t_ns - last < int(round(self.p.flow_view_period * 1e9)):
+            return
+        self._flow_view_ns = t_ns
+        x, y = float(smp.state[0]), float(smp.state[1])
+        try:
+            X, Y, U, V = sample_grid(self.flow, x, y, self.sim.t, self.p.flow_view_points, self.p.flow_view_extent)
+        except Exception as exc:  # noqa: BLE001 - the view must never end a run
+            self.diag.count("flow_views_left_out")
+            if self.log_ok("flow_view", 5.0):
+                self.get_logger().warning(f"sim/flow left out: {exc}")
+            return
+        self.pub_flow.publish(flow_cloud_msg(stamp, self.p.odom_frame, X, Y, -self.vehicle.depth, U, V))
 
     def apply_command(self, t_ns: int) -> bool:
         """Take the command for sample t_ns if it arrived; else hold the last thrust."""

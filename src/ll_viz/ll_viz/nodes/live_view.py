@@ -1,0 +1,230 @@
+"""live_view: the run as a viewer sees it, live (docs/viewing.md).
+
+- scene:=true publishes scene/markers (visualization_msgs/MarkerArray, every marker in odom) from
+  odom, the pressure cloud, the two wrenches and the reference, every `scene_period` of their
+  stamps: the recorder records it, and any ROS viewer draws it.
+- serve:=true runs a Foxglove WebSocket server (foxglove-sdk) on host:port that forwards every
+  topic of the graph as it came (ROS 2 CDR, schema `ros2msg`: Foxglove and Lichtblick decode them
+  without a plug-in), the scene, and the frames (odom -> base_link -> module_<id>) as Foxglove
+  FrameTransforms on /tf; on sim time it broadcasts /clock as the server's time. A viewer that
+  connects or leaves changes nothing in the graph: the node only reads the topics.
+
+On a bag, the same: run `replay` (ll_recording) on the bag and live_view beside it."""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+
+from ll_common.diagnostics import OK, WARN, Diagnostics, LogThrottle
+from ll_common.endpoints import publisher
+from ll_common.interfaces import (
+    CLOCK,
+    LL_WRENCH,
+    ODOM,
+    PRESSURE,
+    REFERENCE,
+    SCENE,
+    SIM_FLOW,
+    TOPICS,
+    TRUE_WRENCH,
+    VIEW_TOPICS,
+    by_name,
+)
+from ll_common.messages import FLOW_FIELDS, message_class
+from ll_common.node_main import main_for
+from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, params_of, vehicle_from_param
+from ll_common.qos import SUBSCRIBER_QOS
+from ll_recording.bag import leading_stamp_ns, message_definition
+from ll_sensors.core import cloud
+from ll_viz.core.scene import SceneBuilder, SceneConfig
+from ll_viz.markers import FRAME_TRANSFORMS_SCHEMA, frame_transforms_json, marker_array
+
+PARAMS = [
+    Param("serve", True, "run the Foxglove WebSocket server (foxglove-sdk)"),
+    Param("host", "127.0.0.1", "address the server listens on (0.0.0.0: every interface)"),
+    Param("port", 8765, "the server's TCP port; 0: a free one, said in the log and on /diagnostics", lo=0, hi=65535),
+    Param("scene", True, "publish scene/markers (visualization_msgs/MarkerArray) for the recorder and ROS viewers"),
+    Param("scene_period", 0.1, "one scene per this much of the stamps [s]; 0: one per odom sample", lo=0.0, hi=60.0),
+    Param(
+        "topics",
+        [""],
+        "topics the server forwards as they come (names of ll_common.interfaces); empty: every topic of the graph",
+    ),
+    Param("base_frame", "base_link", "the vehicle's body frame (REP-103)"),
+    Param("odom_frame", "odom", "the world-fixed frame (REP-105)"),
+    VEHICLE_CONFIG,
+    *params_of(SceneConfig),
+]
+
+# The scene's inputs and what each sets.
+SCENE_INPUTS = (ODOM, PRESSURE, LL_WRENCH, TRUE_WRENCH, REFERENCE, SIM_FLOW)
+
+
+def flow_columns(msg) -> np.ndarray:
+    """sim/flow's points as (k, 5) columns FLOW_FIELDS; a cloud of another layout is refused."""
+    fields = [(f.name, f.offset, f.datatype) for f in msg.fields]
+    want = [(n, 8 * k, 8) for k, n in enumerate(FLOW_FIELDS)]  # 8: PointField.FLOAT64
+    if fields != want or msg.point_step != 8 * len(FLOW_FIELDS) or msg.is_bigendian:
+        raise ValueError(f"sim/flow: fields {fields} are not {want}")
+    n = msg.width * msg.height
+    if len(msg.data) != n * msg.point_step:
+        raise ValueError(f"sim/flow: {len(msg.data)} bytes for {n} points")
+    return np.frombuffer(bytes(msg.data), dtype="<f8").reshape(n, len(FLOW_FIELDS))
+
+
+class LiveView(Node):
+    def __init__(self) -> None:
+        super().__init__("live_view")
+        self.diag = Diagnostics(self)
+        self.log_ok = LogThrottle()
+        p = self.p = declare(self, PARAMS)
+        for frame_param in ("base_frame", "odom_frame"):
+            v = getattr(p, frame_param)
+            if not v or v.startswith("/") or any(c.isspace() for c in v):
+                raise ParameterError(f"parameter '{frame_param}': '{v}' is not a frame id")
+        self.vehicle = vehicle_from_param(p.vehicle_config)
+        names = [t for t in p.topics if t]
+        try:
+            forwarded = [by_name(t) for t in names] if names else [*TOPICS, SIM_FLOW]
+        except KeyError as exc:
+            raise ParameterError(f"parameter 'topics': {exc.args[0]}") from None
+        config = SceneConfig(**{f: getattr(p, f) for f in SceneConfig.__dataclass_fields__})
+        self.scene = SceneBuilder(self.vehicle, config, p.base_frame, p.odom_frame)
+        self.scene_pub = publisher(self, SCENE) if p.scene else None
+        self._last_scene_ns: int | None = None
+        self.server = None
+        self.channels: dict[str, object] = {}
+        self.tf_channel = None
+        if p.serve:
+            self._start_server(forwarded)
+        wanted = {t.resolved(self.get_namespace()) for t in forwarded}
+        if p.scene or p.serve:
+            wanted |= {t.resolved(self.get_namespace()) for t in SCENE_INPUTS}
+        wanted.discard(SCENE.resolved(self.get_namespace()))
+        self.subs = []
+        for topic in TOPICS + VIEW_TOPICS:
+            name = topic.resolved(self.get_namespace())
+            if name in wanted:
+                self.subs.append(
+                    self.create_subscription(
+                        message_class(topic.type),
+                        topic.name,
+                        lambda data, topic=topic: self.on_message(topic, data),
+                        SUBSCRIBER_QOS[topic.qos],
+                        raw=True,
+                    )
+                )
+        self.diag.set(OK, f"viewing{f' on ws://{p.host}:{self.port}' if self.server else ''}", force=True)
+
+    # --- the server -----------------------------------------------------------------------
+    def _start_server(self, forwarded) -> None:
+        import foxglove
+        from foxglove import Capability, Channel, Schema
+
+        try:
+            self.server = foxglove.start_server(
+                name="cephalobot", host=self.p.host, port=self.p.port, capabilities=[Capability.Time]
+            )
+        except Exception as exc:
+            raise ParameterError(f"parameter 'port': cannot serve on {self.p.host}:{self.p.port}: {exc}") from None
+        self.port = self.server.port
+        self.get_logger().info(f"Foxglove WebSocket server on ws://{self.p.host}:{self.port}")
+        self.diag.counters["port"] = self.port
+        shown = list(forwarded) + ([SCENE] if self.p.scene else [])
+        for topic in shown:
+            text, _ = message_definition(topic.type)
+            name = topic.resolved(self.get_namespace())
+            self.channels[name] = Channel(
+                name,
+                message_encoding="cdr",
+                schema=Schema(name=topic.type, encoding="ros2msg", data=text.encode()),
+            )
+        self.tf_channel = Channel(
+            "/tf",
+            message_encoding="json",
+            schema=Schema(name="foxglove.FrameTransforms", encoding="jsonschema", data=FRAME_TRANSFORMS_SCHEMA),
+        )
+
+    def _log(self, name: str, data: bytes, t_ns: int) -> None:
+        ch = self.channels.get(name)
+        if ch is not None:
+            ch.log(data, log_time=t_ns)
+
+    # --- the topics -----------------------------------------------------------------------
+    def on_message(self, topic, data: bytes) -> None:
+        name = topic.resolved(self.get_namespace())
+        t_ns = leading_stamp_ns(data)
+        if t_ns is None:  # no stamp first (diagnostics' header has one; a few types have none)
+            t_ns = self.get_clock().now().nanoseconds
+        if self.server is not None:
+            self._log(name, data, t_ns)
+            if topic is CLOCK:
+                self.server.broadcast_time(t_ns)
+        if topic in SCENE_INPUTS:
+            try:
+                self._scene_input(topic, deserialize_message(data, message_class(topic.type)), t_ns)
+            except ValueError as exc:  # a bad input: said, counted, the scene keeps the last good one
+                self.diag.count(f"refused:{name}")
+                if self.log_ok(f"refused:{name}", 5.0):
+                    self.get_logger().warning(f"{name} refused: {exc}")
+                self.diag.set(WARN, f"{name} refused: {exc}")
+
+    def _scene_input(self, topic, msg, t_ns: int) -> None:
+        s = self.scene
+        if topic is ODOM:
+            pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+            s.set_pose(t_ns, (pos.x, pos.y, pos.z), (q.x, q.y, q.z, q.w))
+            self._maybe_publish(t_ns)
+        elif topic is REFERENCE:
+            pos = msg.pose.pose.position
+            s.set_reference((pos.x, pos.y, pos.z))
+        elif topic is SIM_FLOW:
+            cols = flow_columns(msg)
+            s.set_flow(cols[:, :3], cols[:, 3:5])
+        elif topic is PRESSURE:
+            pc = cloud.unpack_msg(msg)  # a CloudError is a ValueError
+            index = {int(m): i for i, m in enumerate(pc.module_id)}
+            order = [index.get(int(m)) for m in self.vehicle.module_ids]
+            if None in order or len(index) != len(order):
+                raise ValueError(f"modules {sorted(index)} are not the vehicle YAML's")
+            readings = pc.differential_pressure[order]
+            s.set_pressures(readings, (pc.status[order] == 0) & np.isfinite(readings))
+        else:
+            f = msg.wrench.force
+            s.set_force("estimated" if topic is LL_WRENCH else "true", np.array([f.x, f.y, f.z]))
+
+    def _maybe_publish(self, t_ns: int) -> None:
+        period_ns = int(round(self.p.scene_period * 1e9))
+        last = self._last_scene_ns
+        if last is not None and 0 <= t_ns - last < period_ns:
+            return
+        self._last_scene_ns = t_ns
+        frame = self.scene.frame()
+        if frame is None:
+            return
+        if self.scene_pub is not None or self.server is not None:
+            msg = marker_array(frame, self.p.odom_frame, self.scene.config.module_diameter)
+            if self.scene_pub is not None:
+                self.scene_pub.publish(msg)
+            if self.server is not None:
+                self._log(SCENE.resolved(self.get_namespace()), serialize_message(msg), t_ns)
+        if self.tf_channel is not None:
+            self.tf_channel.log(frame_transforms_json(frame.transforms, t_ns), log_time=t_ns)
+        self.diag.count("scenes")
+        if self.diag.level != OK and self.log_ok("recovered", 1.0):
+            self.diag.set(OK, "viewing")
+
+    def close(self) -> None:
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("live_view", LiveView, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
