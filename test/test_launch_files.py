@@ -136,6 +136,9 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     assert report([str(bag), "--out", str(tmp_path / "report")]) == 0
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert list(summary["controllers"]) == ["pd"] and summary["controllers"]["pd"]["rms_error_m"] > 0
+    # sim.launch.xml starts live_view by default: the bag holds the scene, and the report draws it
+    assert counts.get("/cephalobot/scene/markers", 0) >= 5 and counts.get("/cephalobot/sim/flow", 0) >= 5, counts
+    assert (tmp_path / "report" / "pd" / "scene.png").stat().st_size > 10_000
 
 
 def test_a_replay_publishes_every_input_of_the_nodes_it_feeds():

@@ -132,6 +132,7 @@ class FoxgloveClient:
         subs = [{"id": sid, "channelId": self.channels[t]["id"]} for sid, t in self.sub_topic.items()]
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
         self.got: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics}
+        self.times: list[int] = []
 
     def read_for(self, seconds: float, until=None) -> None:
         end = time.monotonic() + seconds
@@ -145,6 +146,8 @@ class FoxgloveClient:
             if isinstance(m, bytes) and m[0] == 1:
                 sid, t = struct.unpack_from("<IQ", m, 1)
                 self.got[self.sub_topic[sid]].append((t, bytes(m[13:])))
+            elif isinstance(m, bytes) and m[0] == 2:  # the server's time
+                self.times.append(struct.unpack_from("<Q", m, 1)[0])
 
     def close(self) -> None:
         self.ws.__exit__(None, None, None)
@@ -263,6 +266,15 @@ def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_noth
         schemas = {s.name for s in make_reader(f).get_summary().schemas.values()}
     assert "visualization_msgs/msg/MarkerArray" in schemas
 
+    # the report's scene figures, drawn from those scene messages: a frame and one per sim second
+    from PIL import Image
+
+    from ll_viz.render import render
+
+    png, gif = render(bag, tmp_path / "figures")
+    assert Image.open(png).size[0] > 300
+    assert Image.open(gif).n_frames == int(sc.duration) + 1
+
     # and the run itself is the offline loop's, bit for bit: the viewers changed nothing
     assert differences(records_from_bag(bag), run_offline("rise_ll", sc)) == {k: 0.0 for k in FIELDS}
 
@@ -306,3 +318,45 @@ def test_the_flow_view_leaves_a_gridded_flows_outside_count_alone(tmp_path):
     before = flow.field.outside
     sample_grid(flow, 0.9, 0.9, 1.0, 5, 1.0)  # half the grid is past the edge
     assert flow.field.outside == before
+
+
+@pytest.mark.ros
+def test_a_bag_is_served_on_its_own_timeline(tmp_path, vehicle):
+    """live_view bag:=DIR: a client decodes the bag's own messages at their recorded times, the
+    server's time follows the bag, and /tf places every frame from the bag's odom."""
+    from ll_experiment.graph_runner import Graph, run_graph
+    from ll_experiment.scenario import Scenario
+    from ll_recording.bag import iter_raw
+    from rosutil import new_domain_id
+
+    bag = run_graph("pd", Scenario(duration=2.0), tmp_path / "run", new_domain_id(), timeout=300)
+    recorded = {(topic, t): bytes(d) for topic, _, t, d in iter_raw(bag)}
+    with Graph(new_domain_id(), tmp_path / "logs") as g:
+        g.start("ll_viz", "live_view", {"bag": str(bag), "port": 0, "rate": 2.0, "loop": True})
+        log = tmp_path / "logs" / "live_view.log"
+        port = None
+        end = time.monotonic() + 60
+        while port is None and time.monotonic() < end:
+            m = re.search(r"ws://127\.0\.0\.1:(\d+)", log.read_text() if log.exists() else "")
+            port = int(m.group(1)) if m else None
+            time.sleep(0.1)
+        assert port, log.read_text()
+        c = FoxgloveClient(f"ws://127.0.0.1:{port}", ["/odom", "/thrusters/command", "/tf"])
+        c.read_for(60.0, until=lambda: len(c.got["/tf"]) >= 25 and len(c.got["/thrusters/command"]) >= 150)
+        c.close()
+        assert g.alive("live_view")
+        g.stop("live_view")
+    assert "/scene/markers" not in {topic for topic, _ in recorded}  # a bag without a scene: made from its topics
+    stamps = sorted(t for _, t in recorded)
+    assert len(c.times) > 100 and all(stamps[0] <= t <= stamps[-1] for t in c.times)  # the bag's clock
+    for topic in ("/odom", "/thrusters/command"):
+        for t, data in c.got[topic]:
+            assert recorded.get((topic, t)) == data, f"{topic} at {t} ns is not the bag's"
+    for t, data in c.got["/tf"]:
+        tf = {x["child_frame_id"]: x for x in json.loads(data)["transforms"]}
+        odom = recorded[("/odom", t)]
+        from rosbags.typesys import Stores, get_typestore
+
+        pos = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(odom, "nav_msgs/msg/Odometry").pose.pose.position
+        assert [tf["base_link"]["translation"][k] for k in "xyz"] == [pos.x, pos.y, pos.z]
+        assert len(tf) == 1 + vehicle.n_modules

@@ -15,6 +15,7 @@
   <exec_depend>ll_recording</exec_depend>
   <exec_depend>ll_sensors</exec_depend>
   <exec_depend>ll_sim</exec_depend>
+  <exec_depend>ll_viz</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

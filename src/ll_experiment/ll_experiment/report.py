@@ -86,6 +86,10 @@ def _report(args) -> int:
     text = table(summary)
     (args.out / "table.md").write_text(text + "\n")
     figs = plots(records, args.out)
+    from ll_viz.render import render
+
+    for b, name in zip(args.bags, records):  # a bag that holds the scene: its frame and animation
+        figs += render(b, args.out / name, namespace=bag_namespace(b))
     print(text)
     print(f"report: wrote {args.out / 'summary.json'}, {args.out / 'table.md'}, " + ", ".join(map(str, figs)))
     return 0

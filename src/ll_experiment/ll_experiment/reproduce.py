@@ -109,6 +109,11 @@ def _main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--vehicle", type=Path, help="vehicle YAML instead of the installed description")
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
+    ap.add_argument(
+        "--no-view",
+        action="store_true",
+        help="graph runs without live_view: no scene in the bags, no scene.png/scene.gif (docs/viewing.md)",
+    )
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel offline runs (default: 2)")
     ap.add_argument(
         "--domain-id",
@@ -176,6 +181,7 @@ def _main(argv: list[str] | None = None) -> int:
                 out / name,
                 args.domain_id,
                 progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
+                view=not args.no_view,
             )
             wall[name] = time.perf_counter() - t0
             records[name] = records_from_bag(bag)
@@ -199,6 +205,11 @@ def _main(argv: list[str] | None = None) -> int:
     summary["within_factor_2"] = within_factor(summary)
     write_summary(summary, out)
     figs = plots(records, out, flow=make_flow(scenario.flow, **scenario.flow_params))
+    if not args.offline and not args.no_view:
+        from ll_viz.render import render
+
+        for k, name in enumerate(names):  # the scene of each run; the animation of the first
+            figs += render(out / name / "bag", out / name, gif=k == 0)
     text = table(summary)
     if "study" in summary:
         text += "\n\nAssumption study (each row changes one thing; default = the table above):\n\n" + study_table(

@@ -12,10 +12,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ll_common.time_checks import ns_stamp
-from ll_viz.core.scene import Frame, Transform
-
-# (namespace, id) of each marker, so a viewer replaces it frame by frame.
-HULL, MODULES, WRENCH, PATH, FLOW = "hull", "modules", "wrench", "path", "flow"
+from ll_viz.core.scene import FLOW, HULL, MODULES, PATH, WRENCH, Frame, Transform
 
 
 def _color(rgba) -> ColorRGBA:

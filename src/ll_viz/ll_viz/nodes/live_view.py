@@ -9,7 +9,9 @@
   FrameTransforms on /tf; on sim time it broadcasts /clock as the server's time. A viewer that
   connects or leaves changes nothing in the graph: the node only reads the topics.
 
-On a bag, the same: run `replay` (ll_recording) on the bag and live_view beside it."""
+From a bag (bag:=DIR): the same server and scene, on the bag's timeline (`rate` times real time,
+`loop` to start again at the end): every recorded topic as it was recorded, the scene made from
+the bag's topics where the bag holds none, and /tf; the server's time is the bag's."""
 
 from __future__ import annotations
 
@@ -52,6 +54,9 @@ PARAMS = [
         [""],
         "topics the server forwards as they come (names of ll_common.interfaces); empty: every topic of the graph",
     ),
+    Param("bag", "", "a rosbag2 directory to serve on its own timeline instead of the live topics"),
+    Param("rate", 1.0, "bag:=DIR: playback speed as a multiple of real time", lo=1e-3, hi=1000.0),
+    Param("loop", False, "bag:=DIR: start again at the end (else the node exits when the bag is served)"),
     Param("base_frame", "base_link", "the vehicle's body frame (REP-103)"),
     Param("odom_frame", "odom", "the world-fixed frame (REP-105)"),
     VEHICLE_CONFIG,
@@ -97,13 +102,19 @@ class LiveView(Node):
         self.server = None
         self.channels: dict[str, object] = {}
         self.tf_channel = None
+        if p.bag:
+            self._load_bag(p.bag)
+            forwarded = []
         if p.serve:
             self._start_server(forwarded)
+        self.subs = []
+        if p.bag:
+            self.run = self._serve_bag  # main_for runs it instead of spinning
+            return
         wanted = {t.resolved(self.get_namespace()) for t in forwarded}
         if p.scene or p.serve:
             wanted |= {t.resolved(self.get_namespace()) for t in SCENE_INPUTS}
         wanted.discard(SCENE.resolved(self.get_namespace()))
-        self.subs = []
         for topic in TOPICS + VIEW_TOPICS:
             name = topic.resolved(self.get_namespace())
             if name in wanted:
@@ -132,20 +143,74 @@ class LiveView(Node):
         self.port = self.server.port
         self.get_logger().info(f"Foxglove WebSocket server on ws://{self.p.host}:{self.port}")
         self.diag.counters["port"] = self.port
-        shown = list(forwarded) + ([SCENE] if self.p.scene else [])
-        for topic in shown:
-            text, _ = message_definition(topic.type)
-            name = topic.resolved(self.get_namespace())
+        shown = {t.resolved(self.get_namespace()): t.type for t in forwarded}
+        if self.p.bag:
+            shown = dict(self.bag_types)
+        if self.p.scene:
+            shown.setdefault(SCENE.resolved(self.get_namespace()), SCENE.type)
+        for name, msgtype in shown.items():
+            text, _ = message_definition(msgtype)
             self.channels[name] = Channel(
                 name,
                 message_encoding="cdr",
-                schema=Schema(name=topic.type, encoding="ros2msg", data=text.encode()),
+                schema=Schema(name=msgtype, encoding="ros2msg", data=text.encode()),
             )
         self.tf_channel = Channel(
             "/tf",
             message_encoding="json",
             schema=Schema(name="foxglove.FrameTransforms", encoding="jsonschema", data=FRAME_TRANSFORMS_SCHEMA),
         )
+
+    # --- a bag ----------------------------------------------------------------------------
+    def _load_bag(self, path: str) -> None:
+        from pathlib import Path
+
+        from ll_recording.bag import DamagedBag, iter_raw
+
+        try:
+            msgs = list(iter_raw(Path(path)))
+        except (OSError, DamagedBag, ValueError) as exc:
+            raise ParameterError(f"parameter 'bag': {exc}") from None
+        if not msgs:
+            raise ParameterError(f"parameter 'bag': {path} holds no message")
+        msgs.sort(key=lambda m: m[2])  # the timeline: log time (file order is per chunk)
+        self.bag_msgs = msgs
+        self.bag_types = {topic: msgtype for topic, msgtype, _, _ in msgs}
+        self.bag_has_scene = SCENE.resolved(self.get_namespace()) in self.bag_types
+        by_name = {t.resolved(self.get_namespace()): t for t in TOPICS + VIEW_TOPICS}
+        self.bag_topics = {name: by_name.get(name) for name in self.bag_types}
+
+    def _serve_bag(self, executor) -> int:
+        import time
+
+        p = self.p
+        self.diag.set(OK, f"serving {p.bag} at {p.rate}x", force=True)
+        while True:
+            t0, w0 = self.bag_msgs[0][2], time.monotonic()
+            for name, _, t_ns, data in self.bag_msgs:
+                due = w0 + (t_ns - t0) * 1e-9 / p.rate
+                while True:
+                    left = due - time.monotonic()
+                    if left <= 0:
+                        break
+                    executor.spin_once(timeout_sec=min(left, 0.05))
+                data = bytes(data)
+                if self.server is not None:
+                    self._log(name, data, t_ns)
+                    self.server.broadcast_time(t_ns)
+                topic = self.bag_topics.get(name)
+                if topic in SCENE_INPUTS:
+                    try:
+                        self._scene_input(topic, deserialize_message(data, message_class(topic.type)), t_ns)
+                    except ValueError as exc:
+                        self.diag.count(f"refused:{name}")
+                        if self.log_ok(f"refused:{name}", 5.0):
+                            self.get_logger().warning(f"{name} refused: {exc}")
+            if not p.loop:
+                self.get_logger().info(f"served {len(self.bag_msgs)} messages of {p.bag}")
+                return 0
+            self.scene = SceneBuilder(self.vehicle, self.scene.config, p.base_frame, p.odom_frame)
+            self._last_scene_ns = None
 
     def _log(self, name: str, data: bytes, t_ns: int) -> None:
         ch = self.channels.get(name)
@@ -204,7 +269,7 @@ class LiveView(Node):
         frame = self.scene.frame()
         if frame is None:
             return
-        if self.scene_pub is not None or self.server is not None:
+        if (self.scene_pub is not None or self.server is not None) and not getattr(self, "bag_has_scene", False):
             msg = marker_array(frame, self.p.odom_frame, self.scene.config.module_diameter)
             if self.scene_pub is not None:
                 self.scene_pub.publish(msg)
