@@ -1,8 +1,8 @@
-"""The live view (ll_viz): the scene's geometry and colours against the vehicle description, and
-a Foxglove WebSocket client (the `websockets` package, subprotocol foxglove.sdk.v1) connected to
-the live server during a lockstep run: what it decodes equals what the bag holds for the same
-samples, and a viewer that comes and goes changes nothing in the recording (graph = offline, bit
-for bit)."""
+"""The live view (ll_viz): a Foxglove WebSocket client (the `websockets` package, subprotocol
+foxglove.sdk.v1) connected to the live server during a lockstep run: what it decodes equals what
+the bag holds for the same samples, and a viewer that comes and goes changes nothing in the
+recording (graph = offline, bit for bit); a bag served on its own timeline; bad input counted.
+The scene's geometry is test_scene.py's."""
 
 from __future__ import annotations
 
@@ -15,98 +15,9 @@ import time
 
 import numpy as np
 import pytest
+from test_scene import yaw_matrix
 
-from ll_viz.core.scene import SceneBuilder, SceneConfig, diverging_rgba, frames_reach
-
-
-def yaw_matrix(psi):
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def yaw_quaternion(psi):
-    return (0.0, 0.0, math.sin(psi / 2), math.cos(psi / 2))
-
-
-def test_the_colour_map_is_blue_white_red_and_clipped():
-    rgba = diverging_rgba(np.array([0.0, 50.0, -50.0, 25.0, -25.0, 1e9, -1e9, np.nan]), 50.0)
-    np.testing.assert_allclose(
-        rgba[:, :3],
-        [[1, 1, 1], [1, 0, 0], [0, 0, 1], [1, 0.5, 0.5], [0.5, 0.5, 1], [1, 0, 0], [0, 0, 1], [0.5, 0.5, 0.5]],
-        atol=1e-15,
-    )
-    assert np.all(rgba[:, 3] == 1.0)
-
-
-@pytest.mark.parametrize(
-    "psi, at", [(0.0, (0.0, 0.0, 0.0)), (math.pi / 2, (1.5, -2.0, -0.4)), (2.3, (-3.0, 0.7, -1.0))]
-)
-def test_the_modules_sit_at_the_vehicle_descriptions_ports_and_every_frame_reaches_odom(vehicle, psi, at):
-    b = SceneBuilder(vehicle)
-    assert b.frame() is None  # no pose yet: nothing to place
-    assert not all(frames_reach(b.transforms(), "odom").values())  # the modules hang from base_link only
-    b.set_pose(5, at, yaw_quaternion(psi))
-    f = b.frame()
-    ports = vehicle.port_positions()
-    np.testing.assert_allclose(f.module_positions, np.asarray(at) + ports @ yaw_matrix(psi).T, atol=1e-12)
-    reach = frames_reach(f.transforms, "odom")
-    assert len(reach) == 1 + vehicle.n_modules and all(reach.values())
-    # base_link -> module_<id> is the port's position in the vehicle YAML, the module's own frame
-    by_child = {t.child: t for t in f.transforms}
-    for mid, port in zip(vehicle.module_ids, ports):
-        np.testing.assert_array_equal(by_child[f"module_{mid}"].translation, port)
-        assert by_child[f"module_{mid}"].parent == "base_link"
-    assert by_child["base_link"].parent == "odom" and by_child["base_link"].translation == tuple(at)
-    # the hull's cylinder lies along base_link x: its z axis turned onto the heading
-    from ll_viz.core.scene import quaternion_matrix
-
-    np.testing.assert_allclose(
-        quaternion_matrix(f.hull_orientation)[:, 2], [math.cos(psi), math.sin(psi), 0.0], atol=1e-12
-    )
-    assert f.hull_size == (vehicle.diameter, vehicle.diameter, vehicle.length)
-
-
-def test_a_module_is_coloured_by_its_reading_less_the_hydrostatic_head(vehicle):
-    b = SceneBuilder(vehicle, SceneConfig(pressure_scale=40.0))
-    b.set_pose(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
-    ports, ref = vehicle.port_positions(), vehicle.reference_position()
-    head = vehicle.rho * vehicle.g * (ref[2] - ports[:, 2])  # written out: the level water column
-    b.set_pressures(head + 20.0)
-    np.testing.assert_allclose(b.frame().module_rgba[:, :3], np.tile([1.0, 0.5, 0.5], (vehicle.n_modules, 1)))
-    valid = np.ones(vehicle.n_modules, bool)
-    valid[3] = False
-    b.set_pressures(head, valid)
-    rgba = b.frame().module_rgba
-    np.testing.assert_allclose(rgba[3, :3], [0.5, 0.5, 0.5])  # left out: grey
-    np.testing.assert_allclose(np.delete(rgba, 3, 0)[:, :3], 1.0)  # the head alone: white
-    with pytest.raises(ValueError, match="expected 18 readings"):
-        b.set_pressures(np.zeros(12))
-
-
-def test_the_force_arrows_start_at_the_hull_and_turn_with_it(vehicle):
-    b = SceneBuilder(vehicle, SceneConfig(force_scale=0.05))
-    b.set_pose(1, (2.0, 1.0, -0.5), yaw_quaternion(math.pi / 2))
-    b.set_force("estimated", np.array([0.0, 10.0, 0.0]))  # 10 N to port (base_link +y)
-    b.set_force("true", np.array([4.0, 0.0, 0.0]))
-    arrows = {a.name: a for a in b.frame().arrows}
-    np.testing.assert_allclose(arrows["estimated"].start, (2.0, 1.0, -0.5))
-    np.testing.assert_allclose(arrows["estimated"].end, (2.0 - 0.5, 1.0, -0.5), atol=1e-12)  # port = west heading north
-    np.testing.assert_allclose(arrows["true"].end, (2.0, 1.0 + 0.2, -0.5), atol=1e-12)
-    b.set_force("true", np.array([np.nan, 0.0, 0.0]))  # not drawn rather than drawn wrong
-    assert [a.name for a in b.frame().arrows] == ["estimated"]
-
-
-def test_the_paths_keep_their_last_points(vehicle):
-    b = SceneBuilder(vehicle, SceneConfig(path_length=5))
-    for k in range(12):
-        b.set_pose(k, (float(k), 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
-        b.set_reference((float(k), 1.0, 0.0))
-    f = b.frame()
-    assert f.travelled[:, 0].tolist() == [7.0, 8.0, 9.0, 10.0, 11.0]
-    assert f.reference[:, 1].tolist() == [1.0] * 5
-    with pytest.raises(ValueError, match="pose not usable"):
-        b.set_pose(13, (np.nan, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
-
+pytestmark = pytest.mark.ros
 
 # --- the live server during a run --------------------------------------------------------------
 
@@ -153,7 +64,6 @@ class FoxgloveClient:
         self.ws.__exit__(None, None, None)
 
 
-@pytest.mark.ros
 def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_nothing(tmp_path, vehicle):
     from rosbags.typesys import Stores, get_typestore
 
@@ -279,48 +189,66 @@ def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_noth
     assert differences(records_from_bag(bag), run_offline("rise_ll", sc)) == {k: 0.0 for k in FIELDS}
 
 
-def test_the_flow_view_is_the_flows_velocity_on_a_grid_about_the_hull(vehicle):
-    """sim/flow: the double gyre's (u, v) at each grid point, as the flow gives it; through the
-    message and back, and drawn as segments flow_scale long per m/s."""
+def test_bad_input_is_counted_and_the_view_goes_on(tmp_path, vehicle):
+    """A zero quaternion, a cloud of 12 points and a flow view of another layout: each refused,
+    counted by topic on /diagnostics, no traceback; the next good odom makes a scene."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import PointCloud2
+    from visualization_msgs.msg import MarkerArray
+
     from ll_common.messages import flow_cloud_msg
     from ll_common.time_checks import ns_stamp
-    from ll_sim.core.flow import DoubleGyre, sample_grid
-    from ll_viz.nodes.live_view import flow_columns
+    from ll_experiment.graph_runner import Graph
+    from ll_sensors.cloud_msg import pressure_cloud_msg
+    from rosutil import Listener, counter_of, new_domain_id
 
-    flow = DoubleGyre()
-    X, Y, U, V = sample_grid(flow, 0.3, -0.2, 2.5, 5, 1.0)
-    assert X.shape == (25,) and X.min() == pytest.approx(-0.7) and Y.max() == pytest.approx(0.8)
-    s = flow.sample(X, Y, 2.5)
-    np.testing.assert_array_equal(U, s.u)
-    np.testing.assert_array_equal(V, s.v)
-    assert np.abs(U).max() > 0.01  # a flow worth drawing
-    cols = flow_columns(flow_cloud_msg(ns_stamp(7), "odom", X, Y, -1.0, U, V))
-    np.testing.assert_array_equal(cols, np.column_stack([X, Y, np.full(25, -1.0), U, V]))
-    b = SceneBuilder(vehicle, SceneConfig(flow_scale=2.0))
-    b.set_pose(1, (0.3, -0.2, -1.0), (0.0, 0.0, 0.0, 1.0))
-    b.set_flow(cols[:, :3], cols[:, 3:5])
-    f = b.frame()
-    np.testing.assert_allclose(f.flow_end[:, :2] - f.flow_start[:, :2], 2.0 * np.column_stack([U, V]), atol=1e-15)
-    bad = cols.copy()
-    bad[:, 3] = np.where(np.arange(25) == 4, np.nan, bad[:, 3])
-    b.set_flow(bad[:, :3], bad[:, 3:5])
-    assert b.frame().flow_start.shape == (24, 3)  # a NaN velocity is left out, not drawn
+    d = new_domain_id()
+    with (
+        Graph(d, tmp_path) as g,
+        Listener(d, {"/scene/markers": MarkerArray, "/diagnostics": DiagnosticArray}) as lis,
+    ):
+        g.start("ll_viz", "live_view", {"serve": False, "scene_period": 0.0})
+        odom = lis.publisher(Odometry, "/odom")
+        pc = lis.publisher(PointCloud2, "/lateral_line/pressure")
+        flow = lis.publisher(PointCloud2, "/sim/flow")
+        for pub in (odom, pc, flow):
+            assert lis.wait_for_subscriber(pub, "live_view")
+        assert lis.wait_reading("/scene/markers")
+
+        def od(k, w):
+            o = Odometry()
+            o.header.stamp, o.header.frame_id = ns_stamp(k * 10_000_000), "odom"
+            o.pose.pose.orientation.w = w
+            return o
+
+        n = 12
+        pc.publish(
+            pressure_cloud_msg(
+                ns_stamp(0),
+                "base_link",
+                vehicle.port_positions()[:n],
+                np.zeros(n),
+                np.ones(n),
+                vehicle.module_ids[:n],
+                None,
+            )
+        )
+        bad_flow = flow_cloud_msg(ns_stamp(0), "odom", [0.0], [0.0], 0.0, [0.1], [0.2])
+        bad_flow.fields = bad_flow.fields[:3]
+        flow.publish(bad_flow)
+        odom.publish(od(1, 0.0))  # a zero quaternion: no pose
+        assert lis.wait_until(lambda: counter_of(lis, "live_view", "refused:/odom") == "1", 10)
+        assert counter_of(lis, "live_view", "refused:/lateral_line/pressure") == "1"
+        assert counter_of(lis, "live_view", "refused:/sim/flow") == "1"
+        assert lis.got("/scene/markers") == []
+        odom.publish(od(2, 1.0))
+        assert lis.wait_until(lambda: len(lis.got("/scene/markers")) == 1, 10)
+        assert g.alive("live_view")
+    log = (tmp_path / "live_view.log").read_text()
+    assert "refused" in log and "Traceback" not in log
 
 
-def test_the_flow_view_leaves_a_gridded_flows_outside_count_alone(tmp_path):
-    """A viewer's grid that reaches past a gridded flow's edge must not count as the hull leaving it."""
-    from ll_sim.core.flow import DoubleGyre, make_flow, sample_grid
-    from ll_sim.flow_files import write_netcdf
-
-    g = np.linspace(-1.0, 1.0, 21)
-    path = write_netcdf(DoubleGyre(), tmp_path / "gyre.nc", g, g, np.linspace(0.0, 3.0, 31))
-    flow = make_flow("gridded", file=str(path), outside="hold")
-    before = flow.field.outside
-    sample_grid(flow, 0.9, 0.9, 1.0, 5, 1.0)  # half the grid is past the edge
-    assert flow.field.outside == before
-
-
-@pytest.mark.ros
 def test_a_bag_is_served_on_its_own_timeline(tmp_path, vehicle):
     """live_view bag:=DIR: a client decodes the bag's own messages at their recorded times, the
     server's time follows the bag, and /tf places every frame from the bag's odom."""

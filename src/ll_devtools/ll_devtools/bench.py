@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -187,6 +189,76 @@ def bench_graph(duration: float, tmp: Path) -> None:
         f"(no-loss), {walls[False]:6.2f} s without: cost {100 * (walls[True] / walls[False] - 1):+.0f} %",
         flush=True,
     )
+
+
+def _drain_foxglove(log: Path, stop: threading.Event, seen: list) -> None:
+    """A viewer for bench_view: waits for live_view's port in its log, connects with the Foxglove
+    WebSocket subprotocol, subscribes to every channel and reads everything until stop."""
+    import json
+
+    import websockets.sync.client as wsc
+
+    port = None
+    while port is None and not stop.is_set():
+        m = re.search(r"ws://127\.0\.0\.1:(\d+)", log.read_text() if log.exists() else "")
+        port = int(m.group(1)) if m else None
+        time.sleep(0.05)
+    if port is None:
+        return
+    with wsc.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=30) as ws:
+        sub_id = 0
+        while not stop.is_set():
+            try:
+                m = ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            except Exception:  # the server went away: the run is over
+                return
+            if isinstance(m, str) and json.loads(m).get("op") == "advertise":  # one or more of these
+                subs = []
+                for c in json.loads(m)["channels"]:
+                    sub_id += 1
+                    subs.append({"id": sub_id, "channelId": c["id"]})
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            elif isinstance(m, bytes):
+                seen[0] += 1
+
+
+def bench_view(duration: float, tmp: Path, pairs: int = 2) -> None:
+    """The live view's cost to the lockstep graph: rise_ll without live_view, with it (the scene
+    recorded) and with its Foxglove server serving a viewer subscribed to every channel, in turns
+    (pairs rounds), each the median of its runs."""
+    from ll_experiment.graph_runner import run_graph
+
+    configs = {"no view": (False, False), "scene": (True, False), "scene + server + viewer": (True, True)}
+    walls: dict[str, list[float]] = {label: [] for label in configs}
+    messages = []
+    for k in range(pairs):
+        for label, (view, serve) in configs.items():
+            out = tmp / f"view_{k}_{label.replace(' ', '_').replace('+', '')}"
+            stop, seen = threading.Event(), [0]
+            viewer = None
+            if serve:
+                viewer = threading.Thread(target=_drain_foxglove, args=(out / "logs" / "live_view.log", stop, seen))
+                viewer.start()
+            t0 = time.perf_counter()
+            try:
+                run_graph("rise_ll", Scenario(duration=duration), out, domain_id=_domain(), view=view, serve=serve)
+            finally:
+                walls[label].append(time.perf_counter() - t0)
+                stop.set()
+                if viewer is not None:
+                    viewer.join(10)
+                    messages.append(seen[0])
+    base = float(np.median(walls["no view"]))
+    for label, w in walls.items():
+        m = float(np.median(w))
+        print(
+            f"view          rise_ll lockstep {duration:.0f} s, {label:24s}: {m:6.2f} s wall (runs {', '.join(f'{x:.1f}' for x in w)}), "
+            f"{100 * (m / base - 1):+5.1f} % against no view",
+            flush=True,
+        )
+    print(f"view          the viewer received {', '.join(map(str, messages))} messages per run", flush=True)
 
 
 def _domain() -> int:
@@ -476,12 +548,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
     ap.add_argument(
         "--only",
-        choices=["offline", "cores", "batch", "gridded", "study", "graph", "latency", "driver", "vehicle"],
+        choices=["offline", "cores", "batch", "gridded", "study", "graph", "view", "latency", "driver", "vehicle"],
         help="run one group only",
     )
     ap.add_argument("--batch-seconds", type=float, default=10.0, help="simulated seconds per run of the batch figures")
     ap.add_argument("--study-draws", type=int, default=1000, help="draws of the timed scripts/study run")
     ap.add_argument("--study-workers", type=int, default=2, help="local Dask workers of the timed scripts/study run")
+    ap.add_argument("--view-seconds", type=float, default=20.0, help="simulated seconds per run of the view figures")
     ap.add_argument(
         "--vehicle-seconds", type=float, default=600.0, help="length of the real-time vehicle loop (10 minutes)"
     )
@@ -510,6 +583,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_study(args.study_draws, args.study_workers, Path(tmp))
         if args.only in (None, "graph"):
             bench_graph(args.duration, Path(tmp))
+        if args.only in (None, "view"):
+            bench_view(args.view_seconds, Path(tmp))
         if args.only in (None, "latency"):
             bench_latency_and_recorder(Path(tmp))
         if args.only in (None, "driver"):

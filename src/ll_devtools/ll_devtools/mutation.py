@@ -53,6 +53,7 @@ TESTS = {
         _BATCH + "the_batched_allocation_is_each_vehicle_alone_with_its_warm_start",
     ],
     "src/ll_recording/ll_recording/core/sequence.py": ["test/test_sequence.py"],
+    "src/ll_viz/ll_viz/core/scene.py": ["test/test_scene.py"],
 }
 DEFAULT_PATHS = list(TESTS)  # the longest first: with --jobs 2, fusion on one worker, the rest on the other
 CORE_SUITE = [
@@ -65,6 +66,7 @@ CORE_SUITE = [
     "test/test_flow.py",
     "test/test_fusion.py",
     "test/test_hydro.py",
+    "test/test_scene.py",
     "test/test_sequence.py",
     "test/test_supervision.py",
     "test/test_vehicle_and_sensors.py",

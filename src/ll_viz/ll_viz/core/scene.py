@@ -36,7 +36,7 @@ REFERENCE_RGBA = (0.9, 0.9, 0.9, 1.0)
 @dataclass(frozen=True)
 class SceneConfig:
     pressure_scale: float = setting(50.0, "the colour map's full scale: +-this is full red/blue", "Pa", lo=1e-6, hi=1e7)
-    force_scale: float = setting(0.2, "arrow length per newton of force", "m/N", lo=1e-6, hi=100.0)
+    force_scale: float = setting(0.1, "arrow length per newton of force", "m/N", lo=1e-6, hi=100.0)
     path_length: int = setting(3000, "points kept of the travelled and the reference path", lo=2, hi=1_000_000)
     module_diameter: float = setting(0.03, "diameter of a module's sphere", "m", lo=1e-4, hi=1.0)
     flow_scale: float = setting(1.0, "length of a flow arrow per m/s of the water's velocity", "s", lo=1e-6, hi=1e4)

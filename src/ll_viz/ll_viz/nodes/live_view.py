@@ -99,6 +99,7 @@ class LiveView(Node):
         self.scene = SceneBuilder(self.vehicle, config, p.base_frame, p.odom_frame)
         self.scene_pub = publisher(self, SCENE) if p.scene else None
         self._last_scene_ns: int | None = None
+        self.pending: dict = {}  # scene inputs kept until the next scene (_take)
         self.server = None
         self.channels: dict[str, object] = {}
         self.tf_channel = None
@@ -200,17 +201,12 @@ class LiveView(Node):
                     self.server.broadcast_time(t_ns)
                 topic = self.bag_topics.get(name)
                 if topic in SCENE_INPUTS:
-                    try:
-                        self._scene_input(topic, deserialize_message(data, message_class(topic.type)), t_ns)
-                    except ValueError as exc:
-                        self.diag.count(f"refused:{name}")
-                        if self.log_ok(f"refused:{name}", 5.0):
-                            self.get_logger().warning(f"{name} refused: {exc}")
+                    self._take(topic, data, t_ns)
             if not p.loop:
                 self.get_logger().info(f"served {len(self.bag_msgs)} messages of {p.bag}")
                 return 0
             self.scene = SceneBuilder(self.vehicle, self.scene.config, p.base_frame, p.odom_frame)
-            self._last_scene_ns = None
+            self._last_scene_ns, self.pending = None, {}
 
     def _log(self, name: str, data: bytes, t_ns: int) -> None:
         ch = self.channels.get(name)
@@ -228,20 +224,39 @@ class LiveView(Node):
             if topic is CLOCK:
                 self.server.broadcast_time(t_ns)
         if topic in SCENE_INPUTS:
+            self._take(topic, data, t_ns)
+
+    def _take(self, topic, data: bytes, t_ns: int) -> None:
+        """A scene input: the latest of each kept as it came; when an odom makes a scene due (every
+        scene_period of the stamps), the kept ones and the odom are decoded and the scene made.
+        Decoding only then keeps the view's cost to the graph small."""
+        if topic is not ODOM:
+            self.pending[topic] = data
+            return
+        last = self._last_scene_ns
+        if last is not None and 0 <= t_ns - last < int(round(self.p.scene_period * 1e9)):
+            return
+        ok = True
+        for t, raw in [*self.pending.items(), (ODOM, data)]:
+            name = t.resolved(self.get_namespace())
             try:
-                self._scene_input(topic, deserialize_message(data, message_class(topic.type)), t_ns)
-            except ValueError as exc:  # a bad input: said, counted, the scene keeps the last good one
+                self._scene_input(t, deserialize_message(raw, message_class(t.type)), t_ns)
+            except Exception as exc:  # noqa: BLE001 - a bad input (or bytes rclpy cannot decode): said, counted, the scene keeps the last good one
+                ok = ok and t is not ODOM
                 self.diag.count(f"refused:{name}")
                 if self.log_ok(f"refused:{name}", 5.0):
                     self.get_logger().warning(f"{name} refused: {exc}")
                 self.diag.set(WARN, f"{name} refused: {exc}")
+        self.pending.clear()
+        if ok:
+            self._last_scene_ns = t_ns
+            self._publish_scene(t_ns)
 
     def _scene_input(self, topic, msg, t_ns: int) -> None:
         s = self.scene
         if topic is ODOM:
             pos, q = msg.pose.pose.position, msg.pose.pose.orientation
             s.set_pose(t_ns, (pos.x, pos.y, pos.z), (q.x, q.y, q.z, q.w))
-            self._maybe_publish(t_ns)
         elif topic is REFERENCE:
             pos = msg.pose.pose.position
             s.set_reference((pos.x, pos.y, pos.z))
@@ -260,12 +275,7 @@ class LiveView(Node):
             f = msg.wrench.force
             s.set_force("estimated" if topic is LL_WRENCH else "true", np.array([f.x, f.y, f.z]))
 
-    def _maybe_publish(self, t_ns: int) -> None:
-        period_ns = int(round(self.p.scene_period * 1e9))
-        last = self._last_scene_ns
-        if last is not None and 0 <= t_ns - last < period_ns:
-            return
-        self._last_scene_ns = t_ns
+    def _publish_scene(self, t_ns: int) -> None:
         frame = self.scene.frame()
         if frame is None:
             return
@@ -288,6 +298,12 @@ class LiveView(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    import os
+
+    # rclpy's EventsExecutor unless told otherwise: the single-threaded one rebuilds its wait set
+    # for every message (docs/benchmarks.md), which a viewer of every topic pays a hundred times a
+    # sample; live_view needs no guard condition, which the EventsExecutor lacks
+    os.environ.setdefault("LL_EXECUTOR", "events")
     return main_for("live_view", LiveView, args)
 
 
