@@ -30,6 +30,7 @@ THIRD_PARTY = {
     "distributed": "python3-distributed",
     "cosmic_ray": "python3-cosmic-ray-pip",
     "foxglove": "python3-foxglove-sdk-pip",
+    "websockets": "python3-websockets-pip",
 }
 ROS = {
     "rclpy",

@@ -26,6 +26,7 @@
   <exec_depend>ll_sensors</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-websockets-pip</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>

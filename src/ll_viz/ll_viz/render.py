@@ -65,8 +65,8 @@ def draw(ax, arr, half_width: float = 1.5) -> None:
             ax.quiver(*s, *(e - s), color=(a.color.r, a.color.g, a.color.b), linewidth=2, label=f"force ({label})")
     # on a white page: the reference dark and dashed (the markers' light grey is for a viewer's dark one)
     for mid, label, style in (
-        (0, "travelled", dict(color="tab:green", lw=1.5)),
-        (1, "reference", dict(color="0.2", lw=1, ls="--")),
+        (0, "travelled path", dict(color="tab:green", lw=1.5)),
+        (1, "reference path", dict(color="0.2", lw=1, ls="--")),
     ):
         line = by.get((PATH, mid))
         if line is not None:
