@@ -22,6 +22,17 @@ pytestmark = pytest.mark.ros
 # --- the live server during a run --------------------------------------------------------------
 
 
+def served_port(log, timeout: float, alive=lambda: True) -> int | None:
+    """The port live_view says it serves on, from its log (it was started with port 0)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and alive():
+        m = re.search(r"ws://127\.0\.0\.1:(\d+)", log.read_text() if log.exists() else "")
+        if m:
+            return int(m.group(1))
+        time.sleep(0.1)
+    return None
+
+
 class FoxgloveClient:
     """A client of the Foxglove WebSocket protocol (serverInfo, advertise, subscribe, binary
     message data: opcode 1, subscription id u32, log time u64, payload)."""
@@ -87,12 +98,7 @@ def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_noth
     runner = threading.Thread(target=run)
     runner.start()
     log = tmp_path / "logs" / "live_view.log"
-    port = None
-    end = time.monotonic() + 120
-    while port is None and time.monotonic() < end and runner.is_alive():
-        m = re.search(r"ws://127\.0\.0\.1:(\d+)", log.read_text() if log.exists() else "")
-        port = int(m.group(1)) if m else None
-        time.sleep(0.1)
+    port = served_port(log, 120, runner.is_alive)
     assert port, "no live_view port in its log"
     topics = ["/lateral_line/pressure", "/lateral_line/wrench", "/scene/markers", "/tf"]
     # connects and subscribes mid-run (or before the first sample), leaves, and a second one comes
@@ -262,12 +268,7 @@ def test_a_bag_is_served_on_its_own_timeline(tmp_path, vehicle):
     with Graph(new_domain_id(), tmp_path / "logs") as g:
         g.start("ll_viz", "live_view", {"bag": str(bag), "port": 0, "rate": 2.0, "loop": True})
         log = tmp_path / "logs" / "live_view.log"
-        port = None
-        end = time.monotonic() + 60
-        while port is None and time.monotonic() < end:
-            m = re.search(r"ws://127\.0\.0\.1:(\d+)", log.read_text() if log.exists() else "")
-            port = int(m.group(1)) if m else None
-            time.sleep(0.1)
+        port = served_port(log, 60)
         assert port, log.read_text()
         c = FoxgloveClient(f"ws://127.0.0.1:{port}", ["/odom", "/thrusters/command", "/tf"])
         c.read_for(60.0, until=lambda: len(c.got["/tf"]) >= 25 and len(c.got["/thrusters/command"]) >= 150)

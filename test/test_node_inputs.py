@@ -184,6 +184,9 @@ def test_unknown_controller_name_is_a_clear_error(tmp_path):
         ("fusion_node", "ll_fusion", {"base_frame": ""}, "parameter 'base_frame': '' is not a frame id"),
         ("controller_node", "ll_control", {"odom_frame": "/odom"}, "parameter 'odom_frame': '/odom' is not a frame id"),
         ("sim_node", "ll_sim", {"base_frame": "base link"}, "parameter 'base_frame': 'base link' is not a frame id"),
+        ("live_view", "ll_viz", {"odom_frame": "/odom"}, "parameter 'odom_frame': '/odom' is not a frame id"),
+        ("live_view", "ll_viz", {"topics": ["odm"]}, "parameter 'topics': 'odm' is not a topic of the graph"),
+        ("live_view", "ll_viz", {"bag": "/nonexistent/bag"}, "parameter 'bag':"),
     ],
 )
 def test_invalid_parameters_are_refused_by_name(tmp_path, node, pkg, params, text):

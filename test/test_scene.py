@@ -51,7 +51,7 @@ def test_the_modules_sit_at_the_vehicle_descriptions_ports_and_every_frame_reach
         assert by_child[f"module_{mid}"].parent == "base_link"
     assert by_child["base_link"].parent == "odom" and by_child["base_link"].translation == tuple(at)
     # the hull's cylinder lies along base_link x: its z axis turned onto the heading
-    from ll_viz.core.scene import quaternion_matrix
+    from ll_description.core.frames import quaternion_matrix
 
     np.testing.assert_allclose(
         quaternion_matrix(f.hull_orientation)[:, 2], [math.cos(psi), math.sin(psi), 0.0], atol=1e-12

@@ -145,6 +145,25 @@ def test_frames():
     np.testing.assert_allclose(J(math.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)  # forward = north
 
 
+@pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.0), (0.3, -0.2, 1.1), (-1.0, 0.7, -2.9)])
+def test_a_quaternions_matrix_is_yaw_pitch_roll_and_products_compose(rpy):
+    """quaternion_matrix(rpy_to_quaternion(r, p, y)) = Rz(y) Ry(p) Rx(r), written out (REP-103's
+    fixed-axis roll, pitch, yaw); the matrix of a product a * b is M(a) M(b)."""
+    from ll_description.core.frames import quaternion_matrix, quaternion_multiply, rpy_to_quaternion
+
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    a = rpy_to_quaternion(r, p, y)
+    np.testing.assert_allclose(quaternion_matrix(a), Rz @ Ry @ Rx, atol=1e-15)
+    b = rpy_to_quaternion(0.4, 0.1, -0.8)
+    np.testing.assert_allclose(
+        quaternion_matrix(quaternion_multiply(a, b)), quaternion_matrix(a) @ quaternion_matrix(b), atol=1e-15
+    )
+
+
 def test_a_key_given_twice_is_refused(tmp_path):
     """YAML keeps the last of two equal keys: module 5 given twice would load 17 modules with
     module 5 moved, silently."""

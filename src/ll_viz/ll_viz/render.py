@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ll_common.interfaces import SCENE
-from ll_viz.core.scene import FLOW, HULL, MODULES, PATH, WRENCH, quaternion_matrix
+from ll_description.core.frames import quaternion_matrix
+from ll_viz.core.scene import FLOW, HULL, MODULES, PATH, WRENCH
 
 # visualization_msgs/Marker types and actions used by the scene
 CYLINDER, SPHERE_LIST, ARROW, LINE_STRIP, LINE_LIST, DELETE = 3, 7, 0, 4, 5, 2

@@ -93,3 +93,27 @@ def through_attitude_message(roll: float, pitch: float, yaw: float) -> tuple[flo
     offline loop does the node graph's arithmetic."""
     q = rpy_to_quaternion(roll, pitch, yaw)
     return (*quaternion_to_roll_pitch(*q), quaternion_to_yaw(*q))
+
+
+def quaternion_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
+    """The rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quaternion_multiply(a, b) -> tuple[float, float, float, float]:
+    """a * b, both (x, y, z, w): the rotation b, then a."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ll_description.core.frames import quaternion_matrix, quaternion_multiply
 from ll_description.core.settings import setting
 from ll_description.core.vehicle import Vehicle
 
@@ -51,30 +52,6 @@ def diverging_rgba(p: np.ndarray, scale: float) -> np.ndarray:
     rgba = np.column_stack([1.0 + neg, 1.0 - np.abs(t), 1.0 - pos, np.ones_like(t)])
     rgba[~np.isfinite(p)] = GREY
     return rgba
-
-
-def quaternion_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
-    """The rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def quaternion_multiply(a, b) -> tuple[float, float, float, float]:
-    """a * b, both (x, y, z, w): the rotation b, then a."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
 
 
 # A cylinder's axis is its z axis (visualization_msgs and Foxglove alike); the hull's is base_link x.

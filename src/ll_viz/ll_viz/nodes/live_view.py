@@ -85,10 +85,6 @@ class LiveView(Node):
         self.diag = Diagnostics(self)
         self.log_ok = LogThrottle()
         p = self.p = declare(self, PARAMS)
-        for frame_param in ("base_frame", "odom_frame"):
-            v = getattr(p, frame_param)
-            if not v or v.startswith("/") or any(c.isspace() for c in v):
-                raise ParameterError(f"parameter '{frame_param}': '{v}' is not a frame id")
         self.vehicle = vehicle_from_param(p.vehicle_config)
         names = [t for t in p.topics if t]
         try:
