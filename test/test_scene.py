@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from ll_viz.core.scene import SceneBuilder, SceneConfig, diverging_rgba, frames_reach
+from ll_viz.core.scene import SceneBuilder, SceneConfig, Transform, diverging_rgba, frames_reach
 
 
 def yaw_matrix(psi):
@@ -92,11 +92,12 @@ def test_the_force_arrows_start_at_the_hull_and_turn_with_it(vehicle):
 def test_the_paths_keep_their_last_points(vehicle):
     b = SceneBuilder(vehicle, SceneConfig(path_length=5))
     for k in range(12):
-        b.set_pose(k, (float(k), 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
-        b.set_reference((float(k), 1.0, 0.0))
+        b.set_pose(k, (float(k), 0.0, -2.0), (0.0, 0.0, 0.0, 1.0))
+        b.set_reference((float(k), 1.0, -2.5))
     f = b.frame()
     assert f.travelled[:, 0].tolist() == [7.0, 8.0, 9.0, 10.0, 11.0]
     assert f.reference[:, 1].tolist() == [1.0] * 5
+    assert f.travelled[:, 2].tolist() == [-2.0] * 5 and f.reference[:, 2].tolist() == [-2.5] * 5
     with pytest.raises(ValueError, match="pose not usable"):
         b.set_pose(13, (np.nan, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
@@ -140,3 +141,55 @@ def test_the_flow_view_leaves_a_gridded_flows_outside_count_alone(tmp_path):
     before = flow.field.outside
     sample_grid(flow, 0.9, 0.9, 1.0, 5, 1.0)  # half the grid is past the edge
     assert flow.field.outside == before
+
+
+def test_the_scales_and_colours_are_the_documented_ones(vehicle):
+    """docs/viewing.md: +-50 Pa full scale, 0.1 m per N, 1 s per m/s, 3 cm modules, 3000 path
+    points; the estimated force blue, the true one orange; the hull grey, half transparent."""
+    from ll_viz.core import scene
+
+    c = SceneConfig()
+    assert (c.pressure_scale, c.force_scale, c.flow_scale, c.module_diameter, c.path_length) == (
+        50.0,
+        0.1,
+        1.0,
+        0.03,
+        3000,
+    )
+    assert scene.ESTIMATED_RGBA == (0.1, 0.4, 1.0, 1.0) and scene.TRUE_RGBA == (1.0, 0.55, 0.0, 1.0)
+    assert scene.HULL_RGBA == (0.75, 0.75, 0.8, 0.5) and scene.FLOW_RGBA == (0.3, 0.6, 1.0, 0.8)
+    assert scene.TRAVELLED_RGBA == (0.2, 0.8, 0.2, 1.0) and scene.REFERENCE_RGBA == (0.9, 0.9, 0.9, 1.0)
+    b = SceneBuilder(vehicle)
+    b.set_pose(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+    b.set_force("estimated", np.ones(3))
+    b.set_force("true", np.ones(3))
+    assert [a.rgba for a in b.frame().arrows] == [scene.ESTIMATED_RGBA, scene.TRUE_RGBA]
+
+
+def test_malformed_inputs_are_refused_and_a_pose_is_normalised(vehicle):
+    b = SceneBuilder(vehicle)
+    with pytest.raises(ValueError, match="expected 18 readings"):
+        b.set_pressures(np.zeros(20))
+    for points, velocity in (
+        (np.zeros((4, 2)), np.zeros((4, 2))),
+        (np.zeros((4, 3)), np.zeros((4, 3))),
+        (np.zeros((4, 3)), np.zeros((3, 2))),
+        (np.zeros(3), np.zeros((1, 2))),
+    ):
+        with pytest.raises(ValueError, match="do not pair"):
+            b.set_flow(points, velocity)
+    with pytest.raises(ValueError, match="pose not usable"):
+        b.set_pose(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="pose not usable"):
+        b.set_pose(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.3))
+    b.set_pose(1, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 2.0))  # a scaled quaternion: normalised
+    f = b.frame()
+    assert f.transforms[0].rotation == (0.0, 0.0, 0.0, 1.0)
+    assert f.flow_start.shape == (0, 3) and f.flow_end.shape == (0, 3)  # no flow view yet: none drawn
+    assert all(t.rotation == (0.0, 0.0, 0.0, 1.0) for t in f.transforms[1:])  # the modules: base_link's axes
+
+
+def test_a_frame_reaches_odom_only_through_odom():
+    """A chain that ends in another root (here 'world', which sorts after 'odom') does not reach it."""
+    chain = [Transform("world", "a", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))]
+    assert frames_reach(chain, "odom") == {"a": False} and frames_reach(chain, "world") == {"a": True}

@@ -12,7 +12,19 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ll_common.time_checks import ns_stamp
-from ll_viz.core.scene import FLOW, HULL, MODULES, PATH, WRENCH, Frame, Transform
+from ll_viz.core.scene import (
+    FLOW,
+    FLOW_RGBA,
+    HULL,
+    HULL_RGBA,
+    MODULES,
+    PATH,
+    REFERENCE_RGBA,
+    TRAVELLED_RGBA,
+    WRENCH,
+    Frame,
+    Transform,
+)
 
 
 def _color(rgba) -> ColorRGBA:
@@ -39,7 +51,7 @@ def marker_array(frame: Frame, odom_frame: str, module_diameter: float) -> Marke
     q = frame.hull_orientation
     hull.pose.orientation.x, hull.pose.orientation.y, hull.pose.orientation.z, hull.pose.orientation.w = q
     hull.scale.x, hull.scale.y, hull.scale.z = frame.hull_size
-    hull.color = _color((0.75, 0.75, 0.8, 0.5))
+    hull.color = _color(HULL_RGBA)
     out.append(hull)
 
     mods = marker(MODULES, 0, Marker.SPHERE_LIST)
@@ -61,9 +73,7 @@ def marker_array(frame: Frame, odom_frame: str, module_diameter: float) -> Marke
             a.action = Marker.DELETE
         out.append(a)
 
-    for mid, (pts, rgba) in enumerate(
-        ((frame.travelled, (0.2, 0.8, 0.2, 1.0)), (frame.reference, (0.9, 0.9, 0.9, 1.0)))
-    ):
+    for mid, (pts, rgba) in enumerate(((frame.travelled, TRAVELLED_RGBA), (frame.reference, REFERENCE_RGBA))):
         line = marker(PATH, mid, Marker.LINE_STRIP)
         line.scale.x = 0.01
         line.points = [_point(p) for p in pts]
@@ -73,7 +83,7 @@ def marker_array(frame: Frame, odom_frame: str, module_diameter: float) -> Marke
         out.append(line)
     flow = marker(FLOW, 0, Marker.LINE_LIST)  # one segment per grid point: from it, along the water's velocity
     flow.scale.x = 0.005
-    flow.color = _color((0.3, 0.6, 1.0, 0.8))
+    flow.color = _color(FLOW_RGBA)
     flow.points = [_point(p) for pair in zip(frame.flow_start, frame.flow_end) for p in pair]
     if not flow.points:
         flow.action = Marker.DELETE

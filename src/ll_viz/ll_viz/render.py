@@ -11,7 +11,7 @@ import numpy as np
 
 from ll_common.interfaces import SCENE
 from ll_description.core.frames import quaternion_matrix
-from ll_viz.core.scene import FLOW, HULL, MODULES, PATH, WRENCH
+from ll_viz.core.scene import FLOW, FLOW_RGBA, HULL, HULL_RGBA, MODULES, PATH, WRENCH
 
 # visualization_msgs/Marker types and actions used by the scene
 CYLINDER, SPHERE_LIST, ARROW, LINE_STRIP, LINE_LIST, DELETE = 3, 7, 0, 4, 5, 2
@@ -53,7 +53,7 @@ def draw(ax, arr, half_width: float = 1.5) -> None:
         r, L = 0.5 * hull.scale.x, hull.scale.z
         th, z = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(-0.5 * L, 0.5 * L, 2))
         local = np.stack([r * np.cos(th), r * np.sin(th), z], -1) @ R.T + centre
-        ax.plot_surface(local[..., 0], local[..., 1], local[..., 2], color=(0.75, 0.75, 0.8), alpha=0.35, linewidth=0)
+        ax.plot_surface(local[..., 0], local[..., 1], local[..., 2], color=HULL_RGBA[:3], alpha=0.35, linewidth=0)
     mods = by.get((MODULES, 0))
     if mods is not None:
         pts = _xyz(mods.points)
@@ -77,7 +77,7 @@ def draw(ax, arr, half_width: float = 1.5) -> None:
     if flow is not None and flow.points:
         seg = _xyz(flow.points).reshape(-1, 2, 3)
         d = seg[:, 1] - seg[:, 0]
-        ax.quiver(seg[:, 0, 0], seg[:, 0, 1], seg[:, 0, 2], d[:, 0], d[:, 1], d[:, 2], color=(0.3, 0.6, 1.0), lw=0.6)
+        ax.quiver(seg[:, 0, 0], seg[:, 0, 1], seg[:, 0, 2], d[:, 0], d[:, 1], d[:, 2], color=FLOW_RGBA[:3], lw=0.6)
     ax.set_xlim(centre[0] - half_width, centre[0] + half_width)
     ax.set_ylim(centre[1] - half_width, centre[1] + half_width)
     ax.set_zlim(centre[2] - half_width / 3, centre[2] + half_width / 3)

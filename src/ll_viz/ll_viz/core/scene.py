@@ -32,6 +32,7 @@ ESTIMATED_RGBA = (0.1, 0.4, 1.0, 1.0)  # the lateral line's wrench
 TRUE_RGBA = (1.0, 0.55, 0.0, 1.0)  # the sim's ground truth
 TRAVELLED_RGBA = (0.2, 0.8, 0.2, 1.0)
 REFERENCE_RGBA = (0.9, 0.9, 0.9, 1.0)
+FLOW_RGBA = (0.3, 0.6, 1.0, 0.8)
 
 
 @dataclass(frozen=True)
