@@ -137,7 +137,9 @@ def test_launch_runner_runs_sim_launch_and_stops_with_the_sim(tmp_path):
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert list(summary["controllers"]) == ["pd"] and summary["controllers"]["pd"]["rms_error_m"] > 0
     # sim.launch.xml starts live_view by default: the bag holds the scene, and the report draws it
-    assert counts.get("/cephalobot/scene/markers", 0) >= 5 and counts.get("/cephalobot/sim/flow", 0) >= 5, counts
+    # (the sim starts once live_view is up and the recorder has matched its scene writer; the
+    # scenes of a 1 s run are as many as live_view's own readers matched in time: at least one)
+    assert counts.get("/cephalobot/scene/markers", 0) >= 1 and counts.get("/cephalobot/sim/flow", 0) == 11, counts
     assert (tmp_path / "report" / "pd" / "scene.png").stat().st_size > 10_000
 
 

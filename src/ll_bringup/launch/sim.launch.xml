@@ -44,6 +44,8 @@
       <param name="gridded.file" value="$(var flow_file)"/>
       <!-- with the viewer: the flow about the hull on sim/flow, ten times a second of sim time -->
       <param name="flow_view_period" value="$(eval '0.1 if &quot;$(var view)&quot; in (&quot;true&quot;, &quot;1&quot;) else 0.0')"/>
+      <!-- with the viewer: start once live_view is up (and, recording, once the recorder has matched its scene) -->
+      <param name="wait_for" value="$(eval '&quot;thrusters/command:1:0,scene/markers:1:0&quot; if &quot;$(var view)&quot; in (&quot;true&quot;, &quot;1&quot;) else &quot;thrusters/command:1:0&quot;')" value-sep=","/>
       <!-- with a recorder: start once it has matched every writer on its own side (docs/decisions.md) -->
       <param name="wait_for_recorder" value="$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')"/>
     </node>
