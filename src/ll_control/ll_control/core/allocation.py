@@ -16,6 +16,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+
 _TOL = 1e-12  # bound and KKT tolerance of the active-set method
 
 

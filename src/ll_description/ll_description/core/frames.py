@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
+from . import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from .batch import matrix, stack_last
 
 
@@ -27,8 +29,9 @@ def J(psi: float | np.ndarray) -> np.ndarray:
     return matrix([[c, -s, z], [s, c, z], [z, z, o]])
 
 
+@numba.vectorize(["float64(float64)"], cache=True)
 def wrap_angle(a):
-    """Wrap an angle to [-pi, pi)."""
+    """Wrap an angle to [-pi, pi) (a compiled ufunc: the control laws' kernels call it too)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 

@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
+from . import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from .vehicle import SensorSpec, Vehicle
 
 
@@ -17,12 +19,25 @@ def white_drag_coefficient(Re: np.ndarray | float) -> np.ndarray:
     return 1.0 + 10.0 * np.asarray(Re, dtype=float) ** (-2.0 / 3.0)
 
 
-def white_cd_v_abs_v(V: np.ndarray, diameter: float, nu_water: float) -> np.ndarray:
-    """C_D(Re) * V * |V| with Re = |V| D / nu, written as V|V| + 10 (nu/D)^(2/3) V |V|^(1/3): the
-    same law, finite (and zero) at V = 0."""
-    k = 10.0 * (nu_water / diameter) ** (2.0 / 3.0)
-    a = np.abs(V)
+@numba.njit(cache=True, inline="always")
+def white_k(diameter, nu_water):
+    """10 (nu/D)^(2/3), the viscous part of white_cd_v_abs_v (a constant of the hull)."""
+    return 10.0 * (nu_water / diameter) ** (2.0 / 3.0)
+
+
+@numba.njit(cache=True, inline="always")
+def white_cd_v_abs_v_k(V, k):
+    """white_cd_v_abs_v with its constant k = white_k(D, nu) computed once (the sim's kernels)."""
+    a = abs(V)
     return V * (a + k * np.cbrt(a))
+
+
+@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+def white_cd_v_abs_v(V, diameter, nu_water):
+    """C_D(Re) * V * |V| with Re = |V| D / nu, written as V|V| + 10 (nu/D)^(2/3) V |V|^(1/3): the
+    same law, finite (and zero) at V = 0. A compiled ufunc over numpy arrays; the sim's kernels
+    (ll_sim.core.dynamics) call the same two lines, so the law is written once."""
+    return white_cd_v_abs_v_k(V, white_k(diameter, nu_water))
 
 
 def crossflow_drag_per_length(vehicle: Vehicle) -> float:

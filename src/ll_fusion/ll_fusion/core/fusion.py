@@ -42,6 +42,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from ll_description.core.frames import up_in_body
 from ll_description.core.physics import sensor_variance
 from ll_description.core.settings import setting

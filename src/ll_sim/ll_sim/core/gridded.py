@@ -20,6 +20,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+
 POLICIES = ("error", "hold", "uniform")
 
 

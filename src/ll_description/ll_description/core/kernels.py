@@ -1,0 +1,83 @@
+"""The compiled kernels' cache (numba, `cache=True`), made to follow every kernel source.
+
+numba keys a cached function on its own file only, but our kernels inline kernels of other files
+(the simulator's sample inlines the hull model, eq. 17 and the drag law from three modules): an
+edit to hydro.py would leave the simulator running its old, cached copy, silently. So every kernel
+module imports this one before it compiles anything, and the cache locator below stamps a cached
+function with the digest of all KERNEL_MODULES' sources: any edit to any of them recompiles every
+kernel once (about 20 s here, then cached; docs/decisions.md "Compiled kernels").
+test_kernels checks that every module defining a kernel is listed."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+
+import numpy as np
+from numba.core import caching
+
+KERNEL_MODULES = (
+    "ll_description.core.frames",
+    "ll_description.core.kernels",
+    "ll_description.core.physics",
+    "ll_sim.core.flow",
+    "ll_sim.core.gridded",
+    "ll_sim.core.hydro",
+    "ll_sim.core.dynamics",
+    "ll_sim.core.simulator",
+    "ll_control.core.allocation",
+    "ll_control.core.controllers",
+    "ll_fusion.core.fusion",
+)
+
+
+@functools.cache
+def sources_digest() -> bytes:
+    """sha256 of the sources of KERNEL_MODULES, in order (once per process)."""
+    h = hashlib.sha256()
+    for name in KERNEL_MODULES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ImportError(f"kernel module {name} not found (ll_description.core.kernels.KERNEL_MODULES)")
+        with open(spec.origin, "rb") as f:
+            h.update(name.encode() + b"\0" + f.read())
+    return h.digest()
+
+
+class _Stamped:
+    """A locator whose source stamp is the digest of all kernel sources, for our modules only."""
+
+    def get_source_stamp(self):
+        return sources_digest()
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if getattr(py_func, "__module__", None) not in KERNEL_MODULES:
+            return None
+        return super().from_function(py_func, py_file)
+
+
+class InTreeKernelLocator(_Stamped, caching.InTreeCacheLocator):
+    """__pycache__ beside the module (in the install tree for the nodes)."""
+
+
+class UserWideKernelLocator(_Stamped, caching.UserWideCacheLocator):
+    """The user's cache directory, where __pycache__ is not writable."""
+
+
+for _cls in (UserWideKernelLocator, InTreeKernelLocator):
+    if _cls not in caching.CacheImpl._locator_classes:
+        caching.CacheImpl._locator_classes.insert(0, _cls)
+
+
+def kernel_array(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """a as a writable C-contiguous float64 array (broadcast to `shape` first): numba compiles one
+    specialisation per array type, and a read-only view (np.broadcast_to's) is another type, which
+    would compile again at the first real call after the load at construction."""
+    a = np.asarray(a, dtype=float)
+    if shape is not None and a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    if a.flags.writeable and a.flags.c_contiguous:
+        return a
+    return np.array(a, dtype=float, order="C")
