@@ -10,8 +10,14 @@ mass matrix becomes M = M_RB + M_A with M_A = diag(X_udot, Y_vdot, Y_vdot L^2 / 
 added-mass Coriolis terms of the letter's C(nu) (with relative velocities), which no pressure
 term of eq. 17 represents.
 
-A state is (6,) for one vehicle or (N, 6) for a batch (scripts/study); one vehicle and a batch share
-each line. Values at stations along the hull are (P,) for one vehicle, (P, N) for a batch.
+The arithmetic is compiled (numba, one kernel per formula, `_hull_one` the hull integrals): one
+vehicle and a batch run the same per-vehicle code, a batch looping it over its rows. A compiled
+flow (ll_sim.core.flow.flow_kernel: the uniform current, the double gyre) is evaluated inside the
+kernels, so a whole RK4 step is one call (`_rk4`); any other flow is evaluated in Python at each
+stage (its `along`) and handed to the same hull kernel.
+
+A state is (6,) for one vehicle or (N, 6) for a batch (scripts/study). Values at stations along
+the hull are (P,) for one vehicle, (P, N) for a batch.
 """
 
 from __future__ import annotations
@@ -20,14 +26,16 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from ll_description.core.batch import stack_last
-from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.kernels import kernel_array
+from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v_k, white_k
 from ll_description.core.settings import setting
 from ll_description.core.vehicle import Vehicle
 
-from .flow import Flow
+from .flow import EXTERNAL, Flow, along_kernel, flow_kernel, time_terms
 from .hydro import gauss_sections
 
 
@@ -43,6 +51,31 @@ class DynamicsOptions:
     hydrodynamics: bool = True  # False: a rigid body in vacuum (eq. 1)
 
 
+# The kernels' constants, one float array (index: meaning).
+(
+    C_MASS,  # m [kg]
+    C_IZ,  # I_z [kg m^2]
+    C_XU,  # X_udot [kg]
+    C_YV,  # Y_vdot [kg]
+    C_MU,  # mu = Y_vdot / L, sway added mass per length [kg/m]
+    C_RHOR,  # k (1/2) rho D [kg/m^2], times C_D V|V| the drag per length (eq. 13/16)
+    C_AX,  # (1/2) rho C_x pi R^2 [kg/m], times U|U| the axial drag
+    C_K,  # 10 (nu/D)^(2/3), the viscous part of White's drag law (physics.white_k)
+    C_L,  # hull length [m]
+    C_HYDRO,  # 1: the water acts; 0: a rigid body in vacuum (eq. 1)
+    N_CONSTS,
+) = range(11)
+
+
+@numba.njit(cache=True, inline="always")
+def _station_point(x, y, c, s, xd, yd, r, xi):
+    """Odom position and velocity of the hull's station xi (base_link x) of a vehicle at (x, y),
+    heading (c, s) = (cos psi, sin psi), moving at (xd, yd) and turning at r."""
+    xic, xis = xi * c, xi * s
+    return x + xic, y + xis, xd - r * xis, yd + r * xic
+
+
+@numba.njit(cache=True, inline="always")
 def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
     """Relative sway flow V = W_y - v - r xi and the rate dWy of the water's sway component along
     the section's path, in base_link (rotating at r), from the water's odom velocity (uf, vf) and
@@ -51,23 +84,197 @@ def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
     return (c * vf - s * uf) - (v + r * xi), c * dv - s * du - r * Wx
 
 
-def _same(a):
-    return a
+@numba.njit(cache=True)
+def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
+    """One vehicle at state s6 with the water (uf, vf, du, dv) at its stations xi (the first n the
+    Gauss points with weights w, the rest extra stations): the acceleration-free right-hand side
+    of M nu_dot = tau_c + rhs into rhs (3,), the hull integrals' wrench [X, Y, N] into hyd (3,), and
+    the relative sway flow and its rate at the extra stations into Vx, dWx."""
+    psi, u, v, r = s6[2], s6[3], s6[4], s6[5]
+    m = C[C_MASS]
+    if C[C_HYDRO] == 0.0:
+        rhs[0], rhs[1], rhs[2] = m * v * r, -m * u * r, 0.0
+        hyd[:] = 0.0
+        Vx[:] = 0.0
+        dWx[:] = 0.0
+        return
+    c, s = math.cos(psi), math.sin(psi)
+    # Gauss quadrature over -L/2..L/2 of [w, w xi] times the water's values and the drag (eq. 12/14).
+    Iu = Ixu = Iv = Ixv = Idu = Ixdu = Idv = Ixdv = Id = Ixd = 0.0
+    for j in range(n):
+        V, _ = _sway_flow(c, s, v, r, xi[j], uf[j], vf[j], du[j], dv[j])
+        drag = white_cd_v_abs_v_k(V, C[C_K])
+        wj, wxj = w[j], w[j] * xi[j]
+        Iu += wj * uf[j]
+        Ixu += wxj * uf[j]
+        Iv += wj * vf[j]
+        Ixv += wxj * vf[j]
+        Idu += wj * du[j]
+        Ixdu += wxj * du[j]
+        Idv += wj * dv[j]
+        Ixdv += wxj * dv[j]
+        Id += wj * drag
+        Ixd += wxj * drag
+    for j in range(n, xi.shape[0]):
+        Vx[j - n], dWx[j - n] = _sway_flow(c, s, v, r, xi[j], uf[j], vf[j], du[j], dv[j])
+    Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
+    Wy_int = c * Iv - s * Iu
+    # Per length: rhoR C_D V|V| (eq. 14 with (1/2) rho D) + mu dWy/dt (added mass of the water's motion, eq. 17).
+    mu = C[C_MU]
+    Y_s = C[C_RHOR] * Id + mu * (c * Idv - s * Idu - r * Wx_int)
+    N_s = C[C_RHOR] * Ixd + mu * (c * Ixdv - s * Ixdu - r * Wx_xint)
+    inv_L = 1.0 / C[C_L]
+    wx_mean = Wx_int * inv_L  # mean axial water velocity
+    wy_mean = Wy_int * inv_L  # mean sway water velocity
+    dWx_mean = (c * Idu + s * Idv + r * Wy_int) * inv_L
+    U_rel = wx_mean - u
+    X_s = C[C_AX] * U_rel * abs(U_rel) + C[C_XU] * dWx_mean
+    # tau_dist: added-mass Coriolis of the letter's C(nu), C_A(nu_r) nu_r with Fossen's relative
+    # velocities (so that the hull feels only its motion relative to the water: Galilean
+    # invariance in a uniform current, test_dynamics); the rigid-body part uses nu itself.
+    u_r, v_r = u - wx_mean, v - wy_mean
+    Xu, Yv = C[C_XU], C[C_YV]
+    rhs[0] = X_s + m * v * r + Yv * v_r * r
+    rhs[1] = Y_s - m * u * r - Xu * u_r * r
+    rhs[2] = N_s - (Yv - Xu) * u_r * v_r
+    hyd[0], hyd[1], hyd[2] = X_s, Y_s, N_s
 
 
-def _column(a):
-    return a[:, None]
+@numba.njit(cache=True, inline="always")
+def _water(t, s6, xi, kind, fp, uf, vf, du, dv):
+    """A compiled flow's (u, v, du/dt, dv/dt) at the stations xi of a vehicle at state s6."""
+    x, y, psi, u, v, r = s6[0], s6[1], s6[2], s6[3], s6[4], s6[5]
+    c, s = math.cos(psi), math.sin(psi)
+    xd, yd = c * u - s * v, s * u + c * v
+    tt = time_terms(kind, fp, t)
+    for j in range(xi.shape[0]):
+        px, py, pxd, pyd = _station_point(x, y, c, s, xd, yd, r, xi[j])
+        uf[j], vf[j], du[j], dv[j] = along_kernel(kind, fp, tt, px, py, pxd, pyd)
 
 
-def _unpack(state: np.ndarray):
-    """(x, y, psi, u, v, r), the module for their trigonometry, and what makes station values
-    broadcast against them. One vehicle: Python floats and math (numpy's per-call overhead would be
-    most of the cost), stations (P,). A batch: (N,) rows and np, stations as (P, 1) columns, so that
-    values at points are (P, N), the vehicles along the contiguous axis (numpy's inner loops then run
-    over N, not over a handful of stations)."""
-    if state.ndim == 1:
-        return state.tolist(), math, _same
-    return state.T, np, _column
+@numba.njit(cache=True)
+def _points(S, xi, X, Y, XD, YD):
+    """Odom position and velocity (P, N) of the stations xi of each vehicle (rows of S), for a
+    flow evaluated in Python."""
+    for i in range(S.shape[0]):
+        x, y, psi, u, v, r = S[i, 0], S[i, 1], S[i, 2], S[i, 3], S[i, 4], S[i, 5]
+        c, s = math.cos(psi), math.sin(psi)
+        xd, yd = c * u - s * v, s * u + c * v
+        for j in range(xi.shape[0]):
+            X[j, i], Y[j, i], XD[j, i], YD[j, i] = _station_point(x, y, c, s, xd, yd, r, xi[j])
+
+
+@numba.njit(cache=True)
+def _state_forces(t, S, xi, w, n, kind, FP, ext, C, rhs, hyd, Vx, dWx):
+    """_hull_one for each row of S (N, 6): the water from the compiled flow `kind` with the row's
+    parameters FP[i], or, kind EXTERNAL, from ext (4, P, N) (a flow evaluated in Python)."""
+    P = xi.shape[0]
+    uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+    for i in range(S.shape[0]):
+        if kind == EXTERNAL:
+            for j in range(P):
+                uf[j], vf[j], du[j], dv[j] = ext[0, j, i], ext[1, j, i], ext[2, j, i], ext[3, j, i]
+        else:
+            _water(t, S[i], xi, kind, FP[i], uf, vf, du, dv)
+        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx[:, i], dWx[:, i])
+
+
+@numba.njit(cache=True, inline="always")
+def _derivative_one(s6, rhs, tau, M_inv, sdot, nu_dot):
+    """State derivative of one vehicle: nu_dot = M^-1 (rhs + tau_c) (eq. 6), eta_dot = J(psi) nu."""
+    for k in range(3):
+        nu_dot[k] = M_inv[k, 0] * (rhs[0] + tau[0]) + M_inv[k, 1] * (rhs[1] + tau[1]) + M_inv[k, 2] * (rhs[2] + tau[2])
+    psi, u, v, r = s6[2], s6[3], s6[4], s6[5]
+    c, s = math.cos(psi), math.sin(psi)
+    sdot[0], sdot[1], sdot[2] = c * u - s * v, s * u + c * v, r
+    sdot[3], sdot[4], sdot[5] = nu_dot[0], nu_dot[1], nu_dot[2]
+
+
+@numba.njit(cache=True)
+def _derivative(S, rhs, hyd, tau, M_inv, M_A, sdot, nu_dot, tau_hyd):
+    """_derivative_one for each row, and the hydrodynamic wrench with the added mass,
+    tau_hyd = hyd - M_A nu_dot."""
+    for i in range(S.shape[0]):
+        _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot[i], nu_dot[i])
+        for k in range(3):
+            tau_hyd[i, k] = hyd[i, k] - (M_A[k, 0] * nu_dot[i, 0] + M_A[k, 1] * nu_dot[i, 1] + M_A[k, 2] * nu_dot[i, 2])
+
+
+@numba.njit(cache=True, inline="always")
+def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k):
+    """One RK4 stage: k = f(t, s6 + a src)."""
+    for q in range(6):
+        y[q] = s6[q] + a * src[q]
+    _water(t, y, xi, kind, fp, uf, vf, du, dv)
+    _hull_one(y, xi, w, xi.shape[0], uf, vf, du, dv, C, rhs, hyd, none, none)
+    _derivative_one(y, rhs, tau, M_inv, k, nu_dot)
+
+
+@numba.njit(cache=True)
+def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, out):
+    """`substeps` classical Runge-Kutta steps of length h from t with tau_c held (zero-order hold),
+    each row of S (N, 6) on its own, the flow compiled; the result into out (N, 6)."""
+    n = xi.shape[0]
+    uf, vf, du, dv = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    rhs, hyd, nu_dot, none = np.empty(3), np.empty(3), np.empty(3), np.empty(0)
+    k1, k2, k3, k4, y = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    zero = np.zeros(6)
+    for i in range(S.shape[0]):
+        s6 = S[i].copy()
+        fp, ti = FP[i], tau[i]
+        for j in range(substeps):
+            t0 = t + j * h
+            _stage(t0, s6, zero, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
+            _stage(
+                t0 + 0.5 * h,
+                s6,
+                k1,
+                0.5 * h,
+                xi,
+                w,
+                kind,
+                fp,
+                ti,
+                C,
+                M_inv,
+                y,
+                uf,
+                vf,
+                du,
+                dv,
+                rhs,
+                hyd,
+                none,
+                nu_dot,
+                k2,
+            )
+            _stage(
+                t0 + 0.5 * h,
+                s6,
+                k2,
+                0.5 * h,
+                xi,
+                w,
+                kind,
+                fp,
+                ti,
+                C,
+                M_inv,
+                y,
+                uf,
+                vf,
+                du,
+                dv,
+                rhs,
+                hyd,
+                none,
+                nu_dot,
+                k3,
+            )
+            _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k4)
+            for q in range(6):
+                s6[q] = s6[q] + (h / 6.0) * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        out[i] = s6
 
 
 class VehicleDynamics:
@@ -77,102 +284,110 @@ class VehicleDynamics:
         self.options = options or DynamicsOptions()
         v = vehicle
         self.xi, self.w = gauss_sections(v.length, self.options.n_sections)
-        self.w_xi = self.w * self.xi
-        self._wq = np.column_stack((self.w, self.w_xi))
         self.mu = v.Y_vdot / v.length  # sway added mass per unit length [kg/m]
-        # drag per length = k (1/2) rho D C_D V|V| (eq. 13/16; k = crossflow_drag_factor)
-        self.rhoR = crossflow_drag_per_length(v)
-        self.axial_drag = axial_drag_constant(v)
         m = v.mass
         if self.options.hydrodynamics:
-            s1 = float(self.mu * self.w_xi.sum())  # 0 for a symmetric hull
-            s2 = float(self.mu * np.dot(self.w_xi, self.xi))  # Y_vdot L^2 / 12
+            w_xi = self.w * self.xi
+            s1 = float(self.mu * w_xi.sum())  # 0 for a symmetric hull
+            s2 = float(self.mu * np.dot(w_xi, self.xi))  # Y_vdot L^2 / 12
             M = np.array([[m + v.X_udot, 0.0, 0.0], [0.0, m + self.mu * v.length, s1], [0.0, s1, v.inertia_z + s2]])
         else:
             M = np.diag([m, m, v.inertia_z])
         self.M = M
         self.M_A = M - np.diag([m, m, v.inertia_z])
         self.M_inv = np.linalg.inv(M)
+        C = np.zeros(N_CONSTS)
+        C[C_MASS], C[C_IZ], C[C_XU], C[C_YV], C[C_MU] = m, v.inertia_z, v.X_udot, v.Y_vdot, self.mu
+        C[C_RHOR], C[C_AX] = crossflow_drag_per_length(v), axial_drag_constant(v)
+        C[C_K], C[C_L] = white_k(v.diameter, v.nu_water), v.length
+        C[C_HYDRO] = 1.0 if self.options.hydrodynamics else 0.0
+        self._C = C
+        self._kind, params = flow_kernel(flow)
+        self._params = np.atleast_2d(params)  # (1, K), or (N, K) for a stacked flow
+
+    @property
+    def compiled_flow(self) -> bool:
+        """Whether the flow runs inside the kernels (a whole RK4 step is one call)."""
+        return self._kind != EXTERNAL
+
+    def _rows(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The state as (N, 6) rows, and each row's flow parameters (N, K)."""
+        S = kernel_array(np.atleast_2d(np.asarray(state, dtype=float)))
+        params = self._params
+        if params.shape[0] != S.shape[0]:
+            params = kernel_array(params, (S.shape[0], params.shape[1]))
+        return S, params
+
+    def _water_outside(self, t: float, S: np.ndarray, xi: np.ndarray, one: bool) -> np.ndarray:
+        """(4, P, N) water of a Python flow at the stations of each row (points (P,) for one vehicle)."""
+        P, N = xi.size, S.shape[0]
+        pts = [np.empty((P, N)) for _ in range(4)]
+        _points(S, xi, *pts)
+        if one:
+            pts = [p[:, 0] for p in pts]
+        vals = self.flow.along(*pts, t)
+        return np.ascontiguousarray(
+            np.stack([np.broadcast_to(np.asarray(a, dtype=float), (P,) if one else (P, N)) for a in vals]).reshape(
+                4, P, N
+            )
+        )
 
     @staticmethod
     def at_stations(values: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Per-station values (P,) shaped to broadcast against values at points for this state."""
-        return _unpack(state)[2](values)
+        return values if np.ndim(state) == 1 else values[:, None]
+
+    def _forces(self, t: float, state: np.ndarray, xi: np.ndarray, n: int):
+        one = np.ndim(state) == 1
+        S, params = self._rows(state)
+        N, P = S.shape[0], xi.size
+        ext = self._water_outside(t, S, xi, one) if self._kind == EXTERNAL else np.empty((4, 0, 0))
+        rhs, hyd = np.empty((N, 3)), np.empty((N, 3))
+        Vx, dWx = np.empty((P - n, N)), np.empty((P - n, N))
+        w = self.w if n else np.empty(0)
+        _state_forces(float(t), S, xi, w, n, self._kind, params, ext, self._C, rhs, hyd, Vx, dWx)
+        if one:
+            return (rhs[0], hyd[0]), (Vx[:, 0], dWx[:, 0])
+        return (rhs, hyd), (Vx, dWx)
 
     def section_flow(self, t: float, state: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(V, dWy) at stations xi: V = W_y - v - r xi, the water's sway velocity relative to the
         hull section, and dWy, the rate of change of the water's sway component as the section moves
         through the field (in the rotating base_link), so that dV/dt = dWy - v_dot - r_dot xi."""
-        (x, y, psi, u, v, r), trig, col = _unpack(state)
-        c, s = trig.cos(psi), trig.sin(psi)
-        xd, yd = c * u - s * v, s * u + c * v
-        xi = col(xi)
-        xic, xis = xi * c, xi * s
-        return _sway_flow(c, s, v, r, xi, *self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t))
+        C = self._C
+        if C[C_HYDRO] == 0.0:  # the water is there even when it does not act
+            self._C = C.copy()
+            self._C[C_HYDRO] = 1.0
+        try:
+            return self._forces(t, state, np.asarray(xi, dtype=float), 0)[1]
+        finally:
+            self._C = C
 
     def state_forces(self, t: float, state: np.ndarray, extra_xi: np.ndarray | None = None):
         """The right-hand side of M nu_dot = tau_c + rhs that depends on (t, state) only, and the
         acceleration-free part of the hydrodynamic wrench [X, Y, N] (the hull integrals), each
         state.shape[:-1] + (3,). With extra_xi, also section_flow's (V, dWy) at those stations, from
-        the same flow call."""
-        (x, y, psi, u, v, r), trig, col = _unpack(state)
-        veh = self.vehicle
-        m = veh.mass
-        if not self.options.hydrodynamics:
-            rhs = stack_last(m * v * r, -m * u * r, 0.0 * u)
-            forces = rhs, np.zeros_like(rhs)
-            if extra_xi is None:
-                return forces
-            zero = np.zeros(extra_xi.shape + state.shape[:-1])
-            return forces, (zero, zero)
-        c, s = trig.cos(psi), trig.sin(psi)
-        xd, yd = c * u - s * v, s * u + c * v
+        the same flow call (zero in vacuum)."""
         n = self.xi.size
-        xi = col(self.xi if extra_xi is None else np.concatenate((self.xi, extra_xi)))
-        xic, xis = xi * c, xi * s
-        uf_all, vf_all, du_all, dv_all = self.flow.along(x + xic, y + xis, xd - r * xis, yd + r * xic, t)
-        V_all, dWy_all = _sway_flow(c, s, v, r, xi, uf_all, vf_all, du_all, dv_all)  # section_flow's
-        V = V_all[:n]
-        drag = white_cd_v_abs_v(V, veh.diameter, veh.nu_water)
-        # All hull integrals at once: [w, w*xi] . rows (Gauss quadrature over -L/2..L/2).
-        rows = np.array([uf_all[:n], vf_all[:n], du_all[:n], dv_all[:n], drag])  # (5, n) or (5, n, N)
-        ints = (self._wq.T @ rows.reshape(5, n, -1)).reshape((5, 2) + rows.shape[2:])  # matmul: BLAS
-        (Iu, Ixu), (Iv, Ixv), (Idu, Ixdu), (Idv, Ixdv), (Id, Ixd) = ints
-        Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
-        Wy_int = c * Iv - s * Iu
-        # Per length: rhoR C_D V|V| (eq. 14 with (1/2) rho D) + mu dWy/dt (added mass of the water's motion, eq. 17).
-        Y_s = self.rhoR * Id + self.mu * (c * Idv - s * Idu - r * Wx_int)
-        N_s = self.rhoR * Ixd + self.mu * (c * Ixdv - s * Ixdu - r * Wx_xint)
-        inv_L = 1.0 / veh.length
-        wx_mean = Wx_int * inv_L  # mean axial water velocity
-        wy_mean = Wy_int * inv_L  # mean sway water velocity
-        dWx_mean = (c * Idu + s * Idv + r * Wy_int) * inv_L
-        U_rel = wx_mean - u
-        X_s = self.axial_drag * U_rel * abs(U_rel) + veh.X_udot * dWx_mean
-        # tau_dist: added-mass Coriolis of the letter's C(nu), C_A(nu_r) nu_r with Fossen's relative
-        # velocities (so that the hull feels only its motion relative to the water: Galilean
-        # invariance in a uniform current, test_dynamics); the rigid-body part uses nu itself.
-        u_r, v_r = u - wx_mean, v - wy_mean
-        rhs = stack_last(
-            X_s + m * v * r + veh.Y_vdot * v_r * r,
-            Y_s - m * u * r - veh.X_udot * u_r * r,
-            N_s - (veh.Y_vdot - veh.X_udot) * u_r * v_r,
-        )
-        forces = rhs, stack_last(X_s, Y_s, N_s)
-        if extra_xi is None:
-            return forces
-        return forces, (V_all[n:], dWy_all[n:])
+        xi = self.xi if extra_xi is None else np.concatenate((self.xi, np.asarray(extra_xi, dtype=float)))
+        forces, flow = self._forces(t, state, xi, n)
+        return forces if extra_xi is None else (forces, flow)
 
     def derivative(
         self, t: float, state: np.ndarray, tau_c: np.ndarray, forces: tuple[np.ndarray, np.ndarray] | None = None
     ) -> Derivative:
         """State derivative; `forces` may pass state_forces(t, state) when already computed."""
         rhs, hyd = forces if forces is not None else self.state_forces(t, state)
-        nu_dot = (rhs + tau_c) @ self.M_inv.T
-        (_, _, psi, u, v, r), trig, _ = _unpack(state)
-        c, s = trig.cos(psi), trig.sin(psi)
-        state_dot = np.concatenate([stack_last(c * u - s * v, s * u + c * v, r), nu_dot], -1)
-        return Derivative(state_dot, nu_dot, hyd - nu_dot @ self.M_A.T)
+        one = np.ndim(state) == 1
+        S = kernel_array(np.atleast_2d(np.asarray(state, dtype=float)))
+        N = S.shape[0]
+        tau = kernel_array(tau_c, (N, 3))
+        rhs2, hyd2 = (kernel_array(np.reshape(a, (N, 3))) for a in (rhs, hyd))
+        sdot, nu_dot, tau_hyd = np.empty((N, 6)), np.empty((N, 3)), np.empty((N, 3))
+        _derivative(S, rhs2, hyd2, tau, self.M_inv, self.M_A, sdot, nu_dot, tau_hyd)
+        if one:
+            return Derivative(sdot[0], nu_dot[0], tau_hyd[0])
+        return Derivative(sdot, nu_dot, tau_hyd)
 
     def rk4_step(
         self,
@@ -181,15 +396,28 @@ class VehicleDynamics:
         tau_c: np.ndarray,
         h: float,
         forces0: tuple[np.ndarray, np.ndarray] | None = None,
+        substeps: int = 1,
     ) -> np.ndarray:
-        """One classical Runge-Kutta step of length h with tau_c held (zero-order hold).
-        forces0: state_forces(t, state) if the caller has it (saves one evaluation)."""
+        """`substeps` classical Runge-Kutta steps of length h with tau_c held (zero-order hold).
+        forces0: state_forces(t, state) if the caller has it (saves one evaluation of a flow
+        evaluated in Python; a compiled step recomputes it, to the same numbers)."""
+        if self._kind != EXTERNAL:
+            S, params = self._rows(state)
+            tau = kernel_array(tau_c, (S.shape[0], 3))
+            out = np.empty_like(S)
+            _rk4(
+                float(t), S, tau, float(h), int(substeps), self.xi, self.w, self._kind, params, self._C, self.M_inv, out
+            )
+            return out[0] if np.ndim(state) == 1 else out
         f = self.derivative
-        k1 = f(t, state, tau_c, forces0).state_dot
-        k2 = f(t + 0.5 * h, state + (0.5 * h) * k1, tau_c).state_dot
-        k3 = f(t + 0.5 * h, state + (0.5 * h) * k2, tau_c).state_dot
-        k4 = f(t + h, state + h * k3, tau_c).state_dot
-        return state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        for j in range(substeps):
+            tj = t + j * h
+            k1 = f(tj, state, tau_c, forces0 if j == 0 else None).state_dot
+            k2 = f(tj + 0.5 * h, state + (0.5 * h) * k1, tau_c).state_dot
+            k3 = f(tj + 0.5 * h, state + (0.5 * h) * k2, tau_c).state_dot
+            k4 = f(tj + h, state + h * k3, tau_c).state_dot
+            state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return state
 
     def kinetic_energy(self, state: np.ndarray):
         nu = state[..., 3:]

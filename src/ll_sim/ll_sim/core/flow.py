@@ -8,7 +8,12 @@ description and a range) are its parameters, and the sim node declares `<flow>.<
 
 A batch of N vehicles (scripts/study) evaluates points of shape (P, N). Vehicles whose flows differ
 only in their parameters share one flow whose fields are (N,) arrays (stack_flows): the same
-arithmetic, broadcast, for a class marked `batchable`."""
+arithmetic, broadcast, for a class marked `batchable`.
+
+The uniform current and the double gyre are also compiled (numba): `flow_kernel` names the
+kernel and its parameters, and the sim's RK4 (ll_sim.core.dynamics) calls `along_kernel` at each
+station inside its compiled loop; DoubleGyre.along is that kernel over arrays, so the formula is
+written once. Other flows are called from Python at each RK4 stage."""
 
 from __future__ import annotations
 
@@ -16,10 +21,84 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple, Protocol
 
+import numba
 import numpy as np
 
-from ll_description.core.batch import sin_cos
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.kernels import kernel_array
 from ll_description.core.settings import setting, specs
+
+# The compiled flows (along_kernel's `kind`); EXTERNAL: evaluated in Python (flow.along).
+EXTERNAL, UNIFORM, GYRE = -1, 0, 1
+N_KERNEL_PARAMS = 4
+
+
+@numba.njit(cache=True, inline="always")
+def time_terms(kind, p, t):
+    """What a compiled flow's along_kernel needs of the time t, computed once per instant (GYRE:
+    a(t) = eps sin(omega t + phase) and its rate, eq. 18)."""
+    if kind == UNIFORM:
+        return 0.0, 0.0
+    wt = p[2] * t + p[3]
+    return p[1] * math.sin(wt), p[1] * p[2] * math.cos(wt)
+
+
+@numba.njit(cache=True, inline="always")
+def along_kernel(kind, p, tt, x, y, xd, yd):
+    """(u, v, du/dt, dv/dt) of a compiled flow at one point (x, y) moving with (xd, yd): the
+    local plus convective rates, as Flow.along. p: the flow's N_KERNEL_PARAMS parameters
+    (UNIFORM: u0, v0; GYRE: A, epsilon, omega, phase of eq. 18); tt: time_terms(kind, p, t)."""
+    if kind == UNIFORM:
+        return p[0], p[1], 0.0, 0.0
+    # The double gyre (eq. 18): f = a x^2 + b x, a = eps sin(omega t + phase), b = 1 - 2a;
+    # u = -pi A sin(pi f) cos(pi y), v = pi A cos(pi f) sin(pi y) df/dx.
+    pi = math.pi
+    a, a_t = tt
+    b = 1.0 - 2.0 * a
+    b_t = -2.0 * a_t
+    f_x = 2.0 * a * x + b
+    g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
+    pf = pi * ((a * x + b) * x)
+    py = pi * y
+    sf, cf = math.sin(pf), math.cos(pf)
+    sy, cy = math.sin(py), math.cos(py)
+    piA = pi * p[0]
+    cfcy = cf * cy
+    sfsy = sf * sy
+    u = -piA * sf * cy
+    v = piA * cf * sy * f_x
+    du = (pi * piA) * (sfsy * yd - cfcy * g)
+    dv = piA * (sy * (cf * (2.0 * a_t * x + b_t + 2.0 * a * xd)) - pi * (sfsy * f_x * g) + pi * (cfcy * f_x * yd))
+    return u, v, du, dv
+
+
+@numba.njit(cache=True)
+def _along_points(kind, p, x, y, xd, yd, t, u, v, du, dv):
+    """along_kernel at every point (flat arrays); p (n_points, N_KERNEL_PARAMS)."""
+    for k in range(x.shape[0]):
+        tt = time_terms(kind, p[k], t)
+        u[k], v[k], du[k], dv[k] = along_kernel(kind, p[k], tt, x[k], y[k], xd[k], yd[k])
+
+
+def _along_compiled(kind: int, params: np.ndarray, x, y, xd, yd, t: float):
+    """along_kernel over arrays of one broadcast shape; params (K,) or, a stacked flow, (N, K)
+    against points (P, N)."""
+    x, y, xd, yd = (np.asarray(a, dtype=float) for a in (x, y, xd, yd))
+    shape = np.broadcast_shapes(x.shape, y.shape, xd.shape, yd.shape, params.shape[:-1])
+    flat = [kernel_array(a, shape).ravel() for a in (x, y, xd, yd)]
+    p = kernel_array(params, shape + params.shape[-1:]).reshape(-1, params.shape[-1])
+    out = [np.empty(flat[0].size) for _ in range(4)]
+    _along_points(kind, p, *flat, float(t), *out)
+    return tuple(o.reshape(shape) for o in out)
+
+
+def flow_kernel(flow) -> tuple[int, np.ndarray]:
+    """(kind, parameters) of a compiled flow: parameters (N_KERNEL_PARAMS,), or (N, ...) for a
+    stacked flow; (EXTERNAL, zeros) for any other flow."""
+    fn = getattr(flow, "kernel_parameters", None)
+    if fn is None:
+        return EXTERNAL, np.zeros(N_KERNEL_PARAMS)
+    return fn()
 
 
 class FlowSample(NamedTuple):
@@ -116,24 +195,19 @@ class DoubleGyre:
         v_t = piA * sy * (cf * f_xt - pi * sf * f_t * f_x)
         return FlowSample(u, v, u_x, u_y, u_t, v_x, v_y, v_t)
 
+    def kernel_parameters(self) -> tuple[int, np.ndarray]:
+        return GYRE, _stacked(self.A, self.epsilon, self.omega, self.phase)
+
     def along(self, x, y, xd, yd, t):
         # The same derivatives as sample(), fused for the RK4 hot path (about half the operations).
-        pi = math.pi
-        a, a_t = self._a(t)
-        b = 1.0 - 2.0 * a
-        b_t = -2.0 * a_t
-        f_x = 2.0 * a * x + b
-        g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
-        pf, py = pi * ((a * x + b) * x), pi * y
-        (sf, cf), (sy, cy) = sin_cos(pf), sin_cos(py)
-        piA = pi * self.A
-        cfcy = cf * cy
-        sfsy = sf * sy
-        u = -piA * sf * cy
-        v = piA * cf * sy * f_x
-        du = (pi * piA) * (sfsy * yd - cfcy * g)
-        dv = piA * (sy * (cf * (2.0 * a_t * x + b_t + 2.0 * a * xd)) - pi * (sfsy * f_x * g) + pi * (cfcy * f_x * yd))
-        return u, v, du, dv
+        return _along_compiled(GYRE, self.kernel_parameters()[1], x, y, xd, yd, t)
+
+
+def _stacked(*fields) -> np.ndarray:
+    """A flow's kernel parameters, padded to N_KERNEL_PARAMS: (K,), or (N, K) when fields are (N,)."""
+    cols = list(np.broadcast_arrays(*(np.asarray(f, dtype=float) for f in fields)))
+    cols += [np.zeros_like(cols[0])] * (N_KERNEL_PARAMS - len(cols))
+    return np.stack(cols, -1)
 
 
 def _along(f: FlowSample, xd, yd):
@@ -281,6 +355,9 @@ class UniformFlow:
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
         z = np.zeros_like(np.asarray(x, dtype=float))
         return FlowSample(z + self.u0, z + self.v0, z, z, z, z, z, z)
+
+    def kernel_parameters(self) -> tuple[int, np.ndarray]:
+        return UNIFORM, _stacked(self.u0, self.v0)
 
     def along(self, x, y, xd, yd, t):
         z = np.zeros_like(np.asarray(x, dtype=float))

@@ -16,9 +16,39 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
-from ll_description.core.physics import white_cd_v_abs_v
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.physics import white_cd_v_abs_v_k, white_k
+
+# Each formula once, compiled: numpy arrays broadcast through the ufuncs (pressure_modes,
+# dynamic_pressure) and the simulator's kernel calls the same scalar lines (modes, pressure_at).
+
+
+@numba.njit(cache=True, inline="always")
+def modes(V, dVdt, rho, diameter, k_white, added_mass_per_length, drag_factor):
+    """(a1, a2) of eq. 17 at one station (pressure_modes; k_white = physics.white_k(D, nu))."""
+    k = drag_factor * rho / math.pi
+    cd_v_abs_v = white_cd_v_abs_v_k(V, k_white)
+    a1 = -(added_mass_per_length / (math.pi * (0.5 * diameter))) * dVdt - k * cd_v_abs_v
+    return a1, k * abs(cd_v_abs_v)  # a2 = C_D(Re) V^2, from the same product
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_at(alpha, a1, a2):
+    """p - p_inf of eq. 17 at azimuth alpha from its Fourier coefficients."""
+    return a1 * math.cos(alpha) + a2 * (math.cos(2.0 * alpha) - 0.5)
+
+
+@numba.vectorize(["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True)
+def _a1(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
+    return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[0]
+
+
+@numba.vectorize(["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True)
+def _a2(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
+    return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[1]
 
 
 def pressure_modes(
@@ -34,17 +64,14 @@ def pressure_modes(
     flow V and its rate dVdt (eq. 17). The added-mass term (1/2) rho D (m_a/m) dV/dt is written with
     the per-length added mass mu = m_a / L: (1/2) rho D (m_a/m) = mu / (pi R) under neutral buoyancy.
     drag_factor k scales the drag terms (rho/pi) C_D (k = 1: eq. 16/17 as printed)."""
-    R = 0.5 * diameter
-    k = drag_factor * rho / math.pi
-    cd_v_abs_v = white_cd_v_abs_v(V, diameter, nu_water)
-    a1 = -(added_mass_per_length / (math.pi * R)) * dVdt - k * cd_v_abs_v
-    a2 = k * abs(cd_v_abs_v)  # C_D(Re) V^2, from the same product
-    return a1, a2
+    args = (V, dVdt, rho, diameter, nu_water, added_mass_per_length, drag_factor)
+    return _a1(*args), _a2(*args)
 
 
-def dynamic_pressure(alpha: np.ndarray, a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
-    """p - p_inf of eq. 17 from its Fourier coefficients."""
-    return a1 * np.cos(alpha) + a2 * (np.cos(2.0 * alpha) - 0.5)
+@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+def dynamic_pressure(alpha, a1, a2):
+    """p - p_inf of eq. 17 from its Fourier coefficients (a ufunc: arrays broadcast)."""
+    return pressure_at(alpha, a1, a2)
 
 
 def gauss_sections(length: float, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -13,21 +13,58 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import partial
 
+import numba
 import numpy as np
 
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from ll_description.core.batch import stack_last
 from ll_description.core.frames import up_in_body
+from ll_description.core.kernels import kernel_array
+from ll_description.core.physics import white_k
 from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import SensorSpec, Vehicle
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
 
-from .dynamics import DynamicsOptions, VehicleDynamics
-from .flow import Flow, stack_flows
-from .hydro import dynamic_pressure, pressure_modes
+from .dynamics import EXTERNAL, DynamicsOptions, VehicleDynamics, _derivative_one, _hull_one, _rk4, _water
+from .flow import UNIFORM, Flow, stack_flows
+from .hydro import modes, pressure_at
 
 NS = 1_000_000_000
+
+
+@numba.njit(cache=True)
+def _sample_ports(
+    t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, alpha, static, H, rhs, hyd, nu_dot, tau_hyd, diff
+):
+    """One instant of each row of S (N, 6) under the thrust wrench tau (N, 3), in one pass: the
+    hull's forces (rhs, hyd: dynamics._hull_one), nu_dot and the hydrodynamic wrench
+    tau_hyd = hyd - M_A nu_dot, and the differential pressure of each port (N, n_ports): eq. 17 at
+    the port's azimuth alpha with the modes of its axial station (xi[n + station]) plus the static
+    pressure, minus the same at the reference port (last). static (1 or N, n_ports + 1) [Pa];
+    H: rho, D, physics.white_k(D, nu), mu, the crossflow drag factor."""
+    P = xi.shape[0]
+    ns = P - n
+    uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+    Vx, dWx, a1, a2, sdot = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(6)
+    last = alpha.shape[0] - 1
+    for i in range(S.shape[0]):
+        if kind == EXTERNAL:
+            for j in range(P):
+                uf[j], vf[j], du[j], dv[j] = ext[0, j, i], ext[1, j, i], ext[2, j, i], ext[3, j, i]
+        else:
+            _water(t, S[i], xi, kind, FP[i], uf, vf, du, dv)
+        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx)
+        _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot, nu_dot[i])
+        for k in range(3):
+            tau_hyd[i, k] = hyd[i, k] - (M_A[k, 0] * nu_dot[i, 0] + M_A[k, 1] * nu_dot[i, 1] + M_A[k, 2] * nu_dot[i, 2])
+        for j in range(ns):
+            dVdt = dWx[j] - nu_dot[i, 1] - nu_dot[i, 2] * xi[n + j]  # dV/dt = dWy - v_dot - r_dot xi
+            a1[j], a2[j] = modes(Vx[j], dVdt, H[0], H[1], H[2], H[3], H[4])
+        st = static[i] if static.shape[0] > 1 else static[0]
+        ref = st[last] + pressure_at(alpha[last], a1[station[last]], a2[station[last]])
+        for m in range(last):
+            diff[i, m] = (st[m] + pressure_at(alpha[m], a1[station[m]], a2[station[m]])) - ref
 
 
 @dataclass
@@ -149,6 +186,36 @@ class Simulator:
         R = vehicle.radius
         self._port_body = np.column_stack([self._port_xi, R * np.cos(self._port_alpha), R * np.sin(self._port_alpha)])
         self._p_static = self.static_pressure(0.0, 0.0)
+        # The sample kernel's inputs: the Gauss stations then the ports' stations, eq. 17's constants.
+        self._xi_sample = np.concatenate((self.dynamics.xi, self._stations))
+        self._port_station = self._port_station.astype(np.int64)
+        self._H = np.array(
+            [
+                vehicle.rho,
+                vehicle.diameter,
+                white_k(vehicle.diameter, vehicle.nu_water),
+                self.dynamics.mu,
+                vehicle.crossflow_drag_factor,
+            ]
+        )
+        self._no_ext = np.empty((4, 0, 0))
+        self._tau = self.tau_c()
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Load (or compile, the first time: docs/benchmarks.md) the kernels now, not at the first
+        sample: a sample and a step of a vehicle at rest in still water, on scratch arrays (no flow
+        is called, no noise drawn)."""
+        dyn = self.dynamics
+        S, tau, fp = np.zeros((1, 6)), np.zeros((1, 3)), np.zeros((1, dyn._params.shape[1]))
+        still = UNIFORM
+        out3 = [np.empty((1, 3)) for _ in range(4)]
+        _sample_ports(
+            0.0, S, tau, self._xi_sample, dyn.w, dyn.xi.size, still, fp, self._no_ext, dyn._C, dyn.M_inv, dyn.M_A,
+            self._port_station, self._port_alpha, np.atleast_2d(self._p_static), self._H, *out3,
+            np.empty((1, self.vehicle.n_modules)),
+        )  # fmt: skip
+        _rk4(0.0, S, tau, 0.01, 1, dyn.xi, dyn.w, still, fp, dyn._C, dyn.M_inv, np.empty((1, 6)))
 
     @property
     def t(self) -> float:
@@ -167,51 +234,45 @@ class Simulator:
             z = self._port_body @ up_in_body(roll, pitch)
         return veh.p_atm + veh.rho * veh.g * (veh.depth - z)
 
-    def port_pressures(
-        self, V: np.ndarray, dWy: np.ndarray, nu_dot: np.ndarray, attitude: tuple[float, float] = (0.0, 0.0)
-    ) -> np.ndarray:
-        """Absolute pressure at the 18 ports and (last) the reference port [Pa] (eq. 17 + hydrostatic),
-        from section_flow's (V, dWy) at the ports' axial stations (self._stations), the vehicle's
-        acceleration and attitude. The modes a1, a2 belong to a station; each port takes its own's."""
-        col = partial(self.dynamics.at_stations, state=nu_dot)
-        dVdt = dWy - nu_dot[..., 1] - nu_dot[..., 2] * col(self._stations)
-        veh = self.vehicle
-        a1, a2 = pressure_modes(
-            V, dVdt, veh.rho, veh.diameter, veh.nu_water, self.dynamics.mu, veh.crossflow_drag_factor
-        )
-        static = self._p_static if attitude == (0.0, 0.0) else self.static_pressure(*attitude)
-        at_port = self._port_station
-        return col(static) + dynamic_pressure(col(self._port_alpha), a1[at_port], a2[at_port])
-
     def sample(self) -> Sample:
         t = self.t
-        forces, (V_s, dWy_s) = self.dynamics.state_forces(t, self.state, self._stations)
-        self._forces = (self.t_ns, forces)  # the next RK4 step starts from this (t, state)
-        d = self.dynamics.derivative(t, self.state, self.tau_c(), forces)
+        dyn = self.dynamics
         att, rate = self.config.attitude(t) if not self.config.attitude.level else ((0.0, 0.0), (0.0, 0.0))
-        p = self.port_pressures(V_s, dWy_s, d.nu_dot, att)
-        diff = (p[:-1] - p[-1]).T  # (18,) or, a batch, (N, 18)
-        X, Y, N = (d.tau_hyd[..., k] for k in range(3))
+        static = self._p_static if att == (0.0, 0.0) else self.static_pressure(*att)
+        S, params = dyn._rows(self.state)
+        N = S.shape[0]
+        xi = self._xi_sample
+        ext = dyn._water_outside(t, S, xi, self.batch is None) if dyn._kind == EXTERNAL else self._no_ext
+        rhs, hyd, nu_dot, tau_hyd = (np.empty((N, 3)) for _ in range(4))
+        diff = np.empty((N, self.vehicle.n_modules))
+        tau = kernel_array(self._tau, (N, 3))
+        _sample_ports(
+            t, S, tau, xi, dyn.w, dyn.xi.size, dyn._kind, params, ext, dyn._C, dyn.M_inv, dyn.M_A,
+            self._port_station, self._port_alpha, np.atleast_2d(static), self._H, rhs, hyd, nu_dot, tau_hyd, diff,
+        )  # fmt: skip
+        if self.batch is None:
+            rhs, hyd, nu_dot, tau_hyd, diff = rhs[0], hyd[0], nu_dot[0], tau_hyd[0], diff[0]
+        self._forces = (self.t_ns, (rhs, hyd))  # the next RK4 step starts from this (t, state)
+        X, Y, Nz = (tau_hyd[..., k] for k in range(3))
         z = np.zeros_like(X)
-        wrench = stack_last(X, Y, z, z, z, N)
-        return Sample(self.t_ns, self.state.copy(), d.nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
+        wrench = stack_last(X, Y, z, z, z, Nz)
+        return Sample(self.t_ns, self.state.copy(), nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
 
     def set_thrust(self, thrust: np.ndarray) -> None:
         u = np.asarray(thrust, dtype=float)
         if u.shape != self.thrust.shape or not np.all(np.isfinite(u)):
             raise ValueError(f"thrust must be {self.thrust.shape} finite values in N, got {thrust!r}")
         self.thrust = u.copy()
+        self._tau = self.tau_c()
 
     def step(self) -> None:
         """Advance one control period with the thrust held (zero-order hold)."""
         n = self.config.substeps
-        tau = self.tau_c()
+        tau = self._tau
         h = self.period_ns * 1e-9 / n
         t0 = self.t
         cached = self._forces
         forces0 = cached[1] if cached is not None and cached[0] == self.t_ns else None
         self._forces = None
-        for j in range(n):
-            self.state = self.dynamics.rk4_step(t0 + j * h, self.state, tau, h, forces0)
-            forces0 = None
+        self.state = self.dynamics.rk4_step(t0, self.state, tau, h, forces0, substeps=n)
         self.t_ns += self.period_ns

@@ -1,0 +1,177 @@
+"""The compiled sim (issue 17) against the numpy it replaced (test/numpy_dynamics.py, an
+independent implementation kept only here): the hull's right-hand side and integrals, the section
+flow at extra stations, the derivative and whole RK4 steps (with substeps), for one vehicle and a
+batch, in the compiled flows (the gyre, a uniform current, still water) and in flows evaluated in
+Python (the Karman street, an accelerating current), with and without the water acting."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy_dynamics import NumpyDynamics, NumpyGyre, white_cd_v_abs_v
+
+from ll_description.core import physics
+from ll_sim.core.dynamics import DynamicsOptions, VehicleDynamics
+from ll_sim.core.flow import DoubleGyre, KarmanStreet, StillWater, UniformFlow, flow_kernel, stack_flows
+
+pytestmark = pytest.mark.core
+
+GYRES = [DoubleGyre(0.1, 0.3, 1.0, 0.0), DoubleGyre(0.05, 0.2, 0.7, 1.3), DoubleGyre(0.3, 0.45, 1.5, 6.0)]
+
+
+class _Ramp:
+    """A Python-only flow: a current that grows along odom x and in time (u = a x + b t)."""
+
+    def along(self, x, y, xd, yd, t):
+        a, b = 0.2, 0.05
+        x = np.asarray(x, dtype=float)
+        return a * x + b * t, 0.1 + 0.0 * x, a * xd + b + 0.0 * x, 0.0 * x
+
+
+def _cases():
+    yield "gyre", GYRES[1], NumpyGyre(GYRES[1])
+    yield "uniform", UniformFlow(0.2, -0.1), UniformFlow(0.2, -0.1)
+    yield "still", StillWater(), StillWater()
+    yield "karman", KarmanStreet(), KarmanStreet()
+    yield "ramp", _Ramp(), _Ramp()
+
+
+def _states(n: int, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    pose = np.column_stack([rng.uniform(0.2, 1.8, n), rng.uniform(0.1, 0.9, n), rng.uniform(-3, 3, n)])
+    return np.column_stack([pose, rng.normal(0, 0.3, (n, 3))])
+
+
+def test_the_drag_law_is_whites_at_any_speed():
+    V = np.array([-1.3, -0.2, -1e-6, 0.0, 1e-6, 0.05, 0.7])
+    np.testing.assert_allclose(physics.white_cd_v_abs_v(V, 0.15, 1e-6), white_cd_v_abs_v(V, 0.15, 1e-6), rtol=1e-14)
+    assert physics.white_cd_v_abs_v(0.0, 0.15, 1e-6) == 0.0
+
+
+def test_the_compiled_gyre_is_eq18_along_a_path():
+    rng = np.random.default_rng(1)
+    x, y, xd, yd = rng.normal(0, 1, (4, 11, 3))
+    st = stack_flows(GYRES)
+    oracle = NumpyGyre(st)
+    for t in (0.0, 2.7, 31.4):
+        got, want = st.along(x, y, xd, yd, t), oracle.along(x, y, xd, yd, t)
+        for g, w in zip(got, want):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+@pytest.mark.parametrize("name, flow, oracle_flow", list(_cases()), ids=[c[0] for c in _cases()])
+def test_one_vehicle_is_the_numpy_model(vehicle, name, flow, oracle_flow, hydrodynamics):
+    opts = DynamicsOptions(n_sections=20, hydrodynamics=hydrodynamics)
+    dyn, oracle = VehicleDynamics(vehicle, flow, opts), NumpyDynamics(vehicle, oracle_flow, opts)
+    assert dyn.compiled_flow == (name in ("gyre", "uniform", "still"))
+    xi = np.array([-0.3, 0.0, 0.25])
+    tau = np.array([2.0, -3.0, 0.7])
+    for s in _states(4):
+        for t in (0.0, 3.7):
+            (rhs, hyd), (Vx, dWx) = dyn.state_forces(t, s, xi)
+            (rhs_o, hyd_o), (Vx_o, dWx_o) = oracle.state_forces(t, s, xi)
+            np.testing.assert_allclose(rhs, rhs_o, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(hyd, hyd_o, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(Vx, Vx_o, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(dWx, dWx_o, rtol=1e-12, atol=1e-14)
+            for got, want in zip(dyn.section_flow(t, s, xi), oracle.section_flow(t, s, xi)):
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+            for got, want in zip(dyn.derivative(t, s, tau), oracle.derivative(t, s, tau)):
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(
+                dyn.rk4_step(t, s, tau, 0.01), oracle.rk4_step(t, s, tau, 0.01), rtol=1e-13, atol=1e-15
+            )
+            # three substeps of h are three steps of h from t, t + h, t + 2h
+            want = s
+            for j in range(3):
+                want = oracle.rk4_step(t + j * 0.004, want, tau, 0.004)
+            np.testing.assert_allclose(dyn.rk4_step(t, s, tau, 0.004, substeps=3), want, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("hydrodynamics", [True, False])
+def test_a_batch_in_stacked_gyres_is_the_numpy_model_row_by_row(vehicle, hydrodynamics):
+    opts = DynamicsOptions(n_sections=8, hydrodynamics=hydrodynamics)
+    dyn = VehicleDynamics(vehicle, stack_flows(GYRES), opts)
+    oracle = NumpyDynamics(vehicle, NumpyGyre(stack_flows(GYRES)), opts)
+    S = _states(3, seed=9)
+    tau = np.random.default_rng(2).normal(0, 5, (3, 3))
+    xi = np.array([-0.4, 0.1])
+    for t in (0.0, 12.5):
+        (rhs, hyd), (Vx, dWx) = dyn.state_forces(t, S, xi)
+        (rhs_o, hyd_o), (Vx_o, dWx_o) = oracle.state_forces(t, S, xi)
+        assert rhs.shape == hyd.shape == (3, 3) and Vx.shape == dWx.shape == (2, 3)
+        for got, want in ((rhs, rhs_o), (hyd, hyd_o), (Vx, Vx_o), (dWx, dWx_o)):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+        for got, want in zip(dyn.derivative(t, S, tau), oracle.derivative(t, S, tau)):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(
+            dyn.rk4_step(t, S, tau, 0.01), oracle.rk4_step(t, S, tau, 0.01), rtol=1e-13, atol=1e-15
+        )
+
+
+def test_a_gyres_kernel_parameters_are_its_fields_and_other_flows_have_none():
+    kind, p = flow_kernel(DoubleGyre(0.2, 0.4, 0.9, 1.1))
+    np.testing.assert_array_equal(p, [0.2, 0.4, 0.9, 1.1])
+    kind_u, p_u = flow_kernel(UniformFlow(0.3, -0.2))
+    np.testing.assert_array_equal(p_u, [0.3, -0.2, 0.0, 0.0])
+    assert len({kind, kind_u, flow_kernel(KarmanStreet())[0]}) == 3
+    assert flow_kernel(stack_flows(GYRES))[1].shape == (3, 4)
+
+
+def test_a_long_compiled_run_stays_on_the_numpy_model(vehicle):
+    """200 steps of 10 ms in the gyre with a thrust that changes every step: the two
+    implementations drift apart by rounding only."""
+    dyn, oracle = VehicleDynamics(vehicle, GYRES[0]), NumpyDynamics(vehicle, NumpyGyre(GYRES[0]))
+    s = o = np.array([0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0])
+    for k in range(200):
+        tau = np.array([3.0 * math.sin(0.05 * k), 8.0 * math.cos(0.03 * k), 0.5])
+        s = dyn.rk4_step(0.01 * k, s, tau, 0.01)
+        o = oracle.rk4_step(0.01 * k, o, tau, 0.01)
+    assert np.abs(s - o).max() < 1e-11
+    assert np.abs(s[:2]).max() > 0.01  # it went somewhere
+
+
+@pytest.mark.parametrize("name, flow, oracle_flow", list(_cases())[::3], ids=[c[0] for c in list(_cases())[::3]])
+def test_the_sampled_port_pressures_are_the_numpy_model(vehicle, name, flow, oracle_flow):
+    """The simulator's one-pass sample (forces, acceleration, eq. 17 at the 19 ports) against
+    numpy, at states along a run under a thrust."""
+    from numpy_dynamics import numpy_port_differentials
+
+    from ll_sim.core.simulator import SimConfig, Simulator
+
+    sim = Simulator(vehicle, flow, SimConfig(initial_state=(0.3, 0.2, 1.0, 0.2, -0.1, 0.3)))
+    oracle = NumpyDynamics(vehicle, oracle_flow)
+    sim.set_thrust(np.array([4.0, -3.0, 2.0, 1.0, 6.0]))
+    for _ in range(5):
+        smp = sim.sample()
+        want = numpy_port_differentials(sim, oracle, sim.tau_c())
+        np.testing.assert_allclose(smp.true_differential, want, rtol=1e-11, atol=1e-9)
+        d = oracle.derivative(sim.t, sim.state, sim.tau_c())
+        np.testing.assert_allclose(smp.nu_dot, d.nu_dot, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(smp.true_wrench[[0, 1, 5]], d.tau_hyd, rtol=1e-12, atol=1e-12)
+        sim.step()
+
+
+def test_every_module_that_compiles_a_kernel_stamps_the_shared_cache():
+    """A kernel inlines kernels of other files, and numba's own cache follows only the function's
+    file: every module with a compiled function must be in kernels.KERNEL_MODULES (the digest of
+    their sources stamps each cached function) and import kernels before it compiles."""
+    import re
+    from pathlib import Path
+
+    from ll_description.core import kernels
+
+    src = Path(__file__).resolve().parents[1] / "src"
+    found = set()
+    for path in src.glob("*/*/core/*.py"):
+        text = path.read_text()
+        if re.search(r"@numba\.(njit|jit|vectorize|guvectorize)", text):
+            name = ".".join(path.relative_to(path.parents[2]).with_suffix("").parts)
+            found.add(name)
+            assert re.search(r"^from (ll_description\.core|\.) import kernels", text, re.M), name
+    assert found and found <= set(kernels.KERNEL_MODULES), sorted(found - set(kernels.KERNEL_MODULES))
+    digest = kernels.sources_digest()
+    assert len(digest) == 32
