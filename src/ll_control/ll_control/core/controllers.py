@@ -19,70 +19,160 @@ The nodes, the graph runner, the report, the bench and the study iterate it.
 Y is the regression matrix evaluated on the desired trajectory (nu_d = J(psi_d)^T eta_d_dot and its
 derivative), as in RISE-based AUV control [12]: it needs no measured acceleration.
 
-One vehicle ((3,) vectors) or a batch of N ((N, 3), scripts/study) through the same lines: every
-law works on the last axis; a law's state (integral, theta) takes the batch's shape at its first update.
+One vehicle ((3,) vectors) or a batch of N ((N, 3), scripts/study) through the same lines: a law's
+state (integral, theta) takes the batch's shape at its first update. The per-period arithmetic is
+compiled (numba): `_law_rows` runs a period of either law for each row, with the regressors,
+nu_d and the tracking error as inline kernels, each written once (the numpy-facing functions
+below call them).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from ll_description.core.batch import matrix
-from ll_description.core.frames import J, wrap_angle
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.frames import wrap_angle
+from ll_description.core.kernels import kernel_array
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_drag_coefficient
 from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
 
-
-def _mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A x over the last axes (batched; matmul, several times cheaper than einsum at one vehicle)."""
-    return (A @ x[..., None])[..., 0]
+RIGID, BASELINE = 0, 1  # the regressors (_regressor's kind)
+BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr")
 
 
-def _mtv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """A^T x over the last axes (batched)."""
-    return (x[..., None, :] @ A)[..., 0, :]
+@numba.njit(cache=True, inline="always")
+def _desired(psi, r, ex, ey, ep, ax, ay, ap):
+    """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot, from
+    psi_d, its rate r and eta_d_dot = (ex, ey, ep), eta_d_ddot = (ax, ay, ap) (eq. 1b)."""
+    c, s = math.cos(psi), math.sin(psi)
+    nu = (c * ex + s * ey, -s * ex + c * ey, ep)
+    dnu = (c * ax + s * ay + r * (-s * ex + c * ey), -s * ax + c * ay + r * (-c * ex - s * ey), ap)
+    return nu, dnu
+
+
+@numba.njit(cache=True, inline="always")
+def _regressor(kind, nu, nud, Y):
+    """Y (3, p) with Y theta = M_RB nu_dot + C_RB(nu) nu, theta = [m, I_z] (RIGID), or
+    (M_RB + M_A) nu_dot + (C_RB + C_A)(nu) nu + D_l nu + D_q |nu| nu (eq. 3), theta =
+    BASELINE_PARAMETERS, C_A with the letter's C(nu) and the vehicle's own velocity (BASELINE)."""
+    u, v, r = nu
+    ud, vd, rd = nud
+    Y[:] = 0.0
+    Y[0, 0], Y[1, 0], Y[2, 1] = ud - v * r, vd + u * r, rd
+    if kind == BASELINE:
+        Y[0, 2], Y[0, 3], Y[0, 5], Y[0, 8] = ud, -v * r, u, abs(u) * u
+        Y[1, 2], Y[1, 3], Y[1, 6], Y[1, 9] = u * r, vd, v, abs(v) * v
+        Y[2, 2], Y[2, 3], Y[2, 4], Y[2, 7], Y[2, 10] = -u * v, u * v, rd, r, abs(r) * r
+
+
+@numba.njit(cache=True, inline="always")
+def _error(ed, edd, eta, nu, e, e_dot):
+    """eta_tilde = eta_d - eta (its yaw wrapped to [-pi, pi)) and eta_tilde_dot = eta_d_dot - J(psi) nu."""
+    for k in range(3):
+        e[k] = ed[k] - eta[k]
+    e[2] = wrap_angle(e[2])
+    c, s = math.cos(eta[2]), math.sin(eta[2])
+    e_dot[0] = edd[0] - (c * nu[0] - s * nu[1])
+    e_dot[1] = edd[1] - (s * nu[0] + c * nu[1])
+    e_dot[2] = edd[2] - nu[2]
+
+
+@numba.njit(cache=True)
+def _regressor_rows(kind, p, nu, nud):
+    Y = np.empty((nu.shape[0], 3, p))
+    for i in range(nu.shape[0]):
+        _regressor(kind, (nu[i, 0], nu[i, 1], nu[i, 2]), (nud[i, 0], nud[i, 1], nud[i, 2]), Y[i])
+    return Y
+
+
+@numba.njit(cache=True)
+def _desired_rows(eta, eta_dot, eta_ddot, nu_d, nu_d_dot):
+    for i in range(eta.shape[0]):
+        a, b = _desired(
+            eta[i, 2], eta_dot[i, 2], eta_dot[i, 0], eta_dot[i, 1], eta_dot[i, 2],
+            eta_ddot[i, 0], eta_ddot[i, 1], eta_ddot[i, 2],
+        )  # fmt: skip
+        nu_d[i, 0], nu_d[i, 1], nu_d[i, 2] = a
+        nu_d_dot[i, 0], nu_d_dot[i, 1], nu_d_dot[i, 2] = b
+
+
+@numba.njit(cache=True)
+def _law_rows(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, tau, e, s):
+    """One period of the law for each row: RISE (rise true; eq. 8-9, forward Euler over dt, the
+    state theta (N, p) and integral (N, 3) advanced in place) or PD. K: RISE (K_s, alpha, beta,
+    Gamma, dt); PD (K_p[3], K_d[3]). tau_ll (N, 3) is subtracted (zeros for a law without it)."""
+    p = theta.shape[1]
+    Y = np.empty((3, p))
+    e_dot = np.empty(3)
+    for i in range(eta.shape[0]):
+        _error(ed[i], edd[i], eta[i], nu[i], e[i], e_dot)
+        c, sn = math.cos(eta[i, 2]), math.sin(eta[i, 2])
+        if not rise:
+            fx = K[0] * e[i, 0] + K[3] * e_dot[0]
+            fy = K[1] * e[i, 1] + K[4] * e_dot[1]
+            fz = K[2] * e[i, 2] + K[5] * e_dot[2]
+            tau[i, 0] = c * fx + sn * fy - tau_ll[i, 0]  # J^T (K_p e + K_d e_dot) - tau_ll
+            tau[i, 1] = -sn * fx + c * fy - tau_ll[i, 1]
+            tau[i, 2] = fz - tau_ll[i, 2]
+            s[i, :] = 0.0
+            continue
+        K_s, alpha, beta, Gamma, dt = K[0], K[1], K[2], K[3], K[4]
+        for k in range(3):
+            s[i, k] = e_dot[k] + alpha * e[i, k]  # s = eta_tilde_dot + alpha eta_tilde
+        nud, nudd = _desired(ed[i, 2], edd[i, 2], edd[i, 0], edd[i, 1], edd[i, 2], eddd[i, 0], eddd[i, 1], eddd[i, 2])
+        _regressor(kind, nud, nudd, Y)
+        gx = K_s * s[i, 0] + integral[i, 0]
+        gy = K_s * s[i, 1] + integral[i, 1]
+        gz = K_s * s[i, 2] + integral[i, 2]
+        g = (c * gx + sn * gy, -sn * gx + c * gy, gz)  # J^T (K_s s + int)
+        Js = (c * s[i, 0] + sn * s[i, 1], -sn * s[i, 0] + c * s[i, 1], s[i, 2])  # J^T s
+        for k in range(3):
+            yt = 0.0
+            for q in range(p):
+                yt += Y[k, q] * theta[i, q]
+            tau[i, k] = yt + g[k] - tau_ll[i, k]  # eq. 8 (tau_c = tau_FB - tau_ll, eq. 7)
+        for k in range(3):
+            integral[i, k] += dt * (K_s * s[i, k] + beta * np.sign(s[i, k]))
+        for q in range(p):
+            theta[i, q] += dt * Gamma * (Y[0, q] * Js[0] + Y[1, q] * Js[1] + Y[2, q] * Js[2])  # eq. 9
+
+
+def _rows(x) -> np.ndarray:
+    return kernel_array(np.atleast_2d(np.asarray(x, dtype=float)))
 
 
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
-    psi, r = ref.eta[..., 2], ref.eta_dot[..., 2]
-    Jm = J(psi)
-    c, s, z = np.cos(psi), np.sin(psi), np.zeros_like(psi)
-    dJt = r[..., None, None] * matrix([[-s, c, z], [-c, -s, z], [z, z, z]])
-    return _mtv(Jm, ref.eta_dot), _mtv(Jm, ref.eta_ddot) + _mv(dJt, ref.eta_dot)
+    eta = _rows(ref.eta)
+    nu_d, nu_d_dot = np.empty_like(eta), np.empty_like(eta)
+    _desired_rows(eta, _rows(ref.eta_dot), _rows(ref.eta_ddot), nu_d, nu_d_dot)
+    if np.ndim(ref.eta) == 1:
+        return nu_d[0], nu_d_dot[0]
+    return nu_d, nu_d_dot
+
+
+def _regressor_of(kind: int, p: int, nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
+    Y = _regressor_rows(kind, p, _rows(nu), _rows(nu_dot))
+    return Y[0] if np.ndim(nu) == 1 else Y
 
 
 def rigid_body_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     """Y with Y theta = M_RB nu_dot + C_RB(nu) nu, theta = [m, I_z]."""
-    u, v, r = (nu[..., k] for k in range(3))
-    ud, vd, rd = (nu_dot[..., k] for k in range(3))
-    z = np.zeros_like(u)
-    return matrix([[ud - v * r, z], [vd + u * r, z], [z, rd]])
-
-
-BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr")
+    return _regressor_of(RIGID, 2, nu, nu_dot)
 
 
 def baseline_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     """Y with Y theta = (M_RB + M_A) nu_dot + (C_RB + C_A)(nu) nu + D_l nu + D_q |nu| nu (eq. 3),
     theta = BASELINE_PARAMETERS; C_A with the letter's C(nu) and the vehicle's own velocity."""
-    u, v, r = (nu[..., k] for k in range(3))
-    ud, vd, rd = (nu_dot[..., k] for k in range(3))
-    z = np.zeros_like(u)
-    return matrix(
-        [
-            [ud - v * r, z, ud, -v * r, z, u, z, z, np.abs(u) * u, z, z],
-            [vd + u * r, z, u * r, vd, z, z, v, z, z, np.abs(v) * v, z],
-            [z, rd, -u * v, u * v, rd, z, z, r, z, z, np.abs(r) * r],
-        ]
-    )
+    return _regressor_of(BASELINE, len(BASELINE_PARAMETERS), nu, nu_dot)
 
 
 class ControlOutput(NamedTuple):
@@ -91,10 +181,43 @@ class ControlOutput(NamedTuple):
     s: np.ndarray  # (3,) filtered error (zeros for PD)
 
 
+@numba.njit(cache=True)
+def _error_rows(ed, edd, eta, nu, e, e_dot):
+    for i in range(eta.shape[0]):
+        _error(ed[i], edd[i], eta[i], nu[i], e[i], e_dot[i])
+
+
 def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    e = ref.eta - eta
-    e[..., 2] = wrap_angle(e[..., 2])
-    return e, ref.eta_dot - _mv(J(eta[..., 2]), nu)
+    """(eta_tilde, eta_tilde_dot) as the laws compute them."""
+    eta2 = _rows(eta)
+    e, e_dot = np.empty_like(eta2), np.empty_like(eta2)
+    _error_rows(_rows(ref.eta), _rows(ref.eta_dot), eta2, _rows(nu), e, e_dot)
+    return (e[0], e_dot[0]) if np.ndim(eta) == 1 else (e, e_dot)
+
+
+def _load_law(rise: bool, kind: int, K: np.ndarray, p: int) -> None:
+    """Load (or compile, the first time) the law's kernel at construction, not at the first
+    odom: one period on scratch arrays."""
+    z = np.zeros((1, 3))
+    _law_rows(
+        rise, kind, z, z, z, z, z, z, K, np.zeros((1, p)), np.zeros((1, 3)), *(np.empty((1, 3)) for _ in range(3))
+    )
+
+
+def _run_law(rise: bool, kind: int, K: np.ndarray, theta, integral, ref: Reference, eta, nu, tau_ll):
+    """One period of the compiled law: (tau, e, s, theta, integral), the state as (N, .) rows."""
+    eta2 = _rows(eta)
+    N = eta2.shape[0]
+    th = np.array(np.broadcast_to(theta, (N, np.shape(theta)[-1])))  # new arrays: the state is advanced in place
+    it = np.array(np.broadcast_to(integral, (N, np.shape(integral)[-1])))
+    tl = np.zeros((N, 3)) if tau_ll is None else kernel_array(tau_ll, (N, 3))
+    tau, e, s = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3))
+    _law_rows(
+        rise, kind, _rows(ref.eta), _rows(ref.eta_dot), _rows(ref.eta_ddot), eta2, _rows(nu), tl, K, th, it, tau, e, s
+    )
+    if np.ndim(eta) == 1:
+        return tau[0], e[0], s[0], th[0], it[0]
+    return tau, e, s, th, it
 
 
 @dataclass
@@ -122,30 +245,34 @@ class RiseController:
     uses_lateral_line = True
     parameter_names: tuple[str, ...] = ()  # names of theta's entries (for a hand-over between laws)
 
-    def __init__(
-        self, dt: float, gains: RiseGains, regressor: Callable[[np.ndarray, np.ndarray], np.ndarray], theta0: np.ndarray
-    ) -> None:
+    def __init__(self, dt: float, gains: RiseGains, regressor: int, theta0: np.ndarray) -> None:
         if not dt > 0:
             raise ValueError(f"control period must be > 0 s, got {dt}")
         gains.validate()
+        if regressor not in (RIGID, BASELINE):
+            raise ValueError(f"unknown regressor {regressor!r} (RIGID or BASELINE)")
         self.dt, self.gains, self.regressor = dt, gains, regressor
         self.theta = np.array(theta0, dtype=float)
         self.integral = np.zeros(3)
+        self._K = np.array([gains.K_s, gains.alpha, gains.beta, gains.Gamma, dt])
+        _load_law(True, regressor, self._K, self.theta.size)
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
-        g = self.gains
-        e, e_dot = tracking_error(ref, eta, nu)
-        s = e_dot + g.alpha * e
-        Jm = J(eta[..., 2])
-        Y = self.regressor(*desired_body_velocity(ref))
-        tau = _mv(Y, self.theta) + _mtv(Jm, g.K_s * s + self.integral)
-        if self.uses_lateral_line:
-            if tau_ll is None:
-                raise ValueError(f"{self.name} needs the lateral-line wrench")
-            tau = tau - tau_ll
-        # Advance the integral and the adaptation (forward Euler over this period).
-        self.integral = self.integral + self.dt * (g.K_s * s + g.beta * np.sign(s))
-        self.theta = self.theta + self.dt * g.Gamma * _mtv(Y, _mtv(Jm, s))
+        if self.uses_lateral_line and tau_ll is None:
+            raise ValueError(f"{self.name} needs the lateral-line wrench")
+        tau, e, s, theta, integral = _run_law(
+            True,
+            self.regressor,
+            self._K,
+            self.theta,
+            self.integral,
+            ref,
+            eta,
+            nu,
+            tau_ll if self.uses_lateral_line else None,
+        )
+        # The integral and the adaptation advanced (forward Euler over this period), as new arrays.
+        self.theta, self.integral = theta, integral
         return ControlOutput(tau, e, s)
 
 
@@ -200,15 +327,17 @@ class PdController:
     def __init__(self, gains: PdGains) -> None:
         gains.validate()
         self.K_p, self.K_d = np.array(gains.K_p), np.array(gains.K_d)
+        self._K = np.concatenate([self.K_p, self.K_d])
+        self._none = np.zeros((1, 1))
+        _load_law(False, RIGID, self._K, 1)
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
-        e, e_dot = tracking_error(ref, eta, nu)
-        tau = _mtv(J(eta[..., 2]), self.K_p * e + self.K_d * e_dot)
-        if self.uses_lateral_line:
-            if tau_ll is None:
-                raise ValueError(f"{self.name} needs the lateral-line wrench")
-            tau = tau - tau_ll
-        return ControlOutput(tau, e, np.zeros_like(e))
+        if self.uses_lateral_line and tau_ll is None:
+            raise ValueError(f"{self.name} needs the lateral-line wrench")
+        tau, e, s, _, _ = _run_law(
+            False, RIGID, self._K, self._none, self._none, ref, eta, nu, tau_ll if self.uses_lateral_line else None
+        )
+        return ControlOutput(tau, e, s)
 
     @classmethod
     def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> PdController:
@@ -251,7 +380,7 @@ class RiseLateralLine(RiseController):
 
     @classmethod
     def build(cls, vehicle: Vehicle, dt: float, settings: ControllerSettings) -> RiseLateralLine:
-        return cls(dt, settings.rise, rigid_body_regressor, np.array([vehicle.mass, vehicle.inertia_z]))
+        return cls(dt, settings.rise, RIGID, np.array([vehicle.mass, vehicle.inertia_z]))
 
 
 class RiseBaseline(RiseController):
@@ -275,7 +404,7 @@ class RiseBaseline(RiseController):
         )
         if not settings.baseline_nominal_damping:
             theta0[8:] = 0.0
-        return cls(dt, settings.rise, baseline_regressor, theta0)
+        return cls(dt, settings.rise, BASELINE, theta0)
 
 
 class PdLateralLine(PdController):
