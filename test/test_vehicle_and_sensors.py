@@ -10,7 +10,13 @@ import yaml
 from conftest import REPO
 from ll_description.core.frames import J, quaternion_to_yaw, through_message, wrap_angle, yaw_to_quaternion
 from ll_description.core.vehicle import VehicleConfigError, load_vehicle, vehicle_from_dict
-from ll_sensors.core.sensor_model import STATUS_OK, STATUS_SATURATED, DifferentialPressureSensors, check_readings
+from ll_sensors.core.sensor_model import (
+    STATUS_INVALID,
+    STATUS_OK,
+    STATUS_SATURATED,
+    DifferentialPressureSensors,
+    check_readings,
+)
 
 YAML = REPO / "src" / "ll_description" / "config" / "cephalobot.yaml"
 
@@ -125,6 +131,22 @@ def test_sensor_clips_at_full_scale(vehicle):
     s = DifferentialPressureSensors(vehicle.sensor, 18, seed=0)
     m = s.measure(np.full(18, 1e5))
     assert np.all(m.readings == vehicle.sensor.full_scale) and np.all(m.status == STATUS_SATURATED)
+
+
+def test_a_noiseless_module_rounds_half_to_even_and_saturates_at_full_scale():
+    """Quantisation is round-to-nearest (ties to even) on the resolution's grid, and a reading that
+    reaches +-full scale after it is saturated (the compiled sensor kernel's lines)."""
+    from ll_description.core.vehicle import SensorSpec
+
+    spec = SensorSpec(full_scale=100.0, resolution=1.0, noise_std=0.0, bias_std=0.0, rate=100.0)
+    s = DifferentialPressureSensors(spec, 9, seed=1)
+    m = s.measure(np.array([0.4, 0.6, 1.5, 2.5, -0.6, 100.0, 99.6, -100.2, 99.4]))
+    np.testing.assert_array_equal(m.readings, [0.0, 1.0, 2.0, 2.0, -1.0, 100.0, 100.0, -100.0, 99.0])
+    np.testing.assert_array_equal(m.status, [STATUS_OK] * 5 + [STATUS_SATURATED] * 3 + [STATUS_OK])
+    dead = DifferentialPressureSensors(spec, 3, seed=1, dead=np.array([False, True, False])).measure(np.ones(3))
+    assert np.isnan(dead.readings[1]) and dead.status[1] == STATUS_INVALID and dead.readings[0] == 1.0
+    with pytest.raises(ValueError, match=r"non-finite value at module index \[2\]"):
+        s.measure(np.array([0.0, 0.0, np.nan, 0, 0, 0, 0, 0, 0]))
 
 
 def test_bad_readings_name_the_problem():

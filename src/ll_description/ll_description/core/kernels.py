@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.util
+import math
 
 import numpy as np
 from numba.core import caching
@@ -29,6 +30,7 @@ KERNEL_MODULES = (
     "ll_control.core.allocation",
     "ll_control.core.controllers",
     "ll_fusion.core.fusion",
+    "ll_sensors.core.sensor_model",
 )
 
 
@@ -77,7 +79,9 @@ def kernel_array(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     would compile again at the first real call after the load at construction."""
     a = np.asarray(a, dtype=float)
     if shape is not None and a.shape != shape:
-        a = np.broadcast_to(a, shape)
+        # (3,) -> (1, 3) is a view; any other broadcast repeats values (copied below)
+        leading_ones = a.shape == shape[len(shape) - a.ndim :] and math.prod(shape) == a.size
+        a = a.reshape(shape) if leading_ones else np.broadcast_to(a, shape)
     if a.flags.writeable and a.flags.c_contiguous:
         return a
     return np.array(a, dtype=float, order="C")

@@ -2,7 +2,9 @@
 
 A module reads p_port - p_ref (Pa). The model adds a fixed per-module bias (the residual of the
 in-water zero calibration), white noise, quantizes to the output resolution and clips at the
-full-scale range. Seeded: the same seed gives the same bias and noise sequence.
+full-scale range. Seeded: the same seed gives the same bias and noise sequence. The noise is
+numpy's (each vehicle's own Generator stream); the per-sample arithmetic is one compiled kernel
+(`_measure_rows`, numba).
 """
 
 from __future__ import annotations
@@ -10,8 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import numba
 import numpy as np
 
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from ll_description.core.physics import sensor_variance
 from ll_description.core.vehicle import SensorSpec
 
@@ -29,6 +33,31 @@ def check_readings(values: np.ndarray | list[float], n: int, what: str = "readin
     if bad.any():
         raise ValueError(f"{what}: non-finite value at module index {np.flatnonzero(bad).tolist()}")
     return arr
+
+
+@numba.njit(cache=True)
+def _measure_rows(true, bias, std, z, q, fs, dead, any_dead, readings, status):
+    """readings = clip(q rint((true + bias + std z) / q), -fs, fs) per row (no quantisation where
+    q = 0), status SATURATED where |x| >= fs, dead modules NaN and INVALID. Returns False, writing
+    nothing further, at a non-finite true value."""
+    N, n = true.shape
+    for i in range(N):
+        for k in range(n):
+            if not np.isfinite(true[i, k]):
+                return False
+    for i in range(N):
+        qi, fsi = q[i], fs[i]
+        for k in range(n):
+            x = true[i, k] + bias[i, k]
+            x = x + std[i] * z[i, k]  # normal(0, noise_std), one stream per vehicle
+            if qi > 0:
+                x = np.rint(x / qi) * qi
+            status[i, k] = STATUS_SATURATED if abs(x) >= fsi else STATUS_OK
+            readings[i, k] = min(max(x, -fsi), fsi)
+            if any_dead and dead[i, k]:
+                readings[i, k] = np.nan
+                status[i, k] = STATUS_INVALID
+    return True
 
 
 @dataclass
@@ -65,7 +94,6 @@ class DifferentialPressureSensors:
         self.n, self.batch, self.block = n, N, int(block)
         col = lambda name: np.array([getattr(sp, name) for sp in specs], dtype=float)[:, None]  # noqa: E731
         self._noise_std, self._q, self._fs = col("noise_std"), col("resolution"), col("full_scale")
-        self._quantized = bool(np.all(self._q > 0))  # else per vehicle: those with a step of 0 are not
         # Two independent streams per vehicle: the biases do not change when the noise sequence length does.
         self._noise_rng = []
         bias = np.zeros((N, n))
@@ -80,6 +108,13 @@ class DifferentialPressureSensors:
         self._any_dead = bool(self._dead.any())
         self._variance.flags.writeable = False
         self._noise = np.empty((N, self.block, n))  # refilled in place: no new memory per block
+        self._std, self._q1, self._fs1 = (np.ascontiguousarray(a[:, 0]) for a in (self._noise_std, self._q, self._fs))
+        # Load (or compile) the kernel now, not at the first sample: a measurement into scratch arrays.
+        scratch = np.zeros((N, n))
+        _measure_rows(
+            scratch, self._bias, self._std, self._noise[:, 0], self._q1, self._fs1, self._dead, self._any_dead,
+            scratch, np.empty((N, n), np.uint8),
+        )  # fmt: skip
         self._next = self.block
 
     @property
@@ -102,19 +137,22 @@ class DifferentialPressureSensors:
         shape = (self.n,) if self.single else (self.batch, self.n)
         if true.shape != shape:
             raise ValueError(f"true differential pressure: expected shape {shape}, got {true.shape}")
-        check_readings(true.ravel(), true.size, "true differential pressure")
-        x = true.reshape(self.batch, self.n) + self._bias
-        x = x + self._noise_std * self._standard_noise()  # normal(0, noise_std), one stream per vehicle
-        q = self._q
-        if self._quantized:
-            x = np.round(x / q) * q
-        else:
-            x = np.where(q > 0, np.round(x / np.where(q > 0, q, 1.0)) * q, x)
-        fs = self._fs
-        status = (np.abs(x) >= fs).view(np.uint8)  # STATUS_SATURATED (1) or STATUS_OK (0)
-        readings = np.clip(x, -fs, fs, out=x)
-        if self._any_dead:
-            readings[self._dead] = np.nan
-            status[self._dead] = STATUS_INVALID
+        readings = np.empty((self.batch, self.n))
+        status = np.empty((self.batch, self.n), np.uint8)
+        z = self._standard_noise()
+        if not _measure_rows(
+            true.reshape(self.batch, self.n),
+            self._bias,
+            self._std,
+            z,
+            self._q1,
+            self._fs1,
+            self._dead,
+            self._any_dead,
+            readings,
+            status,
+        ):
+            self._next -= 1  # the sample drew nothing
+            check_readings(true.ravel(), true.size, "true differential pressure")  # raises, naming the module
         m = Measurement(readings, self._variance, status)  # read-only: the spec's, the same each sample
         return Measurement(m.readings[0], m.variance[0], m.status[0]) if self.single else m
