@@ -533,7 +533,10 @@ def run_against(ref: str, group: str, args, tmp: Path) -> None:
     root = baseline_tree(ref, tmp)
     pkgs = sorted(str(p.parent) for p in (root / "src").glob("*/package.xml"))
     keep = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and "/ll_" not in p]
+    # REF reads its own share files (the vehicle YAML of its day), not this tree's install
+    ament = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p and "/ll_" not in p]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(pkgs + keep), "LL_REPO": str(root)}
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(ament)
     cmd = [sys.executable, "-m", "ll_devtools.bench", "--only", group, "--duration", str(args.duration)]
     cmd += ["--batch-seconds", str(args.batch_seconds)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=root)

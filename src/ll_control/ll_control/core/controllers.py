@@ -146,7 +146,9 @@ def _law_rows(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, ta
 
 
 def _rows(x) -> np.ndarray:
-    return kernel_array(np.atleast_2d(np.asarray(x, dtype=float)))
+    """x as (N, k) rows for the kernels (a (k,) vector as one row, a view)."""
+    a = np.asarray(x, dtype=float)
+    return kernel_array(a[None] if a.ndim == 1 else a)
 
 
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
