@@ -97,6 +97,12 @@ def test_recorder_refuses_a_topic_type_it_cannot_record(tmp_path):
         r.returncode == 2 and "cannot record /x: type 'no_such_msgs/msg/Thing' is not installed" in r.stderr + r.stdout
     )
     assert "Traceback" not in r.stderr
+    # The bag it had opened is closed, not left as a bare header: a refusal (or a Ctrl-C) after the
+    # bag is made and before the node is up left a 56-byte file with no summary.
+    from mcap.reader import make_reader
+
+    with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as fh:
+        assert make_reader(fh).get_summary() is not None
 
 
 CRASH_AFTER_SHUTDOWN = """

@@ -45,6 +45,7 @@ from ll_description.core.vehicle import Vehicle
 from .trajectory import Reference
 
 RIGID, BASELINE = 0, 1  # the regressors (_regressor's kind)
+_wrap_angle = numba.njit(cache=True, inline="always")(wrap_angle)  # frames' function, compiled
 BASELINE_PARAMETERS = ("m", "I_z", "X_udot", "Y_vdot", "N_rdot", "X_u", "Y_v", "N_r", "X_uu", "Y_vv", "N_rr")
 
 
@@ -78,7 +79,7 @@ def _error(ed, edd, eta, nu, e, e_dot):
     """eta_tilde = eta_d - eta (its yaw wrapped to [-pi, pi)) and eta_tilde_dot = eta_d_dot - J(psi) nu."""
     for k in range(3):
         e[k] = ed[k] - eta[k]
-    e[2] = wrap_angle(e[2])
+    e[2] = _wrap_angle(e[2])
     c, s = math.cos(eta[2]), math.sin(eta[2])
     e_dot[0] = edd[0] - (c * nu[0] - s * nu[1])
     e_dot[1] = edd[1] - (s * nu[0] + c * nu[1])

@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from . import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from .batch import matrix, stack_last
 
 
@@ -29,9 +27,10 @@ def J(psi: float | np.ndarray) -> np.ndarray:
     return matrix([[c, -s, z], [s, c, z], [z, z, o]])
 
 
-@numba.vectorize(["float64(float64)"], cache=True)
 def wrap_angle(a):
-    """Wrap an angle to [-pi, pi) (a compiled ufunc: the control laws' kernels call it too)."""
+    """Wrap an angle to [-pi, pi). Plain arithmetic, so that the control laws' kernels compile this
+    same function (ll_control.core.controllers) and this module needs no numba: the recorder and
+    the drivers import it, and numba's import costs them a second of start-up."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 

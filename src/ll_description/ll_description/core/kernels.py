@@ -19,7 +19,7 @@ import numpy as np
 from numba.core import caching
 
 KERNEL_MODULES = (
-    "ll_description.core.frames",
+    "ll_description.core.frames",  # wrap_angle, compiled by the laws
     "ll_description.core.kernels",
     "ll_description.core.physics",
     "ll_sim.core.flow",

@@ -96,6 +96,13 @@ class Recorder(Node):
             self.bag = BagWriter(p.output, chunk_size=p.chunk_size, compression=p.compression, custom_data=custom)
         except (OSError, ValueError) as exc:
             raise ParameterError(f"parameter 'output': {exc}") from None
+        try:
+            self._start(p)
+        except BaseException:  # a refused topic, or Ctrl-C before the node is up: the bag is closed, not left open
+            self.bag.close()
+            raise
+
+    def _start(self, p) -> None:
         self.subs = {}
         self.received: dict[str, int] = {}
         self.ledger = SequenceLedger()
