@@ -205,6 +205,8 @@ def _load_law(rise: bool, kind: int, K: np.ndarray, p: int) -> None:
     _law_rows(
         rise, kind, z, z, z, z, z, z, K, np.zeros((1, p)), np.zeros((1, 3)), *(np.empty((1, 3)) for _ in range(3))
     )
+    _desired_rows(z, z, z, np.empty((1, 3)), np.empty((1, 3)))  # the controller node records nu_d
+    _error_rows(z, z, z, z, np.empty((1, 3)), np.empty((1, 3)))
 
 
 def _run_law(rise: bool, kind: int, K: np.ndarray, theta, integral, ref: Reference, eta, nu, tau_ll):

@@ -41,12 +41,12 @@ def pressure_at(alpha, a1, a2):
     return a1 * math.cos(alpha) + a2 * (math.cos(2.0 * alpha) - 0.5)
 
 
-@numba.vectorize(["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True)
+@numba.vectorize(cache=True)  # compiled at the first call, not at import
 def _a1(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
     return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[0]
 
 
-@numba.vectorize(["float64(float64, float64, float64, float64, float64, float64, float64)"], cache=True)
+@numba.vectorize(cache=True)  # compiled at the first call, not at import
 def _a2(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
     return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[1]
 
@@ -68,7 +68,7 @@ def pressure_modes(
     return _a1(*args), _a2(*args)
 
 
-@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+@numba.vectorize(cache=True)  # compiled at the first call, not at import (a node's start)
 def dynamic_pressure(alpha, a1, a2):
     """p - p_inf of eq. 17 from its Fourier coefficients (a ufunc: arrays broadcast)."""
     return pressure_at(alpha, a1, a2)
