@@ -44,6 +44,7 @@ import numpy as np
 
 from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from ll_description.core.frames import up_in_body
+from ll_description.core.kernels import kernel_array
 from ll_description.core.physics import sensor_variance
 from ll_description.core.settings import setting
 from ll_description.core.vehicle import Vehicle
@@ -364,6 +365,11 @@ class LateralLineFusion:
             if att.shape[0] != N:
                 att = np.broadcast_to(att, (N, 2))
             head, mode = self._level, _HEAD_ATTITUDE
+        # One array type for the kernels whatever the caller's (writable, C-contiguous): a read-only
+        # input (the level attitude before the first IMU sample, a decoded cloud) would compile
+        # another specialisation at the first such sample, in a running node (seen: a HIL start).
+        p, var, att = kernel_array(p), kernel_array(var), kernel_array(att)
+        mask = np.require(mask, np.bool_, ["C", "W"])
         # Clean rows (dead modules' readings and variances as 0) for the cache key and the kernel.
         pc, vc, used = np.empty(p.shape), np.empty(p.shape), np.empty(N, np.int64)
         status = _check_rows(p, mask, var, att, mode == _HEAD_ATTITUDE, pc, vc, used)
