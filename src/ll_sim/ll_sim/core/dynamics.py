@@ -224,54 +224,12 @@ def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, out):
         fp, ti = FP[i], tau[i]
         for j in range(substeps):
             t0 = t + j * h
+            # fmt: off
             _stage(t0, s6, zero, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
-            _stage(
-                t0 + 0.5 * h,
-                s6,
-                k1,
-                0.5 * h,
-                xi,
-                w,
-                kind,
-                fp,
-                ti,
-                C,
-                M_inv,
-                y,
-                uf,
-                vf,
-                du,
-                dv,
-                rhs,
-                hyd,
-                none,
-                nu_dot,
-                k2,
-            )
-            _stage(
-                t0 + 0.5 * h,
-                s6,
-                k2,
-                0.5 * h,
-                xi,
-                w,
-                kind,
-                fp,
-                ti,
-                C,
-                M_inv,
-                y,
-                uf,
-                vf,
-                du,
-                dv,
-                rhs,
-                hyd,
-                none,
-                nu_dot,
-                k3,
-            )
+            _stage(t0 + 0.5 * h, s6, k1, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k2)
+            _stage(t0 + 0.5 * h, s6, k2, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k3)
             _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k4)
+            # fmt: on
             for q in range(6):
                 s6[q] = s6[q] + (h / 6.0) * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         out[i] = s6
