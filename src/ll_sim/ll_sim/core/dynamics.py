@@ -164,6 +164,24 @@ def _points(S, xi, X, Y, XD, YD):
             X[j, i], Y[j, i], XD[j, i], YD[j, i] = _station_point(x, y, c, s, xd, yd, r, xi[j])
 
 
+@numba.njit(cache=True, inline="always")
+def _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv):
+    """The water at row i's stations: the compiled flow `kind` with the row's parameters FP[i],
+    or, kind EXTERNAL, copied from ext (4, P, N) (a flow evaluated in Python)."""
+    if kind == EXTERNAL:
+        for j in range(xi.shape[0]):
+            uf[j], vf[j], du[j], dv[j] = ext[0, j, i], ext[1, j, i], ext[2, j, i], ext[3, j, i]
+    else:
+        _water(t, S[i], xi, kind, FP[i], uf, vf, du, dv)
+
+
+@numba.njit(cache=True, inline="always")
+def _with_added_mass(hyd, nu_dot, M_A, tau_hyd):
+    """tau_hyd = hyd - M_A nu_dot: the hydrodynamic wrench with the added mass of eq. 17."""
+    for k in range(3):
+        tau_hyd[k] = hyd[k] - (M_A[k, 0] * nu_dot[0] + M_A[k, 1] * nu_dot[1] + M_A[k, 2] * nu_dot[2])
+
+
 @numba.njit(cache=True)
 def _state_forces(t, S, xi, w, n, kind, FP, ext, C, rhs, hyd, Vx, dWx):
     """_hull_one for each row of S (N, 6): the water from the compiled flow `kind` with the row's
@@ -171,11 +189,7 @@ def _state_forces(t, S, xi, w, n, kind, FP, ext, C, rhs, hyd, Vx, dWx):
     P = xi.shape[0]
     uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
     for i in range(S.shape[0]):
-        if kind == EXTERNAL:
-            for j in range(P):
-                uf[j], vf[j], du[j], dv[j] = ext[0, j, i], ext[1, j, i], ext[2, j, i], ext[3, j, i]
-        else:
-            _water(t, S[i], xi, kind, FP[i], uf, vf, du, dv)
+        _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
         _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx[:, i], dWx[:, i])
 
 
@@ -196,8 +210,7 @@ def _derivative(S, rhs, hyd, tau, M_inv, M_A, sdot, nu_dot, tau_hyd):
     tau_hyd = hyd - M_A nu_dot."""
     for i in range(S.shape[0]):
         _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot[i], nu_dot[i])
-        for k in range(3):
-            tau_hyd[i, k] = hyd[i, k] - (M_A[k, 0] * nu_dot[i, 0] + M_A[k, 1] * nu_dot[i, 1] + M_A[k, 2] * nu_dot[i, 2])
+        _with_added_mass(hyd[i], nu_dot[i], M_A, tau_hyd[i])
 
 
 @numba.njit(cache=True, inline="always")

@@ -26,7 +26,16 @@ from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import SensorSpec, Vehicle
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
 
-from .dynamics import EXTERNAL, DynamicsOptions, VehicleDynamics, _derivative_one, _hull_one, _rk4, _water
+from .dynamics import (
+    EXTERNAL,
+    DynamicsOptions,
+    VehicleDynamics,
+    _derivative_one,
+    _hull_one,
+    _rk4,
+    _row_water,
+    _with_added_mass,
+)
 from .flow import UNIFORM, Flow, stack_flows
 from .hydro import modes, pressure_at
 
@@ -49,15 +58,10 @@ def _sample_ports(
     Vx, dWx, a1, a2, sdot = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(6)
     last = alpha.shape[0] - 1
     for i in range(S.shape[0]):
-        if kind == EXTERNAL:
-            for j in range(P):
-                uf[j], vf[j], du[j], dv[j] = ext[0, j, i], ext[1, j, i], ext[2, j, i], ext[3, j, i]
-        else:
-            _water(t, S[i], xi, kind, FP[i], uf, vf, du, dv)
+        _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
         _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx)
         _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot, nu_dot[i])
-        for k in range(3):
-            tau_hyd[i, k] = hyd[i, k] - (M_A[k, 0] * nu_dot[i, 0] + M_A[k, 1] * nu_dot[i, 1] + M_A[k, 2] * nu_dot[i, 2])
+        _with_added_mass(hyd[i], nu_dot[i], M_A, tau_hyd[i])
         for j in range(ns):
             dVdt = dWx[j] - nu_dot[i, 1] - nu_dot[i, 2] * xi[n + j]  # dV/dt = dWy - v_dot - r_dot xi
             a1[j], a2[j] = modes(Vx[j], dVdt, H[0], H[1], H[2], H[3], H[4])
