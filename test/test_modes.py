@@ -1,4 +1,4 @@
-"""Modes the letter's run does not exercise: the vehicle's input_sync latest (through the node), and
+"""Modes the letter's run does not exercise: the vehicle's input_sync latest and wrench (through the node), and
 the recorder's default of recording every topic it discovers (the by-hand commands of docs/graph.md)."""
 
 from __future__ import annotations
@@ -68,6 +68,60 @@ def test_latest_sync_takes_the_newest_fresh_wrench_and_falls_back_when_it_is_sta
         log = (g.log_dir / "controller_node.log").read_text()
         assert "lateral line fresh again" in log and "Traceback" not in log
         assert len(lis.got("/thrusters/command")) == len(lis.got("/control/wrench")) == 8
+
+
+def test_wrench_sync_answers_each_wrench_at_once_with_its_stamp_and_the_newest_odom(tmp_path, vehicle):
+    """pd_ll with input_sync wrench (vehicle.launch.xml): odom alone gives no command while the
+    lateral line is fresh; each wrench is answered at once, the command stamped with the wrench's
+    stamp, with the newest odom (a step of +5 N in the sway force steps the request by -5 N, eq. 7);
+    with odom older than odom_max_age there is no command; with the lateral line stale, each odom
+    sample is answered by the baseline law."""
+    d = new_domain_id()
+    topics = {"/control/wrench": WrenchStamped, "/thrusters/command": JointState, "/diagnostics": DiagnosticArray}
+    params = {"controller": "pd_ll", "input_sync": "wrench", "wrench_timeout": 0.1, "odom_max_age": 0.5}
+    with Graph(d, tmp_path) as g, Listener(d, topics) as lis:
+        g.start("ll_control", "controller_node", {**params, "future_tolerance": 0.0})
+        odom = lis.publisher(Odometry, "/odom")
+        wrench = lis.publisher(WrenchStamped, "/lateral_line/wrench")
+        assert lis.wait_for_subscriber(odom, "controller_node") and lis.wait_for_subscriber(wrench, "controller_node")
+        assert lis.wait_reading("/thrusters/command") and lis.wait_reading("/control/wrench")
+        time.sleep(0.5)
+        now = lambda: lis.node.get_clock().now().nanoseconds
+
+        def send_odom() -> None:
+            odom.publish(odometry_msg(ns_stamp(now()), "odom", "base_link", [0.0, 0.0, np.pi / 2], [0.0] * 3, -2.0))
+            time.sleep(0.02)
+
+        def send_wrench(fy: float) -> tuple[int, WrenchStamped | None]:
+            n, t = len(lis.got("/control/wrench")), now()
+            wrench.publish(wrench_msg(ns_stamp(t), "base_link", np.array([0.0, fy, 0.0, 0.0, 0.0, 0.0])))
+            answered = lis.wait_until(lambda: len(lis.got("/control/wrench")) == n + 1, 2)
+            return t, lis.got("/control/wrench")[-1] if answered else None
+
+        wrench.publish(wrench_msg(ns_stamp(now()), "base_link", np.zeros(6)))  # the lateral line is fresh
+        time.sleep(0.02)
+        n0 = len(lis.got("/control/wrench"))
+        send_odom()
+        time.sleep(0.3)
+        assert len(lis.got("/control/wrench")) == n0  # odom alone: the next wrench answers it
+        t0, a = send_wrench(0.0)
+        assert a is not None and (a.header.stamp.sec * 10**9 + a.header.stamp.nanosec) == t0
+        cmd = lis.got("/thrusters/command")[-1]
+        assert (cmd.header.stamp.sec * 10**9 + cmd.header.stamp.nanosec) == t0
+        send_odom()
+        _, b = send_wrench(5.0)
+        assert b is not None and b.wrench.force.y - a.wrench.force.y == pytest.approx(-5.0, abs=0.2)
+        time.sleep(0.6)  # the last odom is now older than odom_max_age
+        assert send_wrench(5.0)[1] is None  # no pose young enough: no command
+        time.sleep(0.15)  # no wrench for longer than wrench_timeout: the lateral line is stale
+        n = len(lis.got("/control/wrench"))
+        send_odom()
+        assert lis.wait_until(lambda: len(lis.got("/control/wrench")) == n + 1, 5)  # odom alone, the baseline law
+        assert lis.wait_until(
+            lambda: any("lateral line stale" in m and "rise_baseline" in m for _, _, m in diagnostics_text(lis))
+        )
+        log = (g.log_dir / "controller_node.log").read_text()
+        assert "Traceback" not in log
 
 
 def test_recorder_without_topics_records_every_topic_it_discovers(tmp_path):

@@ -94,6 +94,32 @@ def test_latest_uses_the_newest_wrench_within_wrench_timeout(vehicle):
     assert not c.fallback
 
 
+def test_wrench_clocks_the_law_with_the_newest_odom_and_falls_back_on_odom_alone(vehicle):
+    sup = make(vehicle, input_sync="wrench", wrench_timeout=0.1, odom_max_age=0.05)
+    assert sup.on_wrench(5 * MS, W) == [] and sup.counters["stale_odom"] == 1  # no pose yet: no command
+    assert odom(sup, 1) == []  # the lateral line is fresh (5 ms old): the next wrench answers it
+    (a,) = sup.on_wrench(14 * MS, W)
+    assert (a.t_ns, a.payload, a.fallback) == (14 * MS, 1, False)  # the wrench's stamp, the odom's pose
+    twin = make_controller("rise_ll", vehicle, 0.01)
+    np.testing.assert_array_equal(a.out.tau, twin.update(SineSway()(0.014), ETA, NU, W).tau)
+    assert sup.on_odom(12 * MS, ETA, NU, 0.0, payload=1.2) == []  # before the answered 14 ms, after odom 1: kept
+    assert sup.counters["out_of_order_odom"] == 0 and sup.latest_odom[3] == 1.2
+    assert odom(sup, 2) == []
+    (b,) = sup.on_wrench(24 * MS, W)
+    assert (b.t_ns, b.payload) == (24 * MS, 2)
+    assert sup.on_wrench(24 * MS, W) == [] and sup.counters["late_wrenches"] == 1
+    assert sup.on_wrench(70 * MS + 1, W) == [] and sup.counters["stale_odom"] == 2  # odom 50 ms + 1 ns old
+    assert sup.on_wrench(75 * MS, W) == [] and sup.counters["stale_odom"] == 3
+    # odom keeps coming, the lateral line stops: each odom sample is answered by the fallback law
+    assert odom(sup, 15) == []  # the last wrench (75 ms) is fresh still
+    (d,) = odom(sup, 19)  # 115 ms after it: stale
+    assert (d.t_ns, d.fallback) == (190 * MS, True)
+    (e,) = sup.on_wrench(195 * MS, W)  # back: the lateral-line law, with odom 19
+    assert (e.t_ns, e.payload, e.fallback) == (195 * MS, 19, False)
+    assert sup.counters["out_of_order_odom"] == 0
+    assert odom(sup, 19) == [] and sup.counters["out_of_order_odom"] == 1  # not after the last odom sample
+
+
 def test_without_a_fallback_law_stale_data_gives_no_command(vehicle):
     sup = make(vehicle, fallback=False, pair_timeout=0.0)
     odom(sup, 1)

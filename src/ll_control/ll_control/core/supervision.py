@@ -3,8 +3,12 @@ which wrench and by which law (pure: no ROS; the controller node converts messag
 
 - input_sync 'exact' (lockstep sim, replays): an odom sample is answered with the wrench of the same
   stamp; an odom sample whose wrench has not come within pair_timeout (wall time, `tick`) is
-  answered by the fallback law. 'latest' (the vehicle): the newest wrench no older than
-  wrench_timeout (odom stamp minus wrench stamp), else the fallback law.
+  answered by the fallback law. 'latest': the newest wrench no older than wrench_timeout (odom
+  stamp minus wrench stamp), else the fallback law. 'wrench' (the vehicle: the lateral line's frame
+  clocks the law): each fresh wrench is answered at once, stamped with its own stamp, with the
+  newest accepted odom sample no older than odom_max_age (wrench stamp minus odom stamp; none: no
+  command); while the lateral line is stale (no wrench within wrench_timeout of an odom sample),
+  each odom sample is answered by the fallback law, as in 'latest'.
 - Fallback: a lateral-line law hands over to the fallback law (the baseline RISE law) while the
   lateral line is stale, and takes over again with the first fresh wrench. At each switch the
   integral term and the adaptive estimates that both laws share (by parameter name) are handed
@@ -36,19 +40,21 @@ from .controllers import ControlOutput
 from .trajectory import Reference
 
 FALLBACK_LAW = "rise_baseline"  # the law that runs while the lateral line is stale
+INPUT_SYNC = ("exact", "latest", "wrench")
 
 
 @dataclass
 class SupervisorConfig:
-    input_sync: str = "exact"  # 'exact' | 'latest'
+    input_sync: str = "exact"  # one of INPUT_SYNC
     wrench_timeout: float = 0.1  # s of stamp time
     pair_timeout: float = 0.5  # s of wall time
     max_pending: int = 100
+    odom_max_age: float = 0.1  # 'wrench': s of stamp time
 
     def validate(self) -> None:
-        if self.input_sync not in ("exact", "latest"):
-            raise ValueError(f"input_sync must be 'exact' or 'latest', got '{self.input_sync}'")
-        for name in ("wrench_timeout", "pair_timeout"):
+        if self.input_sync not in INPUT_SYNC:
+            raise ValueError(f"input_sync must be one of {', '.join(INPUT_SYNC)}, got '{self.input_sync}'")
+        for name in ("wrench_timeout", "pair_timeout", "odom_max_age"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be finite and >= 0")
         if self.max_pending < 1:
@@ -56,10 +62,10 @@ class SupervisorConfig:
 
 
 class Step(NamedTuple):
-    """One answered odom sample: what the node publishes."""
+    """One answered sample (an odom sample; with input_sync 'wrench', a wrench): what the node publishes."""
 
-    t_ns: int
-    payload: Any  # the caller's odom object (e.g. the message, for its stamp)
+    t_ns: int  # its stamp: the command's
+    payload: Any  # the caller's object of the odom sample used (e.g. the message)
     ref: Reference
     out: ControlOutput
     fallback: bool  # answered by the fallback law
@@ -94,6 +100,7 @@ class Supervisor:
         self.pending_since: dict[int, float] = {}
         self.wrench: dict[int, np.ndarray] = {}
         self.latest_wrench: tuple[int, np.ndarray] | None = None
+        self.latest_odom: tuple[int, np.ndarray, np.ndarray, Any] | None = None  # 'wrench': stamp, eta, nu, payload
         self.last_pose: tuple[int, np.ndarray] | None = None  # stamp and [x, y] of the last accepted odom
         self.refused_in_a_row = 0
 
@@ -112,6 +119,8 @@ class Supervisor:
             )
             return []
         self.latest_wrench = (t_ns, w)
+        if self.config.input_sync == "wrench":
+            return self._answer_wrench(t_ns, w)
         if self.config.input_sync != "exact":
             return []
         if self.last_ns is not None and t_ns <= self.last_ns:
@@ -126,13 +135,25 @@ class Supervisor:
         self._trim()
         return steps
 
+    def _answer_wrench(self, t_ns: int, w: np.ndarray) -> list[Step]:
+        """'wrench': answer a fresh wrench with the newest odom sample, if that is young enough."""
+        if self.last_ns is not None and t_ns <= self.last_ns:
+            self.counters["late_wrenches"] += 1
+            return []
+        od = self.latest_odom
+        if od is None or (t_ns - od[0]) * 1e-9 > self.config.odom_max_age:
+            self.counters["stale_odom"] += 1
+            return []  # no pose to act on: no command (the thruster side's watchdog acts)
+        return self._answer(t_ns, od[1], od[2], od[3], w)
+
     def on_odom(self, t_ns: int, eta: np.ndarray, nu: np.ndarray, now: float, payload: Any = None) -> list[Step]:
         """An odom sample (eta in odom, nu in base_link) stamped t_ns, received at wall time now."""
-        if self.last_ns is not None and t_ns <= self.last_ns:
+        clocked = self.uses_ll and self.config.input_sync == "wrench"
+        # 'wrench': a wrench stamped after this sample may have been answered with the one before it
+        last = (self.latest_odom[0] if self.latest_odom else None) if clocked else self.last_ns
+        if last is not None and t_ns <= last:
             self.counters["out_of_order_odom"] += 1
-            self.log.append(
-                ("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {self.last_ns * 1e-9:.3f} s: dropped")
-            )
+            self.log.append(("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {last * 1e-9:.3f} s: dropped"))
             return []
         eta, nu = np.asarray(eta, dtype=float), np.asarray(nu, dtype=float)
         counter, why = self._implausible(t_ns, eta, nu)
@@ -149,6 +170,11 @@ class Supervisor:
         stale = lw is None or (t_ns - lw[0]) * 1e-9 > self.config.wrench_timeout
         if self.in_fallback and (lw is None or lw[0] <= self.outage_from):
             stale = True  # nothing new since the outage began: do not wait for a pair again
+        if clocked:
+            self.latest_odom = (t_ns, eta, nu, payload)
+            if not stale or (self.last_ns is not None and t_ns <= self.last_ns):
+                return []  # the next wrench answers it (or a wrench after it was answered already)
+            return self._answer(t_ns, eta, nu, payload, None)
         if self.config.input_sync == "latest":
             return self._answer(t_ns, eta, nu, payload, None if stale else lw[1])
         steps = []

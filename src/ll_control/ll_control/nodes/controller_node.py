@@ -3,7 +3,9 @@
 The controller is chosen by the parameter `controller` (rise_ll, rise_baseline, pd_ll); the
 baseline does not subscribe to the lateral line at all. Inputs are paired by stamp
 (input_sync: exact, for the lockstep sim and replays: each odom waits for the wrench of the same
-sample) or take the newest wrench no older than wrench_timeout (input_sync: latest, on the vehicle).
+sample), take the newest wrench no older than wrench_timeout (input_sync: latest), or answer each
+wrench at once with the newest odom no older than odom_max_age (input_sync: wrench, on the vehicle:
+the lateral line's frame clocks the law, and the command carries the frame's stamp).
 
 Fallback: when the lateral line goes stale (no wrench for the odom sample within pair_timeout of
 wall time, or the newest wrench is more than wrench_timeout older than the odom sample) or
@@ -32,7 +34,7 @@ from ll_common.interfaces import COMMAND, CONTROL_WRENCH, LL_WRENCH, ODOM, REFER
 from ll_common.messages import odometry_msg, wrench_msg
 from ll_common.node_main import main_for
 from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, params_of, vehicle_from_param
-from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
+from ll_common.time_checks import TIME_PARAMS, ns_stamp, stamp_check, stamp_ns, watch_clock
 from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import (
     CONTROLLERS,
@@ -40,7 +42,7 @@ from ll_control.core.controllers import (
     desired_body_velocity,
     make_controller,
 )
-from ll_control.core.supervision import FALLBACK_LAW, Step, Supervisor, SupervisorConfig
+from ll_control.core.supervision import FALLBACK_LAW, INPUT_SYNC, Step, Supervisor, SupervisorConfig
 from ll_control.core.trajectory import TRAJECTORY, SineSway, StartedAt
 from ll_description.core.frames import quaternion_to_yaw
 from ll_description.core.settings import build
@@ -53,8 +55,16 @@ PARAMS = [
     Param(
         "input_sync",
         "exact",
-        "exact: pair odom and wrench by stamp; latest: newest wrench within wrench_timeout",
-        choices=("exact", "latest"),
+        "exact: pair odom and wrench by stamp; latest: each odom with the newest wrench within wrench_timeout; "
+        "wrench: each wrench with the newest odom within odom_max_age (odom alone while the lateral line is stale)",
+        choices=INPUT_SYNC,
+    ),
+    Param(
+        "odom_max_age",
+        0.1,
+        "input_sync wrench: an odom sample older than this (wrench stamp minus odom stamp) is stale: no command [s]",
+        lo=0.0,
+        hi=60.0,
     ),
     Param(
         "wrench_timeout", 0.1, "a wrench older than this (odom stamp minus wrench stamp) is stale [s]", lo=0.0, hi=60.0
@@ -116,7 +126,7 @@ class ControllerNode(Node):
                 law,
                 trajectory,
                 backup,
-                SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending),
+                SupervisorConfig(p.input_sync, p.wrench_timeout, p.pair_timeout, p.max_pending, p.odom_max_age),
                 self.vehicle.limits,  # the input gates
             )
 
@@ -248,7 +258,7 @@ class ControllerNode(Node):
             self._matched = wait_matched(self, [self.pub_cmd, self.pub_wrench, self.pub_ref])
         for st in steps:
             a = self.alloc.solve(st.out.tau)
-            stamp = st.payload.header.stamp
+            stamp = ns_stamp(st.t_ns)
             cmd = JointState()
             cmd.header.stamp, cmd.header.frame_id = stamp, self.p.base_frame
             cmd.name = self.names
