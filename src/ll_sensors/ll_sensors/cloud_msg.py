@@ -12,8 +12,9 @@ from ll_sensors.core import cloud
 _CLOUD_FIELDS = [PointField(name=name, offset=o, datatype=d, count=1) for name, o, d in cloud.FIELDS]
 
 
-def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance, module_ids, status):
-    """lateral_line/pressure as the sim and the driver publish it (layout: ll_sensors.core.cloud)."""
+def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance, module_ids, status, packer=None):
+    """lateral_line/pressure as the sim and the driver publish it (layout: ll_sensors.core.cloud);
+    packer: a cloud.Packer made from the same positions, variance and module_ids (the driver's)."""
     n = len(readings)
     pc = PointCloud2()
     pc.header.stamp, pc.header.frame_id = stamp, frame_id
@@ -21,6 +22,9 @@ def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance
     pc.fields = _CLOUD_FIELDS
     pc.is_bigendian = False
     pc.point_step, pc.row_step = cloud.POINT_STEP, cloud.POINT_STEP * n
-    pc.data = cloud.pack(positions, readings, variance, module_ids, status)
+    if packer is None:
+        pc.data = cloud.pack(positions, readings, variance, module_ids, status)
+    else:
+        pc.data = packer(readings, status)
     pc.is_dense = bool(np.all(np.isfinite(readings)))
     return pc

@@ -68,6 +68,21 @@ def pack(
     return arr.tobytes()
 
 
+class Packer:
+    """pack() for a stream whose positions, variances and module ids stay as given: each cloud
+    writes only its readings and status into the kept points (the same bytes as pack())."""
+
+    def __init__(self, positions: np.ndarray, variance: np.ndarray, module_id: np.ndarray) -> None:
+        n = len(module_id)
+        self._arr = np.frombuffer(pack(positions, np.zeros(n), variance, module_id), dtype=DTYPE).copy()
+
+    def __call__(self, differential_pressure: np.ndarray, status: np.ndarray | None = None) -> bytes:
+        arr = self._arr
+        arr["differential_pressure"] = differential_pressure
+        arr["status"] = 0 if status is None else status
+        return arr.tobytes()
+
+
 @lru_cache(maxsize=16)
 def _layout(fields: tuple, point_step: int, is_bigendian: bool) -> tuple[np.dtype, dict]:
     """The numpy dtype of a point and {name: (offset, datatype)}, or CloudError naming what is
