@@ -104,7 +104,8 @@ def main_for(name: str, factory: Callable[[], Node], args: list[str] | None = No
 
 def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] | None = None) -> int:
     """main_for for several nodes in one process (the composed vehicle): each node is built in
-    turn (its own name, parameters and --params-file section), all spin on one executor."""
+    turn (its own name, parameters and --params-file section), all spin on one executor (in the
+    first node's run loop, if it has one: the module driver's waits on its port)."""
     signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
     argv = list(sys.argv[1:] if args is None else args)
     name = parts[0][0]
@@ -134,7 +135,7 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
-        run = getattr(nodes[0], "run", None) if len(nodes) == 1 else None
+        run = getattr(nodes[0], "run", None)  # the first node's loop drives the executor of all
         if run is not None:
             rc = int(run(executor) or 0)
         else:

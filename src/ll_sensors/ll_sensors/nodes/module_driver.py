@@ -9,10 +9,12 @@ CRC, truncated, duplicated or out of order, and line noise are counted and dropp
 resynchronises on the next sync word. A module flagged invalid is published with a NaN reading and
 status 2. If the port vanishes the driver reports it and reopens it every reconnect_period.
 
-The port is read every read_period (wake "poll", the default), or when it has data (wake "data":
-a thread blocks in select() on the port's file descriptor and wakes the executor through a guard
-condition). Measured on the composed vehicle (docs/benchmarks.md), "data" has the better median
-but a far worse tail (p99 92 ms against 11 ms, 60 s each, back to back), so it is not the default.
+The port is read every read_period (wake "poll", the default), or when it has data: wake "select"
+(vehicle.launch.xml): the process's main loop blocks in select() on the port for at most
+read_period, reads the moment bytes come, and then spins the executor without waiting (the other
+callbacks: odom, timers, parameter services), so a frame is decoded and handed on within tens of
+microseconds of its arrival; wake "data": a thread blocks in select() and wakes the executor
+through a guard condition (the single-threaded executor only; a worse tail, docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from ll_description.core.vehicle import VehicleConfigError
 from ll_sensors.cloud_msg import pressure_cloud_msg
 from ll_sensors.core.bus_clock import BusClock
 from ll_sensors.core.calibration import load_calibration
+from ll_sensors.core.cloud import Packer
 from ll_sensors.core.sensor_model import STATUS_INVALID, STATUS_OK, STATUS_SATURATED
 from ll_sensors.core.wire import FrameDecoder
 
@@ -57,11 +60,18 @@ PARAMS = [
     Param(
         "wake",
         "poll",
-        "poll: read the port every read_period; data: when it has data (select() in a thread, a guard "
-        "condition wakes the executor; a worse tail here, docs/benchmarks.md)",
-        choices=("poll", "data"),
+        "poll: read the port every read_period; select: the main loop waits in select() on the port (at most "
+        "read_period) and reads when it has data; data: select() in a thread, a guard condition wakes the "
+        "executor (single-threaded executor only; a worse tail here, docs/benchmarks.md)",
+        choices=("poll", "select", "data"),
     ),
-    Param("read_period", 0.002, "how often the port is read (wake poll) [s, wall]", lo=1e-4, hi=1.0),
+    Param(
+        "read_period",
+        0.002,
+        "how often the port is read (wake poll), or the longest select() wait (wake select) [s, wall]",
+        lo=1e-4,
+        hi=1.0,
+    ),
     Param("reconnect_period", 0.5, "how often a lost port is reopened [s, wall]", lo=0.01, hi=60.0),
     Param("base_frame", "base_link", "frame of the cloud"),
 ]
@@ -90,6 +100,7 @@ class ModuleDriver(Node):
         q = self.cal.resolution[np.argsort(self.cal.module_index)]
         self.variance = sensor_variance(v.sensor, q)
         self.pub = publisher(self, PRESSURE)
+        self.pack = Packer(self.ports, self.variance, v.module_ids)
         self.serial = None
         self.bus_clock = BusClock()
         self.last_open_try = 0.0
@@ -99,12 +110,34 @@ class ModuleDriver(Node):
         self._read = threading.Event()  # set by poll() once it has read what woke it
         if p.wake == "poll":
             self.create_timer(p.read_period, self.poll, clock=wall)
+        elif p.wake == "select":
+            self.create_timer(p.reconnect_period, self._reconnect, clock=wall)
         else:
             self._wake = self.create_guard_condition(self.poll)
             self.create_timer(p.reconnect_period, self._reconnect, clock=wall)
             self._waiter = threading.Thread(target=self._wait_for_data, name="module_driver.select", daemon=True)
             self._waiter.start()
         self.create_timer(1.0, self.report, clock=wall)
+
+    def run(self, executor) -> int:
+        """The process's loop (this node's, and the composed vehicle's other nodes on the same
+        executor). wake select: wait in select() on the open port, read what came, then run the
+        executor's ready callbacks without waiting; otherwise spin the executor."""
+        import rclpy
+
+        while rclpy.ok():
+            port = self.serial
+            if self.p.wake != "select" or port is None:
+                executor.spin_once(timeout_sec=0.2 if self.p.wake != "select" else self.p.read_period)
+                continue
+            try:
+                ready = select.select([port.fileno()], [], [], self.p.read_period)[0]
+            except (OSError, ValueError):  # closed under us: poll() reports the loss
+                ready = [True]
+            if ready:
+                self.poll()
+            executor.spin_once(timeout_sec=0.0)
+        return 0
 
     def _reconnect(self) -> None:
         if self.serial is None:
@@ -194,18 +227,19 @@ class ModuleDriver(Node):
             else:
                 t_ns = self.bus_clock.stamp(bus_ns, now)
         readings = self.cal.to_pascal(frame.raw)
-        invalid = np.empty(v.n_modules, bool)
-        invalid[self.cal.module_index] = frame.invalid
-        status = np.where(
-            invalid, STATUS_INVALID, np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK)
-        ).astype(np.uint8)
-        readings = np.where(invalid, np.nan, readings)
+        status = np.where(np.abs(readings) >= v.sensor.full_scale, STATUS_SATURATED, STATUS_OK).astype(np.uint8)
+        flagged = frame.invalid.any()
+        if flagged:
+            invalid = np.empty(v.n_modules, bool)
+            invalid[self.cal.module_index] = frame.invalid
+            status[invalid] = STATUS_INVALID
+            readings[invalid] = np.nan
         self.pub.publish(
             pressure_cloud_msg(
-                ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance, v.module_ids, status
+                ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance, v.module_ids, status, self.pack
             )
         )
-        if invalid.any():
+        if flagged:
             self.diag.count("frames_with_invalid_modules")
 
     def report(self) -> None:
