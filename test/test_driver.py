@@ -164,9 +164,11 @@ def test_dead_modules_are_fitted_around(tmp_path, vehicle):
 def test_the_composed_vehicle_is_the_three_nodes_with_a_direct_hand_over(recorded, tmp_path, vehicle):
     """vehicle.launch.xml composed:=true: one process (ll_bringup's vehicle) that is still the
     module_driver, fusion_node and controller_node, each with its name, parameters and
-    diagnostics. Every frame gives one cloud and one wrench, published for the recorder and tools
-    (the fusion took each cloud once: by the direct call, not again from DDS, which it would refuse
-    as out of order), the wrench the sim path's within quantization, and every odom one command."""
+    diagnostics, the driver woken by select() in the process's loop (wake select). Every frame gives
+    one cloud and one wrench, published for the recorder and tools (the fusion took each cloud once:
+    by the direct call, not again from DDS, which it would refuse as out of order), the wrench the
+    sim path's within quantization, and every wrench after the first odom one command, stamped as
+    its frame."""
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
 
@@ -210,7 +212,10 @@ def test_the_composed_vehicle_is_the_three_nodes_with_a_direct_hand_over(recorde
             ros=False,
             extra=["--link", str(link), "--bag", str(recorded), "--rate", "100", "--start-delay", "1"],
         )
-        assert lis.wait_until(lambda: len(lis.got("/thrusters/command")) >= 201, 60)
+        # the recording's 201 samples: the first wrench came before any odom
+        assert lis.wait_until(
+            lambda: len(lis.got("/lateral_line/wrench")) >= 201 and len(lis.got("/thrusters/command")) >= 198, 60
+        )
         time.sleep(0.5)
         assert g.alive("vehicle")
         log = (g.log_dir / "vehicle.log").read_text()
@@ -221,8 +226,11 @@ def test_the_composed_vehicle_is_the_three_nodes_with_a_direct_hand_over(recorde
     W, _ = LateralLineFusion(vehicle).weights()
     bound_y = float(np.abs(W[1]).sum() * load_calibration(None, vehicle).resolution.max() / 2)
     assert max(abs(wrenches[t].wrench.force.y - rec[t].wrench.force.y) for t in rec) <= bound_y
-    commands = [stamp(m) for m in lis.got("/thrusters/command")]
-    assert sorted(commands) == sorted(answered)  # every odom answered once
+    # input_sync wrench: each wrench is answered at once, with its stamp, with the newest odom (the
+    # stub's answer to an earlier wrench); only the wrenches before the first odom came go unanswered
+    commands = sorted(stamp(m) for m in lis.got("/thrusters/command"))
+    assert len(set(commands)) == len(commands) and 1 <= len(answered) - len(commands) <= 3
+    assert commands == sorted(answered)[len(answered) - len(commands) :]
     by_node = {name: msg for _, name, msg in diagnostics_text(lis)}
     assert {"module_driver", "fusion_node", "controller_node"} <= set(by_node)
     fusion_counts = [

@@ -1,6 +1,7 @@
 <?xml version="1.0"?>
 <!-- On CephaloBot: the module driver instead of the sim, in real time (no use_sim_time), with the
-     fusion, the controller (newest wrench within wrench_timeout) and the recorder. The vehicle's
+     fusion, the controller (input_sync wrench: each lateral-line wrench answered at once with the
+     newest odom; odom alone, on the fallback law, while the lateral line is stale) and the recorder. The vehicle's
      navigation publishes odom; thruster_port set: the thruster driver takes thrusters/command to the
      thruster bus (it starts disarmed: ros2 service call /thruster_driver/arm std_srvs/srv/SetBool
      "{data: true}"; docs/hardware.md). reference_start: the mission's start stamp (wall clock, s).
@@ -25,7 +26,7 @@
     </node>
     <!-- composed: no name (it would rename all three nodes); each node's parameters by its name -->
     <node pkg="ll_bringup" exec="vehicle" if="$(var composed)"
-          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=latest -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
+          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p module_driver:wake:=select -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=wrench -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
     </node>
@@ -33,6 +34,7 @@
     <node pkg="ll_sensors" exec="module_driver" name="module_driver" unless="$(var composed)">
       <param name="port" value="$(var port)"/>
       <param name="stamp" value="bus_offset"/>
+      <param name="wake" value="select"/>
       <env name="LL_EXECUTOR" value="events"/>
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
@@ -43,7 +45,7 @@
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
       <param name="controller" value="$(var controller)"/>
-      <param name="input_sync" value="latest"/>
+      <param name="input_sync" value="wrench"/>
       <param name="wrench_timeout" value="0.1"/>
       <param name="reference_start" value="$(var reference_start)"/>
     </node>

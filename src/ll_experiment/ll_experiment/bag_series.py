@@ -68,8 +68,8 @@ def records_from_bag(
     ns = namespace.rstrip("/")
     names = {t: t.resolved(ns) for t in (ODOM, REFERENCE, TRUE_WRENCH, LL_WRENCH, CONTROL_WRENCH, COMMAND, PRESSURE)}
     m = read_messages(bag, set(names.values()))
-    if bus_tolerance_ns > 0:
-        for t in (LL_WRENCH, PRESSURE):
+    if bus_tolerance_ns > 0:  # the controller's outputs too: clocked by the lateral line (input_sync wrench)
+        for t in (LL_WRENCH, PRESSURE, REFERENCE, CONTROL_WRENCH, COMMAND):
             m[names[t]] = nearest(m[names[t]], bus_tolerance_ns)
     odom = m[names[ODOM]]
     if not odom:

@@ -264,6 +264,17 @@ class SimNode(Node):
         thrust the sim applies is the thruster bus's."""
         t = stamp_ns(msg.header.stamp)
         written = self.frame_written.pop(t, None)
+        if written is None and self.frame_written:
+            # a command clocked by the lateral line (input_sync wrench) carries its frame's stamp on
+            # the node clock (the driver's bus_offset: the sample's stamp plus the bus delay): the
+            # sample nearest to it within half a period; older samples are forgotten
+            half = int(self.p.control_period * 0.5e9)
+            for k in [k for k in self.frame_written if k < t - 1_000_000_000]:
+                del self.frame_written[k]
+            k = min(self.frame_written, key=lambda k: abs(k - t), default=None)
+            if k is not None and abs(k - t) <= half:
+                written = self.frame_written.pop(k)
+                t = k
         if written is not None and t >= self.p.start_stamp * 1e9:
             self.latency_ns.append(int(info["received_timestamp"]) - written)
 
