@@ -414,18 +414,19 @@ def bench_driver(tmp: Path) -> None:
 
 def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tuple[str, ...] = ()) -> None:
     """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
-    bus time), module_driver -> fusion_node -> controller_node (input_sync latest), as three
-    processes or (composed) as one (composed:=true, ll_bringup's vehicle). A navigation stub
-    here publishes odom the moment each wrench arrives, so every frame is answered by one
-    thrusters/command; latency = command received - frame written. A deadline miss: a frame whose
-    command did not come within one period (10 ms), or never."""
+    bus time), module_driver -> fusion_node -> controller_node (input_sync wrench: each wrench is
+    answered at once with the newest odom), as three processes or (composed) as one (composed:=true,
+    ll_bringup's vehicle). A navigation stub here publishes odom at 100 Hz on its own wall-clock
+    timer, as the vehicle's navigation does; each command carries its frame's stamp, so latency =
+    command received - frame written. A deadline miss: a frame written whose command did not come
+    within one period (10 ms), or never."""
     import rclpy
     from geometry_msgs.msg import WrenchStamped
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
     from ll_bringup.launch_xml import load_launch
     from ll_common.messages import odometry_msg
+    from ll_common.node_main import make_executor
     from ll_common.qos import DATA_QOS
     from ll_common.time_checks import ns_stamp
     from ll_experiment.graph_runner import Graph, share
@@ -433,37 +434,30 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
     dom = _domain()
     os.environ["ROS_DOMAIN_ID"] = str(dom)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["LL_EXECUTOR"] = "events"  # the stub too: its receive time is in every figure
     if not rclpy.ok():
         rclpy.init()
     node = rclpy.create_node("bench_vehicle")
-    ex = SingleThreadedExecutor()
+    ex = make_executor()
     ex.add_node(node)
     odom_pub = node.create_publisher(
         __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, ODOM.resolved(), DATA_QOS
     )
-    frame_of: dict[int, int] = {}  # odom stamp -> frame stamp
-    got: dict[int, float] = {}  # frame stamp -> command arrival (wall, s)
-    frames: list[int] = []
+    got: dict[int, float] = {}  # command stamp -> its arrival (wall, s)
     to_wrench: list[float] = []  # frame written -> wrench received [s]
-    odom_to_cmd: list[float] = []  # odom published -> command received [s]
+    fused: set[int] = set()  # frame stamps (each wrench carries its frame's)
 
     def on_wrench(m: WrenchStamped) -> None:
-        t_frame = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-        frames.append(t_frame)
-        now = time.time_ns()
-        to_wrench.append((now - t_frame) * 1e-9)
-        frame_of[now] = t_frame
-        odom_pub.publish(
-            odometry_msg(ns_stamp(now), "odom", "base_link", [0.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0], -1.0)
-        )
+        fused.add(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        to_wrench.append(time.time() - (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9))
 
     def on_command(m: JointState) -> None:
-        arrival = time.time()
-        t_odom = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-        t_frame = frame_of.pop(t_odom, None)
-        if t_frame is not None:
-            got[t_frame] = arrival
-            odom_to_cmd.append(arrival - t_odom * 1e-9)
+        got.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.time())
+
+    def navigation() -> None:
+        odom_pub.publish(
+            odometry_msg(ns_stamp(time.time_ns()), "odom", "base_link", [0.0, 0.0, math.pi / 2], [0.0] * 3, -1.0)
+        )
 
     node.create_subscription(WrenchStamped, LL_WRENCH.resolved(), on_wrench, DATA_QOS)
     node.create_subscription(JointState, COMMAND.resolved(), on_command, DATA_QOS)
@@ -475,9 +469,12 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
         for spec in desc.nodes:
             if spec.exec == "vehicle":  # bus timestamps on the wall clock's epoch: latency = arrival - stamp
                 spec.extra_ros_args += ["-p", "module_driver:stamp:=bus", *extra]
+            if os.environ.get("LL_BENCH_EXECUTOR"):
+                spec.env["LL_EXECUTOR"] = os.environ["LL_BENCH_EXECUTOR"]
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
         while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
             ex.spin_once(timeout_sec=0.05)
+        node.create_timer(0.01, navigation)
         g.start(
             "ll_sim",
             "module_emulator",
@@ -490,23 +487,24 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
         stop = time.monotonic() + 2
         while time.monotonic() < stop:
             ex.spin_once(timeout_sec=0.05)
-        sent = (g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0]
-    lat = np.array([got[f] - f * 1e-9 for f in frames if f in got]) * 1e3
-    misses = sum(1 for f in frames if f not in got) + int(np.sum(lat > 10.0))
+        sent = int((g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0])
+    stamps = sorted(fused & set(got))  # commands for a frame (not the fallback's, on odom alone)
+    lat = np.array([got[f] - f * 1e-9 for f in stamps]) * 1e3
+    misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
     what = "composed (one process)" if composed else "three processes"
     print(
-        f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(frames)} wrenches, {lat.size} commands; "
-        f"frame -> thrusters/command: median {np.median(warm):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms, "
-        f"max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
+        f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
+        f"{lat.size} commands; frame -> thrusters/command: median {np.median(warm):.2f} ms, "
+        f"p99 {np.percentile(warm, 99):.2f} ms, max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
         flush=True,
     )
-    for label, xs in (
-        ("frame -> lateral_line/wrench (driver, fusion)", to_wrench),
-        ("odom -> thrusters/command (controller)", odom_to_cmd),
-    ):
-        a = np.array(xs[100:] if len(xs) > 200 else xs) * 1e3
-        print(f"vehicle         {label}: median {np.median(a):.2f} ms, p99 {np.percentile(a, 99):.2f} ms", flush=True)
+    a = np.array(to_wrench[100:] if len(to_wrench) > 200 else to_wrench) * 1e3
+    print(
+        f"vehicle         frame -> lateral_line/wrench (driver, fusion): median {np.median(a):.2f} ms, "
+        f"p99 {np.percentile(a, 99):.2f} ms",
+        flush=True,
+    )
     node.destroy_node()
 
 
