@@ -17,6 +17,8 @@
   <arg name="controller" default="rise_ll" description="control law: rise_ll, rise_baseline, pd_ll or pd"/>
   <arg name="config" default="$(find-pkg-share ll_bringup)/config/letter.yaml" description="run configuration"/>
   <arg name="composed" default="false" description="true: module driver, fusion and controller in one process (ll_bringup vehicle)"/>
+  <arg name="rt_priority" default="0" description="SCHED_FIFO priority 1..99 of the real-time path's processes (driver, fusion, controller, thruster driver); 0: off (docs/benchmarks.md)"/>
+  <arg name="cpus" default="" description="CPUs to pin the real-time path's processes to, e.g. 1; empty: any"/>
 
   <group>
     <push-ros-namespace namespace="$(var namespace)"/>
@@ -29,6 +31,8 @@
           ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p module_driver:wake:=select -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=wrench -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
+      <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
+      <env name="LL_CPUS" value="$(var cpus)"/>
     </node>
     <!-- LL_EXECUTOR=events: rclpy's EventsExecutor on the real-time path (docs/benchmarks.md) -->
     <node pkg="ll_sensors" exec="module_driver" name="module_driver" unless="$(var composed)">
@@ -36,14 +40,20 @@
       <param name="stamp" value="bus_offset"/>
       <param name="wake" value="select"/>
       <env name="LL_EXECUTOR" value="events"/>
+      <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
+      <env name="LL_CPUS" value="$(var cpus)"/>
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
+      <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
+      <env name="LL_CPUS" value="$(var cpus)"/>
     </node>
     <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
+      <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
+      <env name="LL_CPUS" value="$(var cpus)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="input_sync" value="wrench"/>
       <param name="wrench_timeout" value="0.1"/>
@@ -52,6 +62,8 @@
     <node pkg="ll_thrusters" exec="thruster_driver" name="thruster_driver" if="$(eval '&quot;$(var thruster_port)&quot; != &quot;&quot;')">
       <param name="port" value="$(var thruster_port)"/>
       <env name="LL_EXECUTOR" value="events"/>
+      <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
+      <env name="LL_CPUS" value="$(var cpus)"/>
     </node>
   </group>
 </launch>

@@ -35,6 +35,43 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+def apply_realtime(env=None) -> str:
+    """Real-time scheduling for the process, off by default: LL_RT_PRIORITY=P (1..99) puts it on
+    SCHED_FIFO at priority P, LL_CPUS=LIST (e.g. "1" or "0,1") pins it to those CPUs. Applied
+    before rclpy starts its threads (Fast DDS's), which inherit both. Returns what was applied, or
+    why not (a machine that does not permit it keeps the default scheduling: a warning, not an
+    error, so the vehicle still runs)."""
+    import os
+
+    env = os.environ if env is None else env
+    done = []
+    prio = env.get("LL_RT_PRIORITY", "").strip()
+    if prio and prio != "0":
+        try:
+            p = int(prio)
+            if not 1 <= p <= 99:
+                raise ValueError
+        except ValueError:
+            raise RunConfigError(f"LL_RT_PRIORITY must be an integer 1..99 (0 or empty: off), got '{prio}'") from None
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(p))
+            done.append(f"SCHED_FIFO priority {p}")
+        except PermissionError as exc:
+            done.append(f"SCHED_FIFO refused ({exc}): default scheduling")
+    cpus = env.get("LL_CPUS", "").strip()
+    if cpus:
+        try:
+            mask = {int(c) for c in cpus.split(",") if c.strip()}
+        except ValueError:
+            raise RunConfigError(f"LL_CPUS must be a comma-separated list of CPU numbers, got '{cpus}'") from None
+        try:
+            os.sched_setaffinity(0, mask)
+            done.append(f"CPUs {sorted(mask)}")
+        except (OSError, ValueError) as exc:
+            raise RunConfigError(f"LL_CPUS={cpus}: {exc}") from None
+    return "; ".join(done)
+
+
 REPORT_WAIT = 3.0  # s of wall time an invalid node waits for a /diagnostics reader before exiting
 
 
@@ -110,6 +147,9 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
     argv = list(sys.argv[1:] if args is None else args)
     name = parts[0][0]
     try:
+        realtime = apply_realtime()
+        if realtime:
+            print(f"[INFO] {name}: {realtime}", file=sys.stderr, flush=True)
         for path in params_files(argv):
             for part, _ in parts:
                 check_params_file(path, part if len(parts) > 1 else node_name(argv, part))
