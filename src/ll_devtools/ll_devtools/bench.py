@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
@@ -412,7 +413,9 @@ def bench_driver(tmp: Path) -> None:
     node.destroy_node()
 
 
-def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tuple[str, ...] = ()) -> None:
+def bench_vehicle(
+    tmp: Path, seconds: float, composed: bool = False, extra: tuple[str, ...] = (), launch_args: dict | None = None
+) -> None:
     """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
     bus time), module_driver -> fusion_node -> controller_node (input_sync wrench: each wrench is
     answered at once with the newest odom), as three processes or (composed) as one (composed:=true,
@@ -463,7 +466,8 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
     node.create_subscription(JointState, COMMAND.resolved(), on_command, DATA_QOS)
     link = tmp / "ttyLLv"
     desc = load_launch(
-        share("ll_bringup", "launch/vehicle.launch.xml"), {"port": str(link), "composed": str(composed).lower()}
+        share("ll_bringup", "launch/vehicle.launch.xml"),
+        {"port": str(link), "composed": str(composed).lower(), **(launch_args or {})},
     )
     with Graph(dom, tmp / ("vehicle_composed" if composed else "vehicle")) as g:
         for spec in desc.nodes:
@@ -493,6 +497,7 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
     misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
     what = "composed (one process)" if composed else "three processes"
+    what += "".join(f", {k}:={v}" for k, v in (launch_args or {}).items() if v not in ("", "0"))
     print(
         f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
         f"{lat.size} commands; frame -> thrusters/command: median {np.median(warm):.2f} ms, "
@@ -506,6 +511,32 @@ def bench_vehicle(tmp: Path, seconds: float, composed: bool = False, extra: tupl
         flush=True,
     )
     node.destroy_node()
+
+
+@contextlib.contextmanager
+def study_beside(tmp: Path):
+    """`scripts/study --draws 200 --workers 2` in a loop, in its own process group, for as long as
+    the block runs (the load the vehicle's computer may carry); stopped, group and all, after it."""
+    import signal
+    import subprocess
+
+    out = tmp / "study_beside"
+    loop = (
+        f"while true; do rm -rf {out}; {sys.executable} -m ll_study.monte_carlo --draws 200 --workers 2 "
+        f"--out {out} >/dev/null 2>&1; done"
+    )
+    proc = subprocess.Popen(["bash", "-c", loop], start_new_session=True)
+    print("vehicle       with scripts/study --draws 200 --workers 2 running beside it, in a loop", flush=True)
+    time.sleep(10.0)  # the workers up and busy
+    try:
+        yield
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def baseline_tree(ref: str, into: Path) -> Path:
@@ -560,6 +591,17 @@ def main(argv: list[str] | None = None) -> int:
         "--vehicle-seconds", type=float, default=600.0, help="length of the real-time vehicle loop (10 minutes)"
     )
     ap.add_argument(
+        "--vehicle-load",
+        choices=["none", "study"],
+        default="none",
+        help="study: `scripts/study --draws 200 --workers 2` runs in a loop beside the vehicle rows",
+    )
+    ap.add_argument(
+        "--vehicle-rt-priority", type=int, default=0, help="the vehicle rows' rt_priority:= (SCHED_FIFO; 0: off)"
+    )
+    ap.add_argument("--vehicle-cpus", default="", help="the vehicle rows' cpus:= (e.g. 1; empty: any)")
+    ap.add_argument("--vehicle-composed-only", action="store_true", help="the composed vehicle row only")
+    ap.add_argument(
         "--against",
         metavar="REF",
         help="also run the in-process rows (cores, offline, batch) on git REF's code, in this run, "
@@ -591,8 +633,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.only in (None, "driver"):
             bench_driver(Path(tmp))
         if args.only in (None, "vehicle"):
-            bench_vehicle(Path(tmp), args.vehicle_seconds)
-            bench_vehicle(Path(tmp), args.vehicle_seconds, composed=True)
+            rt = {"rt_priority": str(args.vehicle_rt_priority), "cpus": args.vehicle_cpus}
+            with study_beside(Path(tmp)) if args.vehicle_load == "study" else contextlib.nullcontext():
+                if not args.vehicle_composed_only:
+                    bench_vehicle(Path(tmp), args.vehicle_seconds, launch_args=rt)
+                bench_vehicle(Path(tmp), args.vehicle_seconds, composed=True, launch_args=rt)
     return 0
 
 
