@@ -476,8 +476,17 @@ def bench_vehicle(
             if os.environ.get("LL_BENCH_EXECUTOR"):
                 spec.env["LL_EXECUTOR"] = os.environ["LL_BENCH_EXECUTOR"]
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
+        matched_by = time.monotonic() + 120
         while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
             ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > matched_by:
+                print(
+                    f"vehicle       {'composed' if composed else 'three processes'}: the graph never came up "
+                    f"(120 s); see {g.log_dir}",
+                    flush=True,
+                )
+                node.destroy_node()
+                return
         node.create_timer(0.01, navigation)
         g.start(
             "ll_sim",
