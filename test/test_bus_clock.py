@@ -12,21 +12,26 @@ PERIOD = 10 * MS
 
 def test_a_backlog_at_start_up_is_forgotten_and_the_stamps_stay_in_order():
     """The first 6 frames are read together 53 ms after the first was sent (the driver started
-    late); then every frame takes 0.3 ms. The stamps end at bus + 0.3 ms exactly, never go back,
-    and each is at least (1 - slew) periods after the one before."""
+    late); then every frame takes 0.3 ms. The estimate slews down from 53 ms (no faster than the
+    slew), but no stamp is later than its frame's receipt: the burst is stamped at its receipt, 1 ns
+    apart, and every frame after it at bus + 0.3 ms exactly; the stamps never go back."""
     clock = BusClock(window=10.0, slew=0.1)
     offset = 1_797_000_000 * 10**9  # node clock minus bus clock
-    stamps = []
+    stamps, receipts, offsets = [], [], []
     for k in range(300):
         bus = k * PERIOD
-        receipt = offset + (53 * MS if k < 6 else bus + 300_000)  # sent 0..50 ms, read at 53
-        stamps.append(clock.stamp(bus, int(receipt)))
-    d = np.diff(stamps)
-    assert d.min() >= 0.9 * PERIOD and d.max() <= PERIOD
-    err = np.array(stamps) - (offset + np.arange(300) * PERIOD)
+        receipt = int(offset + (53 * MS if k < 6 else bus + 300_000))  # sent 0..50 ms, read at 53
+        stamps.append(clock.stamp(bus, receipt))
+        receipts.append(receipt)
+        offsets.append(clock.offset_ns)
+    stamps, receipts = np.array(stamps), np.array(receipts)
+    assert np.diff(stamps).min() >= 1
+    np.testing.assert_array_equal(stamps[:6], receipts[0] + np.arange(6))  # the burst: its receipt, 1 ns apart
+    err = stamps - (offset + np.arange(300) * PERIOD)
     assert err[0] == 53 * MS  # the first frame knows no better
-    assert err[-1] == 300_000  # the least delay, exactly
-    converged = int(np.argmax(err == 300_000))
+    assert np.all(err[6:] == 300_000)  # the receipt while the estimate is ahead, then the least delay
+    assert np.all(stamps[6:] <= receipts[6:])
+    converged = int(np.argmax(np.array(offsets) == offset + 300_000))  # the estimate itself: slewed
     assert 40 <= converged <= 70  # 52.7 ms at 1 ms per frame: no faster (the slew), no slower
 
 

@@ -3,9 +3,13 @@ receipt minus its bus time is the clock offset plus the frame's delay (the link,
 period, a backlog at start-up); the least-delayed frame is the closest to the offset, so the
 estimate is the minimum of receipt - bus over a sliding window (`window`, bus time): it follows
 a drifting bus clock in either direction. A lower minimum is approached at no more than `slew`
-seconds per second of bus time (the stamps stay in order: a frame 10 ms after the last is stamped
-at least 10 ms (1 - slew) later); a higher one (the bus clock slower than the node's, or the
-least-delayed frame left the window) is taken at once (a jump forward keeps the order). Pure."""
+seconds per second of bus time; a higher one (the bus clock slower than the node's, or the
+least-delayed frame left the window) is taken at once (a jump forward keeps the order). A stamp is
+never later than its frame's receipt: while the estimate slews down after a backlog it runs
+ahead of the frames, and the stamp is then the receipt (a frame cannot have been measured after it
+was read; a command clocked by that frame, input_sync wrench, would be refused as stamped in the
+future). The stamps are strictly increasing: frames read in one burst, clamped to its one receipt,
+are 1 ns apart. Pure."""
 
 from __future__ import annotations
 
@@ -27,6 +31,7 @@ class BusClock:
         self._mins: deque[tuple[int, int]] = deque()  # (bus_ns, delay_ns), delays increasing
         self.offset_ns: int | None = None
         self._last_bus: int | None = None
+        self._last_stamp = getattr(self, "_last_stamp", None)  # kept: the order holds across a reset
 
     def stamp(self, bus_ns: int, receipt_ns: int) -> int:
         """The node-clock stamp of a frame with bus time bus_ns read at receipt_ns."""
@@ -44,4 +49,8 @@ class BusClock:
             step = int(self.slew * max(0, bus_ns - (self._last_bus if self._last_bus is not None else bus_ns)))
             self.offset_ns = max(target, self.offset_ns - step)
         self._last_bus = bus_ns
-        return bus_ns + self.offset_ns
+        t = min(bus_ns + self.offset_ns, receipt_ns)
+        if self._last_stamp is not None and t <= self._last_stamp:
+            t = self._last_stamp + 1
+        self._last_stamp = t
+        return t
