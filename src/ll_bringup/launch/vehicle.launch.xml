@@ -28,7 +28,7 @@
     </node>
     <!-- composed: no name (it would rename all three nodes); each node's parameters by its name -->
     <node pkg="ll_bringup" exec="vehicle" if="$(var composed)"
-          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p module_driver:wake:=select -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=wrench -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
+          ros_args="-p module_driver:port:=$(var port) -p module_driver:stamp:=bus_offset -p module_driver:wake:=select -p fusion_node:attitude_wait:=0.0 -p controller_node:controller:=$(var controller) -p controller_node:input_sync:=wrench -p controller_node:wrench_timeout:=0.1 -p controller_node:reference_start:=$(var reference_start)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
@@ -45,6 +45,8 @@
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
+      <!-- the newest attitude within attitude_tolerance, not the next one: waiting for it cost an IMU period per frame -->
+      <param name="attitude_wait" value="0.0"/>
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
