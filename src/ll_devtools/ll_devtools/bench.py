@@ -414,7 +414,12 @@ def bench_driver(tmp: Path) -> None:
 
 
 def bench_vehicle(
-    tmp: Path, seconds: float, composed: bool = False, extra: tuple[str, ...] = (), launch_args: dict | None = None
+    tmp: Path,
+    seconds: float,
+    composed: bool = False,
+    extra: tuple[str, ...] = (),
+    launch_args: dict | None = None,
+    executor: str | None = None,
 ) -> None:
     """vehicle.launch.xml's graph in real time: module_emulator writes a frame every 10 ms (wall-clock
     bus time), module_driver -> fusion_node -> controller_node (input_sync wrench: each wrench is
@@ -422,14 +427,15 @@ def bench_vehicle(
     ll_bringup's vehicle). A navigation stub here publishes odom at 100 Hz on its own wall-clock
     timer, as the vehicle's navigation does; each command carries its frame's stamp, so latency =
     command received - frame written. A deadline miss: a frame written whose command did not come
-    within one period (10 ms), or never."""
+    within one period (10 ms), or never. executor: the vehicle's LL_EXECUTOR instead of the launch
+    file's (events), e.g. single."""
     import rclpy
     from geometry_msgs.msg import WrenchStamped
+    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
     from ll_bringup.launch_xml import load_launch
     from ll_common.messages import odometry_msg
-    from ll_common.node_main import make_executor
     from ll_common.qos import DATA_QOS
     from ll_common.time_checks import ns_stamp
     from ll_experiment.graph_runner import Graph, share
@@ -437,11 +443,10 @@ def bench_vehicle(
     dom = _domain()
     os.environ["ROS_DOMAIN_ID"] = str(dom)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ["LL_EXECUTOR"] = "events"  # the stub too: its receive time is in every figure
     if not rclpy.ok():
         rclpy.init()
     node = rclpy.create_node("bench_vehicle")
-    ex = make_executor()
+    ex = EventsExecutor()  # the stub's receive time is in every figure: the vehicle's executor
     ex.add_node(node)
     odom_pub = node.create_publisher(
         __import__("nav_msgs.msg", fromlist=["Odometry"]).Odometry, ODOM.resolved(), DATA_QOS
@@ -473,8 +478,8 @@ def bench_vehicle(
         for spec in desc.nodes:
             if spec.exec == "vehicle":  # bus timestamps on the wall clock's epoch: latency = arrival - stamp
                 spec.extra_ros_args += ["-p", "module_driver:stamp:=bus", *extra]
-            if os.environ.get("LL_BENCH_EXECUTOR"):
-                spec.env["LL_EXECUTOR"] = os.environ["LL_BENCH_EXECUTOR"]
+            if executor:
+                spec.env["LL_EXECUTOR"] = executor
             g.start_node(spec, {"stamp": "bus"} if spec.name == "module_driver" else None)
         matched_by = time.monotonic() + 120
         while node.count_subscribers(ODOM.resolved()) < 1 or node.count_publishers(COMMAND.resolved()) < 1:
@@ -507,6 +512,7 @@ def bench_vehicle(
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
     what = "composed (one process)" if composed else "three processes"
     what += "".join(f", {k}:={v}" for k, v in (launch_args or {}).items() if v not in ("", "0"))
+    what += f", LL_EXECUTOR={executor}" if executor else ""
     print(
         f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
         f"{lat.size} commands; frame -> thrusters/command: median {np.median(warm):.2f} ms, "
@@ -611,6 +617,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--vehicle-cpus", default="", help="the vehicle rows' cpus:= (e.g. 1; empty: any)")
     ap.add_argument("--vehicle-composed-only", action="store_true", help="the composed vehicle row only")
     ap.add_argument(
+        "--vehicle-executor",
+        choices=["events", "single"],
+        help="the vehicle's executor (LL_EXECUTOR) instead of vehicle.launch.xml's (events)",
+    )
+    ap.add_argument(
         "--against",
         metavar="REF",
         help="also run the in-process rows (cores, offline, batch) on git REF's code, in this run, "
@@ -644,9 +655,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.only in (None, "vehicle"):
             rt = {"rt_priority": str(args.vehicle_rt_priority), "cpus": args.vehicle_cpus}
             with study_beside(Path(tmp)) if args.vehicle_load == "study" else contextlib.nullcontext():
-                if not args.vehicle_composed_only:
-                    bench_vehicle(Path(tmp), args.vehicle_seconds, launch_args=rt)
-                bench_vehicle(Path(tmp), args.vehicle_seconds, composed=True, launch_args=rt)
+                for composed in [True] if args.vehicle_composed_only else [False, True]:
+                    bench_vehicle(
+                        Path(tmp), args.vehicle_seconds, composed, launch_args=rt, executor=args.vehicle_executor
+                    )
     return 0
 
 
