@@ -206,3 +206,17 @@ def test_an_unknown_key_is_refused(tmp_path, where, key):
     f.write_text(text)
     with pytest.raises(VehicleConfigError, match=f"unknown key\\(s\\) .*{key}"):
         load_vehicle(f)
+
+
+@pytest.mark.parametrize("before", [0, 5, 64, 70])
+@pytest.mark.parametrize("count", [1, 63, 64, 65, 200])
+def test_a_runs_noise_drawn_at_once_is_the_noise_of_as_many_samples(before, count):
+    """standard_noise_rows(count) (the compiled loop's) gives what count measurements would draw,
+    wherever in a block it starts, and the samples after it draw as if it had been those samples."""
+    one, other = (DifferentialPressureSensors(load_vehicle().sensor, 18, seed=3) for _ in range(2))
+    for s in (one, other):
+        for _ in range(before):
+            s._standard_noise()
+    drawn = np.array([one._standard_noise()[0].copy() for _ in range(count)])
+    assert np.array_equal(other.standard_noise_rows(count), drawn)
+    assert np.array_equal(other._standard_noise(), one._standard_noise())

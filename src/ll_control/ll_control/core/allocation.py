@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.physics import thrust_wrench
 
 _TOL = 1e-12  # bound and KKT tolerance of the active-set method
 
@@ -239,16 +240,13 @@ def _solve_rows(H, WB, w, T, lo, hi, active, max_iter, u, its):
 def _achieved_rows(B, u, T, achieved, saturated):
     """achieved = B u per row, and saturated where it misses T by more than rounding
     (1e-6 (1 + |tau|_inf)). One definition of B u: the report's (applied_wrench) is this one."""
-    m, n = B.shape
+    m = B.shape[0]
     for r in range(u.shape[0]):
+        thrust_wrench(B, u[r], achieved[r])
         miss, big = 0.0, 0.0
         for i in range(m):
-            s = 0.0
-            for j in range(n):
-                s += B[i, j] * u[r, j]
-            achieved[r, i] = s
             if T.shape[0]:
-                miss = max(miss, abs(s - T[r, i]))
+                miss = max(miss, abs(achieved[r, i] - T[r, i]))
                 big = max(big, abs(T[r, i]))
         saturated[r] = miss > 1e-6 * (1.0 + big)
 

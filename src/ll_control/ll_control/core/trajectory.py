@@ -41,15 +41,20 @@ class SineSway:
             raise ValueError(f"trajectory half_period must be > 0 s, got {self.half_period}")
 
     def __call__(self, t: float) -> Reference:
-        w = math.pi / self.half_period
         a = np.asarray(self.amplitude, dtype=float)
         z = np.zeros_like(a)
-        sw, cw = math.sin(w * t), math.cos(w * t)
-        return Reference(
-            stack_last(a * sw, z + self.y_offset, z + self.heading),
-            stack_last(a * w * cw, z, z),
-            stack_last(-a * w * w * sw, z, z),
+        (x, y, psi), (x_dot, _, _), (x_ddot, _, _) = sine_sway(
+            a, math.pi / self.half_period, self.y_offset, self.heading, t
         )
+        return Reference(stack_last(x, z + y, z + psi), stack_last(x_dot, z, z), stack_last(x_ddot, z, z))
+
+
+def sine_sway(a, w, y_offset, heading, t):
+    """SineSway's (eta_d, eta_d_dot, eta_d_ddot) at t, w = pi / T, as three triples (a may be an
+    array: a batch). Plain arithmetic, so that the compiled offline loop (ll_experiment.compiled_loop)
+    compiles this same function."""
+    sw, cw = math.sin(w * t), math.cos(w * t)
+    return (a * sw, y_offset, heading), (a * w * cw, 0.0, 0.0), (-a * w * w * sw, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -69,7 +69,7 @@ def quaternion_to_roll_pitch(x: float, y: float, z: float, w: float) -> tuple[fl
     """Roll and pitch (ZYX) of a unit quaternion; independent of the world frame's yaw reference, so
     any z-up world frame of REP-145 gives the same two angles."""
     roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    pitch = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))  # (np.clip does not compile on scalars)
     return roll, pitch
 
 

@@ -31,6 +31,8 @@ KERNEL_MODULES = (
     "ll_control.core.controllers",
     "ll_fusion.core.fusion",
     "ll_sensors.core.sensor_model",
+    "ll_control.core.trajectory",  # sine_sway, compiled by the offline loop
+    "ll_experiment.compiled_loop",  # the offline loop: not installed on a vehicle without the experiment tools
 )
 
 
@@ -39,9 +41,13 @@ def sources_digest() -> bytes:
     """sha256 of the sources of KERNEL_MODULES, in order (once per process)."""
     h = hashlib.sha256()
     for name in KERNEL_MODULES:
-        spec = importlib.util.find_spec(name)
+        try:
+            spec = importlib.util.find_spec(name)
+        except ModuleNotFoundError:  # its package is not installed here (a vehicle without ll_experiment)
+            spec = None
         if spec is None or spec.origin is None:
-            raise ImportError(f"kernel module {name} not found (ll_description.core.kernels.KERNEL_MODULES)")
+            h.update(name.encode() + b"\0absent")  # nothing here can inline a module that is not installed
+            continue
         with open(spec.origin, "rb") as f:
             h.update(name.encode() + b"\0" + f.read())
     return h.digest()

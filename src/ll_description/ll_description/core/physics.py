@@ -40,6 +40,18 @@ def white_cd_v_abs_v(V, diameter, nu_water):
     return white_cd_v_abs_v_k(V, white_k(diameter, nu_water))
 
 
+@numba.njit(cache=True, inline="always")
+def thrust_wrench(B, u, out):
+    """out = B u: the body wrench [X, Y, N] of the thrusts u [N] (B: the vehicle's thruster matrix).
+    One definition for the sim's plant (Simulator.tau_c) and the allocator's achieved wrench."""
+    m, n = B.shape
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            s += B[i, j] * u[j]
+        out[i] = s
+
+
 def crossflow_drag_per_length(vehicle: Vehicle) -> float:
     """k (1/2) rho D [kg/m^2]: times C_D V|V| the cross-flow drag per unit hull length (eq. 13/16;
     k = crossflow_drag_factor, 0.5 for eq. 14 as printed)."""

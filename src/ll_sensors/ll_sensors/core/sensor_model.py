@@ -131,6 +131,29 @@ class DifferentialPressureSensors:
         self._next += 1
         return z
 
+    def standard_noise_rows(self, count: int) -> np.ndarray:
+        """The standard normals of the next `count` samples of a single vehicle, (count, n): what
+        `count` calls of measure would draw (the compiled offline loop draws a run's at once)."""
+        if not self.single:
+            raise ValueError("standard_noise_rows: a single vehicle's sensors only")
+        out = np.empty((count, self.n))
+        i = 0
+        while i < count:
+            if self._next == self.block and count - i >= self.block:  # whole blocks straight from the stream
+                whole = (count - i) // self.block * self.block
+                self._noise_rng[0].standard_normal(out=out[i : i + whole])
+                i += whole
+                continue
+            take = min(self.block - self._next, count - i) if self._next < self.block else 0
+            if take == 0:
+                out[i] = self._standard_noise()[0]  # refills the block
+                i += 1
+                continue
+            out[i : i + take] = self._noise[0, self._next : self._next + take]
+            self._next += take
+            i += take
+        return out
+
     def measure(self, true_differential: np.ndarray) -> Measurement:
         """Readings for the true port-minus-reference pressures (Pa), (n,) or (N, n)."""
         true = np.asarray(true_differential, dtype=float)

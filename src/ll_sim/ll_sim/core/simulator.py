@@ -21,7 +21,7 @@ from ll_description.core import kernels  # noqa: F401 (the kernels' cache: befor
 from ll_description.core.batch import stack_last
 from ll_description.core.frames import up_in_body
 from ll_description.core.kernels import kernel_array
-from ll_description.core.physics import white_k
+from ll_description.core.physics import thrust_wrench, white_k
 from ll_description.core.settings import CONTROL_PERIOD, group, setting
 from ll_description.core.vehicle import SensorSpec, Vehicle
 from ll_sensors.core.sensor_model import DifferentialPressureSensors, Measurement
@@ -69,6 +69,17 @@ def _sample_ports(
         ref = st[last] + pressure_at(alpha[last], a1[station[last]], a2[station[last]])
         for m in range(last):
             diff[i, m] = (st[m] + pressure_at(alpha[m], a1[station[m]], a2[station[m]])) - ref
+
+
+@numba.njit(cache=True)
+def _held_wrench(thrust, lower, upper, B, out):
+    """tau_c of each row of thrust (N, n): the thrusts clipped to their limits (the sim enforces
+    them), then B u (physics.thrust_wrench)."""
+    u = np.empty(thrust.shape[1])
+    for i in range(thrust.shape[0]):
+        for j in range(u.size):
+            u[j] = min(max(thrust[i, j], lower[j]), upper[j])
+        thrust_wrench(B, u, out[i])
 
 
 @dataclass
@@ -168,8 +179,8 @@ class Simulator:
         self.dynamics = VehicleDynamics(vehicle, flow, cfg.dynamics)
         specs = vehicle.sensor if cfg.sensors is None else cfg.sensors
         self.sensors = DifferentialPressureSensors(specs, vehicle.n_modules, cfg.seed, cfg.dead)
-        self.B = vehicle.thruster_matrix()
-        self.lower, self.upper = vehicle.thruster_limits()
+        self.B = np.ascontiguousarray(vehicle.thruster_matrix())
+        self.lower, self.upper = (np.ascontiguousarray(a, dtype=float) for a in vehicle.thruster_limits())
         self.period_ns = period_ns(cfg.control_period)
         state0 = np.asarray(cfg.initial_state, dtype=float)
         if state0.shape != lead + (6,) or not np.all(np.isfinite(state0)):
@@ -227,7 +238,10 @@ class Simulator:
 
     def tau_c(self) -> np.ndarray:
         """Body wrench [X, Y, N] of the thrust held now (the sim enforces the thruster limits)."""
-        return np.clip(self.thrust, self.lower, self.upper) @ self.B.T
+        T = kernel_array(np.atleast_2d(self.thrust))
+        out = np.empty((T.shape[0], 3))
+        _held_wrench(T, self.lower, self.upper, self.B, out)
+        return out[0] if self.batch is None else out
 
     def static_pressure(self, roll: float, pitch: float) -> np.ndarray:
         """p_atm + rho g depth at the 18 ports and (last) the reference port for this attitude [Pa]."""
