@@ -20,6 +20,7 @@ from ll_sensors.core.sensor_model import STATUS_OK
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import Simulator
 
+from .compiled_loop import applies, run_compiled
 from .scenario import PER_RUN, Scenario, batch_key, steps
 
 RECORD_FIELDS = (
@@ -52,11 +53,10 @@ class Step(NamedTuple):
     a: object  # allocation.Allocation
 
 
-def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False):
-    """Build sim, fusion, law and allocator for the runs and yield one Step per control period.
-    single: one run with the nodes' shapes ((6,) state);
-    else a batch, every array with a leading axis of len(scenarios). study: the fusion computes the
-    wrench alone, and a run whose modules cannot observe the sway mode gets a zero wrench."""
+def _stages(controller: str, scenarios: list[Scenario], single: bool):
+    """The stages of the runs: (sim, trajectory, fusion, law, allocator, periods).
+    single: one run with the nodes' shapes ((6,) state); else a batch, every array with a leading
+    axis of len(scenarios)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller '{controller}' (expected one of {', '.join(CONTROLLERS)})")
     sc = scenarios[0]
@@ -86,7 +86,14 @@ def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool 
     fusion = LateralLineFusion(vehicle, sc.axial_fit)
     ctrl = make_controller(controller, vehicle, sc.control_period, sc.controller)
     alloc = ThrusterAllocator(vehicle.thruster_matrix(), *vehicle.thruster_limits())
-    n = steps(sc)
+    return sim, trajectory, fusion, ctrl, alloc, steps(sc)
+
+
+def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False):
+    """Build the stages for the runs and yield one Step per control period (single: one run with
+    the nodes' shapes; else a batch). study: the fusion computes the wrench alone, and a run whose
+    modules cannot observe the sway mode gets a zero wrench."""
+    sim, trajectory, fusion, ctrl, alloc, n = _stages(controller, scenarios, single)
     for k in range(n + 1):
         smp = sim.sample()
         # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
@@ -110,10 +117,21 @@ def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool 
 
 
 def run_offline(
-    controller: str, scenario: Scenario | None = None, progress: Callable[[int, int], None] | None = None
+    controller: str,
+    scenario: Scenario | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
 ) -> dict[str, np.ndarray]:
-    """Run one controller; returns the time series (one row per control period, t = 0 .. duration)."""
+    """Run one controller; returns the time series (one row per control period, t = 0 .. duration).
+    compiled: through the compiled loop where it applies (compiled_loop.applies; the same numbers
+    bit for bit), else (or False) the Python loop over the stages."""
     sc = scenario or Scenario()
+    if compiled:
+        sim, trajectory, fusion, ctrl, alloc, n = _stages(controller, [sc], single=True)
+        if applies(sim, trajectory):
+            rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
+            run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec, progress)
+            return rec
     rec = {k: [] for k in RECORD_FIELDS}
     for st in _loop(controller, [sc], single=True):
         smp = st.smp
@@ -135,6 +153,13 @@ def run_offline(
         if progress is not None and (st.k % max(1, st.n // 4) == 0 or st.k == st.n):
             progress(st.k, st.n)
     return {k: np.asarray(v) for k, v in rec.items()}
+
+
+def _record_shapes(sim) -> dict[str, tuple[int, ...]]:
+    """Each series' row shape, in RECORD_FIELDS' order."""
+    v = sim.vehicle
+    return dict(zip(RECORD_FIELDS, [(), (3,), (3,), (3,), (3,), (6,), (6,), (3,), (3,), (sim.B.shape[1],),
+                                    (v.n_modules,), (2,)]))  # fmt: skip
 
 
 def run_batch(

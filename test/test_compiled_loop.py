@@ -1,0 +1,74 @@
+"""The compiled offline loop (ll_experiment.compiled_loop) is the Python loop over the stages, bit
+for bit: every series of every controller, with the valid set of modules changing during the run
+(the kernel stops for each new W and resumes), with dead modules and with RK4 substeps. The node
+graph equals the offline loop (test_graph), so it equals the compiled loop too."""
+
+import numpy as np
+import pytest
+
+from ll_control.core.controllers import CONTROLLERS
+from ll_experiment import compiled_loop
+from ll_experiment.loop import RECORD_FIELDS, _record_shapes, _stages, run_offline
+from ll_experiment.scenario import Scenario
+from ll_sim.core.simulator import AttitudeMotion
+
+pytestmark = pytest.mark.core
+
+
+def assert_equal_runs(a: dict, b: dict) -> None:
+    assert set(a) == set(b) == set(RECORD_FIELDS)
+    for k in RECORD_FIELDS:
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        assert x.shape == y.shape, k
+        assert np.array_equal(x, y, equal_nan=True), (k, float(np.nanmax(np.abs(x - y))))
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_the_compiled_loop_is_the_python_loop_bit_for_bit(controller):
+    sc = Scenario(duration=4.0)
+    assert compiled_loop.applies(*_stages(controller, [sc], True)[:2])
+    assert_equal_runs(run_offline(controller, sc), run_offline(controller, sc, compiled=False))
+
+
+def test_a_valid_set_that_changes_mid_run_resumes_the_kernel_with_its_own_W():
+    """A full scale just below the largest readings: the top modules saturate now and then, so the
+    run sees several valid sets (each a stop for a new W) and the same numbers as the Python loop."""
+    sc = Scenario(duration=6.0).with_(sensor_overrides={"full_scale": 1450.0}, dead_modules=(4,))
+    fast, slow = run_offline("rise_ll", sc), run_offline("rise_ll", sc, compiled=False)
+    saturated = np.abs(fast["readings"]) >= 1450.0
+    sets = {row.tobytes() for row in saturated}
+    assert len(sets) >= 3, len(sets)
+    assert np.isnan(fast["readings"][:, 4]).all()
+    assert_equal_runs(fast, slow)
+
+
+def test_substeps_and_another_flow_and_seed():
+    sc = Scenario(duration=2.0, flow="karman_street").with_(substeps=3, seed=7)
+    assert_equal_runs(run_offline("pd_ll", sc), run_offline("pd_ll", sc, compiled=False))
+
+
+def test_progress_is_reported_at_the_same_samples():
+    sc = Scenario(duration=1.0)
+    calls = {True: [], False: []}
+    for compiled in calls:
+        run_offline("pd", sc, progress=lambda k, n, c=compiled: calls[c].append((k, n)), compiled=compiled)
+    assert calls[True] == calls[False] == [(0, 100), (25, 100), (50, 100), (75, 100), (100, 100)]
+
+
+def test_a_rolling_vehicle_or_a_flow_evaluated_in_python_runs_the_python_loop():
+    rolling = Scenario(duration=1.0).with_(attitude=AttitudeMotion(roll_amplitude=0.1, roll_frequency=0.5))
+    sim, trajectory = _stages("pd", [rolling], True)[:2]
+    assert not compiled_loop.applies(sim, trajectory)
+    with pytest.raises(ValueError, match="level vehicle"):
+        compiled_loop.run_compiled(*_stages("pd", [rolling], True)[:1], None, None, None, trajectory, 1, {})
+    assert_equal_runs(run_offline("pd", rolling), run_offline("pd", rolling, compiled=False))
+
+
+def test_a_state_that_left_the_finite_numbers_is_refused_naming_the_sample():
+    """As the Python loop's sensor model refuses a non-finite true pressure (ValueError), the kernel
+    stops at that sample and says which."""
+    sim, trajectory, fusion, ctrl, alloc, n = _stages("pd", [Scenario(duration=1.0)], True)
+    sim.state = np.full(6, np.nan)
+    rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
+    with pytest.raises(ValueError, match=r"sample 0 .*non-finite"):
+        compiled_loop.run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec)
