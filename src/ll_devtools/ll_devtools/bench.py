@@ -30,17 +30,21 @@ def _time_per_call(fn, n: int) -> list[float]:
     return out
 
 
-def bench_offline(duration: float) -> dict:
+def bench_offline(duration: float, repeats: int = 3) -> dict:
+    """Each controller's run, `repeats` times (median), after a 1 s run that loads the process's
+    kernels (from the cache: printed as its own row), through the compiled loop where it applies."""
     from ll_control.core.controllers import CONTROLLERS
 
+    t0 = time.perf_counter()
+    run_offline("pd", Scenario(duration=1.0))
+    print(f"offline loop  first 1 s run of the process (kernels loaded): {time.perf_counter() - t0:6.2f} s", flush=True)
     res = {}
     for name in CONTROLLERS:
-        t0 = time.perf_counter()
-        run_offline(name, Scenario(duration=duration))
-        wall = time.perf_counter() - t0
+        walls = _time_per_call(lambda: run_offline(name, Scenario(duration=duration)), repeats)
+        wall = statistics.median(walls)
         res[name] = wall
         print(
-            f"offline loop  {name:14s} {duration:.0f} s simulated in {wall:6.2f} s wall: "
+            f"offline loop  {name:14s} {duration:.0f} s simulated in {wall:6.3f} s wall (median of {repeats}): "
             f"{duration / wall:6.1f} simulated s per wall s",
             flush=True,
         )
