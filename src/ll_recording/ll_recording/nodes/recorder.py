@@ -15,7 +15,9 @@ from __future__ import annotations
 import sys
 from functools import partial
 
+import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -162,6 +164,35 @@ class Recorder(Node):
                 self.report(name, *found)
 
         self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+
+    def run(self, executor) -> int:
+        """The executor's loop (timers, services, one message a turn), and after each turn every
+        message already waiting on the recorded topics, taken without a wait set per message:
+        the executor builds one for each message it takes (0.2-0.3 ms here, more than writing the
+        message), which made the recorder the lockstep graph's slowest stage."""
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+            self.drain()
+        return 0
+
+    def drain(self, limit: int = 1000) -> int:
+        """Take and record what is waiting on each subscription (at most `limit` per topic a turn,
+        so that timers and services still get their turn under a flood). Returns the count."""
+        n = 0
+        for sub in list(self.subs.values()):
+            if sub is None:
+                continue
+            for _ in range(limit):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:  # destroyed meanwhile (shutdown)
+                    break
+                if taken is None:
+                    break
+                sub.callback(*taken)
+                n += 1
+        return n
 
     def writers(self, name: str) -> list[bytes]:
         return [bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(name)]
