@@ -173,6 +173,24 @@ def test_graph_equals_offline_loop_at_other_control_periods(tmp_path, period):
     assert differences(graph, offline) == {k: 0.0 for k in FIELDS}
 
 
+@pytest.mark.parametrize("controller", ["rise_ll", "pd"])
+def test_the_composed_graph_is_the_same_run_recorded_whole(tmp_path, controller):
+    """sim.launch.xml composed:=true (ll_bringup sim_graph: sim, fusion and controller in one
+    process, the hand-over a direct call): bit for bit the offline loop, one message per sample on
+    every topic, each node's own diagnostics, and every subscriber of the run matched (the sim
+    counts its own process's publishers as alive)."""
+    bag = run_graph(controller, Scenario(duration=DURATION), tmp_path, new_domain_id(), timeout=300, composed=True)
+    assert (tmp_path / "logs" / "sim_graph.log").exists() and not (tmp_path / "logs" / "sim_node.log").exists()
+    graph = records_from_bag(bag)
+    assert differences(graph, run_offline(controller, Scenario(duration=DURATION))) == {k: 0.0 for k in FIELDS}
+    counts = topic_counts(bag)
+    assert {t: counts.get(t) for t in PER_STEP} == {t: N for t in PER_STEP}
+    for node in ("sim_node", "fusion_node", "controller_node"):
+        assert node_statuses(bag, node), node
+    log = (tmp_path / "logs" / "recorder.log").read_text()
+    assert "closed" in log and not_received(log) == {}
+
+
 def test_settings_changed_in_the_scenario_reach_every_node(tmp_path):
     """A setting of each node's core dataclass set by name in the offline scenario reaches the node
     through the run configuration: the graph equals the offline loop of the same scenario, and

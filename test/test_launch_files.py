@@ -167,6 +167,40 @@ def test_a_replay_publishes_every_input_of_the_nodes_it_feeds():
     assert needed <= replayed, needed - replayed
 
 
+@pytest.mark.parametrize("view", ["true", "false"])
+@pytest.mark.parametrize("record", ["run/bag", ""])
+def test_the_composed_sim_graph_gets_each_node_the_settings_of_the_separate_ones(view, record):
+    """sim.launch.xml composed:=true starts one unnamed sim_graph process in place of the sim, the
+    fusion and the controller, whose `-p <node>:<name>:=value` give each node exactly the inline
+    parameters the separate layout gives it (each one it declares), with the same run configuration;
+    the recorder and the viewer are the same in both."""
+    args = {"controller": "pd_ll", "view": view, "record": record, "duration": "5", "flow": "karman_street"}
+    separate = {n.name: n for n in load_launch(LAUNCH_DIR / "sim.launch.xml", args).nodes}
+    composed = {n.name: n for n in load_launch(LAUNCH_DIR / "sim.launch.xml", {**args, "composed": "true"}).nodes}
+    parts = {"sim_node": "ll_sim", "fusion_node": "ll_fusion", "controller_node": "ll_control"}
+    assert set(separate) - set(parts) == set(composed) - {"sim_graph"}
+    for name in set(separate) - set(parts):
+        assert separate[name] == composed[name], name
+    graph = composed["sim_graph"]
+    assert (graph.pkg, graph.exec, graph.named, graph.on_exit) == ("ll_bringup", "sim_graph", False, "shutdown")
+    per_node: dict[str, dict] = {name: {} for name in parts}
+    it = iter(graph.extra_ros_args)
+    for flag in it:
+        assert flag == "-p"
+        node, rest = next(it).split(":", 1)
+        key, value = rest.split(":=", 1)
+        assert key in declared(parts[node], node) or key == "use_sim_time", (node, key)
+        per_node[node][key] = yaml.safe_load(value)
+    for name in parts:
+        spec = separate[name]
+        inline = {k: v for p in spec.params if isinstance(p, dict) for k, v in p.items()}
+        assert per_node[name] == inline, name
+        assert [p for p in spec.params if not isinstance(p, dict)] == [
+            p for p in graph.params if not isinstance(p, dict)
+        ]
+    assert [p for p in graph.params if isinstance(p, dict)] == []  # inline params would reach all three
+
+
 def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones():
     """vehicle.launch.xml composed:=true starts one unnamed process (a name would rename all three
     nodes) whose `-p <node>:<name>:=value` and run configuration give each node the parameters

@@ -4,7 +4,11 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "ll_bringup"
-NODES = ["launch = ll_bringup.launch_runner:main", "vehicle = ll_bringup.vehicle_process:main"]
+NODES = [
+    "launch = ll_bringup.launch_runner:main",
+    "vehicle = ll_bringup.vehicle_process:main",
+    "sim_graph = ll_bringup.sim_process:main",
+]
 
 setup(
     name=PACKAGE,

@@ -15,6 +15,7 @@
   <arg name="view" default="true" description="start live_view: the scene on scene/markers (recorded with the run) and, with serve, a Foxglove WebSocket server"/>
   <arg name="serve" default="true" description="view:=true: serve the graph and the scene to Foxglove or Lichtblick on ws://127.0.0.1:view_port"/>
   <arg name="view_port" default="8765" description="the Foxglove server's port; 0: a free one (said in live_view's log)"/>
+  <arg name="composed" default="false" description="true: sim, fusion and controller in one process (ll_bringup sim_graph; the same nodes, names, parameters and topics, the hand-over between them a direct call)"/>
 
   <group>
     <push-ros-namespace namespace="$(var namespace)"/>
@@ -23,11 +24,21 @@
       <param name="custom_data" value="controller=$(var controller);duration=$(var duration);flow=$(var flow)" value-sep=";"/>
       <param name="use_sim_time" value="true"/>
     </node>
-    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node">
+    <!-- composed: one process, no name (it would rename all three nodes); each node's parameters by
+         its name; the sim's as below, with the viewer (its flow view and its scene waited for) or without -->
+    <node pkg="ll_bringup" exec="sim_graph" on_exit="shutdown" if="$(eval '&quot;$(var composed)&quot; in (&quot;true&quot;, &quot;1&quot;) and &quot;$(var view)&quot; in (&quot;true&quot;, &quot;1&quot;)')"
+          ros_args="-p controller_node:controller:=$(var controller) -p controller_node:use_sim_time:=true -p fusion_node:use_sim_time:=true -p sim_node:duration:=$(var duration) -p sim_node:flow:=$(var flow) -p &quot;sim_node:gridded.file:='$(var flow_file)'&quot; -p &quot;sim_node:wait_for_recorder:='$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')'&quot; -p sim_node:flow_view_period:=0.1 -p &quot;sim_node:wait_for:=['thrusters/command:1:0','scene/markers:1:0']&quot;">
+      <param from="$(var config)"/>
+    </node>
+    <node pkg="ll_bringup" exec="sim_graph" on_exit="shutdown" if="$(eval '&quot;$(var composed)&quot; in (&quot;true&quot;, &quot;1&quot;) and &quot;$(var view)&quot; not in (&quot;true&quot;, &quot;1&quot;)')"
+          ros_args="-p controller_node:controller:=$(var controller) -p controller_node:use_sim_time:=true -p fusion_node:use_sim_time:=true -p sim_node:duration:=$(var duration) -p sim_node:flow:=$(var flow) -p &quot;sim_node:gridded.file:='$(var flow_file)'&quot; -p &quot;sim_node:wait_for_recorder:='$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')'&quot; -p sim_node:flow_view_period:=0.0 -p &quot;sim_node:wait_for:=['thrusters/command:1:0']&quot;">
+      <param from="$(var config)"/>
+    </node>
+    <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <param name="use_sim_time" value="true"/>
     </node>
-    <node pkg="ll_control" exec="controller_node" name="controller_node">
+    <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="use_sim_time" value="true"/>
@@ -37,7 +48,7 @@
       <param name="port" value="$(var view_port)"/>
       <param name="use_sim_time" value="true"/>
     </node>
-    <node pkg="ll_sim" exec="sim_node" name="sim_node" on_exit="shutdown">
+    <node pkg="ll_sim" exec="sim_node" name="sim_node" on_exit="shutdown" unless="$(var composed)">
       <param from="$(var config)"/>
       <param name="duration" value="$(var duration)"/>
       <param name="flow" value="$(var flow)"/>

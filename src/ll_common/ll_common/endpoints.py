@@ -26,6 +26,11 @@ class _Composition:
     def __init__(self) -> None:
         self.topics: tuple[str, ...] = ()
         self.local: dict[str, list[Callable]] = {}
+        self.nodes: set[str] = set()  # fully qualified names of the process's composed nodes
+
+    def here(self, namespace: str, name: str) -> bool:
+        """Whether the node namespace/name (a graph query's) is one of this process's."""
+        return f"{namespace.rstrip('/')}/{name}" in self.nodes
 
     def handed_over(self, node: Node, name: str) -> str | None:
         """The resolved name if `name`, resolved for `node`, is a handed-over topic."""
@@ -43,6 +48,7 @@ def compose(topics: list[str]) -> None:
     direct call (before the DDS publication), and local subscriptions to them take nothing from DDS."""
     COMPOSITION.topics = tuple(topics)
     COMPOSITION.local = {}
+    COMPOSITION.nodes = set()
 
 
 class DirectPublisher:

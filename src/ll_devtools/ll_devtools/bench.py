@@ -40,7 +40,7 @@ def bench_offline(duration: float, repeats: int = 3) -> dict:
     print(f"offline loop  first 1 s run of the process (kernels loaded): {time.perf_counter() - t0:6.2f} s", flush=True)
     res = {}
     for name in CONTROLLERS:
-        walls = _time_per_call(lambda: run_offline(name, Scenario(duration=duration)), repeats)
+        walls = _time_per_call(lambda n=name: run_offline(n, Scenario(duration=duration)), repeats)
         wall = statistics.median(walls)
         res[name] = wall
         print(

@@ -238,6 +238,7 @@ def run_graph(
     extra: dict[str, dict] | None = None,
     view: bool = False,
     serve: bool = False,
+    composed: bool = False,
 ) -> Path:
     """One lockstep run through the node graph, recorded to out_dir/bag. Returns the bag path.
     It fails naming each topic the recording is short of (require_complete; else it waits for the
@@ -249,7 +250,8 @@ def run_graph(
     extra: more parameters per node name, on top of everything else (scripts/bench).
     view: live_view runs beside the graph and its scene is recorded (not waited for: the sim does
     not wait for a viewer); serve: it also serves the run on a Foxglove WebSocket, on a free port
-    (its log says which)."""
+    (its log says which). composed: sim, fusion and controller in one process (sim.launch.xml
+    composed:=true, ll_bringup sim_graph), the hand-over between them a direct call."""
     out_dir = Path(out_dir)
     bag = out_dir / "bag"
     if bag.exists():
@@ -274,6 +276,7 @@ def run_graph(
             "view": "true" if view else "false",
             "serve": "true" if serve else "false",
             "view_port": "0",
+            "composed": "true" if composed else "false",
         },
     )
     topics = typed_topics(namespace)  # the recorder subscribes to each, typed, before the sim starts
@@ -291,15 +294,23 @@ def run_graph(
     }
     for name, more in (extra or {}).items():
         overrides[name] = {**overrides.get(name, {}), **more}
+    parts = ("sim_node", "fusion_node", "controller_node")
+    if composed:  # one process of the three nodes: their overrides in one file, a section per node name
+        (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+        keyed = out_dir / "logs" / "sim_graph.overrides.yaml"
+        keyed.write_text(
+            yaml.safe_dump({f"/**/{n}": {"ros__parameters": overrides.pop(n)} for n in parts}, sort_keys=False)
+        )
+        overrides["sim_graph"] = keyed
     with Graph(domain_id, out_dir / "logs") as g:
         g.specs, g.overrides = {node.name: node for node in desc.nodes}, overrides
         for node in desc.nodes:
             g.start_node(node, overrides.get(node.name))
-        sim = g.procs["sim_node"]
+        sim = g.procs["sim_graph" if composed else "sim_node"]
         t0 = time.monotonic()
         last = t0
         while sim.poll() is None:
-            for name in ("recorder", "fusion_node", "controller_node"):
+            for name in ("recorder",) if composed else ("recorder", "fusion_node", "controller_node"):
                 if name not in g.expected_dead and not g.alive(name):
                     raise RuntimeError(
                         f"{name} exited early (code {g.procs[name].returncode}); "
@@ -314,7 +325,8 @@ def run_graph(
                 fault(g, recorded_counts(bag).get(CLOCK.name, 0))
             time.sleep(0.05)
         if sim.returncode != 0:
-            raise RuntimeError(f"sim_node failed (code {sim.returncode}); see {out_dir / 'logs' / 'sim_node.log'}")
+            name = "sim_graph" if composed else "sim_node"
+            raise RuntimeError(f"{name} failed (code {sim.returncode}); see {out_dir / 'logs' / (name + '.log')}")
         # Stop only when the recorder holds every sample of every topic (its metadata.yaml is
         # rewritten every 0.2 s); on a loaded machine the last messages can still be in flight.
         expected = int(round(scenario.duration / scenario.control_period)) + 1

@@ -107,6 +107,12 @@ def _main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="--hil: the launch's composed:=true (module driver, fusion and controller in one process)",
     )
+    ap.add_argument(
+        "--composed",
+        action="store_true",
+        help="the graph's sim, fusion and controller in one process (sim.launch.xml composed:=true; the same "
+        "numbers, about 3x faster here)",
+    )
     ap.add_argument("--vehicle", type=Path, help="vehicle YAML instead of the installed description")
     ap.add_argument("--no-study", action="store_true", help="skip the assumption study")
     ap.add_argument(
@@ -133,6 +139,8 @@ def _main(argv: list[str] | None = None) -> int:
     out = args.out
     if args.hil and args.offline:
         ap.error("--hil and --offline exclude each other")
+    if args.composed and (args.hil or args.offline):
+        ap.error("--composed is the lockstep graph's (--hil has --hil-composed)")
     if not args.offline:
         taken = [str(out / n / "bag") for n in names if (out / n / "bag").exists()]
         if taken:
@@ -156,7 +164,8 @@ def _main(argv: list[str] | None = None) -> int:
     mode = (
         "offline loop"
         if args.offline
-        else f"{'HIL (real time, emulated buses)' if args.hil else 'node graph (lockstep'}, ROS_DOMAIN_ID {args.domain_id})"
+        else f"{'HIL (real time, emulated buses)' if args.hil else 'node graph (lockstep'}"
+        f"{', composed' if args.composed else ''}, ROS_DOMAIN_ID {args.domain_id})"
     )
     print(f"reproduce: {len(names)} controller(s), {args.duration:g} s each, {mode} -> {out}/", flush=True)
     records, wall = {}, {}
@@ -182,6 +191,7 @@ def _main(argv: list[str] | None = None) -> int:
                 args.domain_id,
                 progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
                 view=not args.no_view,
+                composed=args.composed,
             )
             wall[name] = time.perf_counter() - t0
             records[name] = records_from_bag(bag)

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 
 from ll_common.delivery import drain
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle, RecorderWatch
-from ll_common.endpoints import publisher, subscription
+from ll_common.endpoints import COMPOSITION, publisher, subscription
 from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, SIM_FLOW, TOPICS, TRUE_WRENCH
 from ll_common.messages import flow_cloud_msg, imu_msg, message_class, odometry_msg, wrench_msg
 from ll_common.node_main import main_for
@@ -154,6 +154,9 @@ PARAMS = [
     Param("flow_view_points", 9, "sim/flow: grid points per side", lo=2, hi=100),
     Param("flow_view_extent", 1.5, "sim/flow: the grid's half-width about the hull [m]", lo=1e-3, hi=1e4),
 ]
+
+
+DIRECT_SERVE_EVERY = 10  # samples between two servings of the executor when direct calls answer each sample
 
 
 class SimNode(Node):
@@ -396,9 +399,16 @@ class SimNode(Node):
         liveliness, is left out, though its endpoint stays in the graph."""
         n = self.count_publishers(topic)
         probe = self._probes.get(topic)
-        if probe is None:
+        if probe is None or self._published_here(topic):
             return n
         return n - probe[1]["matched"] + probe[1]["alive"]
+
+    def _published_here(self, topic: str) -> bool:
+        """A node of this process publishes topic (sim_graph): alive while the sim is (the probe
+        reports no liveliness of a writer in its own process)."""
+        if not COMPOSITION.nodes:
+            return False
+        return any(COMPOSITION.here(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(topic))
 
     def _missing(self) -> list[str]:
         out = []
@@ -468,6 +478,11 @@ class SimNode(Node):
         timeout = self.p.command_timeout
         while not self._finished():
             t_ns = self.publish_sample()
+            if self._cmd_ns == t_ns and self.k % DIRECT_SERVE_EVERY == 0:
+                # Answered by direct calls (sim_graph): nothing to wait for; the executor (timers,
+                # diagnostics, parameter services) is served every few samples, not every sample:
+                # one spin_once builds a wait set of the three nodes' entities (about 1 ms).
+                executor.spin_once(timeout_sec=0.0)
             deadline = time.monotonic() + timeout
             while self._cmd_ns != t_ns:
                 left = deadline - time.monotonic()
