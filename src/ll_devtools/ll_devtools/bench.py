@@ -165,17 +165,20 @@ def bench_graph(duration: float, tmp: Path) -> None:
     """The 60 s scenario through the node graph in lockstep, against the offline loop in the same run."""
     from ll_experiment.graph_runner import run_graph
 
+    run_offline("rise_ll", Scenario(duration=1.0))  # the kernels loaded
     t0 = time.perf_counter()
     run_offline("rise_ll", Scenario(duration=duration))
     offline = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    run_graph("rise_ll", Scenario(duration=duration), tmp / "graph", domain_id=_domain())
-    graph = time.perf_counter() - t0
-    print(
-        f"graph         rise_ll lockstep, {duration:.0f} s simulated in {graph:6.2f} s wall (start-up included): "
-        f"{duration / graph:5.1f} simulated s per wall s; {graph / offline:4.1f}x the offline loop's {offline:.2f} s",
-        flush=True,
-    )
+    for composed in (False, True):
+        t0 = time.perf_counter()
+        run_graph("rise_ll", Scenario(duration=duration), tmp / f"graph_{composed}", _domain(), composed=composed)
+        graph = time.perf_counter() - t0
+        print(
+            f"graph         rise_ll lockstep{', composed' if composed else ''}, {duration:.0f} s simulated in "
+            f"{graph:6.2f} s wall (start-up included): {duration / graph:5.1f} simulated s per wall s; "
+            f"{graph / offline:5.1f}x the offline loop's {offline:.2f} s",
+            flush=True,
+        )
     # The cost of the no-loss lockstep: in a baseline run nothing else waits for the fusion.
     walls = {}
     for wait in (False, True):
