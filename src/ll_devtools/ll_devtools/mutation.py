@@ -52,6 +52,8 @@ TESTS = {
         "test/test_allocation.py",
         _BATCH + "the_batched_allocation_is_each_vehicle_alone_with_its_warm_start",
     ],
+    "src/ll_experiment/ll_experiment/compiled_loop.py": ["test/test_compiled_loop.py"],
+    "src/ll_sensors/ll_sensors/core/sensor_model.py": ["test/test_vehicle_and_sensors.py"],
     "src/ll_recording/ll_recording/core/sequence.py": ["test/test_sequence.py"],
     "src/ll_viz/ll_viz/core/scene.py": ["test/test_scene.py"],
 }
@@ -123,10 +125,14 @@ def _digest(path: str) -> str:
     return hashlib.sha256((REPO / path).read_bytes()).hexdigest()
 
 
-def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, recheck: bool = False) -> dict:
+def run_file(
+    path: str, timeout: float, out: Path, log, resume: bool = False, recheck: bool = False, jit: bool = False
+) -> dict:
     """Mutate one core file in a copy of the repo; returns its results. resume: test the mutants
     not yet tested; recheck: test the survivors again with today's tests (both only while the core
-    file is the one the session was made from)."""
+    file is the one the session was made from, in the same mode). jit False: the tests run with
+    NUMBA_DISABLE_JIT=1, so the compiled kernels run as the Python they are written in (a mutant
+    of a kernel source would otherwise recompile every kernel, 10-30 s a mutant)."""
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
@@ -138,12 +144,15 @@ def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, re
         _copy_repo(root)
         cfg, db = root / "cosmic-ray.toml", out / f"{name}.sqlite"
         stamp = out / f"{name}.sha256"
+        digest = _digest(path) + (":jit" if jit else ":python")
         cfg.write_text(_config(path, tests, timeout))
-        if (resume or recheck) and db.exists() and (not stamp.exists() or stamp.read_text() != _digest(path)):
-            raise RuntimeError(f"{path} changed since its session in {db} was made: run without --resume/--recheck")
+        if (resume or recheck) and db.exists() and (not stamp.exists() or stamp.read_text() != digest):
+            raise RuntimeError(
+                f"{path} changed (or --jit) since its session in {db} was made: run without --resume/--recheck"
+            )
         if not (resume or recheck):
             db.unlink(missing_ok=True)
-        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_DISABLE_JIT="0" if jit else "1")
         base = subprocess.run(
             cfg_cmd := [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
             cwd=root,
@@ -159,14 +168,15 @@ def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, re
                 [_bin("cr-filter-operators"), str(db), str(cfg)],
             ):
                 subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
-            stamp.write_text(_digest(path))
+            stamp.write_text(digest)
         if recheck:
             with use_db(str(db)) as w:
                 again = [i for i, r in w.completed_work_items if r.test_outcome == TestOutcome.SURVIVED]
             log(f"{path}: {len(again)} survivors tested again")
             cmd = _test_command(tests, timeout)
-            here = os.getcwd()
+            here, jit_before = os.getcwd(), os.environ.get("NUMBA_DISABLE_JIT")
             os.chdir(root)  # cosmic-ray mutates module_path relative to the working directory
+            os.environ["NUMBA_DISABLE_JIT"] = env["NUMBA_DISABLE_JIT"]  # its test command's environment
             try:
                 for item in again:
                     result = mutate_and_test(item.mutations, cmd, timeout)
@@ -174,6 +184,10 @@ def run_file(path: str, timeout: float, out: Path, log, resume: bool = False, re
                         w.set_result(item.job_id, result)
             finally:
                 os.chdir(here)
+                if jit_before is None:
+                    os.environ.pop("NUMBA_DISABLE_JIT", None)
+                else:
+                    os.environ["NUMBA_DISABLE_JIT"] = jit_before
         with use_db(str(db)) as w:
             total = sum(1 for _ in w.pending_work_items)
         log(f"{path}: {total} mutants, tests {' '.join(tests)}")
@@ -229,6 +243,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "mutation", help="where the session databases go")
     ap.add_argument("--resume", action="store_true", help="go on with the sessions in --out (same source)")
     ap.add_argument("--recheck", action="store_true", help="test the sessions' survivors again (same source)")
+    ap.add_argument(
+        "--jit",
+        action="store_true",
+        help="run the tests with the kernels compiled (default: NUMBA_DISABLE_JIT=1, the kernels as Python)",
+    )
     args = ap.parse_args(argv)
     paths = []
     for p in args.paths:
@@ -248,7 +267,9 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     try:
         with ThreadPoolExecutor(1 if args.recheck else args.jobs) as pool:  # recheck changes directory: one at a time
-            for r in pool.map(lambda p: run_file(p, args.timeout, args.out, log, args.resume, args.recheck), paths):
+            for r in pool.map(
+                lambda p: run_file(p, args.timeout, args.out, log, args.resume, args.recheck, args.jit), paths
+            ):
                 results.append(r)
     except RuntimeError as exc:
         print(f"mutation: {exc}", file=sys.stderr)
