@@ -463,8 +463,77 @@ def test_one_ring_gives_heave_from_its_b1_and_unobserved_rows_are_zero(vehicle):
 
 
 def test_results_are_immutable(vehicle):
-    import dataclasses
+    fusion = LateralLineFusion(vehicle)
+    for _ in range(2):  # the general path, then the one-call path: the same NamedTuple
+        r = fusion.estimate(fusion.hydrostatic)
+        with pytest.raises(AttributeError):
+            r.n_valid = 3
 
-    r = LateralLineFusion(vehicle).estimate(LateralLineFusion(vehicle).hydrostatic)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        r.n_valid = 3
+
+def _general(fusion, *args, **kw):
+    """estimate()'s general path, whatever the fast path would do."""
+    names = ("valid", "variance", "hydrostatic", "attitude", "unobservable_ok", "covariance")
+    call = dict(zip(names, (None, None, None, (0.0, 0.0), False, True)))
+    call.update(kw)
+    return fusion._estimate(*args, *(call[k] for k in names))
+
+
+def _same(a, b) -> None:
+    assert type(a) is type(b)
+    for x, y in zip(a, b):
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert x is not None and y is not None and np.array_equal(x, y, equal_nan=True), (x, y)
+        else:
+            assert x == y
+
+
+@pytest.mark.parametrize("model_error", [True, False])
+def test_the_one_call_path_is_the_general_path_bit_for_bit(vehicle, model_error):
+    """estimate() of one sample in the kernels' types takes one kernel call once its valid set and
+    variances are known (_estimate_one); every field equals the general path's, for each valid
+    set, variance, attitude (given, level, unknown), with and without the covariance."""
+    fusion = LateralLineFusion(vehicle, model_error=model_error)
+    rng = np.random.default_rng(5)
+    n = vehicle.n_modules
+    # all valid; one ring module out; a module of each of three stations out; two stations left
+    # with one port each (three a1 stations: no embedded truncation estimate, D)
+    dead = [None, np.r_[True, False, np.ones(n - 2, bool)], np.arange(n) % 5 != 3, ~np.isin(np.arange(n), [12, 16])]
+    fast_calls = 0
+    for k in range(120):
+        p = fusion.hydrostatic + rng.normal(0, 40, n)
+        valid = dead[k % 4]
+        if valid is not None:
+            p = np.where(valid, p, np.nan)
+        variance = None if k % 2 else np.full(n, 2.0 + k % 4)
+        attitude = [(0.0, 0.0), None, (0.1, -0.05), np.array([0.02, 0.03]), None][k % 5]
+        for covariance in (True, False):
+            kw = dict(valid=valid, variance=variance, attitude=attitude, covariance=covariance)
+            before = len(fusion._one)
+            got = fusion.estimate(p, **kw)
+            fast_calls += len(fusion._one) == before
+            _same(got, _general(fusion, p, **kw))
+    assert fast_calls > 150  # most calls went through the one kernel call
+    assert {bool(pack[-1]) for pack in fusion._one.values()} == {True, False}  # sets with and without D
+
+
+def test_the_one_call_path_refuses_what_the_general_path_refuses(vehicle):
+    fusion = LateralLineFusion(vehicle)
+    n = vehicle.n_modules
+    p = fusion.hydrostatic.copy()
+    fusion.estimate(p)  # the set is known: the next calls take the one-call path
+    fusion.estimate(p, variance=fusion.default_variance.copy())
+    bad = p.copy()
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match="non-finite value at module index"):
+        fusion.estimate(bad)
+    with pytest.raises(ValueError, match="attitude: roll and pitch must be finite"):
+        fusion.estimate(p, attitude=(np.nan, 0.0))
+    var = fusion.default_variance.copy()
+    var[2] = -1.0
+    with pytest.raises(ValueError, match=r"variance: not a finite value >= 0 at module index \[2\]"):
+        fusion.estimate(p, variance=var)
+    with pytest.raises(ValueError, match=r"variance: not a finite value >= 0 at module index \[2\]"):
+        fusion.estimate(p, variance=var)  # refused again: a refused input is not remembered
+    assert var.tobytes() not in b"".join(fusion._one)
+    with pytest.raises(ValueError, match="readings: expected"):
+        fusion.estimate(np.zeros(n - 1))

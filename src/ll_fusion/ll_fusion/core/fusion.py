@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -71,8 +72,7 @@ class InsufficientModules(ValueError):
     """Too few valid modules are left to fit the first Fourier mode along the hull."""
 
 
-@dataclass(frozen=True)
-class FusionResult:
+class FusionResult(NamedTuple):  # a NamedTuple, not a frozen dataclass: 0.3 us to build, not 1.5 us
     wrench: np.ndarray  # (6,) [Fx, Fy, Fz, Mx, My, Mz] on the hull, base_link, N and N m
     covariance: (
         np.ndarray | None
@@ -140,6 +140,9 @@ class LateralLineFusion:
         self._weights = lru_cache(maxsize=64)(self._build)
         self._entries = lru_cache(maxsize=64)(self._entry)
         self._fast: dict[bytes, dict] = {}  # _row's entries by the bytes of (valid, variance, unobservable_ok)
+        self._one: dict[
+            bytes, np.ndarray
+        ] = {}  # _estimate_one's packed row by the caller's own (valid, variance) bytes
         self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
         self._default_var = self.default_variance[None]
@@ -155,6 +158,14 @@ class LateralLineFusion:
                 for r, p in ((tilt_std, 0.0), (-tilt_std, 0.0), (0.0, tilt_std), (0.0, -tilt_std))
             ]
         )
+        # _estimate_one's constants in one array: rel (n, 3), the level head (n,), the head errors (4, n)
+        self._const = np.concatenate([self._rel.ravel(), self.hydrostatic, self._head_errors.ravel()])
+        self._const = np.append(self._const, self._rho_g)
+        self._valid_all = np.ones(self.n, bool)
+        self._default_key = {
+            u: self._valid_all.tobytes() + self.default_variance.tobytes() + (b"1" if u else b"0")
+            for u in (False, True)
+        }
         # Load (or compile, the first time: docs/benchmarks.md) the kernels now, not at the first sample.
         self.estimate(self.hydrostatic, variance=self.default_variance, attitude=(0.0, 0.0))
 
@@ -335,6 +346,14 @@ class LateralLineFusion:
         naming what is wrong with the input; InsufficientModules when the valid modules cannot observe
         the sway mode, unless unobservable_ok (a batch: that vehicle's wrench is zero and unobserved).
         covariance False: the wrench alone (covariance None), what a Monte Carlo of the controllers needs."""
+        if hydrostatic is None:
+            one = self._estimate_one(readings, valid, variance, attitude, unobservable_ok, covariance)
+            if one is not None:
+                return one
+        return self._estimate(readings, valid, variance, hydrostatic, attitude, unobservable_ok, covariance)
+
+    def _estimate(self, readings, valid, variance, hydrostatic, attitude, unobservable_ok, covariance) -> FusionResult:
+        """estimate()'s general path: any shapes and types, one sample or a batch."""
         p = np.asarray(readings, dtype=float)
         if p.ndim not in (1, 2) or p.shape[-1] != self.n:
             raise ValueError(f"readings: expected {self.n} modules, got shape {p.shape}")
@@ -395,6 +414,55 @@ class LateralLineFusion:
             return FusionResult(wrench[0], cov[0], int(used[0]), int(st["degree"][0]), mv)
         return FusionResult(wrench, cov, used, st["degree"].copy(), mv)
 
+    def _estimate_one(self, readings, valid, variance, attitude, unobservable_ok: bool, covariance: bool):
+        """estimate() of one sample in one kernel call (_estimate_one: the same _check_rows and
+        _fuse_rows, the fusion's arrays packed), for inputs already in the kernels' types (float64
+        and bool arrays of n, C-contiguous) whose valid set and variances a previous call has seen;
+        None otherwise (estimate's general path then runs, and remembers the set for the next call)."""
+        n = self.n
+        p, mask, var = readings, self._valid_all if valid is None else valid, self.default_variance
+        if variance is not None:
+            var = variance
+        for a, kind in ((p, np.float64), (mask, np.bool_), (var, np.float64)):
+            if type(a) is not np.ndarray or a.dtype != kind or a.shape != (n,) or not a.flags.c_contiguous:
+                return None
+        if attitude is None:
+            roll = pitch = 0.0
+            mode = _HEAD_UNKNOWN
+        else:
+            try:
+                roll, pitch = float(attitude[0]), float(attitude[1])
+            except (TypeError, ValueError, IndexError):
+                return None
+            if len(attitude) != 2:
+                return None
+            mode = _HEAD_ATTITUDE
+        if valid is None and variance is None:
+            key = self._default_key[unobservable_ok]
+        else:
+            key = mask.tobytes() + var.tobytes() + (b"1" if unobservable_ok else b"0")
+        pack = self._one.get(key)
+        if pack is None:
+            if len(self._one) >= 64:
+                self._one.clear()
+            res = None
+            try:
+                res = self._estimate(readings, valid, variance, None, attitude, unobservable_ok, covariance)
+            finally:  # remembered only for input the general path accepted
+                if res is not None:
+                    row = self._row(mask, np.where(mask, var, 0.0), unobservable_ok)
+                    self._one[key] = _pack_row(row)
+            return res
+        out = np.empty(6 + 36 + 6 + 2)
+        want_model = self.model_error and covariance and pack[-1] > 0.0
+        status = _estimate_one(p, mask, var, roll, pitch, mode, self._const, pack, covariance, want_model, out)
+        if status != 0:
+            self._raise_input_error(status, p[None], mask[None], var[None], valid is None, attitude)
+        degree = int(out[49])
+        if not covariance:
+            return FusionResult(out[:6], None, int(out[48]), degree)
+        return FusionResult(out[:6], out[6:42].reshape(6, 6), int(out[48]), degree, out[42:48] if want_model else None)
+
     def _raise_input_error(self, status: int, p, mask, var, all_valid: bool, attitude) -> None:
         """The ValueError naming what _check_rows found wrong (the slow path, only on bad input)."""
         if status == 1:
@@ -408,6 +476,58 @@ class LateralLineFusion:
 
 
 _HEAD_GIVEN, _HEAD_ATTITUDE, _HEAD_UNKNOWN = 0, 1, 2  # how _fuse_rows gets each row's hydrostatic head
+
+
+def _pack_row(row: dict) -> np.ndarray:
+    """One valid set's row of the stack (_entry) in one array, as _estimate_one reads it:
+    W (6 n), D (6 n), seen (36, as 0/1), unseen_diag (36), the degree, has_D (last)."""
+    return np.concatenate(
+        [
+            row["W"][0].ravel(),
+            row["D"][0].ravel(),
+            row["seen"][0].ravel().astype(float),
+            row["unseen_diag"][0].ravel(),
+            [float(row["degree"][0]), 1.0 if row["has_D"][0] else 0.0],
+        ]
+    )
+
+
+@numba.njit(cache=True)
+def _estimate_one(p, mask, var, roll, pitch, mode, const, pack, covariance, want_model, out):
+    """One sample (p, mask, var: (n,); the attitude roll, pitch) through _check_rows and
+    _fuse_rows, with the fusion's constants (const: rel, the level head, the head errors, rho g) and
+    the valid set's row (pack: _pack_row) unpacked as views. out: wrench (6), covariance (36), model
+    variance (6), the modules used, the degree. Returns _check_rows' status (0: done)."""
+    n = p.size
+    P, M, V = p.reshape((1, n)), mask.reshape((1, n)), var.reshape((1, n))
+    A = np.empty((1, 2))
+    A[0, 0], A[0, 1] = roll, pitch
+    rho_g = const[const.size - 1]
+    pc, vc, used = np.empty((1, n)), np.empty((1, n)), np.empty(1, np.int64)
+    status = _check_rows(P, M, V, A, mode == _HEAD_ATTITUDE, pc, vc, used)
+    if status != 0:
+        return status
+    rel = const[: 3 * n].reshape((n, 3))
+    level = const[3 * n : 4 * n].reshape((1, n))
+    head_errors = const[4 * n : const.size - 1].reshape((-1, n))
+    k = 12 * n
+    W, D = pack[: 6 * n].reshape((1, 6, n)), pack[6 * n : k].reshape((1, 6, n))
+    seen = np.empty((1, 6, 6), np.bool_)
+    for a in range(6):
+        for b in range(6):
+            seen[0, a, b] = pack[k + 6 * a + b] != 0.0
+    unseen = pack[k + 36 : k + 72].reshape((1, 6, 6))
+    has_D = np.empty(1, np.bool_)
+    has_D[0] = pack[k + 73] != 0.0
+    cov = out[6:42].reshape((1, 6, 6)) if covariance else np.empty((0, 6, 6))
+    model_var = out[42:48].reshape((1, 6)) if want_model else np.empty((0, 6))
+    if want_model:
+        model_var[:] = 0.0
+    _fuse_rows(pc, vc, level, A, mode, rel, rho_g, W, D, has_D, seen, unseen, head_errors, out[:6].reshape((1, 6)),
+               cov, model_var)  # fmt: skip
+    out[48] = used[0]
+    out[49] = pack[k + 72]
+    return 0
 
 
 @numba.njit(cache=True)
