@@ -220,3 +220,62 @@ def test_a_runs_noise_drawn_at_once_is_the_noise_of_as_many_samples(before, coun
     drawn = np.array([one._standard_noise()[0].copy() for _ in range(count)])
     assert np.array_equal(other.standard_noise_rows(count), drawn)
     assert np.array_equal(other._standard_noise(), one._standard_noise())
+
+
+def test_a_reading_is_the_true_pressure_plus_its_bias_and_its_noise_drawn_from_the_seeds_streams(vehicle):
+    """Each reading is rint((true + bias + noise_std z) / q) q, bias the first stream spawned from
+    the seed (normal, bias_std) and z the second's standard normals, in order; with no resolution
+    (q = 0) it is not quantised at all. The variance is the spec's, one per module, read-only."""
+    from dataclasses import replace
+
+    spec = vehicle.sensor
+    n = 18
+    true = np.linspace(-700.0, 900.0, n)
+    bias_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(11).spawn(2))
+    bias = bias_rng.normal(0.0, spec.bias_std, n)
+    z = noise_rng.standard_normal((3, n))
+    for q in (spec.resolution, 0.0):
+        s = DifferentialPressureSensors(replace(spec, resolution=q), n, seed=11)
+        np.testing.assert_array_equal(s.bias, bias)
+        for k in range(3):
+            m = s.measure(true)
+            x = true + bias + spec.noise_std * z[k]
+            np.testing.assert_array_equal(m.readings, np.rint(x / q) * q if q else x)
+            assert m.variance.shape == (n,) and not m.variance.flags.writeable
+            np.testing.assert_array_equal(m.variance, np.full(n, spec.noise_std**2 + q * q / 12 + spec.bias_std**2))
+    # the pinned status codes of lateral_line/pressure (docs/graph.md)
+    assert (STATUS_OK, STATUS_SATURATED, STATUS_INVALID) == (0, 1, 2)
+
+
+def test_a_refused_sample_draws_no_noise_and_bad_shapes_are_refused(vehicle):
+    a, b = (DifferentialPressureSensors(vehicle.sensor, 18, seed=2) for _ in range(2))
+    bad = np.zeros(18)
+    bad[3] = np.inf
+    with pytest.raises(ValueError, match=r"non-finite value at module index \[3\]"):
+        a.measure(bad)
+    np.testing.assert_array_equal(a.measure(np.zeros(18)).readings, b.measure(np.zeros(18)).readings)
+    for shape in [(17,), (19,), (2, 9), (1, 18)]:
+        with pytest.raises(ValueError, match="expected shape"):
+            a.measure(np.zeros(shape))
+    for wrong in [np.zeros(19), np.zeros((2, 9)), np.float64(0.0)]:
+        with pytest.raises(ValueError, match="expected 18 modules"):
+            check_readings(wrong, 18)
+    with pytest.raises(ValueError, match="sensor specs: expected 3"):
+        DifferentialPressureSensors([vehicle.sensor] * 2, 18, seed=[1, 2, 3])
+
+
+def test_a_batch_of_sensors_is_each_vehicle_alone(vehicle):
+    """seed a sequence: a batch, readings (N, n), vehicle i's from its own seed and spec."""
+    from dataclasses import replace
+
+    specs = [vehicle.sensor, replace(vehicle.sensor, noise_std=3.0)]
+    batch = DifferentialPressureSensors(specs, 18, seed=[5, 6])
+    alone = [DifferentialPressureSensors(sp, 18, seed=s) for sp, s in zip(specs, (5, 6))]
+    assert not batch.single and batch.spec == specs and alone[0].single and alone[0].spec == specs[0]
+    true = np.linspace(-100.0, 100.0, 18)
+    m = batch.measure(np.stack([true, true]))
+    assert m.readings.shape == m.variance.shape == m.status.shape == (2, 18)
+    for i, s in enumerate(alone):
+        one = s.measure(true)
+        np.testing.assert_array_equal(m.readings[i], one.readings)
+        np.testing.assert_array_equal(m.variance[i], one.variance)
