@@ -214,3 +214,23 @@ def test_a_batch_of_wrenches_is_solved_row_by_row_and_any_batch_size_follows_ano
     assert one.thrust.shape == (5,) and isinstance(one.saturated, bool)
     with pytest.raises(ValueError, match="wrench must be 3 finite values"):
         alloc.solve(np.zeros((2, 2, 3)))  # one axis of vehicles at most
+
+
+def test_the_applied_wrench_of_a_thrust_is_b_u_and_a_stack_of_wrong_shape_is_refused(vehicle):
+    """applied_wrench (the report's tau_applied of a recorded command) is B u, the allocator's
+    `achieved`, for any thrust; a request that is neither one wrench nor rows of them is refused."""
+    from ll_control.core.allocation import applied_wrench
+
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    rng = np.random.default_rng(21)
+    for u in rng.uniform(lo, hi, (50, 5)):
+        w = applied_wrench(B, u)
+        assert w.shape == (3,)
+        np.testing.assert_allclose(w, B @ u, rtol=0, atol=1e-12)
+        a = alloc.solve(w)  # a feasible wrench: met, and its achieved wrench is applied_wrench of its thrust
+        np.testing.assert_array_equal(a.achieved, applied_wrench(B, a.thrust))
+    np.testing.assert_array_equal(applied_wrench(B, list(hi)), applied_wrench(B, np.asarray(hi)))
+    for bad in (np.zeros((2, 3, 3)), np.zeros((2, 4))):
+        with pytest.raises(ValueError, match="3 finite values"):
+            alloc.solve(bad)
