@@ -162,6 +162,7 @@ class LateralLineFusion:
         self._const = np.concatenate([self._rel.ravel(), self.hydrostatic, self._head_errors.ravel()])
         self._const = np.append(self._const, self._rho_g)
         self._valid_all = np.ones(self.n, bool)
+        self._one_layout = {8: ((self.n,), (8,)), 1: ((self.n,), (1,))}
         self._default_key = {
             u: self._valid_all.tobytes() + self.default_variance.tobytes() + (b"1" if u else b"0")
             for u in (False, True)
@@ -419,12 +420,17 @@ class LateralLineFusion:
         _fuse_rows, the fusion's arrays packed), for inputs already in the kernels' types (float64
         and bool arrays of n, C-contiguous) whose valid set and variances a previous call has seen;
         None otherwise (estimate's general path then runs, and remembers the set for the next call)."""
-        n = self.n
+        one = self._one_layout  # (shape, strides) of a C-contiguous (n,) array of 8- and 1-byte items
         p, mask, var = readings, self._valid_all if valid is None else valid, self.default_variance
+        if type(p) is not np.ndarray or p.dtype is not _F64 or (p.shape, p.strides) != one[8]:
+            return None
+        if valid is not None and (
+            type(mask) is not np.ndarray or mask.dtype is not _BOOL or (mask.shape, mask.strides) != one[1]
+        ):
+            return None
         if variance is not None:
             var = variance
-        for a, kind in ((p, np.float64), (mask, np.bool_), (var, np.float64)):
-            if type(a) is not np.ndarray or a.dtype != kind or a.shape != (n,) or not a.flags.c_contiguous:
+            if type(var) is not np.ndarray or var.dtype is not _F64 or (var.shape, var.strides) != one[8]:
                 return None
         if attitude is None:
             roll = pitch = 0.0
@@ -476,6 +482,7 @@ class LateralLineFusion:
 
 
 _HEAD_GIVEN, _HEAD_ATTITUDE, _HEAD_UNKNOWN = 0, 1, 2  # how _fuse_rows gets each row's hydrostatic head
+_F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)  # numpy's dtype singletons (an `is` test)
 
 
 def _pack_row(row: dict) -> np.ndarray:
