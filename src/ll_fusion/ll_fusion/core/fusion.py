@@ -140,9 +140,8 @@ class LateralLineFusion:
         self._weights = lru_cache(maxsize=64)(self._build)
         self._entries = lru_cache(maxsize=64)(self._entry)
         self._fast: dict[bytes, dict] = {}  # _row's entries by the bytes of (valid, variance, unobservable_ok)
-        self._one: dict[
-            bytes, np.ndarray
-        ] = {}  # _estimate_one's packed row by the caller's own (valid, variance) bytes
+        # _estimate_one's packed row by the bytes of the caller's own (valid, variance, unobservable_ok)
+        self._one: dict[bytes, np.ndarray] = {}
         self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
         self._default_var = self.default_variance[None]
@@ -158,9 +157,8 @@ class LateralLineFusion:
                 for r, p in ((tilt_std, 0.0), (-tilt_std, 0.0), (0.0, tilt_std), (0.0, -tilt_std))
             ]
         )
-        # _estimate_one's constants in one array: rel (n, 3), the level head (n,), the head errors (4, n)
-        self._const = np.concatenate([self._rel.ravel(), self.hydrostatic, self._head_errors.ravel()])
-        self._const = np.append(self._const, self._rho_g)
+        # _estimate_one's constants in one array: rel (n, 3), the level head (n,), the head errors (4, n), rho g
+        self._const = np.concatenate([self._rel.ravel(), self.hydrostatic, self._head_errors.ravel(), [self._rho_g]])
         self._valid_all = np.ones(self.n, bool)
         self._one_layout = {8: ((self.n,), (8,)), 1: ((self.n,), (1,))}
         self._default_key = {
