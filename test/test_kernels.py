@@ -159,6 +159,7 @@ def test_every_module_that_compiles_a_kernel_stamps_the_shared_cache():
     """A kernel inlines kernels of other files, and numba's own cache follows only the function's
     file: every module with a compiled function must be in kernels.KERNEL_MODULES (the digest of
     their sources stamps each cached function) and import kernels before it compiles."""
+    import importlib.util
     import re
     from pathlib import Path
 
@@ -166,12 +167,14 @@ def test_every_module_that_compiles_a_kernel_stamps_the_shared_cache():
 
     src = Path(__file__).resolve().parents[1] / "src"
     found = set()
-    for path in src.glob("*/*/core/*.py"):
+    for path in [*src.glob("*/*/core/*.py"), *src.glob("*/*/*.py")]:
         text = path.read_text()
         if re.search(r"@numba\.(njit|jit|vectorize|guvectorize)", text):
-            name = ".".join(path.relative_to(path.parents[2]).with_suffix("").parts)
+            name = ".".join(path.relative_to(src / path.relative_to(src).parts[0]).with_suffix("").parts)
             found.add(name)
-            assert re.search(r"^from (ll_description\.core|\.) import kernels", text, re.M), name
+            assert re.search(r"^from (ll_description\.core|\.) import (\w+, )*kernels\b", text, re.M), name
     assert found and found <= set(kernels.KERNEL_MODULES), sorted(found - set(kernels.KERNEL_MODULES))
+    for name in kernels.KERNEL_MODULES:  # all installed here (a vehicle without one hashes it as absent)
+        assert importlib.util.find_spec(name) is not None, name
     digest = kernels.sources_digest()
     assert len(digest) == 32

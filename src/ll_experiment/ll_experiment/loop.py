@@ -89,11 +89,11 @@ def _stages(controller: str, scenarios: list[Scenario], single: bool):
     return sim, trajectory, fusion, ctrl, alloc, steps(sc)
 
 
-def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False):
-    """Build the stages for the runs and yield one Step per control period (single: one run with
-    the nodes' shapes; else a batch). study: the fusion computes the wrench alone, and a run whose
-    modules cannot observe the sway mode gets a zero wrench."""
-    sim, trajectory, fusion, ctrl, alloc, n = _stages(controller, scenarios, single)
+def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool = False, stages=None):
+    """Build the stages for the runs (or take `stages`, _stages' for them) and yield one Step per
+    control period (single: one run with the nodes' shapes; else a batch). study: the fusion
+    computes the wrench alone, and a run whose modules cannot observe the sway mode gets a zero wrench."""
+    sim, trajectory, fusion, ctrl, alloc, n = stages or _stages(controller, scenarios, single)
     for k in range(n + 1):
         smp = sim.sample()
         # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
@@ -126,14 +126,14 @@ def run_offline(
     compiled: through the compiled loop where it applies (compiled_loop.applies; the same numbers
     bit for bit), else (or False) the Python loop over the stages."""
     sc = scenario or Scenario()
-    if compiled:
-        sim, trajectory, fusion, ctrl, alloc, n = _stages(controller, [sc], single=True)
-        if applies(sim, trajectory):
-            rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
-            run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec, progress)
-            return rec
+    stages = _stages(controller, [sc], single=True)
+    sim, trajectory, fusion, ctrl, alloc, n = stages
+    if compiled and applies(sim, trajectory):
+        rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
+        run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec, progress)
+        return rec
     rec = {k: [] for k in RECORD_FIELDS}
-    for st in _loop(controller, [sc], single=True):
+    for st in _loop(controller, [sc], single=True, stages=stages):
         smp = st.smp
         for key, val in (
             ("t", smp.t),
