@@ -91,8 +91,10 @@ def test_a_local_cluster_of_two_workers_equals_the_in_process_run_bit_for_bit(tm
 @pytest.mark.slow
 def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     """SIGINT mid-study: study.json is written with the batches that finished, each equal to the
-    complete study's, and the others absent (None), never half a batch."""
-    args = ["--draws", "6", "--duration", "3", "--batch", "2", "--seed", "4", "--no-figures"]
+    complete study's, and the others absent (None), never half a batch. The study is long enough
+    (60 batches) that the SIGINT, sent once 8 runs are reported, lands while most are still to
+    run: with 12 batches, the rest once finished before this test had read the progress line."""
+    args = ["--draws", "30", "--duration", "3", "--batch", "2", "--seed", "4", "--no-figures"]
     env = source_env(PYTHONUNBUFFERED="1")
     full = tmp_path / "full"
     subprocess.run(
@@ -114,12 +116,12 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     try:
         seen = b""
         deadline = time.monotonic() + 120
-        while b" 8/24 runs" not in seen and time.monotonic() < deadline:  # four batches of two finished
+        while b" 8/120 runs" not in seen and time.monotonic() < deadline:  # four batches of two finished
             chunk = proc.stderr.read1(256)
             if not chunk:
                 break
             seen += chunk
-        assert b" 8/24 runs" in seen, seen[-500:]
+        assert b" 8/120 runs" in seen, seen[-500:]
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
     finally:
@@ -130,7 +132,7 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     a = json.loads((full / "study.json").read_text())
     b = json.loads((cut / "study.json").read_text())
     assert a["complete"] and not b["complete"]
-    assert 8 <= b["runs_finished"] < 24 and b["runs_finished"] % 2 == 0
+    assert 8 <= b["runs_finished"] < 120 and b["runs_finished"] % 2 == 0
     kept = 0
     for c in CONTROLLERS:
         for x, y in zip(a["controllers"][c]["per_draw"]["rms_error_m"], b["controllers"][c]["per_draw"]["rms_error_m"]):
