@@ -112,6 +112,10 @@ def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        # Ctrl-C as a terminal gives it: a child inherits an ignored SIGINT, and Python then installs
+        # no KeyboardInterrupt at all (two full-suite runs saw the study finish through the SIGINT,
+        # exit 0, where it passed alone; that the suite's process had SIGINT ignored is not proven)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         seen = b""
