@@ -167,6 +167,20 @@ def test_a_replay_publishes_every_input_of_the_nodes_it_feeds():
     assert needed <= replayed, needed - replayed
 
 
+def per_node_params(spec, pkgs: dict[str, str], also: tuple[str, ...] = ()) -> dict[str, dict]:
+    """A composed process's `-p <node>:<name>:=value` arguments as {node: {name: value}}, each name
+    one its node declares (or in `also`: rclpy's own, such as use_sim_time)."""
+    per_node: dict[str, dict] = {name: {} for name in pkgs}
+    it = iter(spec.extra_ros_args)
+    for flag in it:
+        assert flag == "-p"
+        node, rest = next(it).split(":", 1)
+        key, value = rest.split(":=", 1)
+        assert key in declared(pkgs[node], node) or key in also, (node, key)
+        per_node[node][key] = yaml.safe_load(value)
+    return per_node
+
+
 @pytest.mark.parametrize("view", ["true", "false"])
 @pytest.mark.parametrize("record", ["run/bag", ""])
 def test_the_composed_sim_graph_gets_each_node_the_settings_of_the_separate_ones(view, record):
@@ -183,14 +197,7 @@ def test_the_composed_sim_graph_gets_each_node_the_settings_of_the_separate_ones
         assert separate[name] == composed[name], name
     graph = composed["sim_graph"]
     assert (graph.pkg, graph.exec, graph.named, graph.on_exit) == ("ll_bringup", "sim_graph", False, "shutdown")
-    per_node: dict[str, dict] = {name: {} for name in parts}
-    it = iter(graph.extra_ros_args)
-    for flag in it:
-        assert flag == "-p"
-        node, rest = next(it).split(":", 1)
-        key, value = rest.split(":=", 1)
-        assert key in declared(parts[node], node) or key == "use_sim_time", (node, key)
-        per_node[node][key] = yaml.safe_load(value)
+    per_node = per_node_params(graph, parts, also=("use_sim_time",))
     for name in parts:
         spec = separate[name]
         inline = {k: v for p in spec.params if isinstance(p, dict) for k, v in p.items()}
@@ -211,14 +218,7 @@ def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones()
     assert (composed.pkg, composed.exec, composed.named) == ("ll_bringup", "vehicle", False)
     assert "__node:=" not in " ".join(composed.ros_args())
     pkgs = {"module_driver": "ll_sensors", "fusion_node": "ll_fusion", "controller_node": "ll_control"}
-    per_node: dict[str, dict] = {name: {} for name in pkgs}
-    it = iter(composed.extra_ros_args)
-    for flag in it:
-        assert flag == "-p"
-        node, rest = next(it).split(":", 1)
-        key, value = rest.split(":=", 1)
-        assert key in declared(pkgs[node], node), (node, key)
-        per_node[node][key] = yaml.safe_load(value)
+    per_node = per_node_params(composed, pkgs)
     for spec in separate:
         inline = {k: v for p in spec.params if isinstance(p, dict) for k, v in p.items()}
         files = [p for p in spec.params if not isinstance(p, dict)]
