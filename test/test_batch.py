@@ -23,14 +23,16 @@ from ll_study.monte_carlo import RANGES, draw, scenario
 pytestmark = pytest.mark.core
 
 
-def test_a_draw_in_a_batch_of_1000_equals_its_single_run():
+@pytest.mark.parametrize("compiled", [False, True], ids=["batched stages", "compiled runs"])
+def test_a_draw_in_a_batch_of_1000_equals_its_single_run(compiled):
     """Issue 10: a draw's result in a batch of 1000 equals its single run to 1e-12 m (2 s of the
-    letter's scenario, every 10 ms; three positions in the batch, one of them with dead modules)."""
+    letter's scenario, every 10 ms; three positions in the batch, one of them with dead modules),
+    the runs advancing together through the batched stages or one by one through the compiled loop."""
     draws = [draw(7, i) for i in range(1000)]
     scs = [scenario(d, Scenario(duration=2.0)) for d in draws]
     scs[999] = scenario(draws[999], Scenario(duration=2.0), dead_modules=6)
     keep = (0, 417, 999)
-    res = run_batch("rise_ll", scs, keep=keep)
+    res = run_batch("rise_ll", scs, keep=keep, compiled=compiled)
     for i in keep:
         single = run_offline("rise_ll", scs[i])
         assert res["eta"][i].shape == single["eta"].shape == (201, 3)
@@ -44,10 +46,36 @@ def test_a_draw_in_a_batch_of_1000_equals_its_single_run():
 def test_a_run_is_the_same_in_any_position_and_any_batch(controller):
     draws = [draw(3, i) for i in range(6)]
     scs = [scenario(d, Scenario(duration=1.0)) for d in draws]
-    a = run_batch(controller, scs, keep=(1,))
-    b = run_batch(controller, scs[::-1] + scs[:2], keep=(4,))  # draw 1 now at position 4 of 8
+    a = run_batch(controller, scs, keep=(1,), compiled=False)
+    b = run_batch(controller, scs[::-1] + scs[:2], keep=(4,), compiled=False)  # draw 1 now at position 4 of 8
     assert np.abs(a["eta"][1] - b["eta"][4]).max() <= 1e-12
     np.testing.assert_allclose(a["rms_error_m"], b["rms_error_m"][:6][::-1], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_the_compiled_runs_of_a_batch_are_its_batched_stages_bit_for_bit(controller):
+    """run_batch's compiled path (each run through the compiled loop) gives every figure of the
+    batched stages to the bit: the error sums, the saturated periods, the kept poses, a run whose
+    modules cannot observe the sway mode (a zero wrench, ll_available False) and one that can."""
+    base = Scenario(duration=3.0).with_(n_sections=8)
+    scs = [scenario(draw(2026, i), base) for i in range(4)]
+    scs[1] = scenario(draw(2026, 3), base, dead_modules=12)  # draw 3's first 12 dead: unobservable
+    scs[2] = scenario(draw(2026, 2), base, dead_modules=12)  # observable still
+    scs[3] = scenario(draw(2026, 5), base).with_(sensor_overrides={"noise_std": 20.0})
+    a = run_batch(controller, scs, keep=(0, 1, 3), compiled=True)
+    b = run_batch(controller, scs, keep=(0, 1, 3), compiled=False)
+    assert list(a["ll_available"]) == list(b["ll_available"]) == [True, False, True, True]
+    assert a.keys() == b.keys()
+    for k in a:
+        if k == "eta":
+            assert a[k].keys() == b[k].keys() == {0, 1, 3}
+            for i in a[k]:
+                assert a[k][i].shape == (301, 3)
+                np.testing.assert_array_equal(a[k][i], b[k][i])
+        else:
+            np.testing.assert_array_equal(a[k], b[k])
+    assert np.isnan(a["ll_rms_error_N"][1]) and np.isfinite(a["ll_rms_error_N"][[0, 2, 3]]).all()
+    assert len(set(a["rms_error_m"])) == 4  # four different runs
 
 
 def test_draws_depend_on_their_index_only_and_stay_in_their_ranges():

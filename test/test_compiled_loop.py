@@ -72,3 +72,14 @@ def test_a_state_that_left_the_finite_numbers_is_refused_naming_the_sample():
     rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
     with pytest.raises(ValueError, match=r"sample 0 .*non-finite"):
         compiled_loop.run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_single_run_whose_modules_cannot_observe_the_sway_mode_is_refused(compiled):
+    """Only the study's batch (unobservable_ok) flies such a vehicle on a zero wrench; a single run
+    stops with the fusion's InsufficientModules, compiled or not."""
+    from ll_fusion.core.fusion import InsufficientModules
+
+    sc = Scenario(duration=1.0).with_(dead_modules=tuple(range(2, 18)))  # two modules of one ring left
+    with pytest.raises(InsufficientModules):
+        run_offline("rise_ll", sc, compiled=compiled)

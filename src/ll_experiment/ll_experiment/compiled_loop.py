@@ -85,7 +85,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
     masks, Ws, Ds, has_Ds, seens, unseens, n_rows = table
     rise, law_kind, K, theta, integral, uses_ll, a, w_ref, y_offset, heading = law
     Hq, WB, wq, a_lower, a_upper, active, max_iter, Ba = alloc
-    r_t, r_eta, r_nu, r_eta_d, r_nu_d, r_true, r_ll, r_tau, r_applied, r_thrust, r_readings, r_att = rec
+    r_t, r_eta, r_nu, r_eta_d, r_nu_d, r_true, r_ll, r_tau, r_applied, r_thrust, r_readings, r_att, r_sat = rec
     m = variance.shape[1]
     rhs, hyd, nu_dot, tau_hyd = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3))
     diff, readings, status = np.empty((1, m)), np.empty((1, m)), np.empty((1, m), np.uint8)
@@ -147,6 +147,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
         r_true[k, 2], r_true[k, 3], r_true[k, 4] = 0.0, 0.0, 0.0
         r_ll[k], r_tau[k], r_applied[k], r_thrust[k], r_readings[k] = ll[0], tau_req[0], achieved[0], u[0], readings[0]
         r_att[k, 0], r_att[k, 1] = 0.0, 0.0
+        r_sat[k] = saturated[0]
         if k < n:  # the thrust held over the next period (Simulator.set_thrust, step)
             _held_wrench(u, lower, upper, B, tau)
             _rk4(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, out)
@@ -197,9 +198,13 @@ def run_compiled(
     n: int,
     rec: dict[str, np.ndarray],
     progress: Callable[[int, int], None] | None = None,
+    unobservable_ok: bool = False,
+    saturated: np.ndarray | None = None,
 ) -> None:
     """Run n periods of the stages, built as loop._loop builds them (applies(sim, trajectory)),
-    into rec (run_offline's series, n + 1 rows each, preallocated)."""
+    into rec (run_offline's series, n + 1 rows each, preallocated). unobservable_ok: a valid set that
+    cannot observe the sway mode gives a zero wrench (the study's batch), instead of the fusion's
+    InsufficientModules. saturated (n + 1,) bool: where the allocation could not meet the request."""
     if not applies(sim, trajectory):
         raise ValueError("the compiled loop runs a level vehicle in a compiled flow on a sine-sway reference")
     dyn, sen, veh = sim.dynamics, sim.sensors, sim.vehicle
@@ -227,7 +232,8 @@ def run_compiled(
                   np.ascontiguousarray(alloc.B))  # fmt: skip
     names = ("t", "eta", "nu", "eta_d", "nu_d", "true_wrench", "ll_wrench", "tau_request", "tau_applied", "thrust",
              "readings", "attitude")  # fmt: skip
-    rec_args = tuple(rec[k] for k in names)
+    sat = np.empty(n + 1, np.bool_) if saturated is None else saturated
+    rec_args = (*(rec[k] for k in names), sat)
     need = np.zeros(veh.n_modules, np.bool_)
     quarter = max(1, n // 4)
     marks = sorted({k for k in range(0, n + 1, quarter)} | {n})  # run_offline's progress calls
@@ -238,11 +244,27 @@ def run_compiled(
                            rec_args, need)  # fmt: skip
             if code == NEED_W:
                 valid = need.copy()
-                table.add(valid, fusion._row(valid, np.where(valid, variance[0], 0.0), False))
+                table.add(valid, fusion._row(valid, np.where(valid, variance[0], 0.0), unobservable_ok))
             elif code != DONE:
                 raise _refused(code, k, rec)
         if progress is not None:
             progress(mark, n)
+
+
+@numba.njit(cache=True)
+def error_sums(eta, eta_d, true_wrench, ll_wrench, saturated):
+    """A run's sums of loop.run_batch, period by period in its order: the planar error norm's sum,
+    sum of squares and maximum, the sway-force error's sum of squares, the saturated periods."""
+    s1 = s2 = mx = ll2 = 0.0
+    sat = 0
+    for k in range(eta.shape[0]):
+        norm = np.hypot(eta_d[k, 0] - eta[k, 0], eta_d[k, 1] - eta[k, 1])
+        s1 += norm
+        s2 += norm * norm
+        mx = max(mx, norm)
+        ll2 += (true_wrench[k, 1] - ll_wrench[k, 1]) ** 2
+        sat += saturated[k]
+    return s1, s2, mx, ll2, sat
 
 
 def _refused(code: int, k: int, rec: dict) -> Exception:

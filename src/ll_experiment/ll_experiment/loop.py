@@ -20,7 +20,7 @@ from ll_sensors.core.sensor_model import STATUS_OK
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import Simulator
 
-from .compiled_loop import applies, run_compiled
+from .compiled_loop import applies, error_sums, run_compiled
 from .scenario import PER_RUN, Scenario, batch_key, steps
 
 RECORD_FIELDS = (
@@ -167,19 +167,34 @@ def run_batch(
     scenarios: list[Scenario],
     progress: Callable[[int, int], None] | None = None,
     keep: tuple[int, ...] = (),
+    compiled: bool = True,
 ) -> dict:
     """Run one controller on a batch of scenarios together; returns per run (arrays of len(scenarios))
     the figures of position_metrics (mean, RMS and max of the planar error norm) and, for the
     lateral line, the RMS of the sway-force error. A run whose valid modules cannot observe the sway
     mode gets no lateral-line wrench (zero, `ll_available` False), as a vehicle that lost it.
-    keep: runs whose pose series ("eta", one row per period) is returned too, as {index: array}."""
+    keep: runs whose pose series ("eta", one row per period) is returned too, as {index: array}.
+    compiled: where the compiled loop applies (compiled_loop.applies), each run is the compiled loop's
+    single run, one after the other (run_offline's numbers; faster than advancing them together);
+    else (or False) the runs advance together through the batched stages."""
     N = len(scenarios)
     kept: dict[int, list] = {i: [] for i in keep}
     s1, s2, mx, ll2, sat = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
     fusion = LateralLineFusion(scenarios[0].vehicle(), scenarios[0].axial_fit)  # one for all: a batch shares both
     available = np.array([lateral_line_available(o, fusion) for o in scenarios])
     count = 0
-    for st in _loop(controller, scenarios, single=False, study=True):
+    runs = _compiled_runs(controller, scenarios, fusion) if compiled else None
+    if runs is not None:
+        for i, (n, rec, saturated) in enumerate(runs):
+            s1[i], s2[i], mx[i], ll2[i], sat[i] = error_sums(
+                rec["eta"], rec["eta_d"], rec["true_wrench"], rec["ll_wrench"], saturated
+            )
+            count = n + 1
+            if i in kept:
+                kept[i] = rec["eta"].copy()
+            if progress is not None:
+                progress(((i + 1) * n) // N, n)
+    for st in _loop(controller, scenarios, single=False, study=True) if runs is None else ():
         smp, ll = st.smp, st.ll
         e = st.ref.eta[:, :2] - smp.state[:, :2]
         norm = np.hypot(e[:, 0], e[:, 1])
@@ -202,6 +217,26 @@ def run_batch(
         "ll_available": available,
         **({"eta": {i: np.array(rows) for i, rows in kept.items()}} if keep else {}),
     }
+
+
+def _compiled_runs(controller: str, scenarios: list[Scenario], fusion: LateralLineFusion):
+    """Each scenario through the compiled loop, one after the other, as (periods, series, saturated)
+    (the series' arrays are reused: read them before the next); None where it does not apply."""
+    stages = _stages(controller, scenarios[:1], single=True)
+    if not applies(stages[0], stages[1]):
+        return None
+
+    def runs():
+        rec, saturated = None, None
+        for i, sc in enumerate(scenarios):
+            sim, trajectory, _, ctrl, alloc, n = stages if i == 0 else _stages(controller, [sc], single=True)
+            if rec is None:
+                rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
+                saturated = np.empty(n + 1, np.bool_)
+            run_compiled(sim, fusion, ctrl, alloc, trajectory, n, rec, unobservable_ok=True, saturated=saturated)
+            yield n, rec, saturated
+
+    return runs()
 
 
 def lateral_line_available(sc: Scenario, fusion: LateralLineFusion | None = None) -> bool:
