@@ -230,3 +230,39 @@ def test_kinetic_energy_is_half_nu_m_nu(vehicle):
         0.5 * (vehicle.mass + vehicle.X_udot) * u * u
     )
     assert dyn.kinetic_energy(np.array([0, 0, 0, 0, 0, 0.3])) == pytest.approx(0.5 * dyn.M[2, 2] * 0.09)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_a_step_that_reuses_the_samples_hull_forces_is_the_step_that_evaluates_them(vehicle, substeps):
+    """rk4_step's forces0 (the sim's sample at this instant) replaces the first stage's hull
+    evaluation with the same numbers, bit for bit, one vehicle and a batch."""
+    dyn = VehicleDynamics(vehicle, DoubleGyre(), DynamicsOptions(n_sections=8))
+    for state in (np.array([0.3, 0.2, 0.7, 0.25, -0.05, 0.1]), np.array([[0.3, 0.2, 0.7, 0.25, -0.05, 0.1],
+                                                                          [1.1, -0.4, -2.0, 0.1, 0.2, -0.3]])):  # fmt: skip
+        tau = np.array([3.0, -1.0, 0.4])
+        forces = dyn.state_forces(1.3, state)
+        fresh = dyn.rk4_step(1.3, state, tau, 0.01, substeps=substeps)
+        reused = dyn.rk4_step(1.3, state, tau, 0.01, forces, substeps=substeps)
+        np.testing.assert_array_equal(reused, fresh)
+        # and it is used: other forces give another step
+        other = dyn.rk4_step(1.3, state, tau, 0.01, (forces[0] + 1.0, forces[1]), substeps=substeps)
+        assert not np.array_equal(other, fresh)
+
+
+def test_the_sim_reuses_its_samples_forces_only_where_the_step_starts(vehicle):
+    """Simulator.step starts from the last sample's hull forces only if the sample was taken at the
+    same instant and state: a state set between the two is stepped from its own forces."""
+    cfg = SimConfig(initial_state=(0.3, 0.2, 0.7, 0.25, -0.05, 0.1), dynamics=DynamicsOptions(n_sections=8))
+    moved = np.array([0.5, -0.1, 0.2, 0.1, 0.1, -0.2])
+    a, b = Simulator(vehicle, DoubleGyre(), cfg), Simulator(vehicle, DoubleGyre(), cfg)
+    a.sample()
+    a.state = moved.copy()
+    a.step()
+    b.state = moved.copy()
+    b.step()  # no sample: its first stage evaluated
+    np.testing.assert_array_equal(a.state, b.state)
+    c = Simulator(vehicle, DoubleGyre(), cfg)
+    c.sample()
+    c.state[:] = moved  # in place, too
+    c.step()
+    np.testing.assert_array_equal(c.state, b.state)

@@ -150,7 +150,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
         r_sat[k] = saturated[0]
         if k < n:  # the thrust held over the next period (Simulator.set_thrust, step)
             _held_wrench(u, lower, upper, B, tau)
-            _rk4(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, out)
+            _rk4(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, rhs, out)
             S[0] = out[0]
     return DONE, k_end
 

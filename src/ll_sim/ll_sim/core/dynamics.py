@@ -224,21 +224,27 @@ def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs
 
 
 @numba.njit(cache=True)
-def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, out):
+def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out):
     """`substeps` classical Runge-Kutta steps of length h from t with tau_c held (zero-order hold),
-    each row of S (N, 6) on its own, the flow compiled; the result into out (N, 6)."""
+    each row of S (N, 6) on its own, the flow compiled; the result into out (N, 6). rhs0 (N, 3):
+    the rows' _hull_one right-hand side at (t, S) if the caller has it (the sim's sample at this
+    instant: the first stage then reuses it, the same numbers), or (0, 3) to evaluate it here."""
     n = xi.shape[0]
     uf, vf, du, dv = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     rhs, hyd, nu_dot, none = np.empty(3), np.empty(3), np.empty(3), np.empty(0)
     k1, k2, k3, k4, y = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     zero = np.zeros(6)
+    have0 = rhs0.shape[0] == S.shape[0]
     for i in range(S.shape[0]):
         s6 = S[i].copy()
         fp, ti = FP[i], tau[i]
         for j in range(substeps):
             t0 = t + j * h
             # fmt: off
-            _stage(t0, s6, zero, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
+            if j == 0 and have0:  # f(t, s6) from the right-hand side already evaluated there
+                _derivative_one(s6, rhs0[i], ti, M_inv, k1, nu_dot)
+            else:
+                _stage(t0, s6, zero, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
             _stage(t0 + 0.5 * h, s6, k1, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k2)
             _stage(t0 + 0.5 * h, s6, k2, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k3)
             _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k4)
@@ -246,6 +252,9 @@ def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, out):
             for q in range(6):
                 s6[q] = s6[q] + (h / 6.0) * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
         out[i] = s6
+
+
+_NO_RHS = np.empty((0, 3))  # _rk4's rhs0 when the caller has none
 
 
 class VehicleDynamics:
@@ -370,15 +379,17 @@ class VehicleDynamics:
         substeps: int = 1,
     ) -> np.ndarray:
         """`substeps` classical Runge-Kutta steps of length h with tau_c held (zero-order hold).
-        forces0: state_forces(t, state) if the caller has it (saves one evaluation of a flow
-        evaluated in Python; a compiled step recomputes it, to the same numbers)."""
+        forces0: state_forces(t, state) if the caller has it (its first stage then reuses it: the
+        same numbers, one evaluation of the hull fewer)."""
         if self._kind != EXTERNAL:
             S, params = self._rows(state)
             tau = kernel_array(tau_c, (S.shape[0], 3))
+            rhs0 = _NO_RHS if forces0 is None else kernel_array(np.reshape(forces0[0], (S.shape[0], 3)))
             out = np.empty_like(S)
             _rk4(
-                float(t), S, tau, float(h), int(substeps), self.xi, self.w, self._kind, params, self._C, self.M_inv, out
-            )
+                float(t), S, tau, float(h), int(substeps), self.xi, self.w, self._kind, params, self._C, self.M_inv,
+                rhs0, out,
+            )  # fmt: skip
             return out[0] if np.ndim(state) == 1 else out
         f = self.derivative
         for j in range(substeps):

@@ -190,7 +190,7 @@ class Simulator:
         self.state = state0.copy()
         self.t_ns = 0
         self.thrust = np.zeros(lead + (self.B.shape[1],))
-        self._forces: tuple[int, tuple[np.ndarray, np.ndarray]] | None = None
+        self._forces: tuple[int, np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
         # Lateral-line geometry: ports and reference as stations + azimuths.
         self._port_xi = np.append(vehicle.module_x, vehicle.reference_x)
         # The ports sit at a few axial stations (5 here): the flow is evaluated there once each.
@@ -230,7 +230,8 @@ class Simulator:
             self._port_station, self._port_alpha, np.atleast_2d(self._p_static), self._H, *out3,
             np.empty((1, self.vehicle.n_modules)),
         )  # fmt: skip
-        _rk4(0.0, S, tau, 0.01, 1, dyn.xi, dyn.w, still, fp, dyn._C, dyn.M_inv, np.empty((1, 6)))
+        for rhs0 in (np.empty((0, 3)), out3[0]):  # both of _rk4's first stages
+            _rk4(0.0, S, tau, 0.01, 1, dyn.xi, dyn.w, still, fp, dyn._C, dyn.M_inv, rhs0, np.empty((1, 6)))
 
     @property
     def t(self) -> float:
@@ -270,11 +271,12 @@ class Simulator:
         )  # fmt: skip
         if self.batch is None:
             rhs, hyd, nu_dot, tau_hyd, diff = rhs[0], hyd[0], nu_dot[0], tau_hyd[0], diff[0]
-        self._forces = (self.t_ns, (rhs, hyd))  # the next RK4 step starts from this (t, state)
+        state = self.state.copy()
+        self._forces = (self.t_ns, state, (rhs, hyd))  # the next step's first stage, if it starts here
         X, Y, Nz = (tau_hyd[..., k] for k in range(3))
         z = np.zeros_like(X)
         wrench = stack_last(X, Y, z, z, z, Nz)
-        return Sample(self.t_ns, self.state.copy(), nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
+        return Sample(self.t_ns, state, nu_dot, diff, self.sensors.measure(diff), wrench, att, rate)
 
     def set_thrust(self, thrust: np.ndarray) -> None:
         u = np.asarray(thrust, dtype=float)
@@ -289,8 +291,9 @@ class Simulator:
         tau = self._tau
         h = self.period_ns * 1e-9 / n
         t0 = self.t
-        cached = self._forces
-        forces0 = cached[1] if cached is not None and cached[0] == self.t_ns else None
+        cached = self._forces  # the last sample's hull forces, if taken at this (t, state)
+        fresh = cached is not None and cached[0] == self.t_ns and np.array_equal(cached[1], self.state)
+        forces0 = cached[2] if fresh else None
         self._forces = None
         self.state = self.dynamics.rk4_step(t0, self.state, tau, h, forces0, substeps=n)
         self.t_ns += self.period_ns
