@@ -72,7 +72,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
         M_inv,
         M_A,
         station,
-        alpha,
+        azimuth,
         static,
         H,
         xi,
@@ -104,7 +104,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
     for k in range(k0, k_end):
         t = (k * period_ns) * 1e-9  # the sim's integer-nanosecond clock
         # The sim's sample (Simulator.sample) and the modules' readings (sensors.measure).
-        _sample_ports(t, S, tau, xi_s, w, n_g, kind, FP, ext, C, M_inv, M_A, station, alpha, static, H,
+        _sample_ports(t, S, tau, xi_s, w, n_g, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H,
                       rhs, hyd, nu_dot, tau_hyd, diff)  # fmt: skip
         if not _measure_rows(diff, bias, std, Z[k : k + 1], q, fs, dead, any_dead, readings, status):
             return BAD_PRESSURE, k
@@ -213,7 +213,7 @@ def run_compiled(
     sim_args = (
         int(sim.period_ns), int(sim.config.substeps), S, np.array(sim._tau).reshape(1, 3), params, sim._no_ext,
         sim._xi_sample, dyn.w, int(dyn.xi.size), int(dyn._kind), dyn._C, dyn.M_inv, dyn.M_A, sim._port_station,
-        sim._port_alpha, np.atleast_2d(sim._p_static), sim._H, dyn.xi, sim.lower, sim.upper, sim.B,
+        sim._port_azimuth, np.atleast_2d(sim._p_static), sim._H, dyn.xi, sim.lower, sim.upper, sim.B,
     )  # fmt: skip
     variance = np.ascontiguousarray(sen._variance[:1])
     sensor_args = (sen._bias, sen._std, sen.standard_noise_rows(n + 1), sen._q1, sen._fs1, sen._dead,

@@ -53,10 +53,10 @@ class Step(NamedTuple):
     a: object  # allocation.Allocation
 
 
-def _stages(controller: str, scenarios: list[Scenario], single: bool):
+def _stages(controller: str, scenarios: list[Scenario], single: bool, fusion: LateralLineFusion | None = None):
     """The stages of the runs: (sim, trajectory, fusion, law, allocator, periods).
     single: one run with the nodes' shapes ((6,) state); else a batch, every array with a leading
-    axis of len(scenarios)."""
+    axis of len(scenarios). fusion: the scenarios' own, if the caller has one (its cache of W)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller '{controller}' (expected one of {', '.join(CONTROLLERS)})")
     sc = scenarios[0]
@@ -83,7 +83,7 @@ def _stages(controller: str, scenarios: list[Scenario], single: bool):
         )
         sim = Simulator(vehicle, flows, cfg)
         trajectory = replace(sc.trajectory, amplitude=np.array([o.trajectory.amplitude for o in scenarios]))
-    fusion = LateralLineFusion(vehicle, sc.axial_fit)
+    fusion = fusion or LateralLineFusion(vehicle, sc.axial_fit)
     ctrl = make_controller(controller, vehicle, sc.control_period, sc.controller)
     alloc = ThrusterAllocator(vehicle.thruster_matrix(), *vehicle.thruster_limits())
     return sim, trajectory, fusion, ctrl, alloc, steps(sc)
@@ -222,14 +222,14 @@ def run_batch(
 def _compiled_runs(controller: str, scenarios: list[Scenario], fusion: LateralLineFusion):
     """Each scenario through the compiled loop, one after the other, as (periods, series, saturated)
     (the series' arrays are reused: read them before the next); None where it does not apply."""
-    stages = _stages(controller, scenarios[:1], single=True)
+    stages = _stages(controller, scenarios[:1], single=True, fusion=fusion)
     if not applies(stages[0], stages[1]):
         return None
 
     def runs():
         rec, saturated = None, None
         for i, sc in enumerate(scenarios):
-            sim, trajectory, _, ctrl, alloc, n = stages if i == 0 else _stages(controller, [sc], single=True)
+            sim, trajectory, _, ctrl, alloc, n = stages if i == 0 else _stages(controller, [sc], True, fusion)
             if rec is None:
                 rec = {k: np.empty((n + 1, *shape)) for k, shape in _record_shapes(sim).items()}
                 saturated = np.empty(n + 1, np.bool_)

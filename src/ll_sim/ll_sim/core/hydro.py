@@ -36,9 +36,29 @@ def modes(V, dVdt, rho, diameter, k_white, added_mass_per_length, drag_factor):
 
 
 @numba.njit(cache=True, inline="always")
+def azimuth_terms(alpha):
+    """Eq. 17's factors at azimuth alpha, (cos alpha, cos 2 alpha - 1/2): a port's, computed once."""
+    return math.cos(alpha), math.cos(2.0 * alpha) - 0.5
+
+
+@numba.njit(cache=True, inline="always")
+def pressure_from_terms(c1, c2, a1, a2):
+    """p - p_inf of eq. 17 from its Fourier coefficients and the azimuth's terms (azimuth_terms)."""
+    return a1 * c1 + a2 * c2
+
+
+@numba.njit(cache=True, inline="always")
 def pressure_at(alpha, a1, a2):
     """p - p_inf of eq. 17 at azimuth alpha from its Fourier coefficients."""
-    return a1 * math.cos(alpha) + a2 * (math.cos(2.0 * alpha) - 0.5)
+    c1, c2 = azimuth_terms(alpha)
+    return pressure_from_terms(c1, c2, a1, a2)
+
+
+@numba.njit(cache=True)
+def azimuth_table(alpha, out):
+    """azimuth_terms of each azimuth (n,) into out (n, 2): the sim's ports, once."""
+    for m in range(alpha.shape[0]):
+        out[m, 0], out[m, 1] = azimuth_terms(alpha[m])
 
 
 @numba.vectorize(cache=True)  # compiled at the first call, not at import

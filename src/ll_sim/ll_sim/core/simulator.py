@@ -37,26 +37,27 @@ from .dynamics import (
     _with_added_mass,
 )
 from .flow import UNIFORM, Flow, stack_flows
-from .hydro import modes, pressure_at
+from .hydro import azimuth_table, modes, pressure_from_terms
 
 NS = 1_000_000_000
 
 
 @numba.njit(cache=True)
 def _sample_ports(
-    t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, alpha, static, H, rhs, hyd, nu_dot, tau_hyd, diff
+    t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H, rhs, hyd, nu_dot, tau_hyd, diff
 ):
     """One instant of each row of S (N, 6) under the thrust wrench tau (N, 3), in one pass: the
     hull's forces (rhs, hyd: dynamics._hull_one), nu_dot and the hydrodynamic wrench
     tau_hyd = hyd - M_A nu_dot, and the differential pressure of each port (N, n_ports): eq. 17 at
-    the port's azimuth alpha with the modes of its axial station (xi[n + station]) plus the static
-    pressure, minus the same at the reference port (last). static (1 or N, n_ports + 1) [Pa];
+    the port's azimuth (its hydro.azimuth_terms, azimuth (n_ports + 1, 2)) with the modes of its
+    axial station (xi[n + station]) plus the static pressure, minus the same at the reference port
+    (last). static (1 or N, n_ports + 1) [Pa];
     H: rho, D, physics.white_k(D, nu), mu, the crossflow drag factor."""
     P = xi.shape[0]
     ns = P - n
     uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
     Vx, dWx, a1, a2, sdot = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(6)
-    last = alpha.shape[0] - 1
+    last = azimuth.shape[0] - 1
     for i in range(S.shape[0]):
         _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
         _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx)
@@ -66,9 +67,11 @@ def _sample_ports(
             dVdt = dWx[j] - nu_dot[i, 1] - nu_dot[i, 2] * xi[n + j]  # dV/dt = dWy - v_dot - r_dot xi
             a1[j], a2[j] = modes(Vx[j], dVdt, H[0], H[1], H[2], H[3], H[4])
         st = static[i] if static.shape[0] > 1 else static[0]
-        ref = st[last] + pressure_at(alpha[last], a1[station[last]], a2[station[last]])
+        j = station[last]
+        ref = st[last] + pressure_from_terms(azimuth[last, 0], azimuth[last, 1], a1[j], a2[j])
         for m in range(last):
-            diff[i, m] = (st[m] + pressure_at(alpha[m], a1[station[m]], a2[station[m]])) - ref
+            j = station[m]
+            diff[i, m] = (st[m] + pressure_from_terms(azimuth[m, 0], azimuth[m, 1], a1[j], a2[j])) - ref
 
 
 @numba.njit(cache=True)
@@ -196,6 +199,8 @@ class Simulator:
         # The ports sit at a few axial stations (5 here): the flow is evaluated there once each.
         self._stations, self._port_station = np.unique(self._port_xi, return_inverse=True)
         self._port_alpha = np.append(vehicle.module_azimuth, vehicle.reference_azimuth)
+        self._port_azimuth = np.empty((self._port_alpha.size, 2))  # eq. 17's cos alpha, cos 2 alpha - 1/2
+        azimuth_table(self._port_alpha, self._port_azimuth)
         # Hydrostatic: p = p_atm + rho g (depth - z), z the port height above base_link's origin in
         # the water frame; for a level vehicle, its z in base_link.
         R = vehicle.radius
@@ -227,7 +232,7 @@ class Simulator:
         out3 = [np.empty((1, 3)) for _ in range(4)]
         _sample_ports(
             0.0, S, tau, self._xi_sample, dyn.w, dyn.xi.size, still, fp, self._no_ext, dyn._C, dyn.M_inv, dyn.M_A,
-            self._port_station, self._port_alpha, np.atleast_2d(self._p_static), self._H, *out3,
+            self._port_station, self._port_azimuth, np.atleast_2d(self._p_static), self._H, *out3,
             np.empty((1, self.vehicle.n_modules)),
         )  # fmt: skip
         for rhs0 in (np.empty((0, 3)), out3[0]):  # both of _rk4's first stages
@@ -267,7 +272,7 @@ class Simulator:
         tau = kernel_array(self._tau, (N, 3))
         _sample_ports(
             t, S, tau, xi, dyn.w, dyn.xi.size, dyn._kind, params, ext, dyn._C, dyn.M_inv, dyn.M_A,
-            self._port_station, self._port_alpha, np.atleast_2d(static), self._H, rhs, hyd, nu_dot, tau_hyd, diff,
+            self._port_station, self._port_azimuth, np.atleast_2d(static), self._H, rhs, hyd, nu_dot, tau_hyd, diff,
         )  # fmt: skip
         if self.batch is None:
             rhs, hyd, nu_dot, tau_hyd, diff = rhs[0], hyd[0], nu_dot[0], tau_hyd[0], diff[0]
