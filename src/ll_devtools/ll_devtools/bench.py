@@ -590,6 +590,8 @@ def run_against(ref: str, group: str, args, tmp: Path) -> None:
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(ament)
     cmd = [sys.executable, "-m", "ll_devtools.bench", "--only", group, "--duration", str(args.duration)]
     cmd += ["--batch-seconds", str(args.batch_seconds)]
+    if group == "study":
+        cmd += ["--study-draws", str(args.study_draws), "--study-workers", str(args.study_workers)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=root)
     for line in out.stdout.splitlines()[1:]:
         print(f"before {ref[:10]}: {line}", flush=True)
@@ -631,7 +633,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--against",
         metavar="REF",
-        help="also run the in-process rows (cores, offline, batch) on git REF's code, in this run, "
+        help="also run the in-process rows (cores, offline, batch) and the study on git REF's code, in this run, "
         "each right after this tree's (e.g. the commit before an issue's work)",
     )
     args = ap.parse_args(argv)
@@ -651,6 +653,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_gridded(args.duration, Path(tmp))
         if args.only in (None, "study"):
             bench_study(args.study_draws, args.study_workers, Path(tmp))
+            if args.against:
+                run_against(args.against, "study", args, Path(tmp))
         if args.only in (None, "graph"):
             bench_graph(args.duration, Path(tmp))
         if args.only in (None, "view"):

@@ -27,8 +27,8 @@ from ll_control.core.controllers import RiseController, _desired_rows, _law_rows
 from ll_description.core import frames, kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 from ll_fusion.core.fusion import _HEAD_ATTITUDE, LateralLineFusion, _check_rows, _fuse_rows
 from ll_sensors.core.sensor_model import STATUS_OK, _measure_rows
-from ll_sim.core.dynamics import EXTERNAL, _rk4
-from ll_sim.core.simulator import Simulator, _held_wrench, _sample_ports
+from ll_sim.core.dynamics import EXTERNAL, _rk4_work, rk4_work_size
+from ll_sim.core.simulator import Simulator, _held_wrench, _sample_work, sample_work_size
 
 _rpy_to_quaternion = numba.njit(cache=True, inline="always")(frames.rpy_to_quaternion)
 _quaternion_to_roll_pitch = numba.njit(cache=True, inline="always")(frames.quaternion_to_roll_pitch)
@@ -101,11 +101,15 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
         np.empty(1, np.bool_),
     )
     out = np.empty((1, 6))
+    sample_work, rk4_work = (
+        np.empty(sample_work_size(xi_s.shape[0], xi_s.shape[0] - n_g)),
+        np.empty(rk4_work_size(xi.shape[0])),
+    )
     for k in range(k0, k_end):
         t = (k * period_ns) * 1e-9  # the sim's integer-nanosecond clock
         # The sim's sample (Simulator.sample) and the modules' readings (sensors.measure).
-        _sample_ports(t, S, tau, xi_s, w, n_g, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H,
-                      rhs, hyd, nu_dot, tau_hyd, diff)  # fmt: skip
+        _sample_work(t, S, tau, xi_s, w, n_g, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H,
+                     rhs, hyd, nu_dot, tau_hyd, diff, sample_work)  # fmt: skip
         if not _measure_rows(diff, bias, std, Z[k : k + 1], q, fs, dead, any_dead, readings, status):
             return BAD_PRESSURE, k
         # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's (level here).
@@ -150,7 +154,7 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
         r_sat[k] = saturated[0]
         if k < n:  # the thrust held over the next period (Simulator.set_thrust, step)
             _held_wrench(u, lower, upper, B, tau)
-            _rk4(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, rhs, out)
+            _rk4_work(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, rhs, out, rk4_work)
             S[0] = out[0]
     return DONE, k_end
 

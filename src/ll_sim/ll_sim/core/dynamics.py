@@ -84,7 +84,7 @@ def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
     return (c * vf - s * uf) - (v + r * xi), c * dv - s * du - r * Wx
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
     """One vehicle at state s6 with the water (uf, vf, du, dv) at its stations xi (the first n the
     Gauss points with weights w, the rest extra stations): the acceleration-free right-hand side
@@ -223,20 +223,38 @@ def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs
     _derivative_one(y, rhs, tau, M_inv, k, nu_dot)
 
 
-@numba.njit(cache=True)
-def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out):
-    """`substeps` classical Runge-Kutta steps of length h from t with tau_c held (zero-order hold),
-    each row of S (N, 6) on its own, the flow compiled; the result into out (N, 6). rhs0 (N, 3):
-    the rows' _hull_one right-hand side at (t, S) if the caller has it (the sim's sample at this
-    instant: the first stage then reuses it, the same numbers), or (0, 3) to evaluate it here."""
+@numba.njit(cache=True, inline="always")
+def rk4_work_size(n_stations):
+    """The length of _rk4_work's scratch array for a hull of n_stations stations."""
+    return 4 * n_stations + 9 + 7 * 6
+
+
+# Compiled without the runtime's reference counts (numba's private `_nrt=False`: no allocation in
+# it, every array its caller's). With them, each array argument of the inlined helpers costs two
+# atomic operations per call, which were a quarter of a study run's time (docs/decisions.md,
+# "Kernels without reference counts"); the arithmetic is the same, bit for bit (test_dynamics).
+@numba.njit(cache=True, _nrt=False)
+def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work):
+    """_rk4 with its scratch arrays in work (rk4_work_size(xi.size),: one allocation per caller)."""
     n = xi.shape[0]
-    uf, vf, du, dv = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    rhs, hyd, nu_dot, none = np.empty(3), np.empty(3), np.empty(3), np.empty(0)
-    k1, k2, k3, k4, y = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
-    zero = np.zeros(6)
+    uf, vf, du, dv = work[0:n], work[n : 2 * n], work[2 * n : 3 * n], work[3 * n : 4 * n]
+    b = 4 * n
+    rhs, hyd, nu_dot, none = work[b : b + 3], work[b + 3 : b + 6], work[b + 6 : b + 9], work[b:b]
+    b += 9
+    k1, k2, k3, k4, y = (
+        work[b : b + 6],
+        work[b + 6 : b + 12],
+        work[b + 12 : b + 18],
+        work[b + 18 : b + 24],
+        work[b + 24 : b + 30],
+    )
+    zero, s6 = work[b + 30 : b + 36], work[b + 36 : b + 42]
+    for q in range(6):
+        zero[q] = 0.0
     have0 = rhs0.shape[0] == S.shape[0]
     for i in range(S.shape[0]):
-        s6 = S[i].copy()
+        for q in range(6):
+            s6[q] = S[i, q]
         fp, ti = FP[i], tau[i]
         for j in range(substeps):
             t0 = t + j * h
@@ -251,7 +269,17 @@ def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out):
             # fmt: on
             for q in range(6):
                 s6[q] = s6[q] + (h / 6.0) * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
-        out[i] = s6
+        for q in range(6):
+            out[i, q] = s6[q]
+
+
+@numba.njit(cache=True)
+def _rk4(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out):
+    """`substeps` classical Runge-Kutta steps of length h from t with tau_c held (zero-order hold),
+    each row of S (N, 6) on its own, the flow compiled; the result into out (N, 6). rhs0 (N, 3):
+    the rows' _hull_one right-hand side at (t, S) if the caller has it (the sim's sample at this
+    instant: the first stage then reuses it, the same numbers), or (0, 3) to evaluate it here."""
+    _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, np.empty(rk4_work_size(xi.shape[0])))
 
 
 _NO_RHS = np.empty((0, 3))  # _rk4's rhs0 when the caller has none

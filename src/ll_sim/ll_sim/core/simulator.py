@@ -42,6 +42,12 @@ from .hydro import azimuth_table, modes, pressure_from_terms
 NS = 1_000_000_000
 
 
+@numba.njit(cache=True, inline="always")
+def sample_work_size(n_stations, n_extra):
+    """The length of _sample_work's scratch array: n_stations stations, n_extra of them the ports'."""
+    return 4 * n_stations + 4 * n_extra + 6
+
+
 @numba.njit(cache=True)
 def _sample_ports(
     t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H, rhs, hyd, nu_dot, tau_hyd, diff
@@ -51,12 +57,31 @@ def _sample_ports(
     tau_hyd = hyd - M_A nu_dot, and the differential pressure of each port (N, n_ports): eq. 17 at
     the port's azimuth (its hydro.azimuth_terms, azimuth (n_ports + 1, 2)) with the modes of its
     axial station (xi[n + station]) plus the static pressure, minus the same at the reference port
-    (last). static (1 or N, n_ports + 1) [Pa];
-    H: rho, D, physics.white_k(D, nu), mu, the crossflow drag factor."""
+    (last). static (1 or N, n_ports + 1) [Pa]; H: rho, D, physics.white_k(D, nu), mu, the
+    crossflow drag factor."""
+    work = np.empty(sample_work_size(xi.shape[0], xi.shape[0] - n))
+    _sample_work(t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H, rhs, hyd, nu_dot,
+                 tau_hyd, diff, work)  # fmt: skip
+
+
+# Without the runtime's reference counts, as dynamics._rk4_work (docs/decisions.md).
+@numba.njit(cache=True, _nrt=False)
+def _sample_work(
+    t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H, rhs, hyd, nu_dot, tau_hyd, diff,
+    work,
+):  # fmt: skip
+    """_sample_ports with its scratch arrays in work (sample_work_size(xi.size, xi.size - n),)."""
     P = xi.shape[0]
     ns = P - n
-    uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
-    Vx, dWx, a1, a2, sdot = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(6)
+    uf, vf, du, dv = work[0:P], work[P : 2 * P], work[2 * P : 3 * P], work[3 * P : 4 * P]
+    b = 4 * P
+    Vx, dWx, a1, a2 = (
+        work[b : b + ns],
+        work[b + ns : b + 2 * ns],
+        work[b + 2 * ns : b + 3 * ns],
+        work[b + 3 * ns : b + 4 * ns],
+    )
+    sdot = work[b + 4 * ns : b + 4 * ns + 6]
     last = azimuth.shape[0] - 1
     for i in range(S.shape[0]):
         _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
