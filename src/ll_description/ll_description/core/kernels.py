@@ -15,6 +15,7 @@ import hashlib
 import importlib.util
 import math
 
+import numba
 import numpy as np
 from numba.core import caching
 
@@ -77,6 +78,15 @@ class UserWideKernelLocator(_Stamped, caching.UserWideCacheLocator):
 for _cls in (UserWideKernelLocator, InTreeKernelLocator):
     if _cls not in caching.CacheImpl._locator_classes:
         caching.CacheImpl._locator_classes.insert(0, _cls)
+
+
+def ufunc(f):
+    """numba.vectorize(cache=True) of a scalar kernel: a compiled ufunc, compiled at its first call.
+    Under NUMBA_DISABLE_JIT (scripts/mutation runs the tests so) numba.vectorize would still compile,
+    and fail on the kernels it calls, which are then plain Python: np.vectorize of the same function."""
+    if numba.config.DISABLE_JIT:
+        return np.vectorize(f, otypes=[float])
+    return numba.vectorize(cache=True)(f)
 
 
 def kernel_array(a, shape: tuple[int, ...] | None = None) -> np.ndarray:

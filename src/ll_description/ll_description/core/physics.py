@@ -11,6 +11,7 @@ import numba
 import numpy as np
 
 from . import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from .kernels import ufunc
 from .vehicle import SensorSpec, Vehicle
 
 
@@ -32,7 +33,7 @@ def white_cd_v_abs_v_k(V, k):
     return V * (a + k * np.cbrt(a))
 
 
-@numba.vectorize(cache=True)  # compiled at the first call, not at import (a node's start)
+@ufunc  # compiled at the first call, not at import (a node's start)
 def white_cd_v_abs_v(V, diameter, nu_water):
     """C_D(Re) * V * |V| with Re = |V| D / nu, written as V|V| + 10 (nu/D)^(2/3) V |V|^(1/3): the
     same law, finite (and zero) at V = 0. A compiled ufunc over numpy arrays; the sim's kernels

@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.kernels import ufunc
 from ll_description.core.physics import white_cd_v_abs_v_k, white_k
 
 # Each formula once, compiled: numpy arrays broadcast through the ufuncs (pressure_modes,
@@ -61,12 +62,12 @@ def azimuth_table(alpha, out):
         out[m, 0], out[m, 1] = azimuth_terms(alpha[m])
 
 
-@numba.vectorize(cache=True)  # compiled at the first call, not at import
+@ufunc  # compiled at the first call, not at import
 def _a1(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
     return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[0]
 
 
-@numba.vectorize(cache=True)  # compiled at the first call, not at import
+@ufunc  # compiled at the first call, not at import
 def _a2(V, dVdt, rho, diameter, nu_water, mu, drag_factor):
     return modes(V, dVdt, rho, diameter, white_k(diameter, nu_water), mu, drag_factor)[1]
 
@@ -88,7 +89,7 @@ def pressure_modes(
     return _a1(*args), _a2(*args)
 
 
-@numba.vectorize(cache=True)  # compiled at the first call, not at import (a node's start)
+@ufunc  # compiled at the first call, not at import (a node's start)
 def dynamic_pressure(alpha, a1, a2):
     """p - p_inf of eq. 17 from its Fourier coefficients (a ufunc: arrays broadcast)."""
     return pressure_at(alpha, a1, a2)
