@@ -62,7 +62,7 @@ def _stages(controller: str, scenarios: list[Scenario], single: bool, fusion: La
     sc = scenarios[0]
     if single and len(scenarios) != 1:
         raise ValueError("a single run takes one scenario")
-    if any(batch_key(o) != batch_key(sc) for o in scenarios):
+    if len(scenarios) > 1 and any(batch_key(o) != batch_key(sc) for o in scenarios[1:]):
         raise ValueError(f"a batch's runs may differ only in {', '.join(PER_RUN)}")
     vehicle = sc.vehicle()
     n_mod = vehicle.n_modules

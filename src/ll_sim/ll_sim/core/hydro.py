@@ -14,6 +14,7 @@ In Fourier terms: a1 = -[(1/2) rho D (m_a/m) dV/dt + (rho/pi) C_D V|V|], a2 = (r
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -97,5 +98,13 @@ def dynamic_pressure(alpha, a1, a2):
 
 def gauss_sections(length: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Legendre stations and weights on [-L/2, L/2] for the axial integrals of eq. 12/14."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = _legendre(int(n))
     return 0.5 * length * x, 0.5 * length * w
+
+
+@functools.lru_cache(maxsize=32)
+def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """numpy's Gauss-Legendre nodes and weights on [-1, 1] (read-only: shared by every caller)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
