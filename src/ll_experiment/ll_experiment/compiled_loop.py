@@ -22,13 +22,13 @@ import numba
 import numpy as np
 
 from ll_control.core import trajectory as _trajectory
-from ll_control.core.allocation import ThrusterAllocator, _achieved_rows, _solve_rows
-from ll_control.core.controllers import RiseController, _desired_rows, _law_rows
+from ll_control.core.allocation import ThrusterAllocator, _achieved_rows, _solve_rows_work, solve_work_size
+from ll_control.core.controllers import RiseController, _desired_rows, _law_rows_work
 from ll_description.core import frames, kernels  # noqa: F401 (the kernels' cache: before any compiled function)
-from ll_fusion.core.fusion import _HEAD_ATTITUDE, LateralLineFusion, _check_rows, _fuse_rows
+from ll_fusion.core.fusion import _HEAD_ATTITUDE, LateralLineFusion, _check_rows, _fuse_rows_work
 from ll_sensors.core.sensor_model import STATUS_OK, _measure_rows
 from ll_sim.core.dynamics import EXTERNAL, _rk4_work, rk4_work_size
-from ll_sim.core.simulator import Simulator, _held_wrench, _sample_work, sample_work_size
+from ll_sim.core.simulator import Simulator, _held_wrench_work, _sample_work, sample_work_size
 
 _rpy_to_quaternion = numba.njit(cache=True, inline="always")(frames.rpy_to_quaternion)
 _quaternion_to_roll_pitch = numba.njit(cache=True, inline="always")(frames.quaternion_to_roll_pitch)
@@ -52,11 +52,45 @@ def _find_row(masks, n_rows, mask):
     return -1
 
 
+@numba.njit(cache=True, inline="always")
+def _put(dst, src):
+    """dst[:] = src for 1-d arrays, as a loop (a slice assignment may allocate: not without the NRT)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
 @numba.njit(cache=True)
 def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
     """Samples k0 .. k_end - 1 of a run of n periods (n + 1 samples). Returns (code, k): DONE at
     k_end, or the code of what stopped it at sample k (NEED_W: the valid set, written into need,
-    has no W in the table; the others: bad input a stage refused)."""
+    has no W in the table; the others: bad input a stage refused). Allocates the scratch arrays of
+    _steps, which runs the samples."""
+    xi_s, n_g, xi, variance, head_errors, theta, Ba = sim[6], sim[8], sim[17], sensors[7], fusion[3], law[3], alloc[7]
+    m, n_u = variance.shape[1], Ba.shape[1]
+    rhs, hyd, nu_dot, tau_hyd = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3))
+    diff, readings, status = np.empty((1, m)), np.empty((1, m)), np.empty((1, m), np.uint8)
+    mask, pc, vc, used = np.empty((1, m), np.bool_), np.empty((1, m)), np.empty((1, m)), np.empty(1, np.int64)
+    att, ll, no_cov, no_mv = np.zeros((1, 2)), np.empty((1, 6)), np.empty((0, 6, 6)), np.empty((0, 6))
+    eta, nu, ed, edd, eddd = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3))
+    nu_d, nu_d_dot, tl, tau_req, e, s = (np.empty((1, 3)), np.empty((1, 3)), np.zeros((1, 3)), np.empty((1, 3)),
+                                         np.empty((1, 3)), np.empty((1, 3)))  # fmt: skip
+    u, its, achieved, saturated = np.empty((1, n_u)), np.zeros(1, np.int64), np.empty((1, 3)), np.empty(1, np.bool_)
+    out = np.empty((1, 6))
+    work = (
+        (rhs, hyd, nu_dot, tau_hyd, diff, readings, status, mask, pc, vc, used, att, ll, no_cov, no_mv),
+        (eta, nu, ed, edd, eddd, nu_d, nu_d_dot, tl, tau_req, e, s, u, its, achieved, saturated, out),
+        (np.empty(sample_work_size(xi_s.shape[0], xi_s.shape[0] - n_g)), np.empty(rk4_work_size(xi.shape[0])),
+         np.empty(m), np.empty((head_errors.shape[0], 6)), np.empty((3, theta.shape[1])), np.empty(3),
+         np.empty(solve_work_size(n_u)), np.empty(n_u, np.int64), np.empty(n_u)),
+    )  # fmt: skip
+    return _steps(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need, work)
+
+
+# Without the runtime's reference counts (docs/decisions.md, "Kernels without reference counts"):
+# no allocation here or in the stages' _work kernels it calls; every array is _run's or the caller's.
+@numba.njit(cache=True, _nrt=False)
+def _steps(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need, work):
+    """_run's samples, with its scratch arrays (work)."""
     (
         period_ns,
         substeps,
@@ -86,25 +120,10 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
     rise, law_kind, K, theta, integral, uses_ll, a, w_ref, y_offset, heading = law
     Hq, WB, wq, a_lower, a_upper, active, max_iter, Ba = alloc
     r_t, r_eta, r_nu, r_eta_d, r_nu_d, r_true, r_ll, r_tau, r_applied, r_thrust, r_readings, r_att, r_sat = rec
+    (rhs, hyd, nu_dot, tau_hyd, diff, readings, status, mask, pc, vc, used, att, ll, no_cov, no_mv) = work[0]
+    (eta, nu, ed, edd, eddd, nu_d, nu_d_dot, tl, tau_req, e, s, u, its, achieved, saturated, out) = work[1]
+    sample_work, rk4_work, x_fuse, e_fuse, Y_law, edot_law, solve_work, solve_idx, u_held = work[2]
     m = variance.shape[1]
-    rhs, hyd, nu_dot, tau_hyd = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3))
-    diff, readings, status = np.empty((1, m)), np.empty((1, m)), np.empty((1, m), np.uint8)
-    mask, pc, vc, used = np.empty((1, m), np.bool_), np.empty((1, m)), np.empty((1, m)), np.empty(1, np.int64)
-    att, ll, no_cov, no_mv = np.zeros((1, 2)), np.empty((1, 6)), np.empty((0, 6, 6)), np.empty((0, 6))
-    eta, nu, ed, edd, eddd = np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3)), np.empty((1, 3))
-    nu_d, nu_d_dot, tl, tau_req, e, s = (np.empty((1, 3)), np.empty((1, 3)), np.zeros((1, 3)), np.empty((1, 3)),
-                                         np.empty((1, 3)), np.empty((1, 3)))  # fmt: skip
-    u, its, achieved, saturated = (
-        np.empty((1, Ba.shape[1])),
-        np.zeros(1, np.int64),
-        np.empty((1, 3)),
-        np.empty(1, np.bool_),
-    )
-    out = np.empty((1, 6))
-    sample_work, rk4_work = (
-        np.empty(sample_work_size(xi_s.shape[0], xi_s.shape[0] - n_g)),
-        np.empty(rk4_work_size(xi.shape[0])),
-    )
     for k in range(k0, k_end):
         t = (k * period_ns) * 1e-9  # the sim's integer-nanosecond clock
         # The sim's sample (Simulator.sample) and the modules' readings (sensors.measure).
@@ -126,36 +145,42 @@ def _run(k0, k_end, n, sim, sensors, fusion, table, law, alloc, rec, need):
             return BAD_READINGS, k
         row = _find_row(masks, n_rows[0], mask[0])
         if row < 0:
-            need[:] = mask[0]
+            _put(need, mask[0])
             return NEED_W, k
-        _fuse_rows(pc, vc, level, att, _HEAD_ATTITUDE, rel, rho_g, Ws[row : row + 1], Ds[row : row + 1],
-                   has_Ds[row : row + 1], seens[row : row + 1], unseens[row : row + 1], head_errors,
-                   ll, no_cov, no_mv)  # fmt: skip
+        _fuse_rows_work(pc, vc, level, att, _HEAD_ATTITUDE, rel, rho_g, Ws[row : row + 1], Ds[row : row + 1],
+                        has_Ds[row : row + 1], seens[row : row + 1], unseens[row : row + 1], head_errors,
+                        ll, no_cov, no_mv, x_fuse, e_fuse)  # fmt: skip
         # The reference and the law (Reference, ControlOutput), the allocation.
         (ed[0, 0], ed[0, 1], ed[0, 2]), (edd[0, 0], edd[0, 1], edd[0, 2]), (eddd[0, 0], eddd[0, 1], eddd[0, 2]) = (
             _sine_sway(a, w_ref, y_offset, heading, t)
         )
         if uses_ll:
             tl[0, 0], tl[0, 1], tl[0, 2] = ll[0, 0], ll[0, 1], ll[0, 5]
-        _law_rows(rise, law_kind, ed, edd, eddd, eta, nu, tl, K, theta, integral, tau_req, e, s)
-        if _solve_rows(Hq, WB, wq, tau_req, a_lower, a_upper, active, max_iter, u, its) != 1:
+        _law_rows_work(rise, law_kind, ed, edd, eddd, eta, nu, tl, K, theta, integral, tau_req, e, s, Y_law, edot_law)
+        if _solve_rows_work(Hq, WB, wq, tau_req, a_lower, a_upper, active, max_iter, u, its, solve_work,
+                            solve_idx) != 1:  # fmt: skip
             return BAD_ALLOCATION, k
         _achieved_rows(Ba, u, tau_req, achieved, saturated)
         _desired_rows(ed, edd, eddd, nu_d, nu_d_dot)
         # The record (run_offline's series).
         r_t[k] = t
-        r_eta[k] = S[0, :3]
-        r_nu[k] = nu[0]
-        r_eta_d[k], r_nu_d[k] = ed[0], nu_d[0]
+        _put(r_eta[k], S[0, :3])
+        _put(r_nu[k], nu[0])
+        _put(r_eta_d[k], ed[0])
+        _put(r_nu_d[k], nu_d[0])
         r_true[k, 0], r_true[k, 1], r_true[k, 5] = tau_hyd[0, 0], tau_hyd[0, 1], tau_hyd[0, 2]
         r_true[k, 2], r_true[k, 3], r_true[k, 4] = 0.0, 0.0, 0.0
-        r_ll[k], r_tau[k], r_applied[k], r_thrust[k], r_readings[k] = ll[0], tau_req[0], achieved[0], u[0], readings[0]
+        _put(r_ll[k], ll[0])
+        _put(r_tau[k], tau_req[0])
+        _put(r_applied[k], achieved[0])
+        _put(r_thrust[k], u[0])
+        _put(r_readings[k], readings[0])
         r_att[k, 0], r_att[k, 1] = 0.0, 0.0
         r_sat[k] = saturated[0]
         if k < n:  # the thrust held over the next period (Simulator.set_thrust, step)
-            _held_wrench(u, lower, upper, B, tau)
+            _held_wrench_work(u, lower, upper, B, tau, u_held)
             _rk4_work(t, S, tau, (period_ns * 1e-9) / substeps, substeps, xi, w, kind, FP, C, M_inv, rhs, out, rk4_work)
-            S[0] = out[0]
+            _put(S[0], out[0])
     return DONE, k_end
 
 

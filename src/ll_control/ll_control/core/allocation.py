@@ -93,12 +93,13 @@ class ThrusterAllocator:
         return Allocation(u, achieved, saturated)
 
 
-@numba.njit(cache=True)
-def _free_minimiser(H, g, lo, hi, at, out):
+@numba.njit(cache=True, inline="always")
+def _free_minimiser(H, g, lo, hi, at, out, idx, L, rhs):
     """The minimiser of 1/2 u'Hu + g'u over the free variables (at == 0) with the others at their
-    bounds (-1 lower, +1 upper), by a Cholesky factorisation of H's free block (H is SPD)."""
+    bounds (-1 lower, +1 upper), by a Cholesky factorisation of H's free block (H is SPD). Scratch:
+    idx (n,) int, L (n, n) (its lower triangle of the free block, each entry written before read),
+    rhs (n,)."""
     n = g.size
-    idx = np.empty(n, np.int64)
     k = 0
     for i in range(n):
         if at[i] < 0:
@@ -110,8 +111,6 @@ def _free_minimiser(H, g, lo, hi, at, out):
             k += 1
     if k == 0:
         return
-    L = np.zeros((k, k))
-    rhs = np.empty(k)
     for a in range(k):
         i = idx[a]
         r = -g[i]
@@ -157,13 +156,14 @@ def _worst_violation(H, g, at, u):
     return worst, size
 
 
-@numba.njit(cache=True)
-def _solve_one(H, g, lo, hi, at, u, max_iter):
+@numba.njit(cache=True, inline="always")
+def _solve_one(H, g, lo, hi, at, u, max_iter, target, idx, L, rhs):
     """One vehicle's box-constrained QP min 1/2 u'Hu + g'u, lo <= u <= hi, into u; `at` holds the
     last call's active set (the warm start) and is updated. Returns the active-set iterations
-    (0: the warm start held), or -1 if it did not converge."""
+    (0: the warm start held), or -1 if it did not converge. Scratch: target (n,), and
+    _free_minimiser's."""
     n = g.size
-    _free_minimiser(H, g, lo, hi, at, u)
+    _free_minimiser(H, g, lo, hi, at, u, idx, L, rhs)
     inside = True
     for i in range(n):
         if u[i] < lo[i] - _TOL or u[i] > hi[i] + _TOL:
@@ -171,16 +171,16 @@ def _solve_one(H, g, lo, hi, at, u, max_iter):
     if inside and _worst_violation(H, g, at, u)[1] <= _TOL:
         return 0
     # Cold: from the clipped unconstrained minimiser.
-    at[:] = 0
-    _free_minimiser(H, g, lo, hi, at, u)
+    for i in range(n):
+        at[i] = 0
+    _free_minimiser(H, g, lo, hi, at, u, idx, L, rhs)
     for i in range(n):
         if u[i] <= lo[i]:
             u[i], at[i] = lo[i], -1
         elif u[i] >= hi[i]:
             u[i], at[i] = hi[i], 1
-    target = np.empty(n)
     for it in range(max_iter):
-        _free_minimiser(H, g, lo, hi, at, target)
+        _free_minimiser(H, g, lo, hi, at, target, idx, L, rhs)
         # longest feasible step towards target: the first free component to meet its bound
         block, rmin = -1, np.inf
         for i in range(n):
@@ -218,19 +218,36 @@ def _solve_one(H, g, lo, hi, at, u, max_iter):
 def _solve_rows(H, WB, w, T, lo, hi, active, max_iter, u, its):
     """Each row of T (a vehicle's wrench request) through _solve_one, with its own warm start.
     Returns 1, 0 when T holds a non-finite value (nothing solved), or -1 when a solve did not converge."""
+    n = WB.shape[1]
+    work, idx = np.empty(solve_work_size(n)), np.empty(n, np.int64)
+    return _solve_rows_work(H, WB, w, T, lo, hi, active, max_iter, u, its, work, idx)
+
+
+@numba.njit(cache=True, inline="always")
+def solve_work_size(n):
+    """The length of _solve_rows_work's float scratch for n thrusters (g, target, L, rhs)."""
+    return 3 * n + n * n
+
+
+# Without the runtime's reference counts (no allocation: the scratch is the caller's), as the sim's
+# kernels (docs/decisions.md, "Kernels without reference counts").
+@numba.njit(cache=True, _nrt=False)
+def _solve_rows_work(H, WB, w, T, lo, hi, active, max_iter, u, its, work, idx):
+    """_solve_rows with its scratch: work (solve_work_size(n),), idx (n,) int."""
     m, n = WB.shape
     for r in range(T.shape[0]):
         for i in range(m):
             if not np.isfinite(T[r, i]):
                 return 0
-    g = np.empty(n)
+    g, target, rhs = work[0:n], work[n : 2 * n], work[2 * n : 3 * n]
+    L = work[3 * n : 3 * n + n * n].reshape((n, n))
     for r in range(T.shape[0]):
         for j in range(n):  # g = -(W tau)' W B
             s = 0.0
             for i in range(m):
                 s -= T[r, i] * w[i] * WB[i, j]
             g[j] = s
-        its[r] = _solve_one(H, g, lo, hi, active[r], u[r], max_iter)
+        its[r] = _solve_one(H, g, lo, hi, active[r], u[r], max_iter, target, idx, L, rhs)
         if its[r] < 0:
             return -1
     return 1

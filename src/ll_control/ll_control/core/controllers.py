@@ -110,9 +110,16 @@ def _law_rows(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, ta
     """One period of the law for each row: RISE (rise true; eq. 8-9, forward Euler over dt, the
     state theta (N, p) and integral (N, 3) advanced in place) or PD. K: RISE (K_s, alpha, beta,
     Gamma, dt); PD (K_p[3], K_d[3]). tau_ll (N, 3) is subtracted (zeros for a law without it)."""
+    _law_rows_work(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, tau, e, s,
+                   np.empty((3, theta.shape[1])), np.empty(3))  # fmt: skip
+
+
+# Without the runtime's reference counts (no allocation: the scratch is the caller's), as the sim's
+# kernels (docs/decisions.md, "Kernels without reference counts").
+@numba.njit(cache=True, _nrt=False)
+def _law_rows_work(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, tau, e, s, Y, e_dot):
+    """_law_rows with its scratch: Y (3, p) the regressor, e_dot (3,)."""
     p = theta.shape[1]
-    Y = np.empty((3, p))
-    e_dot = np.empty(3)
     for i in range(eta.shape[0]):
         _error(ed[i], edd[i], eta[i], nu[i], e[i], e_dot)
         c, sn = math.cos(eta[i, 2]), math.sin(eta[i, 2])
@@ -123,7 +130,7 @@ def _law_rows(rise, kind, ed, edd, eddd, eta, nu, tau_ll, K, theta, integral, ta
             tau[i, 0] = c * fx + sn * fy - tau_ll[i, 0]  # J^T (K_p e + K_d e_dot) - tau_ll
             tau[i, 1] = -sn * fx + c * fy - tau_ll[i, 1]
             tau[i, 2] = fz - tau_ll[i, 2]
-            s[i, :] = 0.0
+            s[i, 0], s[i, 1], s[i, 2] = 0.0, 0.0, 0.0
             continue
         K_s, alpha, beta, Gamma, dt = K[0], K[1], K[2], K[3], K[4]
         for k in range(3):

@@ -569,8 +569,17 @@ def _fuse_rows(p, var, head, att, mode, rel, rho_g, W, D, has_D, seen, unseen_di
     unknown; unobserved components: inf on the diagonal, 0 off it. mode: the head given (head's
     rows, or its one row for all), computed from the attitude rho g (up . rel) (level: head's
     row), or unknown (head's row, the level head)."""
+    _fuse_rows_work(p, var, head, att, mode, rel, rho_g, W, D, has_D, seen, unseen_diag, head_errors, wrench, cov,
+                    model_var, np.empty(p.shape[1]), np.empty((head_errors.shape[0], 6)))  # fmt: skip
+
+
+# Without the runtime's reference counts (no allocation: the scratch is the caller's), as the sim's
+# kernels (docs/decisions.md, "Kernels without reference counts").
+@numba.njit(cache=True, _nrt=False)
+def _fuse_rows_work(p, var, head, att, mode, rel, rho_g, W, D, has_D, seen, unseen_diag, head_errors,
+                    wrench, cov, model_var, x, e):  # fmt: skip
+    """_fuse_rows with its scratch: x (n,), e (head_errors' rows, 6)."""
     N, n = p.shape
-    x = np.empty(n)
     for r in range(N):
         if mode == 1 and not (att[r, 0] == 0.0 and att[r, 1] == 0.0):
             cr, sr = np.cos(att[r, 0]), np.sin(att[r, 0])
@@ -609,7 +618,6 @@ def _fuse_rows(p, var, head, att, mode, rel, rho_g, W, D, has_D, seen, unseen_di
                 cov[r, a, a] += mv
         if mode == 2:
             m = head_errors.shape[0]
-            e = np.empty((m, 6))
             for k in range(m):
                 for a in range(6):
                     s = 0.0

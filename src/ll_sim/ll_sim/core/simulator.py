@@ -103,7 +103,12 @@ def _sample_work(
 def _held_wrench(thrust, lower, upper, B, out):
     """tau_c of each row of thrust (N, n): the thrusts clipped to their limits (the sim enforces
     them), then B u (physics.thrust_wrench)."""
-    u = np.empty(thrust.shape[1])
+    _held_wrench_work(thrust, lower, upper, B, out, np.empty(thrust.shape[1]))
+
+
+@numba.njit(cache=True, _nrt=False)
+def _held_wrench_work(thrust, lower, upper, B, out, u):
+    """_held_wrench with its scratch u (n,), without the runtime's reference counts."""
     for i in range(thrust.shape[0]):
         for j in range(u.size):
             u[j] = min(max(thrust[i, j], lower[j]), upper[j])
