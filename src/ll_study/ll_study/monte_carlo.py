@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -473,6 +474,10 @@ def main(argv: list[str] | None = None) -> int:
             if a.workers:
                 if a.workers < 1:
                     ap.error("--workers must be >= 1")
+                # One thread a worker, its BLAS too: OpenBLAS's idle threads spin after each call, on
+                # the cores the other workers run on (docs/benchmarks.md: 2-3 % of a study here).
+                for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+                    os.environ.setdefault(var, "1")
                 cluster = LocalCluster(
                     n_workers=a.workers, threads_per_worker=1, processes=True, dashboard_address=None
                 )
