@@ -178,3 +178,40 @@ def test_every_module_that_compiles_a_kernel_stamps_the_shared_cache():
         assert importlib.util.find_spec(name) is not None, name
     digest = kernels.sources_digest()
     assert len(digest) == 32
+
+
+def test_the_ufuncs_run_without_the_jit_as_scripts_mutation_runs_them():
+    """Under NUMBA_DISABLE_JIT=1 (scripts/mutation's default) the eq. 17 and drag-law ufuncs are the
+    same Python functions vectorised by numpy: the same values as compiled (numba.vectorize itself
+    had failed there, and no mutant of dynamics.py could run)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from ll_sim.core.hydro import dynamic_pressure, pressure_modes
+
+    V = np.array([-0.4, -0.01, 0.0, 0.02, 0.3])
+    a1, a2 = pressure_modes(V, 0.5 * V, 1025.0, 0.2, 1e-6, 3.0, 1.0)
+    want = [physics.white_cd_v_abs_v(V, 0.2, 1e-6).tolist(), a1.tolist(), a2.tolist(),
+            dynamic_pressure(np.array([0.0, 1.0, 2.5]), 2.0, -1.5).tolist()]  # fmt: skip
+    code = (
+        "import json, numpy as np\n"
+        "from ll_description.core import physics\n"
+        "from ll_sim.core.hydro import dynamic_pressure, pressure_modes\n"
+        "V = np.array([-0.4, -0.01, 0.0, 0.02, 0.3])\n"
+        "a1, a2 = pressure_modes(V, 0.5 * V, 1025.0, 0.2, 1e-6, 3.0, 1.0)\n"
+        "print(json.dumps([physics.white_cd_v_abs_v(V, 0.2, 1e-6).tolist(), a1.tolist(), a2.tolist(),\n"
+        "                  dynamic_pressure(np.array([0.0, 1.0, 2.5]), 2.0, -1.5).tolist()]))\n"
+        "from ll_sim.core import hydro\n"  # not numba's ufuncs, which a cache from a jitted run would hide
+        "print(json.dumps([type(f).__name__ for f in (physics.white_cd_v_abs_v, hydro._a1, hydro._a2,\n"
+        "                                              hydro.dynamic_pressure)]))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    values, kinds = (json.loads(line) for line in out.stdout.splitlines())
+    assert kinds == ["vectorize"] * 4
+    for g, w in zip(values, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-15, atol=0)
