@@ -91,9 +91,10 @@ def test_a_local_cluster_of_two_workers_equals_the_in_process_run_bit_for_bit(tm
 @pytest.mark.slow
 def test_ctrl_c_keeps_every_finished_batch_and_only_those(tmp_path):
     """SIGINT mid-study: study.json is written with the batches that finished, each equal to the
-    complete study's, and the others absent (None), never half a batch. 60 batches: the SIGINT,
-    sent once 8 runs are reported, lands while most are still to run."""
-    args = ["--draws", "30", "--duration", "3", "--batch", "2", "--seed", "4", "--no-figures"]
+    complete study's, and the others absent (None), never half a batch. 60 batches of runs of 10 s
+    (a compiled run takes a few ms; 3 s runs would be mostly start-up): the SIGINT, sent once 8
+    runs are reported, lands while most are still to run."""
+    args = ["--draws", "30", "--duration", "10", "--batch", "2", "--seed", "4", "--no-figures"]
     env = source_env(PYTHONUNBUFFERED="1")
     full = tmp_path / "full"
     subprocess.run(
