@@ -235,7 +235,7 @@ def rk4_work_size(n_stations):
 # "Kernels without reference counts"); the arithmetic is the same, bit for bit (test_dynamics).
 @numba.njit(cache=True, _nrt=False)
 def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work):
-    """_rk4 with its scratch arrays in work (rk4_work_size(xi.size),: one allocation per caller)."""
+    """_rk4 with its scratch arrays in work, (rk4_work_size(xi.size),): one allocation per caller."""
     n = xi.shape[0]
     uf, vf, du, dv = work[0:n], work[n : 2 * n], work[2 * n : 3 * n], work[3 * n : 4 * n]
     b = 4 * n
