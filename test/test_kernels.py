@@ -189,12 +189,6 @@ def test_the_ufuncs_run_without_the_jit_as_scripts_mutation_runs_them():
     import subprocess
     import sys
 
-    from ll_sim.core.hydro import dynamic_pressure, pressure_modes
-
-    V = np.array([-0.4, -0.01, 0.0, 0.02, 0.3])
-    a1, a2 = pressure_modes(V, 0.5 * V, 1025.0, 0.2, 1e-6, 3.0, 1.0)
-    want = [physics.white_cd_v_abs_v(V, 0.2, 1e-6).tolist(), a1.tolist(), a2.tolist(),
-            dynamic_pressure(np.array([0.0, 1.0, 2.5]), 2.0, -1.5).tolist()]  # fmt: skip
     code = (
         "import json, numpy as np\n"
         "from ll_description.core import physics\n"
@@ -207,11 +201,15 @@ def test_the_ufuncs_run_without_the_jit_as_scripts_mutation_runs_them():
         "print(json.dumps([type(f).__name__ for f in (physics.white_cd_v_abs_v, hydro._a1, hydro._a2,\n"
         "                                              hydro.dynamic_pressure)]))\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    values, kinds = (json.loads(line) for line in out.stdout.splitlines())
-    assert kinds == ["vectorize"] * 4
+
+    def run(jit: bool) -> list:
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+        out = subprocess.run([sys.executable, "-c", code], env=env if jit else {**env, "NUMBA_DISABLE_JIT": "1"},
+                             capture_output=True, text=True)  # fmt: skip
+        assert out.returncode == 0, out.stderr[-2000:]
+        return [json.loads(line) for line in out.stdout.splitlines()]
+
+    (want, compiled), (values, kinds) = run(jit=True), run(jit=False)
+    assert kinds == ["vectorize"] * 4 and "vectorize" not in compiled
     for g, w in zip(values, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-15, atol=0)
