@@ -188,7 +188,13 @@ def test_the_composed_graph_is_the_same_run_recorded_whole(tmp_path, controller)
     for node in ("sim_node", "fusion_node", "controller_node"):
         assert node_statuses(bag, node), node
     log = (tmp_path / "logs" / "recorder.log").read_text()
-    assert "closed" in log and not_received(log) == {}
+    # Every data topic received whole. /diagnostics is not waited for: a node's first statuses can go
+    # out before the recorder has matched its writer (seen in CI: 2, counted from that writer's
+    # numbers while the recorder listed it alone); the lockstep waits for the recorder on the data
+    # topics only (docs/decisions.md, "The recorder's side of a match").
+    lost = not_received(log)
+    lost.pop("/diagnostics", None)
+    assert "closed" in log and lost == {}
 
 
 def test_settings_changed_in_the_scenario_reach_every_node(tmp_path):

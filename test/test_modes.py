@@ -226,3 +226,60 @@ def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_
     assert missing > 0  # the shallow reader did drop (else the test shows nothing)
     assert not_received(log)["/ticks"] == missing
     assert any(f"/ticks {missing}" in m for m in recorder_statuses(bag)), recorder_statuses(bag)
+
+
+def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_path):
+    """The recorder SIGSTOPped for 3 s while it waits on its port (scripts/faults' recorder stall,
+    shorter), 1000 ticks published meanwhile (more than the port holds): every tick is in the bag,
+    in order, none counted as not received, and the recorder's shared-memory port is the one it
+    opened. With Fast DDS's 1 s health check the writers' watchdog declared the stopped listener's
+    port dead, both sides regenerated it, and in CI two of the three writer processes of a graph
+    went on writing into a port nobody read: the faults row lost their later messages
+    (ll_common/config/fastdds.xml waits 60 s; docs/decisions.md, "DDS transport")."""
+    import os
+    import signal as sg
+
+    from rclpy.duration import Duration
+    from std_msgs.msg import Header
+
+    from ll_devtools.faults import shm_ports
+
+    d = new_domain_id()
+    bag = tmp_path / "bag"
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        pub = lis.publisher(Header, "/ticks")
+        g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS})
+        assert lis.wait_for_subscriber(pub) and lis.wait_for_recorder("/ticks")
+        for k in range(1, 101):
+            pub.publish(Header(stamp=ns_stamp(k)))
+            time.sleep(0.002)
+        assert pub.wait_for_all_acked(Duration(seconds=10.0))
+        time.sleep(0.5)  # the recorder idle, its transport thread waiting on the port
+        ports = shm_ports(d)
+        pid = g.procs["recorder"].pid
+        os.killpg(pid, sg.SIGSTOP)
+        try:
+            for k in range(101, 1101):
+                pub.publish(Header(stamp=ns_stamp(k)))
+                time.sleep(0.003)
+            time.sleep(3.0 - 1000 * 0.003 + 0.5)
+        finally:
+            os.killpg(pid, sg.SIGCONT)
+        time.sleep(2.0)
+        after = shm_ports(d)
+        for k in range(1101, 1121):
+            pub.publish(Header(stamp=ns_stamp(k)))
+            time.sleep(0.002)
+        assert pub.wait_for_all_acked(Duration(seconds=20.0))
+        time.sleep(0.5)
+        assert g.stop("recorder") == 0
+        log = (g.log_dir / "recorder.log").read_text()
+    assert _ticks(bag) == list(range(1, 1121))
+    assert not_received(log) == {}
+    if ports:  # Fast DDS's shared memory in use (another RMW has none)
+        regenerated = sorted(n for n, ino in ports.items() if after.get(n, ino) != ino)
+        assert regenerated == [], (
+            f"{regenerated}: regenerated while the recorder was stopped (FASTRTPS_DEFAULT_PROFILES_FILE "
+            f"{os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')!r}; stale /dev/shm/fastrtps_* files of a "
+            "process without ll_common's profile keep Fast DDS's 1 s: remove them with no ROS process running)"
+        )

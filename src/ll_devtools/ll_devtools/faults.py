@@ -85,21 +85,54 @@ def _said(bag: Path) -> str:
     return f"; recorder: not received {format_counts(counts)}" if counts else "; recorder: received all"
 
 
+def shm_ports(domain_id: int) -> dict[str, int]:
+    """The shared-memory ports of a domain's participants with their files' inodes (Fast DDS:
+    /dev/shm/fastrtps_port<N>, N in the domain's range 7400 + 250 d ...). A regenerated port is a
+    new file: Fast DDS regenerates a port when its health check finds a listener frozen, and a
+    writer process can then go on pushing into the old one (ll_common/config/fastdds.xml)."""
+    base = 7400 + 250 * domain_id
+    paths = (Path(f"/dev/shm/fastrtps_port{p}") for p in range(base, base + 250))
+    return {p.name: p.stat().st_ino for p in paths if p.exists()}
+
+
 class Stop:
     """SIGSTOP a node at sample `at` (of the recording) and SIGCONT it `hold` s (wall) later, on a
-    timer of its own: the run may end meanwhile, and a stopped recorder counts no samples."""
+    timer of its own: the run may end meanwhile, and a stopped recorder counts no samples. Notes the
+    domain's shared-memory ports just before the stop and 1 s after the SIGCONT (`regenerated`)."""
 
     def __init__(self, node: str, at: int = 500, hold: float = 5.0) -> None:
         self.node, self.at, self.hold, self.done = node, at, hold, False
+        self.regenerated: list[str] | None = None  # None: not checked (the run ended first)
 
     def __call__(self, g, k: int) -> None:
         if not self.done and k >= self.at:
             import threading
 
             pgid = g.procs[self.node].pid
+            before = shm_ports(g.domain_id)
             os.killpg(pgid, signal.SIGSTOP)
-            threading.Timer(self.hold, os.killpg, (pgid, signal.SIGCONT)).start()
+
+            def resume() -> None:
+                os.killpg(pgid, signal.SIGCONT)
+                time.sleep(1.0)
+                after = shm_ports(g.domain_id)
+                self.regenerated = sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
+
+            threading.Timer(self.hold, resume).start()
             self.done = True
+
+    def row(self, name: str, bag: Path, n: int) -> Row:
+        """The stall's row: every data topic whole, and no shared-memory port regenerated (the
+        precondition of the loss seen in CI, which is a race: checked for itself)."""
+        row = _counts_row(name, bag, n, STEP_TOPICS, "every data topic: one message per sample; no port regenerated")
+        if self.regenerated is None:
+            row.observed += "; ports not checked"
+        elif self.regenerated:
+            row.observed += f"; shared-memory ports regenerated: {', '.join(self.regenerated)}"
+            row.ok = False
+        else:
+            row.observed += "; 0 ports regenerated"
+        return row
 
 
 class KillRestart:
@@ -138,26 +171,11 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
     if not only or "clean" in only or "bytes" in only or "truncate" in only:
         clean_bag = run("clean")
         rows.append(_counts_row("none (a clean run)", clean_bag, n, STEP_TOPICS, every))
-    if not only or "recorder-stop" in only:
-        rows.append(
-            _counts_row(
-                "recorder SIGSTOP 5 s at sample 500",
-                run("recorder stop", Stop("recorder"), complete=False),
-                n,
-                STEP_TOPICS,
-                every,
-            )
-        )
-    if not only or "fusion-stop" in only:
-        rows.append(
-            _counts_row(
-                "fusion SIGSTOP 5 s at sample 500",
-                run("fusion stop", Stop("fusion_node"), complete=False),
-                n,
-                STEP_TOPICS,
-                every,
-            )
-        )
+    for key, node in (("recorder-stop", "recorder"), ("fusion-stop", "fusion_node")):
+        if not only or key in only:
+            stop = Stop(node)
+            bag = run(f"{key.split('-')[0]} stop", stop, complete=False)
+            rows.append(stop.row(f"{key.split('-')[0]} SIGSTOP 5 s at sample 500", bag, n))
     if not only or "fusion-kill" in only:
         bag = run("fusion kill", KillRestart("fusion_node"), complete=False)
         fusion = (LL_WRENCH.resolved(), LL_WRENCH_COV.resolved())
