@@ -13,10 +13,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.xml")),
-        # the environment hook (colcon.pkg): FASTRTPS_DEFAULT_PROFILES_FILE, the graph's DDS profile
-        (f"share/{PACKAGE}/hook", ["hook/fastdds.dsv"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

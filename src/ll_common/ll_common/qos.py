@@ -9,7 +9,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 # Data topics and /clock: reliable and KEEP_ALL, on writers and readers, so that nothing recorded is
 # ever overwritten. A KEEP_LAST(depth) writer drops the oldest sample for a reader that has fallen
 # `depth` behind, and a KEEP_LAST reader drops its own backlog when it wakes up: a recorder stopped
-# for 5 s lost a quarter of its samples that way (measured; KEEP_ALL on both ends lost none). The
+# for 5 s lost a quarter of its samples that way (measured; KEEP_ALL on both ends lost none there;
+# a stall past the shared-memory transport's 1 s health check can still lose: docs/faults.md). The
 # history grows while a reader stalls (about 1 kB a sample) and shrinks as it catches up. A
 # KEEP_LAST reader of ours (any tool) stays compatible: history is not a requested/offered policy.
 DATA_QOS = QoSProfile(
