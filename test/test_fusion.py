@@ -513,7 +513,7 @@ def test_the_one_call_path_is_the_general_path_bit_for_bit(vehicle, model_error)
             fast_calls += len(fusion._one) == before
             _same(got, _general(fusion, p, **kw))
     assert fast_calls > 150  # most calls went through the one kernel call
-    assert {bool(pack[-1]) for pack in fusion._one.values()} == {True, False}  # sets with and without D
+    assert {entry[3] for entry in fusion._one.values()} == {True, False}  # sets with and without D
 
 
 def test_the_one_call_path_refuses_what_the_general_path_refuses(vehicle):

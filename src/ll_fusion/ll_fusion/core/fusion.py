@@ -140,8 +140,9 @@ class LateralLineFusion:
         self._weights = lru_cache(maxsize=64)(self._build)
         self._entries = lru_cache(maxsize=64)(self._entry)
         self._fast: dict[bytes, dict] = {}  # _row's entries by the bytes of (valid, variance, unobservable_ok)
-        # _estimate_one's packed row by the bytes of the caller's own (valid, variance, unobservable_ok)
-        self._one: dict[bytes, np.ndarray] = {}
+        # _estimate_one's packed row, modules used, degree and has_D by the bytes of the caller's own (valid,
+        # variance, unobservable_ok)
+        self._one: dict[bytes, tuple[np.ndarray, int, int, bool]] = {}
         self._stack: dict | None = None  # the last batch's W per vehicle (see _stacked_weights)
         self.default_variance = np.full(self.n, float(sensor_variance(vehicle.sensor)))
         self._default_var = self.default_variance[None]
@@ -159,6 +160,7 @@ class LateralLineFusion:
         )
         # _estimate_one's constants in one array: rel (n, 3), the level head (n,), the head errors (4, n), rho g
         self._const = np.concatenate([self._rel.ravel(), self.hydrostatic, self._head_errors.ravel(), [self._rho_g]])
+        self._work = np.empty(_work_size(self.n, self._head_errors.shape[0]))
         self._valid_all = np.ones(self.n, bool)
         self._one_layout = {8: ((self.n,), (8,)), 1: ((self.n,), (1,))}
         self._default_key = {
@@ -445,8 +447,8 @@ class LateralLineFusion:
             key = self._default_key[unobservable_ok]
         else:
             key = mask.tobytes() + var.tobytes() + (b"1" if unobservable_ok else b"0")
-        pack = self._one.get(key)
-        if pack is None:
+        entry = self._one.get(key)
+        if entry is None:
             if len(self._one) >= 64:
                 self._one.clear()
             res = None
@@ -455,17 +457,20 @@ class LateralLineFusion:
             finally:  # remembered only for input the general path accepted
                 if res is not None:
                     row = self._row(mask, np.where(mask, var, 0.0), unobservable_ok)
-                    self._one[key] = _pack_row(row)
+                    # the packed row; the modules used, the degree and has_D (fixed by the valid set)
+                    pack = _pack_row(row)
+                    self._one[key] = (pack, int(np.count_nonzero(mask)), int(row["degree"][0]), bool(pack[-1]))
             return res
-        out = np.empty(6 + 36 + 6 + 2)
-        want_model = self.model_error and covariance and pack[-1] > 0.0
-        status = _estimate_one(p, mask, var, roll, pitch, mode, self._const, pack, covariance, want_model, out)
+        pack, used, degree, has_D = entry
+        want_model = has_D and covariance and self.model_error
+        buf = np.empty((8, 6))  # wrench, covariance (6 rows), model variance: the result's views
+        what = (2 if want_model else 1) if covariance else 0
+        status = _estimate_one(p, mask, var, roll, pitch, mode, self._const, pack, what, buf, self._work)
         if status != 0:
             self._raise_input_error(status, p[None], mask[None], var[None], valid is None, attitude)
-        degree = int(out[49])
         if not covariance:
-            return FusionResult(out[:6], None, int(out[48]), degree)
-        return FusionResult(out[:6], out[6:42].reshape(6, 6), int(out[48]), degree, out[42:48] if want_model else None)
+            return FusionResult(buf[0], None, used, degree)
+        return FusionResult(buf[0], buf[1:7], used, degree, buf[7] if want_model else None)
 
     def _raise_input_error(self, status: int, p, mask, var, all_valid: bool, attitude) -> None:
         """The ValueError naming what _check_rows found wrong (the slow path, only on bad input)."""
@@ -497,42 +502,46 @@ def _pack_row(row: dict) -> np.ndarray:
     )
 
 
-@numba.njit(cache=True)
-def _estimate_one(p, mask, var, roll, pitch, mode, const, pack, covariance, want_model, out):
+# Without the runtime's reference counts: the scratch is the fusion's (`_work`; the GIL is held, so
+# one call at a time), the output the caller's (docs/decisions.md, "Kernels without reference counts").
+@numba.njit(cache=True, _nrt=False)
+def _estimate_one(p, mask, var, roll, pitch, mode, const, pack, what, buf, work):
     """One sample (p, mask, var: (n,); the attitude roll, pitch) through _check_rows and
-    _fuse_rows, with the fusion's constants (const: rel, the level head, the head errors, rho g) and
-    the valid set's row (pack: _pack_row) unpacked as views. out: wrench (6), covariance (36), model
-    variance (6), the modules used, the degree. Returns _check_rows' status (0: done)."""
+    _fuse_rows_work, with the fusion's constants (const: rel, the level head, the head errors, rho g)
+    and the valid set's row (pack: _pack_row) as views. what: 0 the wrench, 1 and its covariance,
+    2 and the model variance. buf (8, 6): the wrench, the covariance's 6 rows, the model variance.
+    work: the scratch (_work_size). Returns _check_rows' status (0: done)."""
     n = p.size
+    m = (const.size - 1) // n - 4  # the head errors' rows
     P, M, V = p.reshape((1, n)), mask.reshape((1, n)), var.reshape((1, n))
-    A = np.empty((1, 2))
+    pc, vc = work[:n].reshape((1, n)), work[n : 2 * n].reshape((1, n))
+    x, A, used = work[2 * n : 3 * n], work[3 * n : 3 * n + 2].reshape((1, 2)), work[3 * n + 2 : 3 * n + 3]
+    e = work[3 * n + 3 : 3 * n + 3 + 6 * m].reshape((m, 6))
     A[0, 0], A[0, 1] = roll, pitch
-    rho_g = const[const.size - 1]
-    pc, vc, used = np.empty((1, n)), np.empty((1, n)), np.empty(1, np.int64)
     status = _check_rows(P, M, V, A, mode == _HEAD_ATTITUDE, pc, vc, used)
     if status != 0:
         return status
     rel = const[: 3 * n].reshape((n, 3))
     level = const[3 * n : 4 * n].reshape((1, n))
-    head_errors = const[4 * n : const.size - 1].reshape((-1, n))
+    head_errors = const[4 * n : (4 + m) * n].reshape((m, n))
+    rho_g = const[const.size - 1]
     k = 12 * n
     W, D = pack[: 6 * n].reshape((1, 6, n)), pack[6 * n : k].reshape((1, 6, n))
-    seen = np.empty((1, 6, 6), np.bool_)
-    for a in range(6):
-        for b in range(6):
-            seen[0, a, b] = pack[k + 6 * a + b] != 0.0
-    unseen = pack[k + 36 : k + 72].reshape((1, 6, 6))
-    has_D = np.empty(1, np.bool_)
-    has_D[0] = pack[k + 73] != 0.0
-    cov = out[6:42].reshape((1, 6, 6)) if covariance else np.empty((0, 6, 6))
-    model_var = out[42:48].reshape((1, 6)) if want_model else np.empty((0, 6))
-    if want_model:
-        model_var[:] = 0.0
-    _fuse_rows(pc, vc, level, A, mode, rel, rho_g, W, D, has_D, seen, unseen, head_errors, out[:6].reshape((1, 6)),
-               cov, model_var)  # fmt: skip
-    out[48] = used[0]
-    out[49] = pack[k + 72]
+    seen, unseen = pack[k : k + 36].reshape((1, 6, 6)), pack[k + 36 : k + 72].reshape((1, 6, 6))
+    has_D = pack[k + 73 : k + 74]
+    b = buf.reshape(48)
+    cov = b[6:42].reshape((1, 6, 6)) if what > 0 else b[:0].reshape((0, 6, 6))
+    model_var = b[42:48].reshape((1, 6)) if what > 1 else b[:0].reshape((0, 6))
+    for i in range(model_var.size):
+        b[42 + i] = 0.0
+    _fuse_rows_work(pc, vc, level, A, mode, rel, rho_g, W, D, has_D, seen, unseen, head_errors,
+                    b[:6].reshape((1, 6)), cov, model_var, x, e)  # fmt: skip
     return 0
+
+
+def _work_size(n: int, head_errors: int) -> int:
+    """_estimate_one's scratch: pc, vc, x (n each), the attitude (2), the count used, e (rows x 6)."""
+    return 3 * n + 3 + 6 * head_errors
 
 
 @numba.njit(cache=True)
