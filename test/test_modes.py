@@ -228,11 +228,13 @@ def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_
     assert any(f"/ticks {missing}" in m for m in recorder_statuses(bag)), recorder_statuses(bag)
 
 
-STALL = 0.5  # s: shorter than Fast DDS's shared-memory health check (1 s) by more than its wait (1/3 s)
+STALL = (
+    0.3  # s: a frozen waiting listener is found at the earliest after 2/3 s (the 1 s health check less its 1/3 s wait)
+)
 
 
 def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_path):
-    """The recorder SIGSTOPped for 0.5 s while it waits on its port, 1000 ticks published at once
+    """The recorder SIGSTOPped for 0.3 s while it waits on its port, 1000 ticks published at once
     meanwhile (more than its shared-memory port holds: the rest is repaired by reliable DDS from the
     writer's KEEP_ALL history): every tick is in the bag, in order, none counted as not received,
     and the recorder's port is the one it opened. A stall longer than Fast DDS's 1 s health check

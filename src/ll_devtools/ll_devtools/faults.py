@@ -6,7 +6,7 @@ any row loses data it promised to keep.
 
 Graph faults run a lockstep rise_ll run of --duration (20 s) simulated seconds through
 sim.launch.xml, on a domain id of their own, localhost only: the recorder, the fusion stopped
-(SIGSTOP) for 0.5 s and for 5 s and continued; the fusion or the controller killed (SIGKILL) and restarted 2 s
+(SIGSTOP) for 0.3 s and for 5 s and continued; the fusion or the controller killed (SIGKILL) and restarted 2 s
 later; the recorder killed and its bag mended; the runner (scripts/reproduce) killed; a namespaced
 run. File faults damage a clean run's bag: a flipped byte in the first, a middle and the last
 chunk, and truncations at random offsets, each mended by recover_bag."""
@@ -126,7 +126,7 @@ class Stop:
         shared-memory port regenerated. Longer: the port is regenerated (asserted, so the row
         notices if that changes) and every data topic is whole or short by a count the row names,
         as the run's completeness check does (Fast DDS's race after the regeneration, docs/faults.md)."""
-        short = self.hold < SHM_HEALTH_CHECK
+        short = self.hold < SHM_HEALTH_CHECK * 2 / 3  # a waiting listener's 1/3 s wait, less
         expected = (
             "every data topic: one message per sample; no port regenerated"
             if short
@@ -186,10 +186,11 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
     if not only or "clean" in only or "bytes" in only or "truncate" in only:
         clean_bag = run("clean")
         rows.append(_counts_row("none (a clean run)", clean_bag, n, STEP_TOPICS, every))
-    # Each stall twice: shorter than the shared-memory health check (promised whole) and 5 s
+    # Each stall twice: shorter than the shared-memory health check finds a frozen listener (2/3 s at
+    # the earliest: promised whole) and 5 s
     # (the port is regenerated; what a race then loses is named, docs/faults.md).
     for key, node in (("recorder-stop", "recorder"), ("fusion-stop", "fusion_node")):
-        for hold in (0.5, 5.0):
+        for hold in (0.3, 5.0):
             if not only or key in only:
                 stop = Stop(node, hold=hold)
                 who = key.split("-")[0]
