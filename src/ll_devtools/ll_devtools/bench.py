@@ -500,6 +500,9 @@ def bench_vehicle(
                 node.destroy_node()
                 return
         node.create_timer(0.01, navigation)
+        from .faults import shm_ports
+
+        ports = shm_ports(dom)  # a port regenerated during the run loses a writer's messages (docs/faults.md)
         g.start(
             "ll_sim",
             "module_emulator",
@@ -513,6 +516,8 @@ def bench_vehicle(
         while time.monotonic() < stop:
             ex.spin_once(timeout_sec=0.05)
         sent = int((g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0])
+        after = shm_ports(dom)
+    regenerated = sum(after.get(n, ino) != ino for n, ino in ports.items())
     stamps = sorted(fused & set(got))  # commands for a frame (not the fallback's, on odom alone)
     lat = np.array([got[f] - f * 1e-9 for f in stamps]) * 1e3
     misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered
@@ -526,6 +531,7 @@ def bench_vehicle(
         f"p99 {np.percentile(warm, 99):.2f} ms, max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
         flush=True,
     )
+    print(f"vehicle         {_gaps(sorted(fused), sorted(set(got)))}; shared-memory ports regenerated: {regenerated}")
     a = np.array(to_wrench[100:] if len(to_wrench) > 200 else to_wrench) * 1e3
     print(
         f"vehicle         frame -> lateral_line/wrench (driver, fusion): median {np.median(a):.2f} ms, "
@@ -533,6 +539,32 @@ def bench_vehicle(
         flush=True,
     )
     node.destroy_node()
+
+
+def _gaps(wrenches: list[int], commands: list[int], period_ns: int = 10_000_000) -> str:
+    """Where frames went missing: runs of frames (period apart) between the wrenches the stub got,
+    and of wrenches without their command; each as its count, the longest run and when (s after
+    the first wrench). Losses in a few long runs point at a stall, spread ones at the path."""
+
+    def runs(missing: list[int]) -> str:
+        if not missing:
+            return "none"
+        starts, lengths = [missing[0]], [1]
+        for a, b in zip(missing, missing[1:]):
+            if b - a <= period_ns * 3 // 2:
+                lengths[-1] += 1
+            else:
+                starts.append(b)
+                lengths.append(1)
+        k = int(np.argmax(lengths))
+        t = (starts[k] - wrenches[0]) * 1e-9 if wrenches else 0.0
+        return f"{len(missing)} in {len(lengths)} runs (longest {lengths[k]} frames, at {t:.1f} s)"
+
+    no_wrench = []
+    for a, b in zip(wrenches, wrenches[1:]):
+        no_wrench += list(range(a + period_ns, b - period_ns // 2, period_ns))
+    have = set(commands)
+    return f"frames without a wrench: {runs(no_wrench)}; wrenches without a command: {runs([w for w in wrenches if w not in have])}"
 
 
 @contextlib.contextmanager
