@@ -490,14 +490,14 @@ _F64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)  # numpy's dtype singleto
 
 def _pack_row(row: dict) -> np.ndarray:
     """One valid set's row of the stack (_entry) in one array, as _estimate_one reads it:
-    W (6 n), D (6 n), seen (36, as 0/1), unseen_diag (36), the degree, has_D (last)."""
+    W (6 n), D (6 n), seen (36, as 0/1), unseen_diag (36), has_D (last, as 0/1)."""
     return np.concatenate(
         [
             row["W"][0].ravel(),
             row["D"][0].ravel(),
             row["seen"][0].ravel().astype(float),
             row["unseen_diag"][0].ravel(),
-            [float(row["degree"][0]), 1.0 if row["has_D"][0] else 0.0],
+            [1.0 if row["has_D"][0] else 0.0],
         ]
     )
 
@@ -528,7 +528,7 @@ def _estimate_one(p, mask, var, roll, pitch, mode, const, pack, what, buf, work)
     k = 12 * n
     W, D = pack[: 6 * n].reshape((1, 6, n)), pack[6 * n : k].reshape((1, 6, n))
     seen, unseen = pack[k : k + 36].reshape((1, 6, 6)), pack[k + 36 : k + 72].reshape((1, 6, 6))
-    has_D = pack[k + 73 : k + 74]
+    has_D = pack[k + 72 : k + 73]
     b = buf.reshape(48)
     cov = b[6:42].reshape((1, 6, 6)) if what > 0 else b[:0].reshape((0, 6, 6))
     model_var = b[42:48].reshape((1, 6)) if what > 1 else b[:0].reshape((0, 6))
