@@ -246,7 +246,7 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
     from rclpy.duration import Duration
     from std_msgs.msg import Header
 
-    from ll_devtools.faults import shm_ports
+    from ll_devtools.faults import regenerated, shm_ports
 
     d = new_domain_id()
     bag = tmp_path / "bag"
@@ -281,5 +281,5 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
     assert _ticks(bag) == list(range(1, 1121))
     assert not_received(log) == {}
     if ports:  # Fast DDS's shared memory in use (another RMW has none)
-        regenerated = sorted(n for n, ino in ports.items() if after.get(n, ino) != ino)
-        assert regenerated == [], f"{regenerated}: regenerated while the recorder was stopped {STALL} s"
+        changed = regenerated(ports, after)
+        assert changed == [], f"{changed}: regenerated while the recorder was stopped {STALL} s"

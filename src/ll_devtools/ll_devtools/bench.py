@@ -500,7 +500,7 @@ def bench_vehicle(
                 node.destroy_node()
                 return
         node.create_timer(0.01, navigation)
-        from .faults import shm_ports
+        from .faults import regenerated, shm_ports
 
         ports = shm_ports(dom)  # a port regenerated during the run loses a writer's messages (docs/faults.md)
         g.start(
@@ -516,8 +516,7 @@ def bench_vehicle(
         while time.monotonic() < stop:
             ex.spin_once(timeout_sec=0.05)
         sent = int((g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0])
-        after = shm_ports(dom)
-    regenerated = sum(after.get(n, ino) != ino for n, ino in ports.items())
+        n_regenerated = len(regenerated(ports, shm_ports(dom)))
     stamps = sorted(fused & set(got))  # commands for a frame (not the fallback's, on odom alone)
     lat = np.array([got[f] - f * 1e-9 for f in stamps]) * 1e3
     misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered
@@ -531,7 +530,7 @@ def bench_vehicle(
         f"p99 {np.percentile(warm, 99):.2f} ms, max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
         flush=True,
     )
-    print(f"vehicle         {_gaps(sorted(fused), sorted(set(got)))}; shared-memory ports regenerated: {regenerated}")
+    print(f"vehicle         {_gaps(sorted(fused), sorted(set(got)))}; shared-memory ports regenerated: {n_regenerated}")
     a = np.array(to_wrench[100:] if len(to_wrench) > 200 else to_wrench) * 1e3
     print(
         f"vehicle         frame -> lateral_line/wrench (driver, fusion): median {np.median(a):.2f} ms, "

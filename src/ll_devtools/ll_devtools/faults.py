@@ -95,6 +95,11 @@ def shm_ports(domain_id: int) -> dict[str, int]:
     return {p.name: p.stat().st_ino for p in paths if p.exists()}
 
 
+def regenerated(before: dict[str, int], after: dict[str, int]) -> list[str]:
+    """The ports of `before` (shm_ports) whose file `after` is another one."""
+    return sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
+
+
 class Stop:
     """SIGSTOP a node at sample `at` (of the recording) and SIGCONT it `hold` s (wall) later, on a
     timer of its own: the run may end meanwhile, and a stopped recorder counts no samples. Notes the
@@ -115,17 +120,17 @@ class Stop:
             def resume() -> None:
                 os.killpg(pgid, signal.SIGCONT)
                 time.sleep(1.0)
-                after = shm_ports(g.domain_id)
-                self.regenerated = sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
+                self.regenerated = regenerated(before, shm_ports(g.domain_id))
 
             threading.Timer(self.hold, resume).start()
             self.done = True
 
     def row(self, name: str, bag: Path, n: int) -> Row:
         """A stall shorter than the transport's health check: every data topic whole, and no
-        shared-memory port regenerated. Longer: the port is regenerated (asserted, so the row
-        notices if that changes) and every data topic is whole or short by a count the row names,
-        as the run's completeness check does (Fast DDS's race after the regeneration, docs/faults.md)."""
+        shared-memory port regenerated. Longer: if the port was regenerated (the row names it),
+        every data topic is whole or short by a count the row names, as the run's completeness check
+        does (Fast DDS's race after the regeneration, docs/faults.md); if not (a listener stopped
+        mid-message is not found frozen), every data topic whole."""
         short = self.hold < SHM_HEALTH_CHECK * 2 / 3  # a waiting listener's 1/3 s wait, less
         expected = (
             "every data topic: one message per sample; no port regenerated"
@@ -186,9 +191,9 @@ def graph_rows(tmp: Path, duration: float, only: set[str]) -> tuple[list[Row], P
     if not only or "clean" in only or "bytes" in only or "truncate" in only:
         clean_bag = run("clean")
         rows.append(_counts_row("none (a clean run)", clean_bag, n, STEP_TOPICS, every))
-    # Each stall twice: shorter than the shared-memory health check finds a frozen listener (2/3 s at
-    # the earliest: promised whole) and 5 s
-    # (the port is regenerated; what a race then loses is named, docs/faults.md).
+    # Each stall twice: shorter than the shared-memory health check can find a waiting listener frozen
+    # (2/3 s at the earliest: promised whole), and 5 s (the port is regenerated; what a race then
+    # loses is named, docs/faults.md).
     for key, node in (("recorder-stop", "recorder"), ("fusion-stop", "fusion_node")):
         for hold in (0.3, 5.0):
             if not only or key in only:
