@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
@@ -41,6 +42,23 @@ def _wait_started(log, proc, timeout=20.0) -> None:
         time.sleep(0.05)
 
 
+def _started_then_signalled(log, proc, signals, timeout=20.0) -> int:
+    """Wait until the process is up (_wait_started), send it the signals 5 ms apart and return its
+    exit code; a process still alive after `timeout` is killed (never left behind)."""
+    try:
+        _wait_started(log, proc)
+        assert proc.poll() is None, log.read_text()
+        for i, sig in enumerate(signals):
+            if i:
+                time.sleep(0.005)
+            os.kill(proc.pid, sig)
+        return proc.wait(timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+
+
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("node", NODES)
 def test_node_exits_cleanly_on_signals(node, case, tmp_path):
@@ -53,18 +71,7 @@ def test_node_exits_cleanly_on_signals(node, case, tmp_path):
             stderr=subprocess.STDOUT,
             env=ros_env(new_domain_id()),
         )
-    try:
-        _wait_started(log, proc)
-        assert proc.poll() is None, log.read_text()
-        for i, sig in enumerate(CASES[case]):
-            if i:
-                time.sleep(0.005)
-            os.kill(proc.pid, sig)
-        rc = proc.wait(20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(5)
+    rc = _started_then_signalled(log, proc, CASES[case])
     text = log.read_text()
     assert rc == 0, f"{node} exited {rc} on {case}:\n{text}"
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
@@ -135,3 +142,60 @@ def test_a_take_that_fails_during_shutdown_is_a_clean_exit_not_a_traceback():
         [_sys.executable, "-c", CRASH_AFTER_SHUTDOWN], env=source_env(), capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+
+
+CHATTY = """
+import signal
+import sys
+from rclpy.node import Node
+from ll_common.node_main import main_for
+
+
+class Chatty(Node):
+    def __init__(self):
+        super().__init__("chatty")
+        self.n = 0
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        self.n += 1
+        if self.n == 1:
+            handler = signal.getsignal(signal.SIGINT)
+            print(f"SIGINT raises in the main thread: {callable(handler)} ({handler})", flush=True)
+        self.get_logger().info(f"tick {self.n}")
+
+
+sys.exit(main_for("chatty", Chatty))
+"""
+
+
+def _sigint_ignored() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("inherited", ["SIGINT default", "SIGINT ignored"])
+def test_a_node_started_with_sigint_ignored_still_stops_on_ctrl_c_in_its_main_thread(inherited, tmp_path):
+    """A process can start with SIGINT ignored (a background job of a shell; the full suite's
+    nodes did). rclpy's handler then shut the context down and chained to SIG_IGN: no
+    KeyboardInterrupt, the callbacks kept running on a context already shut down, and one that
+    logged printed "Failed to publish log message to rosout: publisher's context is invalid"
+    (the controller's first "no odom" warning did, in CI). Now the node's own handler (a
+    KeyboardInterrupt in the main thread) is installed whatever it inherited, before rclpy's,
+    which chains to it; the node logging when the signal comes exits 0 without either line."""
+    script = tmp_path / "chatty.py"
+    script.write_text(CHATTY)
+    for i in range(3):
+        log = tmp_path / f"chatty{i}.log"
+        with open(log, "wb") as f:
+            proc = subprocess.Popen(
+                [sys.executable, str(script)],
+                stdout=f,
+                stderr=subprocess.STDOUT,
+                env=ros_env(new_domain_id()),
+                preexec_fn=_sigint_ignored if inherited == "SIGINT ignored" else None,
+            )
+        rc = _started_then_signalled(log, proc, [signal.SIGINT])
+        text = log.read_text()
+        assert "SIGINT raises in the main thread: True" in text, text[-2000:]
+        assert rc == 0, text[-2000:]
+        assert "context is invalid" not in text and "Traceback" not in text, text[-2000:]

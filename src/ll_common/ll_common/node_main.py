@@ -73,6 +73,7 @@ def apply_realtime(env=None) -> str:
 
 
 REPORT_WAIT = 3.0  # s of wall time an invalid node waits for a /diagnostics reader before exiting
+REPORT_SPAN = 1.5  # s of wall time it then repeats its ERROR (every 0.1 s) before exiting
 
 
 def report_parameter_error(node: Node | None, name: str, exc: ParameterError) -> None:
@@ -85,12 +86,14 @@ def report_parameter_error(node: Node | None, name: str, exc: ParameterError) ->
     try:
         diag = Diagnostics(node)
         # A reader that started with this process discovers it late on a loaded machine (1.3 s
-        # seen): wait for one up to REPORT_WAIT, then say it three times, 0.1 s apart, because the
-        # publisher can match the reader before the reader has matched it (the first is then lost).
+        # seen): wait for one up to REPORT_WAIT. Then say it every 0.1 s for REPORT_SPAN, because
+        # the publisher can match the reader before the reader has matched it, and a volatile
+        # reader drops what came before its match (three sends over 0.3 s were all lost once, in
+        # a loaded CI run).
         deadline = time.monotonic() + REPORT_WAIT
         while diag.pub.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.02)
-        for _ in range(3):
+        for _ in range(round(REPORT_SPAN / 0.1)):
             diag.set(ERROR, text, force=True)
             time.sleep(0.1)
     except Exception:  # pragma: no cover - diagnostics are best effort here
@@ -143,7 +146,16 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
     """main_for for several nodes in one process (the composed vehicle): each node is built in
     turn (its own name, parameters and --params-file section), all spin on one executor (in the
     first node's run loop, if it has one: the module driver's waits on its port)."""
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM unwinds like Ctrl-C (rclpy chains to it)
+    # SIGINT and SIGTERM unwind the main thread (a KeyboardInterrupt between two bytecodes), set
+    # here before rclpy.init so that rclpy's handlers (which shut the context down) chain to them
+    # whatever the process inherited: a process started with SIGINT ignored (a shell's background
+    # job; the nodes of the full test suite) otherwise got no KeyboardInterrupt at all, its
+    # callbacks kept running on a context already shut down, and one that logged printed "Failed
+    # to publish log message to rosout: publisher's context is invalid" (CI). rclpy's handlers stay
+    # on: with them off (SignalHandlerOptions.NO) the composed vehicle's median latency was 0.2-0.4
+    # ms longer in four paired runs (docs/decisions.md, "Shutdown").
+    signal.signal(signal.SIGINT, _raise_interrupt)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     argv = list(sys.argv[1:] if args is None else args)
     name = parts[0][0]
     try:
