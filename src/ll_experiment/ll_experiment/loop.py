@@ -178,23 +178,46 @@ def run_batch(
     single run, one after the other (run_offline's numbers; faster than advancing them together);
     else (or False) the runs advance together through the batched stages."""
     N = len(scenarios)
-    kept: dict[int, list] = {i: [] for i in keep}
-    s1, s2, mx, ll2, sat = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
     fusion = LateralLineFusion(scenarios[0].vehicle(), scenarios[0].axial_fit)  # one for all: a batch shares both
     available = np.array([lateral_line_available(o, fusion) for o in scenarios])
-    count = 0
     runs = _compiled_runs(controller, scenarios, fusion) if compiled else None
     if runs is not None:
-        for i, (n, rec, saturated) in enumerate(runs):
-            s1[i], s2[i], mx[i], ll2[i], sat[i] = error_sums(
-                rec["eta"], rec["eta_d"], rec["true_wrench"], rec["ll_wrench"], saturated
-            )
-            count = n + 1
-            if i in kept:
-                kept[i] = rec["eta"].copy()
-            if progress is not None:
-                progress(((i + 1) * n) // N, n)
-    for st in _loop(controller, scenarios, single=False, study=True) if runs is None else ():
+        (s1, s2, mx, ll2, sat), count, kept = _compiled_sums(runs, N, keep, progress)
+    else:
+        (s1, s2, mx, ll2, sat), count, kept = _batched_sums(controller, scenarios, keep, progress)
+    return {
+        "mean_error_m": s1 / count,
+        "rms_error_m": np.sqrt(s2 / count),
+        "max_error_m": mx,
+        "ll_rms_error_N": np.where(available, np.sqrt(ll2 / count), np.nan),
+        "saturated_fraction": sat / count,  # of the periods in which the thrusters could not meet the request
+        "ll_available": available,
+        **({"eta": kept} if keep else {}),
+    }
+
+
+def _compiled_sums(runs, N: int, keep: tuple[int, ...], progress):
+    """run_batch's sums (error_sums per run), periods and kept pose series, from the compiled runs."""
+    sums = np.zeros((5, N))
+    kept: dict[int, np.ndarray] = {}
+    count = 0
+    for i, (n, rec, saturated) in enumerate(runs):
+        sums[:, i] = error_sums(rec["eta"], rec["eta_d"], rec["true_wrench"], rec["ll_wrench"], saturated)
+        count = n + 1
+        if i in keep:
+            kept[i] = rec["eta"].copy()
+        if progress is not None:
+            progress(((i + 1) * n) // N, n)
+    return sums, count, kept
+
+
+def _batched_sums(controller: str, scenarios: list[Scenario], keep: tuple[int, ...], progress):
+    """The same sums, the runs advancing together through the batched stages."""
+    N = len(scenarios)
+    s1, s2, mx, ll2, sat = np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N)
+    rows: dict[int, list] = {i: [] for i in keep}
+    count = 0
+    for st in _loop(controller, scenarios, single=False, study=True):
         smp, ll = st.smp, st.ll
         e = st.ref.eta[:, :2] - smp.state[:, :2]
         norm = np.hypot(e[:, 0], e[:, 1])
@@ -203,20 +226,12 @@ def run_batch(
         np.maximum(mx, norm, out=mx)
         ll2 += (smp.true_wrench[:, 1] - ll[:, 1]) ** 2
         sat += st.a.saturated
-        for i, rows in kept.items():
-            rows.append(smp.state[i, :3].copy())
+        for i, r in rows.items():
+            r.append(smp.state[i, :3].copy())
         count += 1
         if progress is not None:
             progress(st.k, st.n)
-    return {
-        "mean_error_m": s1 / count,
-        "rms_error_m": np.sqrt(s2 / count),
-        "max_error_m": mx,
-        "ll_rms_error_N": np.where(available, np.sqrt(ll2 / count), np.nan),
-        "saturated_fraction": sat / count,  # of the periods in which the thrusters could not meet the request
-        "ll_available": available,
-        **({"eta": {i: np.array(rows) for i, rows in kept.items()}} if keep else {}),
-    }
+    return (s1, s2, mx, ll2, sat), count, {i: np.array(r) for i, r in rows.items()}
 
 
 def _compiled_runs(controller: str, scenarios: list[Scenario], fusion: LateralLineFusion):
