@@ -193,6 +193,9 @@ class BagWriter:
         self.write_metadata()
 
 
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # the C one where PyYAML was built with libyaml
+
+
 def write_metadata(
     directory: Path,
     mcap_name: str,
@@ -236,7 +239,10 @@ def write_metadata(
         "ros_distro": "jazzy",
     }
     tmp = Path(directory) / "metadata.yaml.tmp"
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    # libyaml's emitter (PyYAML's C binding, the same text): the pure-Python one took 13 ms a call
+    # here, and the lockstep's recorder rewrites this file every 0.2 s.
+    text = yaml.dump({"rosbag2_bagfile_information": info}, Dumper=_DUMPER, sort_keys=False)
+    tmp.write_text(text)
     os.replace(tmp, Path(directory) / "metadata.yaml")
 
 

@@ -13,6 +13,7 @@ in the closing line.
 from __future__ import annotations
 
 import sys
+import time
 from functools import partial
 
 import rclpy
@@ -27,6 +28,8 @@ from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
+
+BUSY_SPIN = 0.02  # s of wall time between the executor's turns while messages keep coming
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),
@@ -166,13 +169,17 @@ class Recorder(Node):
         self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
 
     def run(self, executor) -> int:
-        """The executor's loop (timers, services, one message a turn), and after each turn every
-        message already waiting on the recorded topics, taken without a wait set per message:
-        the executor builds one for each message it takes (0.2-0.3 ms here, more than writing the
-        message), which made the recorder the lockstep graph's slowest stage."""
+        """Take every message waiting on the recorded topics (drain), without a wait set per
+        message: the executor builds one for each message it takes (0.2-0.3 ms here, more than
+        writing the message), which made the recorder the lockstep graph's slowest stage. While
+        messages keep coming, the executor (timers, services, discovery) gets one turn every
+        BUSY_SPIN; once nothing is waiting, it waits in the executor (up to 0.2 s) for the next."""
+        idle, next_spin = True, 0.0
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-            self.drain()
+            if idle or time.monotonic() >= next_spin:
+                executor.spin_once(timeout_sec=0.2 if idle else 0.0)
+                next_spin = time.monotonic() + BUSY_SPIN
+            idle = self.drain() == 0
         return 0
 
     def drain(self, limit: int = 1000) -> int:
