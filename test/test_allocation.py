@@ -163,18 +163,25 @@ def test_wrong_sizes_are_refused_and_a_tiny_wrench_is_not_saturation(vehicle):
         assert not a.saturated and np.abs(a.achieved - tau).max() < 1e-6
 
 
-def test_the_active_set_method_takes_a_few_iterations(vehicle):
-    """The docstring's claim, counted: from the clipped unconstrained minimiser, 600 cold solves
-    (300 feasible-sized, 300 beyond the limits) take one to five iterations, 1097 in all (as
-    measured when written; a start or a step rule made worse takes more); a warm start that holds
-    takes none."""
-    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+def _cold_iterations(B, lo, hi) -> list[int]:
+    """The iterations of 600 cold solves (a fresh allocator each): 300 feasible-sized wrenches,
+    300 beyond the limits (seed 0)."""
     rng = np.random.default_rng(0)
     its = []
     for tau in np.concatenate([rng.normal(0, 3, (300, 3)), rng.normal(0, 25, (300, 3))]):
         a = ThrusterAllocator(B, lo, hi)
         a.solve(tau)
         its.append(a.iterations)
+    return its
+
+
+def test_the_active_set_method_takes_a_few_iterations(vehicle):
+    """The docstring's claim, counted: from the clipped unconstrained minimiser, 600 cold solves
+    (300 feasible-sized, 300 beyond the limits) take one to five iterations, 1097 in all (as
+    measured when written; a start or a step rule made worse takes more); a warm start that holds
+    takes none."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    its = _cold_iterations(B, lo, hi)
     assert 1 <= min(its) and max(its) <= 5 and sum(its) <= 1097, (min(its), max(its), sum(its))
     a = ThrusterAllocator(B, lo, hi)
     a.solve(np.array([2.0, 15.0, 2.5]))
@@ -234,3 +241,111 @@ def test_the_applied_wrench_of_a_thrust_is_b_u_and_a_stack_of_wrong_shape_is_ref
     for bad in (np.zeros((2, 3, 3)), np.zeros((2, 4))):
         with pytest.raises(ValueError, match="3 finite values"):
             alloc.solve(bad)
+
+
+def test_a_refused_warm_start_is_the_cold_solve_bit_for_bit(vehicle):
+    """When the last call's active set does not hold (its free minimiser leaves the box, or a
+    bound's multiplier has the wrong sign), the solve starts again from the clipped unconstrained
+    minimiser, as a fresh allocator does: the same iterations and the same thrust, bit for bit
+    (not another path through the active sets that ends at the same optimum)."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    warm = ThrusterAllocator(B, lo, hi)
+    rng = np.random.default_rng(31)
+    taus = np.concatenate([rng.normal(0, 3, (150, 3)), rng.normal(0, 30, (150, 3))])
+    rng.shuffle(taus)
+    refused = 0
+    for tau in taus:
+        got = warm.solve(tau)
+        if warm.iterations == 0:
+            continue  # the warm start held: its own path (test_warm_started_calls_equal_cold_ones)
+        refused += 1
+        cold = ThrusterAllocator(B, lo, hi)
+        ref = cold.solve(tau)
+        assert warm.iterations == cold.iterations, tau
+        np.testing.assert_array_equal(got.thrust, ref.thrust)
+    assert refused >= 100  # the shuffled sequence changes active sets often
+
+
+def test_an_allocation_that_does_not_converge_is_an_error_not_bad_input(vehicle):
+    """A solve that runs out of active-set iterations raises RuntimeError (it cannot happen with
+    the default bound, 10 n + 10, for this strictly convex QP); a non-finite wrench is the caller's
+    ValueError. The same saturating wrench with the default bound is solved."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    tau = np.array([0.0, 30.0, 4.0])  # beyond what the VRTs give: the cold path's iterations
+    alloc = ThrusterAllocator(B, lo, hi)
+    alloc.max_iter = 0
+    with pytest.raises(RuntimeError, match="did not converge"):
+        alloc.solve(tau)
+    with pytest.raises(ValueError, match="finite"):
+        alloc.solve(np.array([np.inf, 0.0, 0.0]))
+    ok = ThrusterAllocator(B, lo, hi)
+    assert ok.solve(tau).saturated and 1 <= ok.iterations <= ok.max_iter
+
+
+def test_any_thruster_matrix_and_box_is_solved_to_the_bounded_least_squares_optimum():
+    """The allocator solves the problem of any B and box, not only CephaloBot's, whose VRTs' lower
+    bound of 0 and decoupled propeller leave out the terms of a thrust held at a non-zero lower
+    bound and of a blocking thruster that comes first: random B (3 x 4..7), boxes across zero and
+    off it, each wrench warm (a sequence) and cold against scipy's bounded least squares, every
+    thrust within its box."""
+    rng = np.random.default_rng(41)
+    lam = 1e-9
+    for _ in range(30):
+        n = int(rng.integers(4, 8))
+        B = rng.normal(0.0, 1.0, (3, n))
+        lo = rng.uniform(-3.0, 1.0, n)
+        hi = lo + rng.uniform(0.5, 4.0, n)
+        warm = ThrusterAllocator(B, lo, hi)
+        A = np.vstack([B, np.sqrt(lam) * np.eye(n)])
+        cost = lambda u, tau: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)  # noqa: E731, B023
+        for tau in rng.normal(0.0, 4.0, (20, 3)):
+            ref = lsq_linear(A, np.concatenate([tau, np.zeros(n)]), bounds=(lo, hi), method="bvls", tol=1e-14).x
+            for got in (warm.solve(tau), ThrusterAllocator(B, lo, hi).solve(tau)):
+                u = got.thrust
+                assert (u >= lo).all() and (u <= hi).all(), (u, lo, hi)
+                assert cost(u, tau) <= cost(ref, tau) + 1e-9
+                assert cost(u, tau) >= cost(ref, tau) - 1e-6 * (1.0 + cost(ref, tau))
+                np.testing.assert_allclose(u, ref, atol=1e-5)
+
+
+def test_a_scalar_request_is_refused_and_a_shrinking_batch_reports_its_own_iterations(vehicle):
+    """A request that is not one wrench or rows of them (a scalar) is a ValueError, as a wrong
+    size is; a batch smaller than the last one gets warm starts and iteration counts of its own
+    size."""
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    alloc = ThrusterAllocator(B, lo, hi)
+    for bad in (np.float64(1.0), 3.0):
+        with pytest.raises(ValueError, match="3 finite values"):
+            alloc.solve(bad)
+    rng = np.random.default_rng(5)
+    alloc.solve(rng.normal(0, 20, (6, 3)))
+    assert alloc.iterations.shape == (6,)
+    small = rng.normal(0, 20, (2, 3))
+    got = alloc.solve(small)
+    assert alloc.iterations.shape == (2,) and got.thrust.shape == (2, 5)
+    for i in range(2):
+        np.testing.assert_array_equal(got.thrust[i], ThrusterAllocator(B, lo, hi).solve(small[i]).thrust)
+
+
+# The active-set path, pinned: how many iterations each solve took when this was written. A step
+# rule, a start or a bound's bookkeeping that changes (still ending at the optimum, which the tests
+# above check) changes these counts; a change made on purpose updates them.
+COLD_ITERATIONS = {1: 345, 2: 133, 3: 26, 4: 72, 5: 24}  # 600 cold solves, seed 0
+WARM_ITERATIONS = {0: 25, 1: 151, 2: 55, 3: 13, 4: 39, 5: 17}  # 300 in a row, seed 31
+
+
+def test_the_active_set_path_takes_the_iterations_it_took_when_written(vehicle):
+    from collections import Counter
+
+    B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
+    cold = _cold_iterations(B, lo, hi)
+    assert dict(sorted(Counter(cold).items())) == COLD_ITERATIONS
+    warm = ThrusterAllocator(B, lo, hi)
+    rng = np.random.default_rng(31)
+    taus = np.concatenate([rng.normal(0, 3, (150, 3)), rng.normal(0, 30, (150, 3))])
+    rng.shuffle(taus)
+    counts = []
+    for tau in taus:
+        warm.solve(tau)
+        counts.append(warm.iterations)
+    assert dict(sorted(Counter(counts).items())) == WARM_ITERATIONS
