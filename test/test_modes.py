@@ -189,12 +189,44 @@ def test_recorder_says_how_many_messages_a_writer_sent_before_it_matched(tmp_pat
     assert any(m.endswith("not received: /ticks 40") for m in recorder_statuses(bag)), recorder_statuses(bag)
 
 
-def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_path):
-    """depth 1 (a KEEP_LAST(1) reader, not the default): SIGSTOP the recorder, publish 300 ticks,
-    SIGCONT it, publish 20 more. The reader drops its own backlog on waking; every tick the bag
-    lacks is counted as not received, exactly, and the ticks it holds are in order."""
+def _stopped_during_burst(g, pub, ticks, stall: float) -> tuple[list[str], float]:
+    """SIGSTOP the recorder, publish the ticks at once, SIGCONT it when `stall` s have passed (or
+    when the burst is done, if later), and compare the domain's shared-memory ports before the stop
+    and 1.5 s after (past the next health checks). Returns the regenerated ports (none where Fast
+    DDS's shared memory is not in use) and how long the recorder was stopped."""
     import os
     import signal as sg
+
+    from std_msgs.msg import Header
+
+    from ll_devtools.faults import regenerated, shm_ports
+
+    before = shm_ports(g.domain_id)
+    pid = g.procs["recorder"].pid
+    t0 = time.monotonic()
+    os.killpg(pid, sg.SIGSTOP)
+    try:
+        for k in ticks:
+            pub.publish(Header(stamp=ns_stamp(k)))
+        time.sleep(max(0.0, stall - (time.monotonic() - t0)))
+    finally:
+        os.killpg(pid, sg.SIGCONT)
+        stopped = time.monotonic() - t0
+    time.sleep(1.5)
+    return regenerated(before, shm_ports(g.domain_id)), stopped
+
+
+SHALLOW_STALL = 0.15  # s: the shallow reader's stop (below)
+
+
+def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_path):
+    """depth 1 (a KEEP_LAST(1) reader, not the default): SIGSTOP the recorder for SHALLOW_STALL
+    (0.15 s), publish 300 ticks meanwhile, SIGCONT it, publish 20 more. The reader drops its own
+    backlog on waking; every tick the bag lacks is counted as not received, exactly, and the ticks
+    it holds are in order. The stall stays short of Fast DDS's shared-memory health check: 0.5 s on top of
+    the burst crossed it once in a loaded CI run (the port was regenerated and nothing after the
+    stall arrived), and 0.3 s in 1 of 8 runs here; the port is checked to be the one the recorder
+    opened, so a crossing says so."""
 
     from std_msgs.msg import Header
 
@@ -205,21 +237,14 @@ def test_recorder_with_a_shallow_history_says_what_it_dropped_while_stopped(tmp_
         g.start("ll_recording", "recorder", {"output": str(bag), "topics": RECORD_TICKS, "depth": 1})
         assert lis.wait_for_subscriber(pub) and lis.wait_for_recorder("/ticks")
         time.sleep(0.5)
-        pid = g.procs["recorder"].pid
-        os.killpg(pid, sg.SIGSTOP)
-        try:
-            for k in range(1, 301):
-                pub.publish(Header(stamp=ns_stamp(k)))
-            time.sleep(0.5)
-        finally:
-            os.killpg(pid, sg.SIGCONT)
-        time.sleep(0.5)
+        changed, stall = _stopped_during_burst(g, pub, range(1, 301), SHALLOW_STALL)
         for k in range(301, 321):
             pub.publish(Header(stamp=ns_stamp(k)))
             time.sleep(0.002)
         time.sleep(1.0)
         assert g.stop("recorder") == 0
         log = (g.log_dir / "recorder.log").read_text()
+    assert changed == [], f"{changed}: regenerated while the recorder was stopped ({stall:.2f} s)"
     got = _ticks(bag)
     assert got == sorted(got) and got[-1] == 320
     missing = 320 - len(got)
@@ -240,13 +265,9 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
     and the recorder's port is the one it opened. A stall longer than Fast DDS's 1 s health check
     regenerates the port (this test with 3 s: it fails here), after which a writer process can go
     on writing into a port nobody reads: docs/faults.md, the limitation and its row."""
-    import os
-    import signal as sg
 
     from rclpy.duration import Duration
     from std_msgs.msg import Header
-
-    from ll_devtools.faults import regenerated, shm_ports
 
     d = new_domain_id()
     bag = tmp_path / "bag"
@@ -259,18 +280,7 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
             time.sleep(0.002)
         assert pub.wait_for_all_acked(Duration(seconds=10.0))
         time.sleep(0.5)  # the recorder idle, its transport thread waiting on the port
-        ports = shm_ports(d)
-        pid = g.procs["recorder"].pid
-        os.killpg(pid, sg.SIGSTOP)
-        try:
-            t0 = time.monotonic()
-            for k in range(101, 1101):
-                pub.publish(Header(stamp=ns_stamp(k)))
-            time.sleep(max(0.0, STALL - (time.monotonic() - t0)))
-        finally:
-            os.killpg(pid, sg.SIGCONT)
-        time.sleep(1.5)  # past the next health checks
-        after = shm_ports(d)
+        changed, stall = _stopped_during_burst(g, pub, range(101, 1101), STALL)
         for k in range(1101, 1121):
             pub.publish(Header(stamp=ns_stamp(k)))
             time.sleep(0.002)
@@ -280,6 +290,4 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
         log = (g.log_dir / "recorder.log").read_text()
     assert _ticks(bag) == list(range(1, 1121))
     assert not_received(log) == {}
-    if ports:  # Fast DDS's shared memory in use (another RMW has none)
-        changed = regenerated(ports, after)
-        assert changed == [], f"{changed}: regenerated while the recorder was stopped {STALL} s"
+    assert changed == [], f"{changed}: regenerated while the recorder was stopped ({stall:.2f} s)"
