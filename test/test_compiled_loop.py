@@ -3,10 +3,13 @@ for bit: every series of every controller, with the valid set of modules changin
 (the kernel stops for each new W and resumes), with dead modules and with RK4 substeps. The node
 graph equals the offline loop (test_graph), so it equals the compiled loop too."""
 
+import math
+
 import numpy as np
 import pytest
 
 from ll_control.core.controllers import CONTROLLERS
+from ll_description.core import frames
 from ll_experiment import compiled_loop
 from ll_experiment.loop import RECORD_FIELDS, _record_shapes, _stages, run_offline
 from ll_experiment.scenario import Scenario
@@ -83,3 +86,20 @@ def test_a_single_run_whose_modules_cannot_observe_the_sway_mode_is_refused(comp
     sc = Scenario(duration=1.0).with_(dead_modules=tuple(range(2, 18)))  # two modules of one ring left
     with pytest.raises(InsufficientModules):
         run_offline("rise_ll", sc, compiled=compiled)
+
+
+def test_the_attitude_round_trip_is_one_function_for_a_node_the_compiled_loop_and_a_batch():
+    """A pose through a quaternion and back (odom, imu/data) in Python floats as the nodes do it, in
+    the compiled loop and for a batch, bit for bit, on any CPU: numpy's arctan2 and arcsin on a CPU
+    with AVX-512 differ from the C library's (which numba calls) in the last bit for about 1
+    argument in 15, which made a batch differ from its compiled runs and a node's heading from the
+    compiled loop's."""
+    yaw = np.random.default_rng(17).uniform(-math.pi, math.pi, 3000)
+    for roll, pitch in ((0.0, 0.0), (0.17, -0.09)):
+        batch = compiled_loop.attitudes_through_message(roll, pitch, yaw)
+        assert batch.shape == (3000, 3)
+        for i, psi in enumerate(yaw):
+            q = compiled_loop._rpy_to_quaternion(roll, pitch, psi)
+            compiled = (*compiled_loop._quaternion_to_roll_pitch(*q), compiled_loop._quaternion_to_yaw(*q))
+            assert frames.through_attitude_message(roll, pitch, float(psi)) == compiled == tuple(batch[i])
+        assert np.abs(batch[:, 2] - yaw).max() < 1e-15 and np.abs(batch[:, :2] - [roll, pitch]).max() < 1e-15

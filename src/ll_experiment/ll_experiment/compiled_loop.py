@@ -35,6 +35,29 @@ _quaternion_to_roll_pitch = numba.njit(cache=True, inline="always")(frames.quate
 _quaternion_to_yaw = numba.njit(cache=True, inline="always")(frames.quaternion_to_yaw)
 _sine_sway = numba.njit(cache=True, inline="always")(_trajectory.sine_sway)
 
+
+@numba.njit(cache=True)
+def attitudes_through_message(roll, pitch, yaw):
+    """frames.through_attitude_message of each vehicle of a batch (one roll and pitch, a yaw each):
+    rows (roll, pitch, yaw), by the functions this loop compiles, so a batch's vehicle is the single
+    run's bit for bit on any CPU (numpy's arctan2 on an array is not the C library's everywhere)."""
+    out = np.empty((yaw.shape[0], 3))
+    for i in range(yaw.shape[0]):
+        qx, qy, qz, qw = _rpy_to_quaternion(roll, pitch, yaw[i])
+        out[i, 0], out[i, 1] = _quaternion_to_roll_pitch(qx, qy, qz, qw)
+        out[i, 2] = _quaternion_to_yaw(qx, qy, qz, qw)
+    return out
+
+
+@numba.njit(cache=True)
+def planar_error_norms(eta_d, eta):
+    """|eta_d - eta| in the plane, per row: error_sums' norm for a batch's period (the same hypot)."""
+    out = np.empty(eta.shape[0])
+    for i in range(eta.shape[0]):
+        out[i] = np.hypot(eta_d[i, 0] - eta[i, 0], eta_d[i, 1] - eta[i, 1])
+    return out
+
+
 DONE, NEED_W, BAD_READINGS, BAD_PRESSURE, BAD_ALLOCATION = 0, 1, 2, 3, 4
 _TABLE = 64  # fusion matrices the kernel's table holds (a run rarely sees more than a few valid sets)
 

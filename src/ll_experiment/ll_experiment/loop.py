@@ -20,7 +20,7 @@ from ll_sensors.core.sensor_model import STATUS_OK
 from ll_sim.core.flow import make_flow
 from ll_sim.core.simulator import Simulator
 
-from .compiled_loop import applies, error_sums, run_compiled
+from .compiled_loop import applies, attitudes_through_message, error_sums, planar_error_norms, run_compiled
 from .scenario import PER_RUN, Scenario, batch_key, steps
 
 RECORD_FIELDS = (
@@ -97,7 +97,10 @@ def _loop(controller: str, scenarios: list[Scenario], single: bool, study: bool 
     for k in range(n + 1):
         smp = sim.sample()
         # What the nodes read: yaw from odom's quaternion, roll and pitch from imu/data's.
-        roll, pitch, yaw = through_attitude_message(*smp.attitude, smp.state[..., 2])
+        if single:
+            roll, pitch, yaw = through_attitude_message(*smp.attitude, float(smp.state[2]))
+        else:
+            roll, pitch, yaw = attitudes_through_message(*map(float, smp.attitude), smp.state[:, 2].copy()).T
         eta = np.concatenate([smp.state[..., :2], np.asarray(yaw)[..., None]], -1)
         nu = smp.state[..., 3:].copy()
         m = smp.measurement
@@ -219,8 +222,7 @@ def _batched_sums(controller: str, scenarios: list[Scenario], keep: tuple[int, .
     count = 0
     for st in _loop(controller, scenarios, single=False, study=True):
         smp, ll = st.smp, st.ll
-        e = st.ref.eta[:, :2] - smp.state[:, :2]
-        norm = np.hypot(e[:, 0], e[:, 1])
+        norm = planar_error_norms(st.ref.eta, smp.state)
         s1 += norm
         s2 += norm * norm
         np.maximum(mx, norm, out=mx)

@@ -6,8 +6,12 @@ nu, with psi counter-clockwise from odom x. Both are right-handed in the plane w
 towards y, so eq. 1-9 hold unchanged; only the out-of-plane axes (z up, not down) differ from
 Fossen's NED/FRD, which matters for heave and pitch (see ll_fusion.core.fusion).
 
-Every function takes a scalar or an array of angles (a batch of vehicles, scripts/study) and
-broadcasts: one implementation for the nodes (one vehicle) and the batched loop.
+J, up_in_body and body_rates take a scalar or an array of angles (a batch of vehicles) and
+broadcast. The quaternion conversions take floats and use math's functions, the C library's, which
+the compiled kernels call too (compiled_loop compiles these same functions; the batched loop
+applies them vehicle by vehicle): numpy's own arctan2 and arcsin are SIMD approximations on CPUs
+with AVX-512, which differ from the C library's in the last bit (1 in 15 arguments), so the nodes'
+headings would not be the compiled loop's bit for bit there.
 """
 
 from __future__ import annotations
@@ -36,12 +40,12 @@ def wrap_angle(a):
 
 def yaw_to_quaternion(psi: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation psi about z, as geometry_msgs/Quaternion orders them."""
-    return (0.0, 0.0, np.sin(0.5 * psi), np.cos(0.5 * psi))
+    return (0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi))
 
 
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """Yaw of a quaternion (ZYX convention); exact inverse of yaw_to_quaternion up to rounding."""
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def through_message(eta: np.ndarray) -> np.ndarray:
@@ -54,9 +58,9 @@ def through_message(eta: np.ndarray) -> np.ndarray:
 
 def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of R = Rz(yaw) Ry(pitch) Rx(roll) (ZYX, REP-103 fixed axes X-Y-Z)."""
-    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
-    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
-    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     return (
         sr * cp * cy - cr * sp * sy,
         cr * sp * cy + sr * cp * sy,
@@ -68,8 +72,8 @@ def rpy_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, flo
 def quaternion_to_roll_pitch(x: float, y: float, z: float, w: float) -> tuple[float, float]:
     """Roll and pitch (ZYX) of a unit quaternion; independent of the world frame's yaw reference, so
     any z-up world frame of REP-145 gives the same two angles."""
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))  # (np.clip does not compile on scalars)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))  # (np.clip does not compile on scalars)
     return roll, pitch
 
 
