@@ -521,13 +521,15 @@ def bench_vehicle(
     lat = np.array([got[f] - f * 1e-9 for f in stamps]) * 1e3
     misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
+    late = int(np.sum(warm > 10.0))  # after the first second (frames never answered: _gaps below says when)
     what = "composed (one process)" if composed else "three processes"
     what += "".join(f", {k}:={v}" for k, v in (launch_args or {}).items() if v not in ("", "0"))
     what += f", LL_EXECUTOR={executor}" if executor else ""
     print(
         f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
         f"{lat.size} commands; frame -> thrusters/command: median {np.median(warm):.2f} ms, "
-        f"p99 {np.percentile(warm, 99):.2f} ms, max {warm.max():.2f} ms; deadline (10 ms) misses {misses}",
+        f"p99 {np.percentile(warm, 99):.2f} ms, max {warm.max():.2f} ms; deadline (10 ms) misses {misses} "
+        f"({late} late after the first second, {sent - lat.size} never answered)",
         flush=True,
     )
     print(f"vehicle         {_gaps(sorted(fused), sorted(set(got)))}; shared-memory ports regenerated: {n_regenerated}")
