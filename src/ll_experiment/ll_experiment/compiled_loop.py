@@ -51,7 +51,8 @@ def attitudes_through_message(roll, pitch, yaw):
 
 @numba.njit(cache=True)
 def planar_error_norms(eta_d, eta):
-    """|eta_d - eta| in the plane, per row: error_sums' norm for a batch's period (the same hypot)."""
+    """|eta_d - eta| in the plane, per row: a run's series (error_sums) or a batch's period (loop's
+    batched sums), one hypot for both."""
     out = np.empty(eta.shape[0])
     for i in range(eta.shape[0]):
         out[i] = np.hypot(eta_d[i, 0] - eta[i, 0], eta_d[i, 1] - eta[i, 1])
@@ -309,8 +310,9 @@ def error_sums(eta, eta_d, true_wrench, ll_wrench, saturated):
     sum of squares and maximum, the sway-force error's sum of squares, the saturated periods."""
     s1 = s2 = mx = ll2 = 0.0
     sat = 0
+    norms = planar_error_norms(eta_d, eta)
     for k in range(eta.shape[0]):
-        norm = np.hypot(eta_d[k, 0] - eta[k, 0], eta_d[k, 1] - eta[k, 1])
+        norm = norms[k]
         s1 += norm
         s2 += norm * norm
         mx = max(mx, norm)
