@@ -287,9 +287,13 @@ def test_any_thruster_matrix_and_box_is_solved_to_the_bounded_least_squares_opti
     bound of 0 and decoupled propeller leave out the terms of a thrust held at a non-zero lower
     bound and of a blocking thruster that comes first: random B (3 x 4..7), boxes across zero and
     off it, each wrench warm (a sequence) and cold against scipy's bounded least squares, every
-    thrust within its box."""
+    thrust within its box; and the iterations each took, pinned as measured (ANY_B_ITERATIONS: a
+    path that still ends at the optimum changes them, such as a step towards the target skipped)."""
+    from collections import Counter
+
     rng = np.random.default_rng(41)
     lam = 1e-9
+    its = {"cold": Counter(), "warm": Counter()}
     for _ in range(30):
         n = int(rng.integers(4, 8))
         B = rng.normal(0.0, 1.0, (3, n))
@@ -300,12 +304,22 @@ def test_any_thruster_matrix_and_box_is_solved_to_the_bounded_least_squares_opti
         cost = lambda u, tau: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)  # noqa: E731, B023
         for tau in rng.normal(0.0, 4.0, (20, 3)):
             ref = lsq_linear(A, np.concatenate([tau, np.zeros(n)]), bounds=(lo, hi), method="bvls", tol=1e-14).x
-            for got in (warm.solve(tau), ThrusterAllocator(B, lo, hi).solve(tau)):
+            cold = ThrusterAllocator(B, lo, hi)
+            for got, a in ((warm.solve(tau), warm), (cold.solve(tau), cold)):
+                its["warm" if a is warm else "cold"][a.iterations] += 1
                 u = got.thrust
                 assert (u >= lo).all() and (u <= hi).all(), (u, lo, hi)
                 assert cost(u, tau) <= cost(ref, tau) + 1e-9
                 assert cost(u, tau) >= cost(ref, tau) - 1e-6 * (1.0 + cost(ref, tau))
                 np.testing.assert_allclose(u, ref, atol=1e-5)
+    assert {k: dict(sorted(c.items())) for k, c in its.items()} == ANY_B_ITERATIONS
+
+
+# 600 solves of random B and boxes (seed 41), cold and warm; measured 2026-12-23
+ANY_B_ITERATIONS = {
+    "cold": {0: 5, 1: 81, 2: 107, 3: 134, 4: 118, 5: 75, 6: 39, 7: 23, 8: 12, 9: 6},
+    "warm": {0: 32, 1: 79, 2: 105, 3: 123, 4: 112, 5: 71, 6: 38, 7: 23, 8: 11, 9: 6},
+}
 
 
 def test_a_scalar_request_is_refused_and_a_shrinking_batch_reports_its_own_iterations(vehicle):
