@@ -1,5 +1,7 @@
 """Thruster allocation: never beyond the limits, exact on feasible wrenches, optimal otherwise."""
 
+from collections import Counter
+
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
@@ -175,6 +177,15 @@ def _cold_iterations(B, lo, hi) -> list[int]:
     return its
 
 
+def _shuffled_wrenches() -> np.ndarray:
+    """300 wrenches in a row for a warm allocator: 150 feasible-sized, 150 beyond the limits,
+    shuffled (seed 31), so that the active set changes often."""
+    rng = np.random.default_rng(31)
+    taus = np.concatenate([rng.normal(0, 3, (150, 3)), rng.normal(0, 30, (150, 3))])
+    rng.shuffle(taus)
+    return taus
+
+
 def test_the_active_set_method_takes_a_few_iterations(vehicle):
     """The docstring's claim, counted: from the clipped unconstrained minimiser, 600 cold solves
     (300 feasible-sized, 300 beyond the limits) take one to five iterations, 1097 in all (as
@@ -250,9 +261,7 @@ def test_a_refused_warm_start_is_the_cold_solve_bit_for_bit(vehicle):
     (not another path through the active sets that ends at the same optimum)."""
     B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
     warm = ThrusterAllocator(B, lo, hi)
-    rng = np.random.default_rng(31)
-    taus = np.concatenate([rng.normal(0, 3, (150, 3)), rng.normal(0, 30, (150, 3))])
-    rng.shuffle(taus)
+    taus = _shuffled_wrenches()
     refused = 0
     for tau in taus:
         got = warm.solve(tau)
@@ -289,8 +298,6 @@ def test_any_thruster_matrix_and_box_is_solved_to_the_bounded_least_squares_opti
     off it, each wrench warm (a sequence) and cold against scipy's bounded least squares, every
     thrust within its box; and the iterations each took, pinned as measured (ANY_B_ITERATIONS: a
     path that still ends at the optimum changes them, such as a step towards the target skipped)."""
-    from collections import Counter
-
     rng = np.random.default_rng(41)
     lam = 1e-9
     its = {"cold": Counter(), "warm": Counter()}
@@ -304,10 +311,9 @@ def test_any_thruster_matrix_and_box_is_solved_to_the_bounded_least_squares_opti
         cost = lambda u, tau: np.sum((B @ u - tau) ** 2) + lam * np.sum(u**2)  # noqa: E731, B023
         for tau in rng.normal(0.0, 4.0, (20, 3)):
             ref = lsq_linear(A, np.concatenate([tau, np.zeros(n)]), bounds=(lo, hi), method="bvls", tol=1e-14).x
-            cold = ThrusterAllocator(B, lo, hi)
-            for got, a in ((warm.solve(tau), warm), (cold.solve(tau), cold)):
-                its["warm" if a is warm else "cold"][a.iterations] += 1
-                u = got.thrust
+            for key, a in (("warm", warm), ("cold", ThrusterAllocator(B, lo, hi))):
+                u = a.solve(tau).thrust
+                its[key][a.iterations] += 1
                 assert (u >= lo).all() and (u <= hi).all(), (u, lo, hi)
                 assert cost(u, tau) <= cost(ref, tau) + 1e-9
                 assert cost(u, tau) >= cost(ref, tau) - 1e-6 * (1.0 + cost(ref, tau))
@@ -349,15 +355,11 @@ WARM_ITERATIONS = {0: 25, 1: 151, 2: 55, 3: 13, 4: 39, 5: 17}  # 300 in a row, s
 
 
 def test_the_active_set_path_takes_the_iterations_it_took_when_written(vehicle):
-    from collections import Counter
-
     B, (lo, hi) = vehicle.thruster_matrix(), vehicle.thruster_limits()
     cold = _cold_iterations(B, lo, hi)
     assert dict(sorted(Counter(cold).items())) == COLD_ITERATIONS
     warm = ThrusterAllocator(B, lo, hi)
-    rng = np.random.default_rng(31)
-    taus = np.concatenate([rng.normal(0, 3, (150, 3)), rng.normal(0, 30, (150, 3))])
-    rng.shuffle(taus)
+    taus = _shuffled_wrenches()
     counts = []
     for tau in taus:
         warm.solve(tau)
