@@ -213,3 +213,57 @@ def test_the_ufuncs_run_without_the_jit_as_scripts_mutation_runs_them():
     assert kinds == ["vectorize"] * 4 and "vectorize" not in compiled
     for g, w in zip(values, want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-15, atol=0)
+
+
+def test_the_vehicle_stages_load_their_kernels_at_construction_not_at_the_first_samples():
+    """numba loads a cached kernel at its first call (tens of ms): the fusion, the law and the
+    allocator load theirs when built, so no sample of a node's per-frame path waits for one (the
+    one-call fusion kernel and the achieved wrench were loaded at the composed vehicle's second
+    frame: 31 ms, three deadlines missed at every start). A fresh process, as a node's."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = r"""
+import json, sys
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from ll_description.core.vehicle import load_vehicle
+from ll_fusion.core.fusion import LateralLineFusion
+from ll_control.core.allocation import ThrusterAllocator
+from ll_control.core.controllers import make_controller
+from ll_control.core.supervision import Supervisor, SupervisorConfig
+from ll_control.core.trajectory import SineSway
+
+v = load_vehicle(sys.argv[1])
+fusion = LateralLineFusion(v)
+sup = Supervisor(make_controller("rise_ll", v, 0.01), SineSway(), make_controller("rise_baseline", v, 0.01),
+                 SupervisorConfig(input_sync="wrench"))
+alloc = ThrusterAllocator(v.thruster_matrix(), *v.thruster_limits())
+
+def loaded():
+    return {f"{name}.{k}": len(f.signatures) for name, mod in list(sys.modules.items()) if name.startswith("ll_")
+            for k, f in vars(mod).items() if isinstance(f, CPUDispatcher)}
+
+before, rng, steps = loaded(), np.random.default_rng(1), 0
+for k in range(1, 6):  # as the nodes call them: a cloud's readings and variances, odom, the wrench
+    p = fusion.hydrostatic + rng.normal(0, 40, fusion.n)
+    res = fusion.estimate(p, variance=np.full(fusion.n, 3.0), attitude=(0.01, -0.02))
+    sup.on_odom(k * 10**7, np.array([0.01, 0.02, 1.5]), np.zeros(3), 0.0)
+    for st in sup.on_wrench(k * 10**7, np.array([res.wrench[0], res.wrench[1], res.wrench[5]])):
+        alloc.solve(st.out.tau)
+        steps += 1
+after = loaded()
+print(json.dumps([steps, sum(1 for n in before.values() if n), {k: n for k, n in after.items() if n != before[k]}]))
+"""
+    from conftest import REPO
+
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(REPO / "src/ll_description/config/cephalobot.yaml")],
+        check=True, capture_output=True, text=True, env=env,
+    )  # fmt: skip
+    steps, n_loaded, loaded_late = json.loads(out.stdout.splitlines()[-1])
+    assert steps >= 4 and n_loaded >= 5  # the path ran (a command for 4 of its 5 samples); kernels loaded
+    assert loaded_late == {}  # none at the samples

@@ -167,8 +167,11 @@ class LateralLineFusion:
             u: self._valid_all.tobytes() + self.default_variance.tobytes() + (b"1" if u else b"0")
             for u in (False, True)
         }
-        # Load (or compile, the first time: docs/benchmarks.md) the kernels now, not at the first sample.
-        self.estimate(self.hydrostatic, variance=self.default_variance, attitude=(0.0, 0.0))
+        # Load (or compile, the first time: docs/benchmarks.md) the kernels now, not at the first sample:
+        # the general path's (its first call for a valid set), then the one-call path's (_estimate_one:
+        # loaded at its first call, 26 ms here, which was the composed vehicle's second frame).
+        for _ in range(2):
+            self.estimate(self.hydrostatic, variance=self.default_variance, attitude=(0.0, 0.0))
 
     def hydrostatic_head(self, roll=0.0, pitch=0.0) -> np.ndarray:
         """rho g (z_ref - z_port) [Pa] in the water frame for the given attitude (level by default);
