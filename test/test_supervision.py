@@ -285,3 +285,22 @@ def test_a_non_finite_law_output_rolls_the_law_state_back(vehicle):
     assert sup.on_wrench(40 * MS, W) == [] and sup.counters["non_finite_control"] == 1
     for k, v in before.items():
         np.testing.assert_array_equal(getattr(sup.law, k), v, err_msg=k)
+
+
+@pytest.mark.parametrize("input_sync", ["exact", "latest", "wrench"])
+def test_without_a_fallback_law_an_outage_is_one_warning_not_one_per_sample(vehicle, input_sync):
+    """Each odom sample without a fresh wrench is counted, and the outage is logged once: a line per
+    period went through rclpy's logger at 100 Hz (0.5 ms a call here) on the vehicle before its first
+    frame. A wrench answered ends the outage; the next one is logged again."""
+    sup = make(vehicle, fallback=False, input_sync=input_sync, pair_timeout=0.0)
+    for k in range(1, 51):
+        assert odom(sup, k) == [] and sup.tick(k * 0.01) == []
+    assert sup.counters["stale_wrench"] == 50
+    assert [t for _, t in sup.log] == ["no fresh lateral_line/wrench: no command"]
+    sup.log.clear()
+    assert len(sup.on_wrench(51 * 10 * MS, W) + odom(sup, 51)) == 1  # answered: the outage is over
+    assert sup.log == []
+    for k in range(60, 70):  # 100 ms after the last wrench: stale again
+        odom(sup, k)
+        sup.tick(k * 0.01)
+    assert [t for _, t in sup.log] == ["no fresh lateral_line/wrench: no command"]

@@ -95,6 +95,7 @@ class Supervisor:
         self.uses_ll = bool(self.law.uses_lateral_line)
         self.in_fallback = False
         self.outage_from = -1  # stamp of the last wrench before the outage
+        self.commandless = False  # without a fallback: no command since the last warning (one per outage)
         self.last_ns: int | None = None
         self.odom: dict[int, tuple[np.ndarray, np.ndarray, Any]] = {}
         self.pending_since: dict[int, float] = {}
@@ -223,7 +224,9 @@ class Supervisor:
         if self.uses_ll and tau_ll is None:
             self.counters["stale_wrench"] += 1
             if self.fallback is None:
-                self.log.append(("warning", "no fresh lateral_line/wrench: no command"))
+                if not self.commandless:  # one line per outage, not one per odom sample (counted above)
+                    self.commandless = True
+                    self.log.append(("warning", "no fresh lateral_line/wrench: no command"))
                 return []
             law = self.fallback
             if not self.in_fallback:
@@ -236,6 +239,7 @@ class Supervisor:
             self.in_fallback = False
             hand_over(self.fallback, self.law)
             self.log.append(("info", f"lateral line fresh again at t = {t_ns * 1e-9:.3f} s: {self.law.name} law"))
+        self.commandless = False
         ref = self.trajectory(t_ns * 1e-9)
         out = law.update(ref, eta, nu, tau_ll)
         if not np.all(np.isfinite(out.tau)):
