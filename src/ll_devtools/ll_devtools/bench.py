@@ -533,6 +533,14 @@ def bench_vehicle(
         flush=True,
     )
     print(f"vehicle         {_gaps(sorted(fused), sorted(set(got)))}; shared-memory ports regenerated: {n_regenerated}")
+    first = lat[:100]
+    if first.size:
+        slow = np.flatnonzero(first > 10.0)
+        print(
+            f"vehicle         the first second: worst {first.max():.2f} ms (frame {int(np.argmax(first))}); "
+            f"frames over 10 ms: {', '.join(f'{k} ({first[k]:.1f} ms)' for k in slow) or 'none'}",
+            flush=True,
+        )
     a = np.array(to_wrench[100:] if len(to_wrench) > 200 else to_wrench) * 1e3
     print(
         f"vehicle         frame -> lateral_line/wrench (driver, fusion): median {np.median(a):.2f} ms, "
