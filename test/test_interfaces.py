@@ -103,3 +103,24 @@ def test_the_table_gives_each_topic_once_with_a_type_a_qos_and_both_ends():
     assert topic_table().count("\n") == len(every) + 1
     assert not set(HARDWARE_TOPICS) & set(TOPICS)  # a sim run's completeness checks never wait for them
     assert not set(VIEW_TOPICS) & set(TOPICS)  # nor for a viewer's
+
+
+def test_a_message_filled_again_is_the_message_built_new():
+    """The controller and the fusion fill one message object per topic for every sample (a new
+    Odometry is ~25 us of Python): filled again with other values it equals a new one, field by
+    field; a handed-over topic's publisher (the composed graphs' direct calls) gets new ones."""
+    import copy
+
+    from builtin_interfaces.msg import Time
+
+    from ll_common.endpoints import DirectPublisher, reusable
+    from ll_common.messages import odometry_msg, wrench_msg
+
+    a = (Time(sec=3, nanosec=7), "odom", "base_link", (1.0, -2.0, 0.3), (0.1, 0.2, -0.3), -1.0, (0.01, -0.02))
+    b = (Time(sec=4, nanosec=9), "odom2", "base2", (0.5, 0.25, -3.0), (0.0, -0.4, 0.2), -2.5, (0.0, 0.0))
+    od = odometry_msg(*a)
+    assert odometry_msg(*b, out=od) is od and od == odometry_msg(*b) and od != odometry_msg(*a)
+    w = wrench_msg(a[0], "base_link", [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    fresh = wrench_msg(b[0], "base2", [-1.0, 0.5, 0.0, 0.25, -7.0, 8.0])
+    assert wrench_msg(b[0], "base2", [-1.0, 0.5, 0.0, 0.25, -7.0, 8.0], copy.deepcopy(w)) == fresh
+    assert not reusable(DirectPublisher(object(), [])) and reusable(object())

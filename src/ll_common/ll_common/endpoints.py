@@ -68,6 +68,13 @@ class DirectPublisher:
         return getattr(self._pub, name)
 
 
+def reusable(pub) -> bool:
+    """Whether a node may fill one message object for every publication on `pub` (rclpy copies it
+    into the DDS sample within publish()): not where a subscriber of this process is handed the
+    object itself, which it may keep (a composed node's held command or sample)."""
+    return not isinstance(pub, DirectPublisher)
+
+
 def publisher(node: Node, topic: Topic, name: str | None = None):
     pub = node.create_publisher(message_class(topic.type), name or topic.name, PUBLISHER_QOS[topic.qos])
     if COMPOSITION.topics:

@@ -11,9 +11,10 @@ from sensor_msgs.msg import Imu, PointCloud2, PointField
 from ll_description.core.frames import body_rates, rpy_to_quaternion
 
 
-def wrench_msg(stamp: Time, frame_id: str, w6):
-    """geometry_msgs/WrenchStamped from [Fx, Fy, Fz, Mx, My, Mz]."""
-    w = WrenchStamped()
+def wrench_msg(stamp: Time, frame_id: str, w6, out: WrenchStamped | None = None):
+    """geometry_msgs/WrenchStamped from [Fx, Fy, Fz, Mx, My, Mz]; out: a message to fill instead of
+    a new one (every field is written)."""
+    w = WrenchStamped() if out is None else out
     w.header.stamp, w.header.frame_id = stamp, frame_id
     w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = float(w6[0]), float(w6[1]), float(w6[2])
     w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = float(w6[3]), float(w6[4]), float(w6[5])
@@ -41,10 +42,13 @@ def flow_cloud_msg(stamp: Time, frame_id: str, x, y, z: float, u, v) -> PointClo
     return pc
 
 
-def odometry_msg(stamp: Time, odom_frame: str, base_frame: str, eta, nu, z: float, attitude=(0.0, 0.0)):
+def odometry_msg(
+    stamp: Time, odom_frame: str, base_frame: str, eta, nu, z: float, attitude=(0.0, 0.0), out: Odometry | None = None
+):
     """nav_msgs/Odometry of a planar state: pose [x, y, psi] in odom (at height z, with roll and pitch
-    `attitude`), twist [u, v, r] in base_link (the planar model's)."""
-    od = Odometry()
+    `attitude`), twist [u, v, r] in base_link (the planar model's). out: a message this function
+    filled before, to fill again instead of a new one (the fields it leaves are the defaults still)."""
+    od = Odometry() if out is None else out
     od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, odom_frame, base_frame
     pos, o = od.pose.pose.position, od.pose.pose.orientation
     pos.x, pos.y, pos.z = float(eta[0]), float(eta[1]), float(z)

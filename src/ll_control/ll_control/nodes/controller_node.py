@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 
 from ll_common.delivery import wait_matched
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
-from ll_common.endpoints import publisher, subscription
+from ll_common.endpoints import publisher, reusable, subscription
 from ll_common.interfaces import COMMAND, CONTROL_WRENCH, LL_WRENCH, ODOM, REFERENCE
 from ll_common.messages import odometry_msg, wrench_msg
 from ll_common.node_main import main_for
@@ -143,6 +143,16 @@ class ControllerNode(Node):
         self.pub_cmd = publisher(self, COMMAND)
         self.pub_wrench = publisher(self, CONTROL_WRENCH)
         self.pub_ref = publisher(self, REFERENCE)
+        # One message object per topic, filled for each command (a new Odometry is ~25 us of Python);
+        # a new one each time where a node of this process is handed it (the composed sim graph's command).
+        self._out_cmd = self._out_wrench = self._out_ref = None
+        if reusable(self.pub_cmd):
+            self._out_cmd = JointState()
+            self._out_cmd.name = self.names
+        if reusable(self.pub_wrench):
+            self._out_wrench = WrenchStamped()
+        if reusable(self.pub_ref):
+            self._out_ref = Odometry()
         subscription(self, ODOM, self.on_odom)
         if law.uses_lateral_line:
             subscription(self, LL_WRENCH, self.on_wrench)
@@ -259,13 +269,15 @@ class ControllerNode(Node):
         for st in steps:
             a = self.alloc.solve(st.out.tau)
             stamp = ns_stamp(st.t_ns)
-            cmd = JointState()
+            cmd = self._out_cmd
+            if cmd is None:
+                cmd = JointState()
+                cmd.name = self.names
             cmd.header.stamp, cmd.header.frame_id = stamp, self.p.base_frame
-            cmd.name = self.names
             cmd.effort = [float(x) for x in a.thrust]
             self.pub_cmd.publish(cmd)
             X, Y, N = st.out.tau
-            self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N)))
+            self.pub_wrench.publish(wrench_msg(stamp, self.p.base_frame, (X, Y, 0.0, 0.0, 0.0, N), self._out_wrench))
             self.pub_ref.publish(
                 odometry_msg(
                     stamp,
@@ -274,6 +286,7 @@ class ControllerNode(Node):
                     st.ref.eta,
                     desired_body_velocity(st.ref)[0],
                     st.payload.pose.pose.position.z,
+                    out=self._out_ref,
                 )
             )
             self.diag.count("commands")

@@ -19,14 +19,14 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import AccelWithCovarianceStamped
+from geometry_msgs.msg import AccelWithCovarianceStamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
 from ll_common.delivery import wait_matched
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle
-from ll_common.endpoints import publisher, subscription
+from ll_common.endpoints import publisher, reusable, subscription
 from ll_common.interfaces import IMU, LL_WRENCH, LL_WRENCH_COV, PRESSURE
 from ll_common.messages import wrench_msg
 from ll_common.node_main import main_for
@@ -96,6 +96,10 @@ class FusionNode(Node):
         # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
         # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
         self.pub_cov = publisher(self, LL_WRENCH_COV)
+        # filled per sample (docs/decisions.md, "Message objects on the per-frame path"); the wrench is
+        # handed to the controller itself in the composed vehicle, so a new one there
+        self._out_cov = AccelWithCovarianceStamped() if reusable(self.pub_cov) else None
+        self._out_w = WrenchStamped() if reusable(self.pub) else None
         # imu/data first: when both have a message, the executor takes the attitude before the cloud
         self.attitudes = AttitudeBuffer()
         subscription(self, IMU, self.on_imu, name=p.imu_topic)
@@ -222,9 +226,9 @@ class FusionNode(Node):
         self.last_ns = t_ns
         if not self._matched:
             self._matched = wait_matched(self, [self.pub, self.pub_cov])
-        w = wrench_msg(msg.header.stamp, self.p.base_frame, res.wrench)
+        w = wrench_msg(msg.header.stamp, self.p.base_frame, res.wrench, self._out_w)
         self.pub.publish(w)
-        c = AccelWithCovarianceStamped()
+        c = self._out_cov if self._out_cov is not None else AccelWithCovarianceStamped()
         c.header = w.header
         c.accel.accel.linear.x, c.accel.accel.linear.y, c.accel.accel.linear.z = (
             w.wrench.force.x,
@@ -240,7 +244,7 @@ class FusionNode(Node):
         cov[np.diag_indices(6)] = np.where(
             np.isfinite(np.diag(res.covariance)), np.diag(res.covariance), self.p.unobserved_variance
         )
-        c.accel.covariance = cov.ravel().tolist()
+        c.accel.covariance = cov.ravel()  # float64[36]: the array itself, not 36 checked floats
         self.pub_cov.publish(c)
         self.diag.count("samples")
         problems = []
