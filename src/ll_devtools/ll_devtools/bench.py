@@ -420,6 +420,16 @@ def bench_driver(tmp: Path) -> None:
     node.destroy_node()
 
 
+def bench_chain(frames: int = 5000) -> None:
+    """The composed vehicle's per-frame CPU (ll_devtools.chain), in its own process: its nodes take
+    their parameters from that process's arguments."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-m", "ll_devtools.chain", str(frames)], capture_output=True, text=True)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("chain")]
+    print(*(lines or [f"chain         failed ({out.returncode}): {out.stderr.strip().splitlines()[-1:]}"]), sep="\n")
+
+
 def bench_vehicle(
     tmp: Path,
     seconds: float,
@@ -645,7 +655,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per offline run")
     ap.add_argument(
         "--only",
-        choices=["offline", "cores", "batch", "gridded", "study", "graph", "view", "latency", "driver", "vehicle"],
+        choices=[
+            "offline",
+            "cores",
+            "batch",
+            "gridded",
+            "study",
+            "graph",
+            "view",
+            "latency",
+            "driver",
+            "chain",
+            "vehicle",
+        ],
         help="run one group only",
     )
     ap.add_argument("--batch-seconds", type=float, default=10.0, help="simulated seconds per run of the batch figures")
@@ -704,6 +726,8 @@ def main(argv: list[str] | None = None) -> int:
             bench_latency_and_recorder(Path(tmp))
         if args.only in (None, "driver"):
             bench_driver(Path(tmp))
+        if args.only in (None, "chain"):
+            bench_chain()
         if args.only in (None, "vehicle"):
             rt = {"rt_priority": str(args.vehicle_rt_priority), "cpus": args.vehicle_cpus}
             with study_beside(Path(tmp)) if args.vehicle_load == "study" else contextlib.nullcontext():
