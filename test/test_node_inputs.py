@@ -93,6 +93,19 @@ def test_fusion_drops_bad_clouds_and_fits_around_nan(fusion, vehicle):
     assert "dropped" in log and "Traceback" not in log
 
 
+def test_a_node_logs_once_when_built_so_its_first_warning_is_not_the_processs_first_log_call(fusion, vehicle):
+    """rclpy's first log call in a process walks every loaded module's file for its call site
+    (55 ms here): node_main makes it when the node is built ("ready"), before the first sample,
+    whose warning (here a cloud in the wrong frame) then costs what any log call does."""
+    g, lis, pub = fusion
+    pub.publish(PointCloud2())  # no frame_id
+    assert lis.wait_until(lambda: "is not 'base_link'" in (g.log_dir / "fusion_node.log").read_text(), 10.0)
+    lines = (g.log_dir / "fusion_node.log").read_text().splitlines()
+    ready = [i for i, line in enumerate(lines) if line.endswith("[fusion_node]: ready")]
+    refused = [i for i, line in enumerate(lines) if "is not 'base_link'" in line]
+    assert len(ready) == 1 and refused and ready[0] < refused[0]
+
+
 def test_fusion_leaves_out_readings_beyond_the_sensors_limits(fusion, vehicle):
     """1e300 Pa, 1e6 Pa (400x full scale), a saturated and an unknown status, a NaN port
     position and a negative variance: each module is left out, counted by module and reason, and

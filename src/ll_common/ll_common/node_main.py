@@ -184,6 +184,11 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
                 report_parameter_error(probe, part, exc)
                 probe.destroy_node()
                 return 2
+        # The process's first rclpy log call walks every loaded module's file for its call site (55 ms
+        # here, 0.5 ms after): made now, not by the first frame's warning (the three-process vehicle's
+        # first frame came 20-67 ms late for it; docs/decisions.md, "Logging on the per-frame path").
+        for node in nodes:
+            node.get_logger().info("ready")
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
