@@ -259,10 +259,11 @@ print(json.dumps([steps, sum(1 for n in before.values() if n), {k: n for k, n in
 """
     from conftest import REPO
 
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "0"}
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") != "0":  # scripts/mutation's runs: nothing is compiled
+        pytest.skip("without the JIT there is no compiled kernel to load")
     out = subprocess.run(
         [sys.executable, "-c", code, str(REPO / "src/ll_description/config/cephalobot.yaml")],
-        check=True, capture_output=True, text=True, env=env,
+        check=True, capture_output=True, text=True,
     )  # fmt: skip
     steps, n_loaded, loaded_late = json.loads(out.stdout.splitlines()[-1])
     assert steps >= 4 and n_loaded >= 5  # the path ran (a command for 4 of its 5 samples); kernels loaded
