@@ -1,6 +1,6 @@
 """The composed vehicle's per-frame CPU, without DDS readers or a bus: module_driver, fusion_node and
-controller_node built as `ll_bringup vehicle` builds them (the same parameters as the bench's vehicle
-rows), then per frame an odom sample to the controller and a bus frame (stamped now) to the driver,
+controller_node built as `ll_bringup vehicle` builds them (their arguments from vehicle.launch.xml
+with composed:=true, as the bench's vehicle rows start them), then per frame an odom sample to the controller and a bus frame (stamped now) to the driver,
 which runs the whole chain by direct calls up to the command's publication. The figure is the
 chain's own time, what the vehicle rows add DDS hops and scheduling to. `scripts/bench --only chain`
 runs it in its own process (its nodes read their parameters from the process's arguments).
@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
     import rclpy
 
+    from ll_bringup.launch_xml import load_launch
     from ll_bringup.vehicle_process import HANDED_OVER
     from ll_common.endpoints import compose
     from ll_common.messages import odometry_msg
@@ -37,19 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     from ll_sensors.core.wire import FrameDecoder, encode
     from ll_sensors.nodes.module_driver import ModuleDriver
 
-    params = {
-        "module_driver:port": "/dev/null",  # never opened: frames are handed to publish()
-        "module_driver:stamp": "bus",
-        "fusion_node:attitude_wait": "0.0",
-        "controller_node:controller": "rise_ll",
-        "controller_node:input_sync": "wrench",
-        "controller_node:wrench_timeout": "0.1",
-        "controller_node:reference_start": "0.0",
-    }
-    args = ["chain", "--ros-args", "--params-file", str(share("ll_bringup", "config/letter.yaml"))]
-    for k, v in params.items():
-        args += ["-p", f"{k}:={v}"]
-    rclpy.init(args=args)
+    # the port is never opened (frames are handed to publish()); bus stamps, as the bench's vehicle rows
+    desc = load_launch(share("ll_bringup", "launch/vehicle.launch.xml"), {"port": "/dev/null", "composed": "true"})
+    (spec,) = [spec for spec in desc.nodes if spec.exec == "vehicle"]
+    rclpy.init(args=["chain", *spec.ros_args(), "-p", "module_driver:stamp:=bus"])
     nodes = [ModuleDriver(), FusionNode(), ControllerNode()]
     driver, _, controller = nodes
     controller._matched = True  # no reader to wait for

@@ -147,8 +147,7 @@ class ControllerNode(Node):
         # a new one each time where a node of this process is handed it (the composed sim graph's command).
         self._out_cmd = self._out_wrench = self._out_ref = None
         if reusable(self.pub_cmd):
-            self._out_cmd = JointState()
-            self._out_cmd.name = self.names
+            self._out_cmd = self._command_msg()
         if reusable(self.pub_wrench):
             self._out_wrench = WrenchStamped()
         if reusable(self.pub_ref):
@@ -248,6 +247,12 @@ class ControllerNode(Node):
         nu = np.array([tw.linear.x, tw.linear.y, tw.angular.z])
         self.publish(self.sup.on_odom(t_ns, eta, nu, time.monotonic(), msg))
 
+    def _command_msg(self) -> JointState:
+        """A thrusters/command message with the thrusters' names (its header and effort set per command)."""
+        cmd = JointState()
+        cmd.name = self.names
+        return cmd
+
     def publish(self, steps: list[Step]) -> None:
         """Allocate and publish each answered sample; the supervisor's counters and log lines go
         to /diagnostics and the log."""
@@ -269,10 +274,7 @@ class ControllerNode(Node):
         for st in steps:
             a = self.alloc.solve(st.out.tau)
             stamp = ns_stamp(st.t_ns)
-            cmd = self._out_cmd
-            if cmd is None:
-                cmd = JointState()
-                cmd.name = self.names
+            cmd = self._out_cmd if self._out_cmd is not None else self._command_msg()
             cmd.header.stamp, cmd.header.frame_id = stamp, self.p.base_frame
             cmd.effort = [float(x) for x in a.thrust]
             self.pub_cmd.publish(cmd)
