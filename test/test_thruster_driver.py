@@ -73,7 +73,12 @@ def test_a_stalled_driver_leaves_the_electronics_to_stop_on_their_own_timeout(tm
     electronics zero their thrust esc_timeout after the last one, by their own clock."""
     with ThrusterBench(tmp_path, new_domain_id(), vehicle=YAML) as b:
         b.send(0.3)
-        assert b.arm().success
+        # arm_until: on a loaded machine the first 0.3 s of commands can all precede discovery
+        # (CI, 2026-12-23: 'refused: no valid thrusters/command within 0.2 s')
+        t_arm = time.monotonic()
+        res = b.arm_until()
+        assert res.success, res.message
+        assert b.armed_on_bus(t_arm) is not None
         b.send(0.5)
         os.killpg(b.driver.pid, signal.SIGSTOP)
         stopped = time.monotonic()
