@@ -23,6 +23,7 @@ KERNEL_MODULES = (
     "ll_description.core.frames",  # wrap_angle, compiled by the laws
     "ll_description.core.kernels",
     "ll_description.core.physics",
+    "ll_description.core.elementary",
     "ll_sim.core.flow",
     "ll_sim.core.gridded",
     "ll_sim.core.hydro",

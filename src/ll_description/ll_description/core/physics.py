@@ -11,6 +11,7 @@ import numba
 import numpy as np
 
 from . import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from .elementary import cbrt
 from .kernels import ufunc
 from .vehicle import SensorSpec, Vehicle
 
@@ -30,7 +31,7 @@ def white_k(diameter, nu_water):
 def white_cd_v_abs_v_k(V, k):
     """white_cd_v_abs_v with its constant k = white_k(D, nu) computed once (the sim's kernels)."""
     a = abs(V)
-    return V * (a + k * np.cbrt(a))
+    return V * (a + k * cbrt(a))
 
 
 @ufunc  # compiled at the first call, not at import (a node's start)

@@ -22,7 +22,6 @@ the hull are (P,) for one vehicle, (P, N) for a batch.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -30,6 +29,7 @@ import numba
 import numpy as np
 
 from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.elementary import sincos
 from ll_description.core.kernels import kernel_array
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_cd_v_abs_v_k, white_k
 from ll_description.core.settings import setting
@@ -98,7 +98,7 @@ def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
         Vx[:] = 0.0
         dWx[:] = 0.0
         return
-    c, s = math.cos(psi), math.sin(psi)
+    s, c = sincos(psi)
     # Gauss quadrature over -L/2..L/2 of [w, w xi] times the water's values and the drag (eq. 12/14).
     Iu = Ixu = Iv = Ixv = Idu = Ixdu = Idv = Ixdv = Id = Ixd = 0.0
     for j in range(n):
@@ -144,7 +144,7 @@ def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
 def _water(t, s6, xi, kind, fp, uf, vf, du, dv):
     """A compiled flow's (u, v, du/dt, dv/dt) at the stations xi of a vehicle at state s6."""
     x, y, psi, u, v, r = s6[0], s6[1], s6[2], s6[3], s6[4], s6[5]
-    c, s = math.cos(psi), math.sin(psi)
+    s, c = sincos(psi)
     xd, yd = c * u - s * v, s * u + c * v
     tt = time_terms(kind, fp, t)
     for j in range(xi.shape[0]):
@@ -158,7 +158,7 @@ def _points(S, xi, X, Y, XD, YD):
     flow evaluated in Python."""
     for i in range(S.shape[0]):
         x, y, psi, u, v, r = S[i, 0], S[i, 1], S[i, 2], S[i, 3], S[i, 4], S[i, 5]
-        c, s = math.cos(psi), math.sin(psi)
+        s, c = sincos(psi)
         xd, yd = c * u - s * v, s * u + c * v
         for j in range(xi.shape[0]):
             X[j, i], Y[j, i], XD[j, i], YD[j, i] = _station_point(x, y, c, s, xd, yd, r, xi[j])
@@ -199,7 +199,7 @@ def _derivative_one(s6, rhs, tau, M_inv, sdot, nu_dot):
     for k in range(3):
         nu_dot[k] = M_inv[k, 0] * (rhs[0] + tau[0]) + M_inv[k, 1] * (rhs[1] + tau[1]) + M_inv[k, 2] * (rhs[2] + tau[2])
     psi, u, v, r = s6[2], s6[3], s6[4], s6[5]
-    c, s = math.cos(psi), math.sin(psi)
+    s, c = sincos(psi)
     sdot[0], sdot[1], sdot[2] = c * u - s * v, s * u + c * v, r
     sdot[3], sdot[4], sdot[5] = nu_dot[0], nu_dot[1], nu_dot[2]
 

@@ -25,6 +25,7 @@ import numba
 import numpy as np
 
 from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
+from ll_description.core.elementary import sincos
 from ll_description.core.kernels import kernel_array
 from ll_description.core.settings import setting, specs
 
@@ -60,8 +61,8 @@ def along_kernel(kind, p, tt, x, y, xd, yd):
     g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
     pf = pi * ((a * x + b) * x)
     py = pi * y
-    sf, cf = math.sin(pf), math.cos(pf)
-    sy, cy = math.sin(py), math.cos(py)
+    sf, cf = sincos(pf)
+    sy, cy = sincos(py)
     piA = pi * p[0]
     cfcy = cf * cy
     sfsy = sf * sy

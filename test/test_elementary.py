@@ -1,0 +1,104 @@
+"""The kernels' own sincos and cbrt (ll_description.core.elementary) against the C library's
+(Python's math module): the error in ulps on the arguments the runs see and far beyond them, the
+special values, and the same bits from the compiled loop (vectorised) as from one call at a time."""
+
+from __future__ import annotations
+
+import decimal
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from ll_description.core.elementary import cbrt, sincos
+
+pytestmark = pytest.mark.core
+
+
+def _ulps(got: np.ndarray, want: np.ndarray) -> np.ndarray:
+    return np.abs(got - want) / np.spacing(np.abs(want))
+
+
+@numba.njit
+def _sincos_all(x, s, c):
+    for i in range(x.shape[0]):
+        s[i], c[i] = sincos(x[i])
+
+
+@numba.njit
+def _cbrt_all(x, out):
+    for i in range(x.shape[0]):
+        out[i] = cbrt(x[i])
+
+
+def _one_at_a_time(f, x):
+    f = getattr(f, "py_func", f)  # the Python it is written in (as under NUMBA_DISABLE_JIT)
+    return [f(float(v)) for v in x]
+
+
+@pytest.mark.parametrize("half_width, max_ulps", [(1.0, 1.0), (40.0, 1.0), (1.0e3, 1.0), (1.0e5, 2.0)])
+def test_sincos_is_the_c_librarys_to_an_ulp(half_width, max_ulps):
+    """|x| up to 40 covers pi f and pi y of the gyre's letter's run many times over; 1e5, the
+    reduction's documented range. The bound is met with nothing to spare (1 ulp is the rounding of
+    either side), and most results are the C library's bits."""
+    x = np.random.default_rng(17).uniform(-half_width, half_width, 20_000)
+    s, c = np.empty_like(x), np.empty_like(x)
+    _sincos_all(x, s, c)
+    want_s, want_c = np.array([math.sin(v) for v in x]), np.array([math.cos(v) for v in x])
+    for got, want in ((s, want_s), (c, want_c)):
+        ulps = _ulps(got, want)
+        assert ulps.max() <= max_ulps, ulps.max()
+        assert np.mean(got == want) > 0.75
+    assert np.array_equal(np.array(_one_at_a_time(sincos, x[:2000])), np.column_stack([s, c])[:2000])
+
+
+def test_sincos_at_the_quadrants_and_special_values():
+    for x, want in (
+        (0.0, (0.0, 1.0)),
+        (math.pi / 2, (1.0, 6.123233995736766e-17)),
+        (math.pi, (1.2246467991473532e-16, -1.0)),
+    ):
+        assert sincos(x) == pytest.approx(want, rel=0, abs=1e-16)
+    for k in range(-8, 9):  # every quadrant, both signs: the signs and the sin/cos swap
+        x = k * math.pi / 4 + 0.1
+        assert sincos(x) == pytest.approx((math.sin(x), math.cos(x)), rel=2e-16, abs=1e-16), k
+    for x in (math.inf, -math.inf, math.nan):
+        s, c = sincos(x)
+        assert math.isnan(s) and math.isnan(c)
+
+
+def _exact_cbrt_ulps(got: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """|got - cbrt(x)| in ulps of the true cube root, computed to 40 digits (decimal): Python's
+    math.cbrt is itself off by up to 2.5 ulps here, so it is no reference."""
+    ctx = decimal.Context(prec=40)
+    out = np.empty(x.size)
+    for i, (g, v) in enumerate(zip(got, x)):
+        d = decimal.Decimal(float(v))
+        true = ctx.power(abs(d), decimal.Decimal(1) / 3).copy_sign(d)
+        out[i] = float(abs(decimal.Decimal(float(g)) - true)) / np.spacing(abs(float(true)))
+    return out
+
+
+@pytest.mark.parametrize("lo, hi", [(-2.0, 2.0), (-320.0, 308.0)])
+def test_cbrt_is_the_true_cube_root_to_two_thirds_of_an_ulp(lo, hi):
+    """The drag law's |V| (a fraction of a m/s) and every finite double, subnormals included
+    (log-uniform magnitudes, both signs): musl's bound, 0.667 ulp."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    x = rng.uniform(lo, hi, n) if hi < 10 else 10.0 ** rng.uniform(lo, hi, n) * rng.choice([-1.0, 1.0], n)
+    out = np.empty_like(x)
+    _cbrt_all(x, out)
+    ulps = _exact_cbrt_ulps(out, x)
+    assert ulps.max() < 0.667, (ulps.max(), x[np.argmax(ulps)])
+    assert np.mean(out == np.cbrt(x)) > 0.85  # numpy's (correctly rounded here) mostly
+    assert np.array_equal(np.array(_one_at_a_time(cbrt, x[:1000])), out[:1000])
+
+
+def test_cbrt_exact_cubes_and_special_values():
+    for x, want in ((8.0, 2.0), (27.0, 3.0), (-64.0, -4.0), (1.0, 1.0), (0.125, 0.5), (1e-300, 1e-100)):
+        assert cbrt(x) == want, x
+    assert cbrt(0.0) == 0.0 and not math.copysign(1.0, cbrt(0.0)) < 0
+    assert cbrt(-0.0) == 0.0 and math.copysign(1.0, cbrt(-0.0)) < 0
+    assert cbrt(math.inf) == math.inf and cbrt(-math.inf) == -math.inf and math.isnan(cbrt(math.nan))
+    assert cbrt(5e-324) == pytest.approx(math.cbrt(5e-324), rel=2.3e-16)  # the smallest subnormal
