@@ -304,3 +304,34 @@ def test_without_a_fallback_law_an_outage_is_one_warning_not_one_per_sample(vehi
         odom(sup, k)
         sup.tick(k * 0.01)
     assert [t for _, t in sup.log] == ["no fresh lateral_line/wrench: no command"]
+
+
+def test_a_refusing_source_is_one_warning_per_episode_and_every_refusal_is_counted(vehicle):
+    """A source that refuses every sample (NaN odom at 100 Hz, a reordering bridge, a wrench
+    beyond the limits) is counted per sample and warned of once, at the first: a line per sample
+    went through rclpy's logger on the per-frame path (0.5 ms a call here). The next accepted sample
+    ends the episode with one info line; a refusal after it is warned of again."""
+    sup = make(vehicle, "rise_baseline")
+    nan = np.array([np.nan, 0.0, 0.0])
+    assert len(odom(sup, 1)) == 1
+    for k in range(2, 52):
+        assert sup.on_odom(k * 10 * MS, nan, NU, 0.0) == []
+    assert sup.counters["invalid_odom"] == 50
+    assert [(lv, t.split(":")[0]) for lv, t in sup.log] == [("warning", "odom at 0.020 s refused")]
+    sup.log.clear()
+    assert len(odom(sup, 52)) == 1
+    assert sup.log == [("info", "odom accepted again (50 refused since the warning)")]
+    sup.log.clear()
+    for k in (40, 41, 42):  # out of order: one more episode of the same source
+        assert odom(sup, k) == []
+    assert sup.counters["out_of_order_odom"] == 3 and len(sup.log) == 1 and "is not after" in sup.log[0][1]
+    sup.log.clear()
+    # wrenches: their own episodes
+    sup = make(vehicle, input_sync="latest")
+    for k in range(1, 11):
+        sup.on_wrench(k * 10 * MS, W + [0.0, 1e300, 0.0])
+    assert sup.counters["implausible_wrenches"] == 10 and len(sup.log) == 1 and sup.log[0][0] == "warning"
+    sup.on_wrench(11 * 10 * MS, W)
+    assert sup.log[1:] == [("info", "lateral_line/wrench accepted again (10 refused since the warning)")]
+    sup.on_wrench(12 * 10 * MS, W + [0.0, 1e300, 0.0])
+    assert len(sup.log) == 3 and sup.log[2][0] == "warning"

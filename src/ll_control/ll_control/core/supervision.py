@@ -96,6 +96,9 @@ class Supervisor:
         self.in_fallback = False
         self.outage_from = -1  # stamp of the last wrench before the outage
         self.commandless = False  # without a fallback: no command since the last warning (one per outage)
+        # Refusals of one kind warned of since the last accepted input (one line per episode, each counted):
+        # a faulty source refuses every sample, and a log line per sample costs the per-frame path ~0.5 ms.
+        self.quiet: dict[str, int] = {}  # kind -> refusals since its warning
         self.last_ns: int | None = None
         self.odom: dict[int, tuple[np.ndarray, np.ndarray, Any]] = {}
         self.pending_since: dict[int, float] = {}
@@ -115,10 +118,9 @@ class Supervisor:
         L = self.limits
         if math.hypot(w[0], w[1]) > L.max_force or abs(w[2]) > L.max_moment:
             self.counters["implausible_wrenches"] += 1
-            self.log.append(
-                ("warning", f"lateral_line/wrench at {t_ns * 1e-9:.3f} s beyond max_force/max_moment: refused")
-            )
+            self._refused("wrench", f"lateral_line/wrench at {t_ns * 1e-9:.3f} s beyond max_force/max_moment: refused")
             return []
+        self._accepted("wrench", "lateral_line/wrench")
         self.latest_wrench = (t_ns, w)
         if self.config.input_sync == "wrench":
             return self._answer_wrench(t_ns, w)
@@ -154,16 +156,17 @@ class Supervisor:
         last = (self.latest_odom[0] if self.latest_odom else None) if clocked else self.last_ns
         if last is not None and t_ns <= last:
             self.counters["out_of_order_odom"] += 1
-            self.log.append(("warning", f"odom at {t_ns * 1e-9:.3f} s is not after {last * 1e-9:.3f} s: dropped"))
+            self._refused("odom", f"odom at {t_ns * 1e-9:.3f} s is not after {last * 1e-9:.3f} s: dropped")
             return []
         eta, nu = np.asarray(eta, dtype=float), np.asarray(nu, dtype=float)
         counter, why = self._implausible(t_ns, eta, nu)
         if why:
             self.counters[counter] += 1
             self.refused_in_a_row += 1
-            self.log.append(("warning", f"odom at {t_ns * 1e-9:.3f} s refused: {why}"))
+            self._refused("odom", f"odom at {t_ns * 1e-9:.3f} s refused: {why}")
             return []
         self.refused_in_a_row = 0
+        self._accepted("odom", "odom")
         self.last_pose = (t_ns, eta[:2].copy())
         if not self.uses_ll:
             return self._answer(t_ns, eta, nu, payload, None)
@@ -216,6 +219,20 @@ class Supervisor:
             if jump > allowed:
                 return "implausible_odom", f"position moved {jump:.3g} m in {dt:.3g} s (at most {allowed:.3g} m)"
         return "", ""
+
+    def _refused(self, kind: str, text: str) -> None:
+        """A refused input of `kind` ('odom', 'wrench'): a warning for the first of an episode only."""
+        if kind in self.quiet:
+            self.quiet[kind] += 1
+            return
+        self.quiet[kind] = 0
+        self.log.append(("warning", f"{text} (more refusals counted, not logged, until one is accepted)"))
+
+    def _accepted(self, kind: str, name: str) -> None:
+        """An accepted input of `kind`: ends its episode of refusals, with a line if there was one."""
+        n = self.quiet.pop(kind, None)
+        if n is not None:
+            self.log.append(("info", f"{name} accepted again ({n + 1} refused since the warning)"))
 
     # --- the control step ---------------------------------------------------------------------
     def _answer(self, t_ns: int, eta, nu, payload, tau_ll: np.ndarray | None) -> list[Step]:
