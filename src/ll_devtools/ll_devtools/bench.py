@@ -118,6 +118,15 @@ def bench_study(draws: int, workers: int, tmp: Path) -> None:
 
     cmd = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", str(draws), "--out", str(tmp / "study")]
     cmd += ["--workers", str(workers), "--no-progress"]
+    # Untimed first: a run after an edit to any kernel source compiles every kernel in each worker
+    # (the timed row would then be mostly compilation, 66 against 34 s on 2026-12-22).
+    warm = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", "2", "--out", str(tmp / "study_warm")]
+    subprocess.run(
+        warm + ["--no-progress", "--no-figures"],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        cwd=Path(__file__).resolve().parents[1],
+    )
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
     wall = time.perf_counter() - t0
@@ -639,6 +648,11 @@ def run_against(ref: str, group: str, args, tmp: Path) -> None:
     ament = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p and "/ll_" not in p]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(pkgs + keep), "LL_REPO": str(root)}
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(ament)
+    if group == "study" and (root / "src/ll_description/ll_description/core/kernels.py").exists():
+        # REF's kernels compiled into its fresh tree first (its own bench may not warm them): the
+        # row compares the code, not a cold cache with a warm one
+        warm = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", "2", "--out", str(tmp / "study_warm_ref")]
+        subprocess.run(warm + ["--no-progress", "--no-figures"], env=env, capture_output=True, cwd=root)
     cmd = [sys.executable, "-m", "ll_devtools.bench", "--only", group, "--duration", str(args.duration)]
     cmd += ["--batch-seconds", str(args.batch_seconds)]
     if group == "study":
