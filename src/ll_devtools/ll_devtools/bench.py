@@ -109,6 +109,26 @@ def bench_batch(duration: float, sizes=(1, 10, 100, 1000)) -> None:
             )
 
 
+def warm_study(out: Path, cwd: Path, env: dict | None = None) -> None:
+    """A 2-draw scripts/study, untimed, before a timed one: a run after an edit to any kernel source
+    compiles every kernel in each worker (a timed row would then be mostly compilation: 66 against
+    34 s on 2026-12-22, 102.8 against 44.2 s on 2026-12-24)."""
+    import subprocess
+
+    cmd = [
+        sys.executable,
+        "-m",
+        "ll_study.monte_carlo",
+        "--draws",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--no-figures",
+    ]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=cwd, env=env)
+
+
 def bench_study(draws: int, workers: int, tmp: Path) -> None:
     """scripts/study --draws N (all registered controllers, the letter's 60 s) on a local Dask
     cluster of `workers` processes, timed end to end (cluster start and figures included)."""
@@ -118,15 +138,7 @@ def bench_study(draws: int, workers: int, tmp: Path) -> None:
 
     cmd = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", str(draws), "--out", str(tmp / "study")]
     cmd += ["--workers", str(workers), "--no-progress"]
-    # Untimed first: a run after an edit to any kernel source compiles every kernel in each worker
-    # (the timed row would then be mostly compilation, 66 against 34 s on 2026-12-22).
-    warm = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", "2", "--out", str(tmp / "study_warm")]
-    subprocess.run(
-        warm + ["--no-progress", "--no-figures"],
-        check=True,
-        stdout=subprocess.DEVNULL,
-        cwd=Path(__file__).resolve().parents[1],
-    )
+    warm_study(tmp / "study_warm", Path(__file__).resolve().parents[1])
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
     wall = time.perf_counter() - t0
@@ -651,8 +663,7 @@ def run_against(ref: str, group: str, args, tmp: Path) -> None:
     if group == "study" and (root / "src/ll_description/ll_description/core/kernels.py").exists():
         # REF's kernels compiled into its fresh tree first (its own bench may not warm them): the
         # row compares the code, not a cold cache with a warm one
-        warm = [sys.executable, "-m", "ll_study.monte_carlo", "--draws", "2", "--out", str(tmp / "study_warm_ref")]
-        subprocess.run(warm + ["--no-progress", "--no-figures"], env=env, capture_output=True, cwd=root)
+        warm_study(tmp / "study_warm_ref", root, env)
     cmd = [sys.executable, "-m", "ll_devtools.bench", "--only", group, "--duration", str(args.duration)]
     cmd += ["--batch-seconds", str(args.batch_seconds)]
     if group == "study":

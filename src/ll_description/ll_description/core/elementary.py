@@ -6,7 +6,7 @@ fdlibm / musl, with their constants:
 - sincos: a three-part Cody-Waite reduction by pi/2, then fdlibm's __kernel_sin / __kernel_cos
   polynomials on [-pi/4, pi/4]; within 1 ulp of the C library's for |x| < 1e5 (the gyre's
   arguments are pi times metres), its error growing as |x| 1e-21 beyond (n pi/2 no longer exact);
-  NaN and infinities give NaN.
+  NaN and infinities give NaN, and sin(-0) is +0.
 - cbrt: musl's cbrt (a first guess from the exponent bits, a polynomial to 23 bits, one Newton
   step), error below 0.667 ulp; zero, subnormals, infinities and NaN as the C library.
 IEEE arithmetic only, no fused multiply-add (numba does not contract without fastmath), so every
@@ -54,10 +54,9 @@ def sincos(x):
 _ABS_HIGH = np.uint64(0x7FFFFFFF)
 _EXP_MAX = np.uint64(0x7FF00000)
 _SUBNORMAL = np.uint64(0x00100000)
-_B1, _B2 = (
-    np.uint64(715094163),
-    np.uint64(696219795),
-)  # (1023 - 1023/3 - 0.03306235651) 2^20, (1023 - 1023/3 - 54/3 - 0.03306235651) 2^20
+# the first guess's exponent offsets: (1023 - 1023/3 - 0.03306235651) 2^20, and for a subnormal
+# scaled by 2^54, (1023 - 1023/3 - 54/3 - 0.03306235651) 2^20
+_B1, _B2 = np.uint64(715094163), np.uint64(696219795)
 _SIGN = np.uint64(1 << 63)
 _HALF_32, _LOW_30 = np.uint64(0x80000000), np.uint64(0xFFFFFFFFC0000000)
 _THREE, _SHIFT = np.uint64(3), np.uint64(32)
