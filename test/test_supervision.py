@@ -320,7 +320,7 @@ def test_a_refusing_source_is_one_warning_per_episode_and_every_refusal_is_count
     assert [(lv, t.split(":")[0]) for lv, t in sup.log] == [("warning", "odom at 0.020 s refused")]
     sup.log.clear()
     assert len(odom(sup, 52)) == 1
-    assert sup.log == [("info", "odom accepted again (50 refused since the warning)")]
+    assert sup.log == [("info", "odom sample accepted again (50 refused since the warning)")]
     sup.log.clear()
     for k in (40, 41, 42):  # out of order: one more episode of the same source
         assert odom(sup, k) == []
@@ -332,6 +332,6 @@ def test_a_refusing_source_is_one_warning_per_episode_and_every_refusal_is_count
         sup.on_wrench(k * 10 * MS, W + [0.0, 1e300, 0.0])
     assert sup.counters["implausible_wrenches"] == 10 and len(sup.log) == 1 and sup.log[0][0] == "warning"
     sup.on_wrench(11 * 10 * MS, W)
-    assert sup.log[1:] == [("info", "lateral_line/wrench accepted again (10 refused since the warning)")]
+    assert sup.log[1:] == [("info", "wrench sample accepted again (10 refused since the warning)")]
     sup.on_wrench(12 * 10 * MS, W + [0.0, 1e300, 0.0])
     assert len(sup.log) == 3 and sup.log[2][0] == "warning"

@@ -118,9 +118,11 @@ class Supervisor:
         L = self.limits
         if math.hypot(w[0], w[1]) > L.max_force or abs(w[2]) > L.max_moment:
             self.counters["implausible_wrenches"] += 1
-            self._refused("wrench", f"lateral_line/wrench at {t_ns * 1e-9:.3f} s beyond max_force/max_moment: refused")
+            self._refused(
+                "wrench sample", f"lateral_line/wrench at {t_ns * 1e-9:.3f} s beyond max_force/max_moment: refused"
+            )
             return []
-        self._accepted("wrench", "lateral_line/wrench")
+        self._accepted("wrench sample")
         self.latest_wrench = (t_ns, w)
         if self.config.input_sync == "wrench":
             return self._answer_wrench(t_ns, w)
@@ -156,17 +158,17 @@ class Supervisor:
         last = (self.latest_odom[0] if self.latest_odom else None) if clocked else self.last_ns
         if last is not None and t_ns <= last:
             self.counters["out_of_order_odom"] += 1
-            self._refused("odom", f"odom at {t_ns * 1e-9:.3f} s is not after {last * 1e-9:.3f} s: dropped")
+            self._refused("odom sample", f"odom at {t_ns * 1e-9:.3f} s is not after {last * 1e-9:.3f} s: dropped")
             return []
         eta, nu = np.asarray(eta, dtype=float), np.asarray(nu, dtype=float)
         counter, why = self._implausible(t_ns, eta, nu)
         if why:
             self.counters[counter] += 1
             self.refused_in_a_row += 1
-            self._refused("odom", f"odom at {t_ns * 1e-9:.3f} s refused: {why}")
+            self._refused("odom sample", f"odom at {t_ns * 1e-9:.3f} s refused: {why}")
             return []
         self.refused_in_a_row = 0
-        self._accepted("odom", "odom")
+        self._accepted("odom sample")
         self.last_pose = (t_ns, eta[:2].copy())
         if not self.uses_ll:
             return self._answer(t_ns, eta, nu, payload, None)
@@ -221,18 +223,19 @@ class Supervisor:
         return "", ""
 
     def _refused(self, kind: str, text: str) -> None:
-        """A refused input of `kind` ('odom', 'wrench'): a warning for the first of an episode only."""
+        """A refused input of `kind` ('odom sample', 'wrench sample'): a warning for the first of an
+        episode only."""
         if kind in self.quiet:
             self.quiet[kind] += 1
             return
         self.quiet[kind] = 0
         self.log.append(("warning", f"{text} (more refusals counted, not logged, until one is accepted)"))
 
-    def _accepted(self, kind: str, name: str) -> None:
+    def _accepted(self, kind: str) -> None:
         """An accepted input of `kind`: ends its episode of refusals, with a line if there was one."""
         n = self.quiet.pop(kind, None)
         if n is not None:
-            self.log.append(("info", f"{name} accepted again ({n + 1} refused since the warning)"))
+            self.log.append(("info", f"{kind} accepted again ({n + 1} refused since the warning)"))
 
     # --- the control step ---------------------------------------------------------------------
     def _answer(self, t_ns: int, eta, nu, payload, tau_ll: np.ndarray | None) -> list[Step]:
