@@ -145,13 +145,9 @@ class ControllerNode(Node):
         self.pub_ref = publisher(self, REFERENCE)
         # One message object per topic, filled for each command (a new Odometry is ~25 us of Python);
         # a new one each time where a node of this process is handed it (the composed sim graph's command).
-        self._out_cmd = self._out_wrench = self._out_ref = None
-        if reusable(self.pub_cmd):
-            self._out_cmd = self._command_msg()
-        if reusable(self.pub_wrench):
-            self._out_wrench = WrenchStamped()
-        if reusable(self.pub_ref):
-            self._out_ref = Odometry()
+        self._out_cmd = self._command_msg() if reusable(self.pub_cmd) else None
+        self._out_wrench = WrenchStamped() if reusable(self.pub_wrench) else None
+        self._out_ref = Odometry() if reusable(self.pub_ref) else None
         subscription(self, ODOM, self.on_odom)
         if law.uses_lateral_line:
             subscription(self, LL_WRENCH, self.on_wrench)
