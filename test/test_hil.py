@@ -106,6 +106,25 @@ def test_the_hil_bench_refuses_to_start_without_its_links(tmp_path):
     assert "parameter 'start_stamp'" in (tmp_path / "sim2.log").read_text()
 
 
+def test_the_hil_sim_starts_when_a_writer_of_every_topic_the_stack_publishes_is_up():
+    """The sim's first frame waits for a writer of each topic the vehicle stack publishes (and,
+    with wait_for_recorder, for the recorder's match of it): not only the wrench and the command
+    but their siblings published from the same first frame. Stop 30's CI lost 3 messages of one
+    of those to the bag when the list held four of the seven."""
+    from ll_experiment.hil import sim_wait_for
+
+    waited = {item.split(":")[0] for item in sim_wait_for() if item.split(":")[1] != "0"}
+    assert waited == {
+        "lateral_line/pressure",
+        "lateral_line/wrench",
+        "lateral_line/wrench_with_covariance",
+        "thrusters/command",
+        "control/wrench",
+        "reference",
+        "thrusters/state",
+    }
+
+
 def test_the_letters_run_through_both_buses_in_real_time_loses_nothing(tmp_path):
     """rise_ll for 10 s through vehicle.launch.xml on the emulated buses: the bag holds every odom
     the bench published (held ticks and run), one cloud per module frame, a command for every
@@ -138,3 +157,10 @@ def test_the_letters_run_through_both_buses_in_real_time_loses_nothing(tmp_path)
     lock = position_metrics(run_offline("rise_ll", sc))["rms_error_m"]
     assert 0.5 * lock <= hil <= 3.0 * lock, (hil, lock, info)
     assert not os.path.exists(tmp_path / "run" / "links" / "module_bus")  # the bench closed its ports
+    # every topic of the bag that the stack wrote was waited for (the bag is the oracle, not the table)
+    from ll_experiment.hil import sim_wait_for
+    from ll_recording.bag import iter_raw
+
+    sims = {"/odom", "/imu/data", "/sim/true_wrench", "/diagnostics", "/rosout", "/clock"}
+    waited = {"/" + item.split(":")[0] for item in sim_wait_for() if item.split(":")[1] != "0"}
+    assert {t for t, *_ in iter_raw(bag)} - sims <= waited

@@ -21,6 +21,7 @@ OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, Diagnostic
 # A recorder's counter per recorded topic: the writers its reader has matched, on its own side
 # (ll_recording's recorder publishes them; the lockstep sim's wait_for_recorder reads them).
 WRITERS_KEY = "writers_matched:"
+NOT_RECEIVED_KEY = "not_received:"  # + topic: what the recorder counts as published and not received
 RECORDS_KEY = "records"  # 'all' (every topic it discovers) or 'listed' (its topics parameter)
 
 

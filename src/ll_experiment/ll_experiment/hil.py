@@ -11,6 +11,7 @@ start on (t = stamp - start)."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -18,12 +19,48 @@ from pathlib import Path
 import numpy as np
 
 from ll_bringup.launch_xml import load_launch
-from ll_common.interfaces import COMMAND, DIAGNOSTICS, IMU, LL_WRENCH, ODOM, PRESSURE, THRUSTER_STATE, TRUE_WRENCH
+from ll_common.diagnostics import NOT_RECEIVED_KEY
+from ll_common.interfaces import (
+    COMMAND,
+    DIAGNOSTICS,
+    HARDWARE_TOPICS,
+    IMU,
+    LL_WRENCH,
+    ODOM,
+    PRESSURE,
+    TOPICS,
+    TRUE_WRENCH,
+    Topic,
+)
 from ll_recording.bag import iter_raw
 
 from .bag_series import records_from_bag
 from .graph_runner import Graph, check_domain, executable, recorded_counts, ros_env, share
 from .scenario import Scenario, run_configuration
+
+# The nodes of vehicle.launch.xml that publish (the recorder aside), by their names in the topic table.
+STACK = ("module_driver", "fusion_node", "controller_node", "thruster_driver")
+
+
+def stack_topics() -> list[Topic]:
+    """Every topic the vehicle stack publishes, from the topic table (/diagnostics aside: every
+    node writes it, the recorder does not count it)."""
+    return [
+        t
+        for t in TOPICS + HARDWARE_TOPICS
+        if t is not DIAGNOSTICS and any(set(STACK) & set(re.findall(r"\w+", p)) for p in t.publishers)
+    ]
+
+
+def sim_wait_for() -> list[str]:
+    """The HIL sim's wait_for: the recorder and the stack's readers of what the sim publishes, and
+    a writer of each topic the stack publishes. With wait_for_recorder, the sim sends its first
+    frame when the recorder's own reader has matched each of those writers too: a writer the
+    recorder has not matched loses its first samples to the bag (the fusion's covariance, the
+    controller's reference and control wrench publish from the first frame on, as its wrench
+    and command do)."""
+    subscribers = {ODOM: 2, IMU: 2, TRUE_WRENCH: 1}  # the recorder and the stack's readers
+    return [f"{t.name}:0:{n}" for t, n in subscribers.items()] + [f"{t.name}:1:0" for t in stack_topics()]
 
 
 def last_counters(bag: Path, node: str) -> dict[str, str]:
@@ -110,8 +147,6 @@ def run_hil(
         by_node = {n: overrides.pop(n) for n in ("controller_node", "fusion_node")}
         layer.write_text(yaml.safe_dump({f"/**/{n}": {"ros__parameters": ps} for n, ps in by_node.items()}))
         overrides["vehicle"] = layer
-    subscribers = {ODOM: 2, IMU: 2, TRUE_WRENCH: 1}  # the recorder and the stack's readers
-    publishers = {PRESSURE: 1, LL_WRENCH: 1, COMMAND: 1, THRUSTER_STATE: 1}  # the stack is up
     sim = dict(
         common,
         **cfg["sim_node"],
@@ -120,8 +155,7 @@ def run_hil(
         thruster_link=str(thruster_link),
         start_stamp=float(start),
         thruster_log=str(out_dir / "thruster_bus.jsonl"),
-        wait_for=[f"{t.name}:0:{n}" for t, n in subscribers.items()]
-        + [f"{t.name}:{n}:0" for t, n in publishers.items()],
+        wait_for=sim_wait_for(),
         wait_for_recorder="recorder",
         settle_time=1.0,
         startup_timeout=max(1.0, warmup - 1.0),
@@ -179,6 +213,9 @@ def run_hil(
         "clouds_recorded": counts.get(PRESSURE.resolved(""), 0),
         "commands_in_run": _count_from(bag, COMMAND.resolved(""), start_ns),
         "not_received_by_recorder": int(rec_c.get("not_received", 0)),
+        "not_received_by_topic": {
+            k[len(NOT_RECEIVED_KEY) :]: int(v) for k, v in rec_c.items() if k.startswith(NOT_RECEIVED_KEY)
+        },
         "late_ticks": int(sim_c.get("late_ticks", 0)),
         **{k: float(sim_c[k]) for k in sim_c if k.startswith("latency_")},
         "deadline_misses": int(sim_c.get("deadline_misses", -1)),
@@ -205,5 +242,6 @@ def lost(info: dict) -> list[str]:
     if info["clouds_recorded"] != info["frames_sent"]:
         out.append(f"clouds {info['clouds_recorded']} of {info['frames_sent']} module frames")
     if info["not_received_by_recorder"]:
-        out.append(f"{info['not_received_by_recorder']} message(s) the recorder counts as not received")
+        by_topic = ", ".join(f"{t} {n}" for t, n in sorted(info.get("not_received_by_topic", {}).items()))
+        out.append(f"{info['not_received_by_recorder']} message(s) the recorder counts as not received ({by_topic})")
     return out

@@ -22,7 +22,7 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ll_common.diagnostics import OK, RECORDS_KEY, WARN, WRITERS_KEY, Diagnostics
+from ll_common.diagnostics import NOT_RECEIVED_KEY, OK, RECORDS_KEY, WARN, WRITERS_KEY, Diagnostics
 from ll_common.messages import message_class
 from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
@@ -214,7 +214,7 @@ class Recorder(Node):
             else "skipped in a writer's numbering"
         )
         self.get_logger().warning(f"{name}: {n} message(s) {what}: not received, not in the bag")
-        self.diag.counters[f"not_received:{name}"] = self.ledger.not_received[name]
+        self.diag.counters[NOT_RECEIVED_KEY + name] = self.ledger.not_received[name]
         self.diag.counters["not_received"] = self.ledger.total
         self.diag.set(WARN, self.status())
 
