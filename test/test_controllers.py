@@ -102,26 +102,6 @@ def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
 
 
 # The closed-loop runs last (slowest; scripts/mutation stops at the first failing test).
-@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline", "pd_ll"])
-def test_all_three_converge_to_a_setpoint_without_flow_or_noise(name):
-    """Still water, perfect sensors, a setpoint 0.5 m away: every law regulates to it (the letter,
-    Sec. V: PD reaches a setpoint, though it only bounds a tracking error)."""
-    sc = Scenario(
-        duration=40.0, flow="none", sensor_overrides=QUIET, trajectory=SineSway(amplitude=0.0), start="rest"
-    ).with_()
-    sc = sc.with_(initial_override=(0.5, -0.3, math.pi / 2 + 0.2, 0.0, 0.0, 0.0))
-    rec = run_offline(name, sc)
-    final = np.abs(rec["eta_d"][-1] - rec["eta"][-1])
-    assert final.max() < 2e-3, final
-
-
-@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline"])
-def test_robust_laws_track_the_sine_without_flow(name):
-    rec = run_offline(name, Scenario(duration=40.0, flow="none", sensor_overrides=QUIET))
-    e = np.hypot(*(rec["eta_d"][-1000:, :2] - rec["eta"][-1000:, :2]).T)
-    assert e.max() < 5e-3
-
-
 def test_the_default_gains_are_the_letters_and_the_readmes(vehicle):
     """RISE: K_s = 25, alpha = beta = Gamma = 1 (letter Sec. IV); PD: critically damped at
     0.5 rad/s on the rigid body (docs/decisions.md); the baseline's drag is linearised at the peak speed of
@@ -245,3 +225,24 @@ def test_two_rise_steps_are_eq_8_and_9(vehicle):
         np.testing.assert_allclose(c.theta, theta, rtol=1e-12)
     pd = make_controller("pd", vehicle, dt).update(ref, eta, nu, None)
     np.testing.assert_array_equal(pd.s, np.zeros(3))
+
+
+# The closed-loop runs last (the analytic cases above first; scripts/mutation stops at the first failure).
+@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline", "pd_ll"])
+def test_all_three_converge_to_a_setpoint_without_flow_or_noise(name):
+    """Still water, perfect sensors, a setpoint 0.5 m away: every law regulates to it (the letter,
+    Sec. V: PD reaches a setpoint, though it only bounds a tracking error)."""
+    sc = Scenario(
+        duration=40.0, flow="none", sensor_overrides=QUIET, trajectory=SineSway(amplitude=0.0), start="rest"
+    ).with_()
+    sc = sc.with_(initial_override=(0.5, -0.3, math.pi / 2 + 0.2, 0.0, 0.0, 0.0))
+    rec = run_offline(name, sc)
+    final = np.abs(rec["eta_d"][-1] - rec["eta"][-1])
+    assert final.max() < 2e-3, final
+
+
+@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline"])
+def test_robust_laws_track_the_sine_without_flow(name):
+    rec = run_offline(name, Scenario(duration=40.0, flow="none", sensor_overrides=QUIET))
+    e = np.hypot(*(rec["eta_d"][-1000:, :2] - rec["eta"][-1000:, :2]).T)
+    assert e.max() < 5e-3

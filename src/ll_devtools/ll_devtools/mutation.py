@@ -43,10 +43,10 @@ TESTS = {
         "test/test_hydro.py",
         _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
     ],
-    "src/ll_control/ll_control/core/controllers.py": [
-        "test/test_controllers.py",
+    "src/ll_control/ll_control/core/controllers.py": [  # the fast first: -x stops a killed mutant early
         "test/test_supervision.py",
         _BATCH + "a_batched_law_is_each_vehicle_alone",
+        "test/test_controllers.py",  # its closed-loop runs (18 of its 20 s without the JIT) last
     ],
     "src/ll_control/ll_control/core/allocation.py": [
         "test/test_allocation.py",
