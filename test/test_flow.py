@@ -60,6 +60,9 @@ def test_rate_along_moving_points_is_the_material_rate(name):
     for t in TIMES:
         f = g.sample(X, Y, t)
         u, v, du, dv = g.along(X, Y, xd, yd, t)
+        if hasattr(g, "kernel_parameters"):  # a compiled flow: one implementation of its velocity
+            np.testing.assert_array_equal(u, f.u)
+            np.testing.assert_array_equal(v, f.v)
         np.testing.assert_allclose(u, f.u, atol=1e-15)
         np.testing.assert_allclose(v, f.v, atol=1e-15)
         np.testing.assert_allclose(du, f.u_t + f.u_x * xd + f.u_y * yd, atol=1e-13)

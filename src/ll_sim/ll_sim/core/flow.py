@@ -12,8 +12,9 @@ arithmetic, broadcast, for a class marked `batchable`.
 
 The uniform current and the double gyre are also compiled (numba): `flow_kernel` names the
 kernel and its parameters, and the sim's RK4 (ll_sim.core.dynamics) calls `along_kernel` at each
-station inside its compiled loop; DoubleGyre.along is that kernel over arrays, so the formula is
-written once. Other flows are called from Python at each RK4 stage."""
+station inside its compiled loop; DoubleGyre.along and DoubleGyre.sample are the kernels over
+arrays (along_kernel and sample_kernel, both on one _gyre_velocity), so the formula is written
+once. Other flows are called from Python at each RK4 stage."""
 
 from __future__ import annotations
 
@@ -45,32 +46,60 @@ def time_terms(kind, p, t):
 
 
 @numba.njit(cache=True, inline="always")
+def _gyre_velocity(p, tt, x, y):
+    """The double gyre's velocity at (x, y) (eq. 18: f = a x^2 + b x, a = eps sin(omega t + phase),
+    b = 1 - 2a; u = -pi A sin(pi f) cos(pi y), v = pi A cos(pi f) sin(pi y) df/dx) and the terms
+    its derivatives reuse: (u, v, a, a_t, b_t, f_x, sin pi f, cos pi f, sin pi y, cos pi y, pi A)."""
+    pi = math.pi
+    a, a_t = tt
+    b = 1.0 - 2.0 * a
+    b_t = -2.0 * a_t
+    f_x = 2.0 * a * x + b
+    pf = pi * ((a * x + b) * x)
+    py = pi * y
+    sf, cf = sincos(pf)
+    sy, cy = sincos(py)
+    piA = pi * p[0]
+    u = -piA * sf * cy
+    v = piA * cf * sy * f_x
+    return u, v, a, a_t, b_t, f_x, sf, cf, sy, cy, piA
+
+
+@numba.njit(cache=True, inline="always")
 def along_kernel(kind, p, tt, x, y, xd, yd):
     """(u, v, du/dt, dv/dt) of a compiled flow at one point (x, y) moving with (xd, yd): the
     local plus convective rates, as Flow.along. p: the flow's N_KERNEL_PARAMS parameters
     (UNIFORM: u0, v0; GYRE: A, epsilon, omega, phase of eq. 18); tt: time_terms(kind, p, t)."""
     if kind == UNIFORM:
         return p[0], p[1], 0.0, 0.0
-    # The double gyre (eq. 18): f = a x^2 + b x, a = eps sin(omega t + phase), b = 1 - 2a;
-    # u = -pi A sin(pi f) cos(pi y), v = pi A cos(pi f) sin(pi y) df/dx.
+    u, v, a, a_t, b_t, f_x, sf, cf, sy, cy, piA = _gyre_velocity(p, tt, x, y)
     pi = math.pi
-    a, a_t = tt
-    b = 1.0 - 2.0 * a
-    b_t = -2.0 * a_t
-    f_x = 2.0 * a * x + b
     g = (a_t * x + b_t) * x + f_x * xd  # f_t + f_x xd: rate of f along the path
-    pf = pi * ((a * x + b) * x)
-    py = pi * y
-    sf, cf = sincos(pf)
-    sy, cy = sincos(py)
-    piA = pi * p[0]
     cfcy = cf * cy
     sfsy = sf * sy
-    u = -piA * sf * cy
-    v = piA * cf * sy * f_x
     du = (pi * piA) * (sfsy * yd - cfcy * g)
     dv = piA * (sy * (cf * (2.0 * a_t * x + b_t + 2.0 * a * xd)) - pi * (sfsy * f_x * g) + pi * (cfcy * f_x * yd))
     return u, v, du, dv
+
+
+@numba.njit(cache=True, inline="always")
+def sample_kernel(kind, p, tt, x, y):
+    """A compiled flow's velocity and its first derivatives at one point (x, y), as Flow.sample:
+    (u, v, u_x, u_y, u_t, v_x, v_y, v_t); u and v are along_kernel's, bit for bit."""
+    if kind == UNIFORM:
+        return p[0], p[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    u, v, a, a_t, b_t, f_x, sf, cf, sy, cy, piA = _gyre_velocity(p, tt, x, y)
+    pi = math.pi
+    pi2A = pi * piA
+    f_t = (a_t * x + b_t) * x
+    f_xt = 2.0 * a_t * x + b_t
+    u_x = -pi2A * cf * f_x * cy
+    u_y = pi2A * sf * sy
+    u_t = -pi2A * cf * f_t * cy
+    v_x = piA * sy * (cf * (2.0 * a) - pi * sf * f_x * f_x)
+    v_y = pi2A * cf * cy * f_x
+    v_t = piA * sy * (cf * f_xt - pi * sf * f_t * f_x)
+    return u, v, u_x, u_y, u_t, v_x, v_y, v_t
 
 
 @numba.njit(cache=True)
@@ -91,6 +120,28 @@ def _along_compiled(kind: int, params: np.ndarray, x, y, xd, yd, t: float):
     out = [np.empty(flat[0].size) for _ in range(4)]
     _along_points(kind, p, *flat, float(t), *out)
     return tuple(o.reshape(shape) for o in out)
+
+
+@numba.njit(cache=True)
+def _sample_points(kind, p, x, y, t, out):
+    """sample_kernel at every point (flat arrays) into out (8, n_points); p (n_points, N_KERNEL_PARAMS)."""
+    for k in range(x.shape[0]):
+        tt = time_terms(kind, p[k], t)
+        (out[0, k], out[1, k], out[2, k], out[3, k], out[4, k], out[5, k], out[6, k], out[7, k]) = sample_kernel(
+            kind, p[k], tt, x[k], y[k]
+        )
+
+
+def _sample_compiled(kind: int, params: np.ndarray, x, y, t: float) -> FlowSample:
+    """sample_kernel over arrays of one broadcast shape; params (K,) or, a stacked flow, (N, K)
+    against points (P, N)."""
+    x, y = (np.asarray(a, dtype=float) for a in (x, y))
+    shape = np.broadcast_shapes(x.shape, y.shape, params.shape[:-1])
+    fx, fy = (kernel_array(a, shape).ravel() for a in (x, y))
+    p = kernel_array(params, shape + params.shape[-1:]).reshape(-1, params.shape[-1])
+    out = np.empty((8, fx.size))
+    _sample_points(kind, p, fx, fy, float(t), out)
+    return FlowSample(*(row.reshape(shape) for row in out))
 
 
 def flow_kernel(flow) -> tuple[int, np.ndarray]:
@@ -163,38 +214,16 @@ class DoubleGyre:
 
     batchable: ClassVar[bool] = True
 
-    def _a(self, t: float):
-        """a(t) and its time derivative (eq. 18)."""
-        wt = self.omega * t + self.phase
-        return self.epsilon * np.sin(wt), self.epsilon * self.omega * np.cos(wt)
-
     def stream_function(self, x: np.ndarray, y: np.ndarray, t: float) -> np.ndarray:
-        a = self._a(t)[0]
+        """phi itself (eq. 18; the tests' oracle of the velocity, its curl)."""
+        a = self.epsilon * np.sin(self.omega * t + self.phase)
         f = a * x * x + (1.0 - 2.0 * a) * x
         return self.A * np.sin(math.pi * f) * np.sin(math.pi * y)
 
     def sample(self, x: np.ndarray, y: np.ndarray, t: float) -> FlowSample:
-        pi, A = math.pi, self.A
-        a, a_t = self._a(t)
-        b = 1.0 - 2.0 * a
-        b_t = -2.0 * a_t
-        f = (a * x + b) * x
-        f_x = 2.0 * a * x + b
-        f_t = (a_t * x + b_t) * x
-        f_xt = 2.0 * a_t * x + b_t
-        sf, cf = np.sin(pi * f), np.cos(pi * f)
-        sy, cy = np.sin(pi * y), np.cos(pi * y)
-        piA = pi * A
-        pi2A = pi * piA
-        u = -piA * sf * cy
-        v = piA * cf * sy * f_x
-        u_x = -pi2A * cf * f_x * cy
-        u_y = pi2A * sf * sy
-        u_t = -pi2A * cf * f_t * cy
-        v_x = piA * sy * (cf * (2.0 * a) - pi * sf * f_x * f_x)
-        v_y = pi2A * cf * cy * f_x
-        v_t = piA * sy * (cf * f_xt - pi * sf * f_t * f_x)
-        return FlowSample(u, v, u_x, u_y, u_t, v_x, v_y, v_t)
+        # the kernel's (sample_kernel): one implementation of eq. 18's velocity for the sim's
+        # RK4, the sensors, the viewer's grid and the flow files
+        return _sample_compiled(GYRE, self.kernel_parameters()[1], x, y, t)
 
     def kernel_parameters(self) -> tuple[int, np.ndarray]:
         return GYRE, _stacked(self.A, self.epsilon, self.omega, self.phase)

@@ -205,6 +205,11 @@ class SimNode(Node):
         self.pub_odom = publisher(self, ODOM)
         self.pub_true = publisher(self, TRUE_WRENCH)
         self.pub_flow = publisher(self, SIM_FLOW) if p.flow_view_period > 0 else None
+        if self.pub_flow is not None:  # the view's compiled flow loaded now, not inside the run
+            try:
+                sample_grid(self.flow, 0.0, 0.0, 0.0, 2, 1e-3)
+            except Exception:  # noqa: BLE001 - a flow that refuses the point: the view reports it in the run
+                pass
         self._flow_view_ns: int | None = None
         self.latency_ns: list[int] = []  # hil: command receipt minus when its sample's module frame was written
         self.frame_written: dict[int, int] = {}  # hil: stamp -> wall ns the frame went on the bus
