@@ -138,3 +138,36 @@ def test_what_the_modules_see_integrates_to_the_sims_force_for_any_drag_factor(v
     assert abs(smp.true_wrench[1]) > 0.5
     assert est[1] == pytest.approx(smp.true_wrench[1], rel=1e-9)
     assert est[5] == pytest.approx(smp.true_wrench[5], abs=1e-9)  # yaw: zero by symmetry, both ways
+
+
+def test_section_flow_of_a_vehicle_in_vacuum_leaves_its_dynamics_in_vacuum_meanwhile(vehicle):
+    """section_flow gives the water's sway flow even where the water does not act (vacuum), and
+    does so without switching the dynamics' own constants: another thread asking the same
+    dynamics for its forces meanwhile gets the vacuum's zero hydrodynamic wrench every time."""
+    import sys
+    import threading
+
+    from ll_sim.core.dynamics import DynamicsOptions
+
+    dyn = VehicleDynamics(vehicle, DoubleGyre(), DynamicsOptions(hydrodynamics=False))
+    state = np.array([0.45, 0.05, 1.4, 0.05, -0.25, 0.1])
+    xi = np.linspace(-0.3, 0.3, 5)
+    assert np.abs(dyn.section_flow(1.0, state, xi)[0]).max() > 1e-3  # the water is there
+    stop, seen = threading.Event(), []
+
+    def sections() -> None:
+        while not stop.is_set():
+            dyn.section_flow(1.0, state, xi)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)
+    t = threading.Thread(target=sections)
+    t.start()
+    try:
+        for _ in range(300):
+            seen.append(np.abs(dyn.state_forces(1.0, state)[1]).max())
+    finally:
+        stop.set()
+        t.join()
+        sys.setswitchinterval(old)
+    assert max(seen) == 0.0

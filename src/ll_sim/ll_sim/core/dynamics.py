@@ -345,7 +345,8 @@ class VehicleDynamics:
         """Per-station values (P,) shaped to broadcast against values at points for this state."""
         return values if np.ndim(state) == 1 else values[:, None]
 
-    def _forces(self, t: float, state: np.ndarray, xi: np.ndarray, n: int):
+    def _forces(self, t: float, state: np.ndarray, xi: np.ndarray, n: int, C: np.ndarray | None = None):
+        """_state_forces at xi (the first n the Gauss points) with the constants C (self's by default)."""
         one = np.ndim(state) == 1
         S, params = self._rows(state)
         N, P = S.shape[0], xi.size
@@ -353,7 +354,8 @@ class VehicleDynamics:
         rhs, hyd = np.empty((N, 3)), np.empty((N, 3))
         Vx, dWx = np.empty((P - n, N)), np.empty((P - n, N))
         w = self.w if n else np.empty(0)
-        _state_forces(float(t), S, xi, w, n, self._kind, params, ext, self._C, rhs, hyd, Vx, dWx)
+        C = self._C if C is None else C
+        _state_forces(float(t), S, xi, w, n, self._kind, params, ext, C, rhs, hyd, Vx, dWx)
         if one:
             return (rhs[0], hyd[0]), (Vx[:, 0], dWx[:, 0])
         return (rhs, hyd), (Vx, dWx)
@@ -363,13 +365,10 @@ class VehicleDynamics:
         hull section, and dWy, the rate of change of the water's sway component as the section moves
         through the field (in the rotating base_link), so that dV/dt = dWy - v_dot - r_dot xi."""
         C = self._C
-        if C[C_HYDRO] == 0.0:  # the water is there even when it does not act
-            self._C = C.copy()
-            self._C[C_HYDRO] = 1.0
-        try:
-            return self._forces(t, state, np.asarray(xi, dtype=float), 0)[1]
-        finally:
-            self._C = C
+        if C[C_HYDRO] == 0.0:  # the water is there even when it does not act (a copy: self is not touched)
+            C = C.copy()
+            C[C_HYDRO] = 1.0
+        return self._forces(t, state, np.asarray(xi, dtype=float), 0, C)[1]
 
     def state_forces(self, t: float, state: np.ndarray, extra_xi: np.ndarray | None = None):
         """The right-hand side of M nu_dot = tau_c + rhs that depends on (t, state) only, and the
