@@ -224,3 +224,121 @@ def test_match_modules_names_each_reading_beyond_the_sensors_limits(vehicle):
         6: "bad_position",
     }
     assert valid.sum() == 12 and valid[5]
+
+
+def _numpy_match_modules(c, module_ids, port_positions, tolerance, full_scale):
+    """The oracle: match_modules as numpy wrote it before its per-module checks were compiled
+    (2026-12-24), with the faults; CloudError as it raised them."""
+    n = len(module_ids)
+    if len(c.module_id) != n:
+        raise cloud.CloudError(f"pressure cloud: expected {n} points (one per module), got {len(c.module_id)}")
+    ids = np.asarray(c.module_id, dtype=np.int64)
+    vehicle_ids = np.asarray(module_ids, dtype=np.int64)
+    if np.array_equal(ids, vehicle_ids):
+        order = np.arange(n)
+    else:
+        sorter = np.argsort(vehicle_ids)
+        order = sorter[np.clip(np.searchsorted(vehicle_ids, ids, sorter=sorter), 0, n - 1)]
+        unknown = vehicle_ids[order] != ids
+        if unknown.any():
+            raise cloud.CloudError(f"pressure cloud: unknown module_id {int(ids[np.flatnonzero(unknown)[0]])}")
+        counts = np.bincount(order, minlength=n)
+        if counts.max() > 1:
+            raise cloud.CloudError(
+                f"pressure cloud: module_id {int(vehicle_ids[int(np.argmax(counts))])} appears twice"
+            )
+    pos_finite = np.all(np.isfinite(c.positions), axis=1)
+    off = pos_finite & (
+        np.abs(np.where(pos_finite[:, None], c.positions, 0.0) - port_positions[order]).max(axis=1) > tolerance
+    )
+    if off.any():
+        j = int(np.flatnonzero(off)[0])
+        raise cloud.CloudError(
+            f"pressure cloud: module {int(ids[j])} at {c.positions[j].round(4).tolist()} m, "
+            f"the vehicle YAML has it at {port_positions[order[j]].round(4).tolist()} m"
+        )
+    readings, variance, status, positions_ok = np.empty(n), np.empty(n), np.empty(n, np.uint8), np.empty(n, bool)
+    readings[order], variance[order], status[order], positions_ok[order] = (
+        c.differential_pressure,
+        c.variance,
+        c.status,
+        pos_finite,
+    )
+    fault = np.zeros(n, np.uint8)
+    with np.errstate(invalid="ignore"):
+        fault[np.isinf(variance) | (variance <= 0)] = 7
+    fault[~positions_ok] = 6
+    if full_scale is not None:
+        with np.errstate(invalid="ignore"):
+            fault[np.abs(readings) >= full_scale] = 5
+    fault[~np.isfinite(readings)] = 4
+    fault[status > 2] = 3
+    fault[status == 2] = 2
+    fault[status == 1] = 1
+    return readings, variance, fault == 0, fault
+
+
+def test_the_compiled_module_checks_are_the_numpy_ones_on_random_faulty_clouds(vehicle):
+    """match_modules (its per-module checks compiled) against the numpy it replaced, kept above as
+    the oracle: 3000 clouds with every kind of fault at random (readings NaN, infinite, at and
+    beyond full scale; statuses 0-5; variances NaN, zero, negative, infinite; positions NaN, just
+    within, exactly at and just beyond the tolerance on each axis; the points permuted, an id repeated or
+    unknown, a point short), with and without full scale. The same arrays bit for bit, or the same
+    CloudError message."""
+    rng = np.random.default_rng(7)
+    ports, ids, fs, tol = vehicle.port_positions(), vehicle.module_ids, vehicle.sensor.full_scale, 2e-3
+    matcher = cloud.ModuleMatcher(ids, ports, tol, fs)
+    kinds = {"ok": 0, "raised": 0}
+    for trial in range(3000):
+        n = len(ids)
+        r = rng.normal(0.0, 0.3 * fs, n)
+        var = rng.uniform(0.5, 5.0, n)
+        status = np.zeros(n, np.uint8)
+        pos = ports + rng.uniform(-0.9, 0.9, (n, 3)) * tol
+        for _ in range(int(rng.integers(0, 6))):
+            k = int(rng.integers(n))
+            what = int(rng.integers(9))
+            if what == 0:
+                r[k] = rng.choice([np.nan, np.inf, -np.inf, fs, -fs, 2 * fs, np.nextafter(fs, 0)])
+            elif what == 1:
+                status[k] = rng.integers(1, 6)
+            elif what == 2:
+                var[k] = rng.choice([np.nan, 0.0, -1.0, np.inf, -np.inf])
+            elif what == 3:
+                pos[k, rng.integers(3)] = np.nan
+            elif what == 4 and trial % 3 == 0:  # beyond the tolerance: raised (a third of the trials)
+                pos[k, rng.integers(3)] = ports[k, rng.integers(3)] + rng.choice([-1, 1]) * tol * 1.001
+            elif what == 5:
+                pos[k] = ports[k] + tol * rng.choice([-1.0, 1.0], 3)  # at the tolerance: accepted
+        t = tol
+        if trial % 4 == 1:  # the largest offset exactly at the tolerance: accepted (it is not beyond)
+            with np.errstate(invalid="ignore"):
+                t = float(np.nanmax(np.abs(pos - ports)))
+        order = rng.permutation(n) if trial % 2 else np.arange(n)
+        pid = ids[order].astype(np.uint16)
+        if trial % 50 == 7:
+            pid[int(rng.integers(n))] = pid[(int(rng.integers(n)))]  # repeated (or itself)
+        if trial % 50 == 11:
+            pid[int(rng.integers(n))] = 9999  # unknown
+        m = n - 1 if trial % 100 == 13 else n
+        c = cloud.PressureCloud(
+            pos[order][:m].copy(), r[order][:m].copy(), var[order][:m].copy(), pid[:m], status[order][:m].copy()
+        )
+        for full_scale in (fs, None):
+            try:
+                want = _numpy_match_modules(c, ids, ports, t, full_scale)
+            except cloud.CloudError as exc:
+                with pytest.raises(cloud.CloudError) as got:
+                    cloud.match_modules(c, ids, ports, t, full_scale, with_faults=True)
+                assert str(got.value) == str(exc)
+                kinds["raised"] += 1
+                continue
+            got = cloud.match_modules(c, ids, ports, t, full_scale, with_faults=True)
+            for a, b in zip(got, want):
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b)
+            if full_scale is not None and t == tol:
+                for a, b in zip(matcher(c), want):
+                    np.testing.assert_array_equal(a, b)
+            kinds["ok"] += 1
+    assert kinds["ok"] > 3000 and kinds["raised"] > 800, kinds  # both paths ran, often

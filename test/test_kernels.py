@@ -216,8 +216,8 @@ def test_the_ufuncs_run_without_the_jit_as_scripts_mutation_runs_them():
 
 
 def test_the_vehicle_stages_load_their_kernels_at_construction_not_at_the_first_samples():
-    """numba loads a cached kernel at its first call (tens of ms): the fusion, the law and the
-    allocator load theirs when built, so no sample of a node's per-frame path waits for one (the
+    """numba loads a cached kernel at its first call (tens of ms): the cloud's module checks, the
+    fusion, the law and the allocator load theirs when built, so no sample of a node's per-frame path waits for one (the
     one-call fusion kernel and the achieved wrench were loaded at the composed vehicle's second
     frame: 31 ms, three deadlines missed at every start). A fresh process, as a node's."""
     import json
@@ -235,9 +235,12 @@ from ll_control.core.allocation import ThrusterAllocator
 from ll_control.core.controllers import make_controller
 from ll_control.core.supervision import Supervisor, SupervisorConfig
 from ll_control.core.trajectory import SineSway
+from ll_sensors.core import cloud
 
 v = load_vehicle(sys.argv[1])
 fusion = LateralLineFusion(v)
+matcher = cloud.ModuleMatcher(v.module_ids, v.port_positions(), 0.002, v.sensor.full_scale)
+fields = [(name, o, d, 1) for name, o, d in cloud.FIELDS]
 sup = Supervisor(make_controller("rise_ll", v, 0.01), SineSway(), make_controller("rise_baseline", v, 0.01),
                  SupervisorConfig(input_sync="wrench"))
 alloc = ThrusterAllocator(v.thruster_matrix(), *v.thruster_limits())
@@ -248,8 +251,10 @@ def loaded():
 
 before, rng, steps = loaded(), np.random.default_rng(1), 0
 for k in range(1, 6):  # as the nodes call them: a cloud's readings and variances, odom, the wrench
-    p = fusion.hydrostatic + rng.normal(0, 40, fusion.n)
-    res = fusion.estimate(p, variance=np.full(fusion.n, 3.0), attitude=(0.01, -0.02))
+    data = cloud.pack(v.port_positions(), fusion.hydrostatic + rng.normal(0, 40, fusion.n), np.full(fusion.n, 3.0),
+                      v.module_ids)
+    p, var, valid, _ = matcher(cloud.unpack(fields, cloud.POINT_STEP, fusion.n, 1, False, data))
+    res = fusion.estimate(p, variance=var, attitude=(0.01, -0.02))
     sup.on_odom(k * 10**7, np.array([0.01, 0.02, 1.5]), np.zeros(3), 0.0)
     for st in sup.on_wrench(k * 10**7, np.array([res.wrench[0], res.wrench[1], res.wrench[5]])):
         alloc.solve(st.out.tau)

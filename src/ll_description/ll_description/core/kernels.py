@@ -33,6 +33,7 @@ KERNEL_MODULES = (
     "ll_control.core.controllers",
     "ll_fusion.core.fusion",
     "ll_sensors.core.sensor_model",
+    "ll_sensors.core.cloud",  # the fusion's per-module checks (match_modules)
     "ll_control.core.trajectory",  # sine_sway, compiled by the offline loop
     "ll_experiment.compiled_loop",  # the offline loop: not installed on a vehicle without the experiment tools
 )

@@ -35,7 +35,7 @@ from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_cloc
 from ll_description.core.frames import quaternion_to_roll_pitch
 from ll_fusion.core.attitude import AttitudeBuffer
 from ll_fusion.core.fusion import DEFAULT_TILT_STD, FusionSettings, InsufficientModules, LateralLineFusion
-from ll_sensors.core.cloud import FAULTS, CloudError, match_modules, unpack_msg
+from ll_sensors.core.cloud import FAULTS, CloudError, ModuleMatcher, unpack_msg
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -91,7 +91,8 @@ class FusionNode(Node):
         p = self.p = declare(self, PARAMS)
         self.vehicle = vehicle_from_param(p.vehicle_config)
         self.fusion = LateralLineFusion(self.vehicle, p.axial_fit, p.fallback_tilt_std)
-        self.ports = self.vehicle.port_positions()
+        v = self.vehicle
+        self.match = ModuleMatcher(v.module_ids, v.port_positions(), p.position_tolerance, v.sensor.full_scale)
         self.pub = publisher(self, LL_WRENCH)
         # No WrenchWithCovariance in common_interfaces: the same wrench with its 6x6 covariance in an
         # AccelWithCovarianceStamped, accel.linear = force (N), accel.angular = torque (N m).
@@ -200,15 +201,7 @@ class FusionNode(Node):
             return self.refuse("overtaken while it waited for its attitude", "out_of_order")
         attitude = self.attitudes.lookup(t_ns, self._tolerance_ns()).attitude
         try:
-            c = unpack_msg(msg)
-            readings, variance, valid, fault = match_modules(
-                c,
-                self.vehicle.module_ids,
-                self.ports,
-                self.p.position_tolerance,
-                full_scale=self.vehicle.sensor.full_scale,
-                with_faults=True,
-            )
+            readings, variance, valid, fault = self.match(unpack_msg(msg))
         except CloudError as exc:
             return self.refuse(str(exc), "invalid_clouds")
         n_bad = int((~valid).sum())

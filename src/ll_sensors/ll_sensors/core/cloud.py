@@ -2,16 +2,22 @@
 
 Fields (DESIGN.md): x, y, z (port position in base_link, m), differential_pressure (Pa, float64),
 variance (Pa^2), module_id (uint16), plus status (uint8: 0 ok, 1 saturated, 2 invalid) so a
-hardware driver can flag a module it knows is bad. Pure numpy: the nodes copy these bytes into
-and out of the message, and a cloud from any producer is read by field name, offset and type.
+hardware driver can flag a module it knows is bad. No ROS: the nodes copy these bytes into and out
+of the message, and a cloud from any producer is read by field name, offset and type. The
+per-module checks of match_modules are one compiled kernel (_match_rows, numba), which the fusion
+runs on every sample (ModuleMatcher loads it when built).
 """
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import NamedTuple, Sequence
 
+import numba
 import numpy as np
+
+from ll_description.core import kernels  # noqa: F401 (the kernels' cache: before any compiled function)
 
 # sensor_msgs/PointField datatypes
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
@@ -145,8 +151,8 @@ def unpack(
     col = lambda name: arr[name].astype(float) if name in by_name else np.full(n, np.nan)
     pos = np.column_stack([col("x"), col("y"), col("z")])
     # an integer wider than its documented type must hold a value of that type, not be wrapped into one
-    for name, hi in (("module_id", 65535), ("status", 255)):
-        if name in by_name:
+    for name, hi, documented in (("module_id", 65535, UINT16), ("status", 255, UINT8)):
+        if name in by_name and by_name[name][1] != documented:
             values = arr[name].astype(np.int64)
             bad = (values < 0) | (values > hi)
             if bad.any():
@@ -177,6 +183,60 @@ FAULTS = {
     6: "bad_position",
     7: "bad_variance",
 }
+
+
+@numba.njit(cache=True)
+def _match_rows(positions, dp, var, status, order, ports, tolerance, full_scale, readings, variance, fault):
+    """match_modules' per-module part: point k is the vehicle's module order[k]. Into the vehicle's
+    order: its reading, its variance and its FAULTS code (the first reason that applies, in the
+    order of the tests below: the most specific last, so that it wins; full_scale NaN: not
+    checked; a NaN variance is one not given, valid). Returns the first point whose finite port
+    position is more than `tolerance` from the vehicle's on any axis, or -1 (every point read)."""
+    for k in range(order.shape[0]):
+        j = order[k]
+        x, y, z = positions[k, 0], positions[k, 1], positions[k, 2]
+        finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+        if finite and max(abs(x - ports[j, 0]), abs(y - ports[j, 1]), abs(z - ports[j, 2])) > tolerance:
+            return k
+        r, v, s = dp[k], var[k], status[k]
+        readings[j], variance[j] = r, v
+        f = 0
+        if math.isinf(v) or v <= 0.0:
+            f = 7  # bad_variance
+        if not finite:
+            f = 6  # bad_position
+        if abs(r) >= full_scale:
+            f = 5  # beyond_full_scale
+        if not math.isfinite(r):
+            f = 4  # non_finite
+        if s > 2:
+            f = 3  # unknown_status
+        if s == 2:
+            f = 2  # invalid
+        if s == 1:
+            f = 1  # saturated
+        fault[j] = f
+    return -1
+
+
+class ModuleMatcher:
+    """match_modules(..., with_faults=True) for one vehicle's modules, with its kernel loaded when
+    built (a node's per-frame path never waits for numba's first call)."""
+
+    def __init__(self, module_ids: np.ndarray, port_positions: np.ndarray, tolerance: float, full_scale: float) -> None:
+        self.module_ids = np.asarray(module_ids)
+        self.ports = np.ascontiguousarray(port_positions, dtype=float)
+        self.tolerance, self.full_scale = float(tolerance), float(full_scale)
+        n = len(self.module_ids)
+        self(
+            PressureCloud(
+                self.ports.copy(), np.zeros(n), np.ones(n), self.module_ids.astype(np.uint16), np.zeros(n, np.uint8)
+            )
+        )
+
+    def __call__(self, cloud: PressureCloud):
+        """(readings, variances, valid, FAULTS codes) in the vehicle's order; CloudError as match_modules."""
+        return match_modules(cloud, self.module_ids, self.ports, self.tolerance, self.full_scale, with_faults=True)
 
 
 def match_modules(
@@ -215,35 +275,26 @@ def match_modules(
         counts = np.bincount(order, minlength=n)
         if counts.max() > 1:
             raise CloudError(f"pressure cloud: module_id {int(vehicle_ids[int(np.argmax(counts))])} appears twice")
-    pos_finite = np.all(np.isfinite(cloud.positions), axis=1)
-    off = pos_finite & (
-        np.abs(np.where(pos_finite[:, None], cloud.positions, 0.0) - port_positions[order]).max(axis=1) > tolerance
+    positions = np.asarray(cloud.positions, dtype=float)
+    ports = np.asarray(port_positions, dtype=float)
+    readings, variance, fault = np.empty(n), np.empty(n), np.empty(n, np.uint8)
+    j = _match_rows(
+        positions,
+        np.asarray(cloud.differential_pressure, dtype=float),
+        np.asarray(cloud.variance, dtype=float),
+        np.asarray(cloud.status, dtype=np.uint8),
+        np.asarray(order, dtype=np.int64),
+        ports,
+        float(tolerance),
+        math.nan if full_scale is None else float(full_scale),
+        readings,
+        variance,
+        fault,
     )
-    if off.any():
-        j = int(np.flatnonzero(off)[0])
+    if j >= 0:
         raise CloudError(
-            f"pressure cloud: module {int(ids[j])} at {cloud.positions[j].round(4).tolist()} m, "
-            f"the vehicle YAML has it at {port_positions[order[j]].round(4).tolist()} m"
+            f"pressure cloud: module {int(ids[j])} at {positions[j].round(4).tolist()} m, "
+            f"the vehicle YAML has it at {ports[order[j]].round(4).tolist()} m"
         )
-    readings = np.empty(n)
-    variance = np.empty(n)
-    status = np.empty(n, np.uint8)
-    positions_ok = np.empty(n, bool)
-    readings[order] = cloud.differential_pressure
-    variance[order] = cloud.variance
-    status[order] = cloud.status
-    positions_ok[order] = pos_finite
-    fault = np.zeros(n, np.uint8)
-    # the first reason that applies, most specific last so that it wins
-    with np.errstate(invalid="ignore"):  # NaN: the producer gave none (the fusion assumes the spec's)
-        fault[np.isinf(variance) | (variance <= 0)] = 7
-    fault[~positions_ok] = 6
-    if full_scale is not None:
-        with np.errstate(invalid="ignore"):
-            fault[np.abs(readings) >= full_scale] = 5
-    fault[~np.isfinite(readings)] = 4
-    fault[status > 2] = 3
-    fault[status == 2] = 2
-    fault[status == 1] = 1
     valid = fault == 0
     return (readings, variance, valid, fault) if with_faults else (readings, variance, valid)
