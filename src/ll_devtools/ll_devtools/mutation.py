@@ -54,6 +54,7 @@ TESTS = {
     ],
     "src/ll_experiment/ll_experiment/compiled_loop.py": ["test/test_compiled_loop.py"],
     "src/ll_sensors/ll_sensors/core/sensor_model.py": ["test/test_vehicle_and_sensors.py"],
+    "src/ll_sensors/ll_sensors/core/cloud.py": ["test/test_cloud_and_bag.py"],
     "src/ll_description/ll_description/core/elementary.py": ["test/test_elementary.py"],
     "src/ll_recording/ll_recording/core/sequence.py": ["test/test_sequence.py"],
     "src/ll_viz/ll_viz/core/scene.py": ["test/test_scene.py"],
