@@ -42,6 +42,7 @@ TESTS = {
         "test/test_dynamics.py",
         "test/test_hydro.py",
         _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
+        "test/test_kernels.py",  # the numpy model as the kernels' oracle (not in the 2026-12-24 run: 72.0 %)
     ],
     "src/ll_control/ll_control/core/controllers.py": [  # the fast first: -x stops a killed mutant early
         "test/test_supervision.py",
