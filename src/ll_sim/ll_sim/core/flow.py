@@ -110,13 +110,18 @@ def _along_points(kind, p, x, y, xd, yd, t, u, v, du, dv):
         u[k], v[k], du[k], dv[k] = along_kernel(kind, p[k], tt, x[k], y[k], xd[k], yd[k])
 
 
+def _flat_points(params: np.ndarray, *arrays):
+    """The kernels' view of arrays of one broadcast shape: (shape, the arrays flat, the parameters
+    one row per point); params (K,) or, a stacked flow, (N, K) against points (P, N)."""
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
+    shape = np.broadcast_shapes(*(a.shape for a in arrays), params.shape[:-1])
+    flat = [kernel_array(a, shape).ravel() for a in arrays]
+    return shape, flat, kernel_array(params, shape + params.shape[-1:]).reshape(-1, params.shape[-1])
+
+
 def _along_compiled(kind: int, params: np.ndarray, x, y, xd, yd, t: float):
-    """along_kernel over arrays of one broadcast shape; params (K,) or, a stacked flow, (N, K)
-    against points (P, N)."""
-    x, y, xd, yd = (np.asarray(a, dtype=float) for a in (x, y, xd, yd))
-    shape = np.broadcast_shapes(x.shape, y.shape, xd.shape, yd.shape, params.shape[:-1])
-    flat = [kernel_array(a, shape).ravel() for a in (x, y, xd, yd)]
-    p = kernel_array(params, shape + params.shape[-1:]).reshape(-1, params.shape[-1])
+    """along_kernel over arrays of one broadcast shape (_flat_points)."""
+    shape, flat, p = _flat_points(params, x, y, xd, yd)
     out = [np.empty(flat[0].size) for _ in range(4)]
     _along_points(kind, p, *flat, float(t), *out)
     return tuple(o.reshape(shape) for o in out)
@@ -133,12 +138,8 @@ def _sample_points(kind, p, x, y, t, out):
 
 
 def _sample_compiled(kind: int, params: np.ndarray, x, y, t: float) -> FlowSample:
-    """sample_kernel over arrays of one broadcast shape; params (K,) or, a stacked flow, (N, K)
-    against points (P, N)."""
-    x, y = (np.asarray(a, dtype=float) for a in (x, y))
-    shape = np.broadcast_shapes(x.shape, y.shape, params.shape[:-1])
-    fx, fy = (kernel_array(a, shape).ravel() for a in (x, y))
-    p = kernel_array(params, shape + params.shape[-1:]).reshape(-1, params.shape[-1])
+    """sample_kernel over arrays of one broadcast shape (_flat_points)."""
+    shape, (fx, fy), p = _flat_points(params, x, y)
     out = np.empty((8, fx.size))
     _sample_points(kind, p, fx, fy, float(t), out)
     return FlowSample(*(row.reshape(shape) for row in out))
