@@ -266,3 +266,51 @@ def test_the_sim_reuses_its_samples_forces_only_where_the_step_starts(vehicle):
     c.state[:] = moved  # in place, too
     c.step()
     np.testing.assert_array_equal(c.state, b.state)
+
+
+class _PythonGyre:
+    """The double gyre evaluated in Python (no kernel_parameters: flow_kernel calls it EXTERNAL)."""
+
+    def __init__(self, gyre):
+        self._gyre = gyre
+
+    def along(self, x, y, xd, yd, t):
+        return self._gyre.along(x, y, xd, yd, t)
+
+    def sample(self, x, y, t):
+        return self._gyre.sample(x, y, t)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+@pytest.mark.parametrize("batch", [False, True])
+def test_a_flow_evaluated_in_python_steps_as_the_compiled_flow(vehicle, substeps, batch):
+    """rk4_step's Python RK4 (a flow outside the kernels: data files, a user's flow) is the
+    kernels' RK4 of the same flow: each stage's time and state, the weights 1 2 2 1 / 6, each
+    substep from where the last one ended, forces0 in the first stage of the first substep only.
+    A time-varying gyre (eps = 0.8, omega = 3 rad/s) so a wrong stage time shows."""
+    gyre = DoubleGyre(epsilon=0.8, omega=3.0)
+    compiled = VehicleDynamics(vehicle, gyre, DynamicsOptions(n_sections=8))
+    python = VehicleDynamics(vehicle, _PythonGyre(gyre), DynamicsOptions(n_sections=8))
+    assert compiled.compiled_flow and not python.compiled_flow
+    rng = np.random.default_rng(7)
+    tau = np.array([4.0, -2.5, 0.7])
+    for _ in range(5):
+        state = rng.uniform([-1, -0.5, -3, -0.3, -0.3, -0.5], [2, 0.5, 3, 0.5, 0.3, 0.5], (3 if batch else 1, 6))
+        state = state if batch else state[0]
+        t, h = rng.uniform(0.0, 10.0), 0.05  # a coarse step: the stages' differences are large
+        want = compiled.rk4_step(t, state, tau, h, substeps=substeps)
+        got = python.rk4_step(t, state, tau, h, substeps=substeps)
+        assert got.shape == state.shape
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        assert np.abs(got - state).max() > 1e-3  # it moved: the comparison is not of two copies of state
+        # forces0 is this instant's hull forces: the same step; other forces: another step, the
+        # kernels' other step (used in the first stage only)
+        forces = python.state_forces(t, state)
+        np.testing.assert_allclose(python.rk4_step(t, state, tau, h, forces, substeps), want, rtol=1e-12, atol=1e-12)
+        other = (forces[0] + 0.5, forces[1])
+        np.testing.assert_allclose(
+            python.rk4_step(t, state, tau, h, other, substeps),
+            compiled.rk4_step(t, state, tau, h, other, substeps),
+            rtol=1e-12,
+            atol=1e-12,
+        )
