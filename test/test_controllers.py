@@ -101,7 +101,6 @@ def test_pd_is_pd_ll_without_the_lateral_line(vehicle):
         pd_ll.update(ref, eta, nu, None)
 
 
-# The closed-loop runs last (slowest; scripts/mutation stops at the first failing test).
 def test_the_default_gains_are_the_letters_and_the_readmes(vehicle):
     """RISE: K_s = 25, alpha = beta = Gamma = 1 (letter Sec. IV); PD: critically damped at
     0.5 rad/s on the rigid body (docs/decisions.md); the baseline's drag is linearised at the peak speed of
@@ -128,7 +127,7 @@ def test_gains_and_periods_are_validated(vehicle):
             make_controller("rise_ll", vehicle, dt)
     PdGains(K_p=(0.0, 0.0, 0.0), K_d=(0.0, 0.0, 0.0)).validate()  # zero gains are allowed
     for bad in ((-1.0, 4.0, 0.5), (4.0, math.inf, 0.5), (4.0, 4.0), (4.0, 4.0, 0.5, 1.0)):
-        with pytest.raises(ValueError, match="PD gain"):
+        with pytest.raises(ValueError, match=r"pd_kp \(pd.K_p\)"):
             make_controller(
                 "pd_ll",
                 vehicle,
@@ -225,6 +224,157 @@ def test_two_rise_steps_are_eq_8_and_9(vehicle):
         np.testing.assert_allclose(c.theta, theta, rtol=1e-12)
     pd = make_controller("pd", vehicle, dt).update(ref, eta, nu, None)
     np.testing.assert_array_equal(pd.s, np.zeros(3))
+
+
+def _R(psi):
+    """The oracle's rotation body -> world (eq. 1b), written out."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _oracle_error(ref, eta, nu):
+    e = ref.eta - eta
+    e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+    return e, ref.eta_dot - _R(eta[2]) @ nu
+
+
+def _oracle_baseline_model(theta, nu, nud):
+    """(M_RB + M_A) nu_dot + (C_RB + C_A)(nu) nu + D_l nu + D_q |nu| nu (eq. 3) from its matrices."""
+    m, Iz, Xu, Yv, Nr, Xl, Yl, Nl, Xq, Yq, Nq = theta
+    u, v, r = nu
+    M = np.diag([m + Xu, m + Yv, Iz + Nr])
+    C_RB = np.array([[0, 0, -m * v], [0, 0, m * u], [m * v, -m * u, 0]])
+    C_A = np.array([[0, 0, -Yv * v], [0, 0, Xu * u], [Yv * v, -Xu * u, 0]])
+    return M @ nud + (C_RB + C_A) @ nu + np.array([Xl, Yl, Nl]) * nu + np.array([Xq, Yq, Nq]) * np.abs(nu) * nu
+
+
+def _oracle_Y(theta_size, nu, nud):
+    """The regressor as the model's derivative in theta (the model is linear in theta); the rigid
+    body's theta = [m, I_z] is the first two of eq. 3's with the rest zero."""
+    pad = np.zeros(11 - theta_size)
+    return np.column_stack(
+        [_oracle_baseline_model(np.r_[np.eye(theta_size)[q], pad], nu, nud) for q in range(theta_size)]
+    )
+
+
+def _random_reference(rng):
+    return Reference(rng.uniform(-2, 2, 3), rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.3, 0.3, 3))
+
+
+@pytest.mark.parametrize("name", ["pd", "pd_ll"])
+def test_pd_is_its_equation_at_any_heading_with_a_gain_per_axis(vehicle, name):
+    """tau = J(psi)^T (K_p e + K_d e_dot) [- tau_ll], e_dot = eta_d_dot - J(psi) nu, at random
+    headings, references and states, every gain different (the letter's run heads north with
+    equal gains in x and y, where index and sign errors cancel), against the oracle above."""
+    from ll_control.core.controllers import ControllerSettings
+
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        Kp, Kd = tuple(rng.uniform(0.5, 9.0, 3)), tuple(rng.uniform(0.5, 9.0, 3))
+        c = make_controller(name, vehicle, 0.01, ControllerSettings(pd=PdGains(K_p=Kp, K_d=Kd)))
+        ref, eta, nu = _random_reference(rng), rng.uniform(-3, 3, 3), rng.uniform(-0.5, 0.5, 3)
+        tau_ll = rng.normal(size=3)
+        e, e_dot = _oracle_error(ref, eta, nu)
+        want = _R(eta[2]).T @ (np.array(Kp) * e + np.array(Kd) * e_dot) - (tau_ll if name == "pd_ll" else 0.0)
+        out = c.update(ref, eta, nu, tau_ll)
+        np.testing.assert_allclose(out.tau, want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out.eta_tilde, e, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(out.s, np.zeros(3))
+
+
+@pytest.mark.parametrize("name", ["rise_ll", "rise_baseline"])
+def test_rise_is_eq_8_and_9_at_any_heading_step_after_step(vehicle, name):
+    """Eq. 8-9 against the oracle over five periods of a moving reference at random headings,
+    random gains and a random theta_hat: s = e_dot + alpha e, tau = Y(nu_d, nu_d_dot) theta +
+    J^T (K_s s + int) [- tau_ll], int += dt (K_s s + beta sgn s), theta += dt Gamma Y^T J^T s;
+    nu_d = J(psi_d)^T eta_d_dot, nu_d_dot = J(psi_d)^T eta_d_ddot + d/dt(J(psi_d)^T) eta_d_dot;
+    Y from eq. 3's matrices (rise_baseline: all eleven parameters)."""
+    from ll_control.core.controllers import ControllerSettings
+
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        g = RiseGains(*rng.uniform([5.0, 0.5, 0.5, 0.2], [40.0, 3.0, 4.0, 2.0]))
+        dt = rng.uniform(0.005, 0.05)
+        c = make_controller(name, vehicle, dt, ControllerSettings(rise=g))
+        c.theta = rng.uniform(0.5, 20.0, c.theta.size)
+        theta, integral = c.theta.copy(), np.zeros(3)
+        for _ in range(5):
+            ref, eta, nu = _random_reference(rng), rng.uniform(-3, 3, 3), rng.normal(0, 0.4, 3)
+            tau_ll = rng.normal(size=3)
+            e, e_dot = _oracle_error(ref, eta, nu)
+            s = e_dot + g.alpha * e
+            psi_d, r_d = ref.eta[2], ref.eta_dot[2]
+            c_d, s_d = math.cos(psi_d), math.sin(psi_d)
+            dRt = r_d * np.array([[-s_d, c_d, 0.0], [-c_d, -s_d, 0.0], [0.0, 0.0, 0.0]])
+            nu_d = _R(psi_d).T @ ref.eta_dot
+            nu_d_dot = _R(psi_d).T @ ref.eta_ddot + dRt @ ref.eta_dot
+            Y = _oracle_Y(theta.size, nu_d, nu_d_dot)
+            Jt = _R(eta[2]).T
+            want = Y @ theta + Jt @ (g.K_s * s + integral) - (tau_ll if name == "rise_ll" else 0.0)
+            out = c.update(ref, eta, nu, tau_ll)
+            np.testing.assert_allclose(out.tau, want, rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(out.s, s, rtol=1e-12, atol=1e-12)
+            integral = integral + dt * (g.K_s * s + g.beta * np.sign(s))
+            theta = theta + dt * g.Gamma * (Y.T @ (Jt @ s))
+            np.testing.assert_allclose(c.integral, integral, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(c.theta, theta, rtol=1e-12, atol=1e-12)
+
+
+def test_the_laws_functions_take_a_batch_row_by_row(vehicle):
+    """desired_body_velocity, tracking_error, the regressors and a law's update on (N, 3) rows are
+    each row alone, the batch's shape kept (N = 5)."""
+    from ll_control.core.controllers import tracking_error
+
+    rng = np.random.default_rng(3)
+    N = 5
+    refs = [_random_reference(rng) for _ in range(N)]
+    batch = Reference(*(np.array([getattr(r, f) for r in refs]) for f in Reference._fields))
+    eta, nu, tau_ll = rng.uniform(-3, 3, (N, 3)), rng.normal(0, 0.4, (N, 3)), rng.normal(size=(N, 3))
+    nd, ndd = desired_body_velocity(batch)
+    e, e_dot = tracking_error(batch, eta, nu)
+    assert nd.shape == ndd.shape == e.shape == e_dot.shape == (N, 3)
+    Yr, Yb = rigid_body_regressor(nd, ndd), baseline_regressor(nd, ndd)
+    assert Yr.shape == (N, 3, 2) and Yb.shape == (N, 3, 11)
+    for i in range(N):
+        one_nd, one_ndd = desired_body_velocity(refs[i])
+        assert one_nd.shape == (3,)
+        np.testing.assert_array_equal(nd[i], one_nd)
+        np.testing.assert_array_equal(ndd[i], one_ndd)
+        for got, want in zip((e[i], e_dot[i]), tracking_error(refs[i], eta[i], nu[i])):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(Yr[i], rigid_body_regressor(one_nd, one_ndd))
+        np.testing.assert_array_equal(Yb[i], baseline_regressor(one_nd, one_ndd))
+    for name in ("rise_baseline", "pd_ll"):
+        rows = make_controller(name, vehicle, 0.01).update(batch, eta, nu, tau_ll)
+        assert rows.tau.shape == (N, 3)
+        for i in range(N):
+            one = make_controller(name, vehicle, 0.01).update(refs[i], eta[i], nu[i], tau_ll[i])
+            for got, want in zip(rows, one):
+                np.testing.assert_array_equal(got[i], want)
+
+
+def test_every_gain_is_accepted_at_its_bounds_and_refused_beyond(vehicle):
+    """The declared bounds are the checked ones: each number of the controller settings (the
+    gains' groups included) is accepted at its lower and upper bound and refused just beyond,
+    by the settings' validate and by make_controller."""
+    from ll_control.core.controllers import ControllerSettings
+    from ll_description.core import settings
+
+    specs = [s for s in settings.specs(ControllerSettings) if s.setting.lo is not None]
+    assert {s.name for s in specs} >= {"K_s", "alpha", "beta", "Gamma", "pd_kp", "pd_kd", "nominal_speed"}
+    for s in specs:
+        lo, hi = s.setting.lo, s.setting.hi
+        for value, ok in ((lo, True), (hi, True), (lo - max(abs(lo), 1.0) * 1e-9, False), (hi * (1 + 1e-9), False)):
+            v = [value] * s.setting.length if s.setting.length else value
+            cfg = settings.build(ControllerSettings, {s.name: v})
+            if ok:
+                cfg.validate()
+                make_controller("rise_baseline", vehicle, 0.01, cfg)
+            else:
+                with pytest.raises(ValueError, match=s.name):
+                    cfg.validate()
+                with pytest.raises(ValueError, match=s.name):
+                    make_controller("rise_baseline", vehicle, 0.01, cfg)
 
 
 # The closed-loop runs last (the analytic cases above first; scripts/mutation stops at the first failure).

@@ -39,7 +39,7 @@ from ll_description.core import kernels  # noqa: F401 (the kernels' cache: befor
 from ll_description.core.frames import wrap_angle
 from ll_description.core.kernels import kernel_array
 from ll_description.core.physics import axial_drag_constant, crossflow_drag_per_length, white_drag_coefficient
-from ll_description.core.settings import CONTROL_PERIOD, group, setting
+from ll_description.core.settings import CONTROL_PERIOD, group, problems, setting
 from ll_description.core.vehicle import Vehicle
 
 from .trajectory import Reference
@@ -159,19 +159,21 @@ def _rows(x) -> np.ndarray:
     return kernel_array(a[None] if a.ndim == 1 else a)
 
 
+def _as_given(x, *rows: np.ndarray) -> tuple:
+    """The kernels' (N, ...) outputs as x was given: one vehicle's (its row), or the batch's rows."""
+    return tuple(r[0] for r in rows) if np.ndim(x) == 1 else rows
+
+
 def desired_body_velocity(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     """nu_d = J(psi_d)^T eta_d_dot and nu_d_dot = J^T eta_d_ddot + (dJ^T/dt) eta_d_dot."""
     eta = _rows(ref.eta)
     nu_d, nu_d_dot = np.empty_like(eta), np.empty_like(eta)
     _desired_rows(eta, _rows(ref.eta_dot), _rows(ref.eta_ddot), nu_d, nu_d_dot)
-    if np.ndim(ref.eta) == 1:
-        return nu_d[0], nu_d_dot[0]
-    return nu_d, nu_d_dot
+    return _as_given(ref.eta, nu_d, nu_d_dot)
 
 
 def _regressor_of(kind: int, p: int, nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
-    Y = _regressor_rows(kind, p, _rows(nu), _rows(nu_dot))
-    return Y[0] if np.ndim(nu) == 1 else Y
+    return _as_given(nu, _regressor_rows(kind, p, _rows(nu), _rows(nu_dot)))[0]
 
 
 def rigid_body_regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
@@ -202,18 +204,18 @@ def tracking_error(ref: Reference, eta: np.ndarray, nu: np.ndarray) -> tuple[np.
     eta2 = _rows(eta)
     e, e_dot = np.empty_like(eta2), np.empty_like(eta2)
     _error_rows(_rows(ref.eta), _rows(ref.eta_dot), eta2, _rows(nu), e, e_dot)
-    return (e[0], e_dot[0]) if np.ndim(eta) == 1 else (e, e_dot)
+    return _as_given(eta, e, e_dot)
 
 
-def _load_law(rise: bool, kind: int, K: np.ndarray, p: int) -> None:
-    """Load (or compile, the first time) the law's kernel at construction, not at the first
-    odom: one period on scratch arrays."""
-    z = np.zeros((1, 3))
-    _law_rows(
-        rise, kind, z, z, z, z, z, z, K, np.zeros((1, p)), np.zeros((1, 3)), *(np.empty((1, 3)) for _ in range(3))
-    )
-    _desired_rows(z, z, z, np.empty((1, 3)), np.empty((1, 3)))  # the controller node records nu_d
-    _error_rows(z, z, z, z, np.empty((1, 3)), np.empty((1, 3)))
+def _load_law(rise: bool, kind: int, K: np.ndarray, theta: np.ndarray, integral: np.ndarray) -> None:
+    """Load (or compile, the first time) the law's kernels at construction, not at the first
+    odom: one period at rest through the path update takes (the state is not advanced: _run_law
+    works on copies), and the reference's nu_d and the error the controller node records."""
+    z = np.zeros(3)
+    ref = Reference(z, z, z)
+    _run_law(rise, kind, K, theta, integral, ref, z, z, z)
+    desired_body_velocity(ref)
+    tracking_error(ref, z, z)
 
 
 def _run_law(rise: bool, kind: int, K: np.ndarray, theta, integral, ref: Reference, eta, nu, tau_ll):
@@ -227,9 +229,7 @@ def _run_law(rise: bool, kind: int, K: np.ndarray, theta, integral, ref: Referen
     _law_rows(
         rise, kind, _rows(ref.eta), _rows(ref.eta_dot), _rows(ref.eta_ddot), eta2, _rows(nu), tl, K, th, it, tau, e, s
     )
-    if np.ndim(eta) == 1:
-        return tau[0], e[0], s[0], th[0], it[0]
-    return tau, e, s, th, it
+    return _as_given(eta, tau, e, s, th, it)
 
 
 @dataclass
@@ -240,12 +240,9 @@ class RiseGains:
     Gamma: float = setting(1.0, "adaptation gain Gamma (eq. 9)", lo=0.0, hi=1e6)
 
     def validate(self) -> None:
-        for name in ("K_s", "alpha", "beta", "Gamma"):
-            val = getattr(self, name)
-            if not (math.isfinite(val) and val >= 0.0):
-                raise ValueError(f"RISE gain {name} must be finite and >= 0, got {val}")
-        if self.K_s <= 0 or self.alpha <= 0:
-            raise ValueError("RISE gains K_s and alpha must be > 0")
+        """Each gain within its declared bounds (K_s, alpha > 0; beta, Gamma >= 0)."""
+        if bad := problems(self):
+            raise ValueError(f"RISE gains: {'; '.join(bad)}")
 
 
 class RiseController:
@@ -267,7 +264,7 @@ class RiseController:
         self.theta = np.array(theta0, dtype=float)
         self.integral = np.zeros(3)
         self._K = np.array([gains.K_s, gains.alpha, gains.beta, gains.Gamma, dt])
-        _load_law(True, regressor, self._K, self.theta.size)
+        _load_law(True, regressor, self._K, self.theta, self.integral)
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
         if self.uses_lateral_line and tau_ll is None:
@@ -314,10 +311,9 @@ class PdGains:
     )
 
     def validate(self) -> None:
-        for name in ("K_p", "K_d"):
-            val = getattr(self, name)
-            if len(val) != 3 or not all(math.isfinite(x) and x >= 0 for x in val):
-                raise ValueError(f"PD gain {name} must be 3 finite values >= 0, got {val}")
+        """3 gains each, each within its declared bounds."""
+        if bad := problems(self):
+            raise ValueError(f"PD gains: {'; '.join(bad)}")
 
 
 def pd_gains_for_bandwidth(vehicle: Vehicle, omega_n: float, zeta: float = 1.0) -> PdGains:
@@ -341,7 +337,7 @@ class PdController:
         self.K_p, self.K_d = np.array(gains.K_p), np.array(gains.K_d)
         self._K = np.concatenate([self.K_p, self.K_d])
         self._none = np.zeros((1, 1))
-        _load_law(False, RIGID, self._K, 1)
+        _load_law(False, RIGID, self._K, self._none, self._none)
 
     def update(self, ref: Reference, eta: np.ndarray, nu: np.ndarray, tau_ll: np.ndarray | None) -> ControlOutput:
         if self.uses_lateral_line and tau_ll is None:
@@ -369,6 +365,11 @@ class ControllerSettings:
     nominal_speed: float = setting(
         math.pi / 10, "baseline: speed for the a-priori drag coefficient (the peak of eta_d)", "m/s", lo=1e-3, hi=10.0
     )
+
+    def validate(self) -> None:
+        """Every setting within its declared bounds (the gains' groups included)."""
+        if bad := problems(self):
+            raise ValueError(f"controller settings: {'; '.join(bad)}")
 
 
 def nominal_damping(vehicle: Vehicle, speed: float) -> np.ndarray:
@@ -445,4 +446,6 @@ def make_controller(
 ) -> RiseController | PdController:
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller '{name}' (expected one of {', '.join(CONTROLLERS)})")
-    return CONTROLLERS[name].build(vehicle, dt, settings or ControllerSettings())
+    settings = settings or ControllerSettings()
+    settings.validate()
+    return CONTROLLERS[name].build(vehicle, dt, settings)

@@ -152,6 +152,17 @@ def check(spec: Spec, value: Any) -> str | None:
     return value_problem(value, st.lo, st.hi, st.choices, st.length)
 
 
+def problems(obj: Any, prefix: str = "") -> list[str]:
+    """'name: why' for each setting of a dataclass instance (groups included) whose value does not
+    fit its declaration; [] when all do."""
+    out = []
+    for s in specs(obj, prefix):
+        if (why := check(s, s.default)) is not None:
+            path = ".".join(s.path)
+            out.append(f"{s.name}{f' ({path})' if path != s.name else ''}: {why}")
+    return out
+
+
 # A setting two nodes share (the sim's step and the controller's discrete law): declared once here,
 # carried by both dataclasses.
 CONTROL_PERIOD = Setting("one control period: one sim step, one step of the discrete law", "s", lo=1e-4, hi=1.0)
