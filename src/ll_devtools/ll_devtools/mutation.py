@@ -2,11 +2,12 @@
 
     scripts/mutation [--paths FILE ...] [--jobs 2] [--timeout S] [--out DIR]
 
-Each core file is mutated in a copy of the repository (src, scripts, test, pyproject.toml), never in
+Each core file is mutated in a copy of the repository (COPY: src, scripts, test, docs ...), never in
 the working tree, and its pure-core tests run against every mutant (TESTS below: the tests that
 exercise that file, no ROS). A mutant is killed when a test fails or times out; it survives when
 they all pass. Operators: cosmic-ray's, less those that only repeat another on the same node
-(EXCLUDED), so the score counts distinct faults. Prints per file the score and every survivor
+(EXCLUDED), so the score counts distinct faults; without --jit, the mutants of numba decorators
+are not counted (_DECORATOR). Prints per file the score and every survivor
 (line, operator, the mutated line), and as its last line `mutation score: K/N killed (P %)`.
 Exit 0 when it ran (whatever the score), 2 on bad arguments, 1 when the unmutated tests fail.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -28,6 +30,9 @@ from .source_tree import REPO
 
 # The pure-core tests that exercise each core file (fast, no ROS); a file not listed gets CORE_SUITE.
 _BATCH = "test/test_batch.py::test_"  # the batched core's row-by-row tests of each stage
+# The settings' declared bounds are a documented contract: the package READMEs' parameter tables
+# (generated from the declarations, compared by test_docs) are the oracle of a mutated bound.
+_DOCS = "test/test_docs.py::test_every_generated_part_is_current_and_placed"
 TESTS = {
     "src/ll_fusion/ll_fusion/core/fusion.py": [
         "test/test_attitude.py",
@@ -45,11 +50,13 @@ TESTS = {
         "test/test_kernels.py",  # the numpy model as the kernels' oracle (not in the 2026-12-24 run: 72.0 %)
     ],
     "src/ll_control/ll_control/core/controllers.py": [  # the fast first: -x stops a killed mutant early
+        _DOCS,
         "test/test_supervision.py",
         _BATCH + "a_batched_law_is_each_vehicle_alone",
         "test/test_controllers.py",  # its closed-loop runs (18 of its 20 s without the JIT) last
     ],
     "src/ll_control/ll_control/core/allocation.py": [
+        _DOCS,
         "test/test_allocation.py",
         _BATCH + "the_batched_allocation_is_each_vehicle_alone_with_its_warm_start",
     ],
@@ -85,7 +92,11 @@ EXCLUDED = [
     r"core/ReplaceUnaryOperator_.*_(Invert|Not|UAdd)$",
     r"core/ReplaceUnaryOperator_(Invert|Not|UAdd)_.*",
 ]
-COPY = ("src", "scripts", "test", "pyproject.toml", "pytest.ini")
+COPY = ("src", "scripts", "test", "docs", "README.md", "pyproject.toml", "pytest.ini")
+# A numba decorator's mutants (removed, cache=False, _nrt=True) are not counted without --jit: the
+# tests then run the kernels as the Python they are written in, where no decorator applies, so no
+# test can see them (test_kernels covers the compiled kernels and their cache, with the JIT).
+_DECORATOR = re.compile(r"^\s*(@numba\.|\w+ = numba\.njit\()")
 
 
 def _copy_repo(dst: Path) -> None:
@@ -128,6 +139,22 @@ def _digest(path: str) -> str:
     return hashlib.sha256((REPO / path).read_bytes()).hexdigest()
 
 
+def _on_decorator(path: str, item) -> bool:
+    line = item.mutations[0].start_pos[0]
+    return bool(_DECORATOR.match((REPO / path).read_text().splitlines()[line - 1]))
+
+
+def _skip_decorators(db: Path, path: str) -> None:
+    """Mark the mutants on numba decorator lines skipped (see _DECORATOR)."""
+    from cosmic_ray.work_db import use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(db)) as w:
+        for item in list(w.pending_work_items):
+            if _on_decorator(path, item):
+                w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output="numba decorator, without --jit"))
+
+
 def run_file(
     path: str, timeout: float, out: Path, log, resume: bool = False, recheck: bool = False, jit: bool = False
 ) -> dict:
@@ -155,7 +182,7 @@ def run_file(
             )
         if not (resume or recheck):
             db.unlink(missing_ok=True)
-        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_DISABLE_JIT="0" if jit else "1")
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_DISABLE_JIT="0" if jit else "1", LL_REPO=str(root))
         base = subprocess.run(
             cfg_cmd := [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
             cwd=root,
@@ -172,14 +199,20 @@ def run_file(
             ):
                 subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
             stamp.write_text(digest)
+            if not jit:
+                _skip_decorators(db, path)
         if recheck:
             with use_db(str(db)) as w:
-                again = [i for i, r in w.completed_work_items if r.test_outcome == TestOutcome.SURVIVED]
+                again = [
+                    i
+                    for i, r in w.completed_work_items
+                    if r.test_outcome == TestOutcome.SURVIVED and (jit or not _on_decorator(path, i))
+                ]
             log(f"{path}: {len(again)} survivors tested again")
             cmd = _test_command(tests, timeout)
-            here, jit_before = os.getcwd(), os.environ.get("NUMBA_DISABLE_JIT")
+            here, before = os.getcwd(), {k: os.environ.get(k) for k in ("NUMBA_DISABLE_JIT", "LL_REPO")}
             os.chdir(root)  # cosmic-ray mutates module_path relative to the working directory
-            os.environ["NUMBA_DISABLE_JIT"] = env["NUMBA_DISABLE_JIT"]  # its test command's environment
+            os.environ.update({k: env[k] for k in before})  # its test command's environment
             try:
                 for item in again:
                     result = mutate_and_test(item.mutations, cmd, timeout)
@@ -187,10 +220,11 @@ def run_file(
                         w.set_result(item.job_id, result)
             finally:
                 os.chdir(here)
-                if jit_before is None:
-                    os.environ.pop("NUMBA_DISABLE_JIT", None)
-                else:
-                    os.environ["NUMBA_DISABLE_JIT"] = jit_before
+                for k, v in before.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
         with use_db(str(db)) as w:
             total = sum(1 for _ in w.pending_work_items)
         log(f"{path}: {total} mutants, tests {' '.join(tests)}")
@@ -212,9 +246,12 @@ def run_file(
                 log(f"{path}: {max(done, 0)}/{total}")
         if proc.returncode != 0:
             raise RuntimeError(f"{path}: cosmic-ray exec failed: {proc.stderr.read()[-2000:]}")
-        killed, survived, incompetent = 0, [], 0
+        killed, survived, incompetent, decorators = 0, [], 0, 0
         with use_db(str(db)) as w:
             for item, result in w.completed_work_items:
+                if not jit and _on_decorator(path, item):
+                    decorators += 1
+                    continue
                 if result.worker_outcome == WorkerOutcome.SKIPPED:
                     continue
                 if result.test_outcome == TestOutcome.SURVIVED:
@@ -233,7 +270,13 @@ def run_file(
                     incompetent += 1
                 else:
                     killed += 1
-    return {"path": path, "killed": killed, "survived": sorted(survived), "incompetent": incompetent}
+    return {
+        "path": path,
+        "killed": killed,
+        "survived": sorted(survived),
+        "incompetent": incompetent,
+        "decorators": decorators,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -284,6 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{r['path']}: {r['killed']}/{n} killed ({100 * r['killed'] / max(n, 1):.1f} %)"
             + (f", {r['incompetent']} incompetent (not counted)" if r["incompetent"] else "")
+            + (f", {r['decorators']} on numba decorators (not counted without --jit)" if r["decorators"] else "")
         )
         for line, op, occ, old, new in r["survived"]:
             print(f"  survived: line {line}, {op} #{occ}: {old}  ->  {new}")
