@@ -42,12 +42,12 @@ TESTS = {
         _BATCH + "one_vehicle_without_covariance_is_the_wrench_of_the_full_estimate",
         "test/test_fusion.py",  # NEES (5 s) last
     ],
-    "src/ll_sim/ll_sim/core/dynamics.py": [
+    "src/ll_sim/ll_sim/core/dynamics.py": [  # the kernels against the numpy model first (each < 1 s)
+        "test/test_kernels.py",  # the numpy model as the kernels' oracle (not in the 2026-12-24 run: 72.0 %)
         "test/test_equations.py",
         "test/test_dynamics.py",
         "test/test_hydro.py",
         _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
-        "test/test_kernels.py",  # the numpy model as the kernels' oracle (not in the 2026-12-24 run: 72.0 %)
     ],
     "src/ll_control/ll_control/core/controllers.py": [  # the fast first: -x stops a killed mutant early
         _DOCS,
