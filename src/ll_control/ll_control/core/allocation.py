@@ -57,14 +57,11 @@ class ThrusterAllocator:
         self.iterations: int | np.ndarray = 0  # active-set iterations of the last solve (0: the warm start held)
         self._active = np.zeros((1, n), dtype=np.int8)  # per vehicle: -1 at lower, +1 at upper, 0 free
         self._its = np.zeros(1, dtype=np.int64)
-        # Load (or compile, the first time) the kernels now, not at the first call: a solve of zero on
-        # scratch arrays (the warm start above stays as it is) and its achieved wrench.
-        m = self.B.shape[0]
-        _solve_rows(
-            self.H, self.WB, self.w, np.zeros((1, m)), self.lower, self.upper,
-            np.zeros((1, n), np.int8), self.max_iter, np.empty((1, n)), np.zeros(1, np.int64),
-        )  # fmt: skip
-        _achieved_rows(self.B, np.zeros((1, n)), np.zeros((1, m)), np.empty((1, m)), np.empty(1, np.bool_))
+        # Load (or compile, the first time) the kernels now, not at the first call: a solve of zero
+        # through solve's own path, then the warm start and the count put back as they were.
+        before = self._active.copy(), self._its.copy(), self.iterations
+        self.solve(np.zeros(self.B.shape[0]))
+        self._active, self._its, self.iterations = before
 
     def solve(self, tau: np.ndarray) -> Allocation:
         T = np.asarray(tau, dtype=float)
