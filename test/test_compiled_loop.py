@@ -26,6 +26,14 @@ def assert_equal_runs(a: dict, b: dict) -> None:
         assert np.array_equal(x, y, equal_nan=True), (k, float(np.nanmax(np.abs(x - y))))
 
 
+def test_a_short_run_of_each_controller_is_the_python_loop_bit_for_bit():
+    """0.2 s (20 periods) of every controller: the first comparison, fast (scripts/mutation runs
+    the compiled loop as Python, 17 s for the 4 s runs below; -x stops a killed mutant here)."""
+    sc = Scenario(duration=0.2)
+    for controller in CONTROLLERS:
+        assert_equal_runs(run_offline(controller, sc), run_offline(controller, sc, compiled=False))
+
+
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 def test_the_compiled_loop_is_the_python_loop_bit_for_bit(controller):
     sc = Scenario(duration=4.0)
