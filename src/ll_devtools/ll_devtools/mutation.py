@@ -48,6 +48,9 @@ TESTS = {
         "test/test_dynamics.py",
         "test/test_hydro.py",
         _BATCH + "the_batched_dynamics_is_each_vehicle_alone",
+        _DOCS,  # the bounds of DynamicsOptions
+        # the sim's step through the kernels, not rk4_step's Python RK4 (equal to 1e-12, not in every bit)
+        "test/test_compiled_loop.py::test_a_short_run_of_each_controller_is_the_python_loop_bit_for_bit",
     ],
     "src/ll_control/ll_control/core/controllers.py": [  # the fast first: -x stops a killed mutant early
         _DOCS,

@@ -215,7 +215,7 @@ def _derivative(S, rhs, hyd, tau, M_inv, M_A, sdot, nu_dot, tau_hyd):
 
 @numba.njit(cache=True, inline="always")
 def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k):
-    """One RK4 stage: k = f(t, s6 + a src)."""
+    """One RK4 stage: k = f(t, s6 + a src) (a = 0, src = s6: f at s6 itself, y = s6 bit for bit, -0.0 kept)."""
     for q in range(6):
         y[q] = s6[q] + a * src[q]
     _water(t, y, xi, kind, fp, uf, vf, du, dv)
@@ -226,7 +226,7 @@ def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs
 @numba.njit(cache=True, inline="always")
 def rk4_work_size(n_stations):
     """The length of _rk4_work's scratch array for a hull of n_stations stations."""
-    return 4 * n_stations + 9 + 7 * 6
+    return 4 * n_stations + 9 + 6 * 6
 
 
 # Compiled without the runtime's reference counts (numba's private `_nrt=False`: no allocation in
@@ -248,9 +248,7 @@ def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work
         work[b + 18 : b + 24],
         work[b + 24 : b + 30],
     )
-    zero, s6 = work[b + 30 : b + 36], work[b + 36 : b + 42]
-    for q in range(6):
-        zero[q] = 0.0
+    s6 = work[b + 30 : b + 36]
     have0 = rhs0.shape[0] == S.shape[0]
     for i in range(S.shape[0]):
         for q in range(6):
@@ -262,7 +260,7 @@ def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work
             if j == 0 and have0:  # f(t, s6) from the right-hand side already evaluated there
                 _derivative_one(s6, rhs0[i], ti, M_inv, k1, nu_dot)
             else:
-                _stage(t0, s6, zero, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
+                _stage(t0, s6, s6, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
             _stage(t0 + 0.5 * h, s6, k1, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k2)
             _stage(t0 + 0.5 * h, s6, k2, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k3)
             _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k4)
@@ -339,11 +337,6 @@ class VehicleDynamics:
                 4, P, N
             )
         )
-
-    @staticmethod
-    def at_stations(values: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Per-station values (P,) shaped to broadcast against values at points for this state."""
-        return values if np.ndim(state) == 1 else values[:, None]
 
     def _forces(self, t: float, state: np.ndarray, xi: np.ndarray, n: int, C: np.ndarray | None = None):
         """_state_forces at xi (the first n the Gauss points) with the constants C (self's by default)."""
