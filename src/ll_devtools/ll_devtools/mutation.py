@@ -142,9 +142,14 @@ def _digest(path: str) -> str:
     return hashlib.sha256((REPO / path).read_bytes()).hexdigest()
 
 
-def _on_decorator(path: str, item) -> bool:
-    line = item.mutations[0].start_pos[0]
-    return bool(_DECORATOR.match((REPO / path).read_text().splitlines()[line - 1]))
+def _decorator_lines(path: str) -> set[int]:
+    """The (1-based) numbers of the core file's numba decorator lines (see _DECORATOR)."""
+    lines = (REPO / path).read_text().splitlines()
+    return {i for i, text in enumerate(lines, 1) if _DECORATOR.match(text)}
+
+
+def _on_decorator(decorators: set[int], item) -> bool:
+    return item.mutations[0].start_pos[0] in decorators
 
 
 def _skip_decorators(db: Path, path: str) -> None:
@@ -152,9 +157,10 @@ def _skip_decorators(db: Path, path: str) -> None:
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
+    decorators = _decorator_lines(path)
     with use_db(str(db)) as w:
         for item in list(w.pending_work_items):
-            if _on_decorator(path, item):
+            if _on_decorator(decorators, item):
                 w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output="numba decorator, without --jit"))
 
 
@@ -186,6 +192,7 @@ def run_file(
         if not (resume or recheck):
             db.unlink(missing_ok=True)
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_DISABLE_JIT="0" if jit else "1", LL_REPO=str(root))
+        on_decorator = _decorator_lines(path)
         base = subprocess.run(
             cfg_cmd := [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
             cwd=root,
@@ -209,7 +216,7 @@ def run_file(
                 again = [
                     i
                     for i, r in w.completed_work_items
-                    if r.test_outcome == TestOutcome.SURVIVED and (jit or not _on_decorator(path, i))
+                    if r.test_outcome == TestOutcome.SURVIVED and (jit or not _on_decorator(on_decorator, i))
                 ]
             log(f"{path}: {len(again)} survivors tested again")
             cmd = _test_command(tests, timeout)
@@ -252,7 +259,7 @@ def run_file(
         killed, survived, incompetent, decorators = 0, [], 0, 0
         with use_db(str(db)) as w:
             for item, result in w.completed_work_items:
-                if not jit and _on_decorator(path, item):
+                if not jit and _on_decorator(on_decorator, item):
                     decorators += 1
                     continue
                 if result.worker_outcome == WorkerOutcome.SKIPPED:
