@@ -30,14 +30,9 @@ def test_regressors_reproduce_the_model():
         M_rb, C_rb = np.diag([m, m, Iz]), np.array([[0, 0, -m * v], [0, 0, m * u], [m * v, -m * u, 0]])
         np.testing.assert_allclose(rigid_body_regressor(nu, nud) @ [m, Iz], M_rb @ nud + C_rb @ nu, atol=1e-12)
         theta = np.array([m, Iz, Xu, Yv, Nr, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
-        C = np.array([[0, 0, -m * v - Yv * v], [0, 0, m * u + Xu * u], [m * v + Yv * v, -m * u - Xu * u, 0]])
-        expected = (
-            np.diag([m + Xu, m + Yv, Iz + Nr]) @ nud
-            + C @ nu
-            + [1 * u, 2 * v, 3 * r]
-            + [4 * abs(u) * u, 5 * abs(v) * v, 6 * abs(r) * r]
+        np.testing.assert_allclose(
+            baseline_regressor(nu, nud) @ theta, _oracle_baseline_model(theta, nu, nud), atol=1e-12
         )
-        np.testing.assert_allclose(baseline_regressor(nu, nud) @ theta, expected, atol=1e-12)
     assert len(BASELINE_PARAMETERS) == 11
 
 
