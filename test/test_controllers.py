@@ -26,7 +26,7 @@ def test_regressors_reproduce_the_model():
     m, Iz, Xu, Yv, Nr = 16.0, 2.27, 0.52, 1.97, 0.0021
     for _ in range(20):
         nu, nud = rng.normal(size=3), rng.normal(size=3)
-        u, v, r = nu
+        u, v, _ = nu
         M_rb, C_rb = np.diag([m, m, Iz]), np.array([[0, 0, -m * v], [0, 0, m * u], [m * v, -m * u, 0]])
         np.testing.assert_allclose(rigid_body_regressor(nu, nud) @ [m, Iz], M_rb @ nud + C_rb @ nu, atol=1e-12)
         theta = np.array([m, Iz, Xu, Yv, Nr, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
