@@ -32,6 +32,14 @@ def _cbrt_all(x, out):
         out[i] = cbrt(x[i])
 
 
+@numba.njit(error_model="numpy")
+def _cbrt_all_vectorised(x, out):
+    """The loop as the sim's kernels compile it (numpy's error model: no zero-divisor branch), which
+    LLVM vectorises: cbrt's special cases are selects there, not early returns."""
+    for i in range(x.shape[0]):
+        out[i] = cbrt(x[i])
+
+
 def _one_at_a_time(f, x):
     f = getattr(f, "py_func", f)  # the Python it is written in (as under NUMBA_DISABLE_JIT)
     return [f(float(v)) for v in x]
@@ -102,3 +110,23 @@ def test_cbrt_exact_cubes_and_special_values():
     assert cbrt(-0.0) == 0.0 and math.copysign(1.0, cbrt(-0.0)) < 0
     assert cbrt(math.inf) == math.inf and cbrt(-math.inf) == -math.inf and math.isnan(cbrt(math.nan))
     assert cbrt(5e-324) == pytest.approx(math.cbrt(5e-324), rel=2.3e-16)  # the smallest subnormal
+
+
+def test_cbrt_vectorised_is_one_call_at_a_time_bit_for_bit_special_values_included():
+    """Every class of double in one array, so that each vector of the compiled loop mixes them:
+    +-0, subnormals, normals, the largest finite, infinities and NaN, and random bit patterns."""
+    rng = np.random.default_rng(11)
+    special = [0.0, -0.0, 5e-324, -5e-324, 2.225073858507201e-308, 2.2250738585072014e-308, 1.0, -8.0,
+               1.7976931348623157e308, -1.7976931348623157e308, math.inf, -math.inf, math.nan]  # fmt: skip
+    bits = rng.integers(0, 2**64 - 1, 4000, dtype=np.uint64, endpoint=True)
+    x = np.concatenate([special * 8, bits.view(np.float64), rng.uniform(-0.5, 0.5, 1000)])
+    rng.shuffle(x)
+    got = np.empty_like(x)
+    _cbrt_all_vectorised(x, got)
+    want = np.array(_one_at_a_time(cbrt, x))
+    nan = np.isnan(x)
+    assert np.array_equal(np.isnan(got), nan) and np.array_equal(np.isnan(want), nan)
+    assert np.array_equal(got[~nan].view(np.uint64), want[~nan].view(np.uint64))  # -0.0 kept: bits, not ==
+    scalar = np.empty_like(x)
+    _cbrt_all(x, scalar)
+    assert np.array_equal(scalar[~nan].view(np.uint64), got[~nan].view(np.uint64))

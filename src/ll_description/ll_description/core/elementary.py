@@ -67,25 +67,22 @@ _TWO54 = 18014398509481984.0
 
 @numba.njit(cache=True, inline="always")
 def cbrt(x):
-    """The real cube root of x."""
-    u = np.float64(x).view(np.uint64)
-    hx = (u >> _SHIFT) & _ABS_HIGH
-    if hx >= _EXP_MAX:  # NaN, infinities: themselves
-        return x + x
-    if hx < _SUBNORMAL:  # zero or subnormal
-        u = np.float64(x * _TWO54).view(np.uint64)
-        hx = (u >> _SHIFT) & _ABS_HIGH
-        if hx == 0:  # +-0
-            return x
-        hx = hx // _THREE + _B2
-    else:
-        hx = hx // _THREE + _B1
+    """The real cube root of x. Branch-free (its special cases are selected at the end, not
+    returned early), so that LLVM vectorises a loop of it: the drag law at the hull's stations."""
+    hx0 = (np.float64(x).view(np.uint64) >> _SHIFT) & _ABS_HIGH
+    special = x == 0.0 or hx0 >= _EXP_MAX  # +-0, infinities, NaN: themselves (selected at the end)
+    xf = 1.0 if special else x  # what the arithmetic runs on: finite, nonzero (no 0/0 or inf/inf)
+    u = np.float64(xf).view(np.uint64)
+    small = ((u >> _SHIFT) & _ABS_HIGH) < _SUBNORMAL  # subnormal: scaled by 2^54 first
+    if small:
+        u = np.float64(xf * _TWO54).view(np.uint64)
+    hx = ((u >> _SHIFT) & _ABS_HIGH) // _THREE + (_B2 if small else _B1)
     t = np.uint64((u & _SIGN) | (hx << _SHIFT)).view(np.float64)  # within 32 % of cbrt(x)
-    r = (t * t) * (t / x)
+    r = (t * t) * (t / xf)
     t = t * ((_P0 + r * (_P1 + r * _P2)) + ((r * r) * r) * (_P3 + r * _P4))  # to 23 bits
     t = np.uint64((np.float64(t).view(np.uint64) + _HALF_32) & _LOW_30).view(np.float64)  # rounded to 22 bits
     s = t * t  # t * t is exact
-    r = x / s
+    r = xf / s
     w = t + t
     r = (r - t) / (w + r)  # one Newton step to 53 bits, error < 0.667 ulp
-    return t + t * r
+    return (x + x) if special else t + t * r

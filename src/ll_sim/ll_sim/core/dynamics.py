@@ -85,11 +85,11 @@ def _sway_flow(c, s, v, r, xi, uf, vf, du, dv):
 
 
 @numba.njit(cache=True, inline="always")
-def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
+def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx, drag):
     """One vehicle at state s6 with the water (uf, vf, du, dv) at its stations xi (the first n the
     Gauss points with weights w, the rest extra stations): the acceleration-free right-hand side
     of M nu_dot = tau_c + rhs into rhs (3,), the hull integrals' wrench [X, Y, N] into hyd (3,), and
-    the relative sway flow and its rate at the extra stations into Vx, dWx."""
+    the relative sway flow and its rate at the extra stations into Vx, dWx. drag: scratch (>= n,)."""
     psi, u, v, r = s6[2], s6[3], s6[4], s6[5]
     m = C[C_MASS]
     if C[C_HYDRO] == 0.0:
@@ -100,10 +100,14 @@ def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
         return
     s, c = sincos(psi)
     # Gauss quadrature over -L/2..L/2 of [w, w xi] times the water's values and the drag (eq. 12/14).
-    Iu = Ixu = Iv = Ixv = Idu = Ixdu = Idv = Ixdv = Id = Ixd = 0.0
+    # The drag law at every Gauss point first, in a loop of its own: LLVM vectorises it (no sum in
+    # it; the sums below keep their order, so the bits are the scalar loop's).
+    k_white = C[C_K]
     for j in range(n):
         V, _ = _sway_flow(c, s, v, r, xi[j], uf[j], vf[j], du[j], dv[j])
-        drag = white_cd_v_abs_v_k(V, C[C_K])
+        drag[j] = white_cd_v_abs_v_k(V, k_white)
+    Iu = Ixu = Iv = Ixv = Idu = Ixdu = Idv = Ixdv = Id = Ixd = 0.0
+    for j in range(n):
         wj, wxj = w[j], w[j] * xi[j]
         Iu += wj * uf[j]
         Ixu += wxj * uf[j]
@@ -113,8 +117,8 @@ def _hull_one(s6, xi, w, n, uf, vf, du, dv, C, rhs, hyd, Vx, dWx):
         Ixdu += wxj * du[j]
         Idv += wj * dv[j]
         Ixdv += wxj * dv[j]
-        Id += wj * drag
-        Ixd += wxj * drag
+        Id += wj * drag[j]
+        Ixd += wxj * drag[j]
     for j in range(n, xi.shape[0]):
         Vx[j - n], dWx[j - n] = _sway_flow(c, s, v, r, xi[j], uf[j], vf[j], du[j], dv[j])
     Wx_int, Wx_xint = c * Iu + s * Iv, c * Ixu + s * Ixv
@@ -187,10 +191,10 @@ def _state_forces(t, S, xi, w, n, kind, FP, ext, C, rhs, hyd, Vx, dWx):
     """_hull_one for each row of S (N, 6): the water from the compiled flow `kind` with the row's
     parameters FP[i], or, kind EXTERNAL, from ext (4, P, N) (a flow evaluated in Python)."""
     P = xi.shape[0]
-    uf, vf, du, dv = np.empty(P), np.empty(P), np.empty(P), np.empty(P)
+    uf, vf, du, dv, drag = np.empty(P), np.empty(P), np.empty(P), np.empty(P), np.empty(n)
     for i in range(S.shape[0]):
         _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
-        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx[:, i], dWx[:, i])
+        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx[:, i], dWx[:, i], drag)
 
 
 @numba.njit(cache=True, inline="always")
@@ -214,31 +218,34 @@ def _derivative(S, rhs, hyd, tau, M_inv, M_A, sdot, nu_dot, tau_hyd):
 
 
 @numba.njit(cache=True, inline="always")
-def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k):
+def _stage(t, s6, src, a, xi, w, kind, fp, tau, C, M_inv, y, uf, vf, du, dv, drag, rhs, hyd, none, nu_dot, k):
     """One RK4 stage: k = f(t, s6 + a src) (a = 0, src = s6: f at s6 itself, y = s6 bit for bit, -0.0 kept)."""
     for q in range(6):
         y[q] = s6[q] + a * src[q]
     _water(t, y, xi, kind, fp, uf, vf, du, dv)
-    _hull_one(y, xi, w, xi.shape[0], uf, vf, du, dv, C, rhs, hyd, none, none)
+    _hull_one(y, xi, w, xi.shape[0], uf, vf, du, dv, C, rhs, hyd, none, none, drag)
     _derivative_one(y, rhs, tau, M_inv, k, nu_dot)
 
 
 @numba.njit(cache=True, inline="always")
 def rk4_work_size(n_stations):
     """The length of _rk4_work's scratch array for a hull of n_stations stations."""
-    return 4 * n_stations + 9 + 6 * 6
+    return 5 * n_stations + 9 + 6 * 6
 
 
 # Compiled without the runtime's reference counts (numba's private `_nrt=False`: no allocation in
 # it, every array its caller's). With them, each array argument of the inlined helpers costs two
 # atomic operations per call, which were a quarter of a study run's time (docs/decisions.md,
 # "Kernels without reference counts"); the arithmetic is the same, bit for bit (test_dynamics).
-@numba.njit(cache=True, _nrt=False)
+# numpy's error model: a division is IEEE's, with no test for a zero divisor and no exception path
+# (Python's model has both), so the loops over the stations vectorise; no division here is by zero.
+@numba.njit(cache=True, _nrt=False, error_model="numpy")
 def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work):
     """_rk4 with its scratch arrays in work, (rk4_work_size(xi.size),): one allocation per caller."""
     n = xi.shape[0]
     uf, vf, du, dv = work[0:n], work[n : 2 * n], work[2 * n : 3 * n], work[3 * n : 4 * n]
-    b = 4 * n
+    drag = work[4 * n : 5 * n]
+    b = 5 * n
     rhs, hyd, nu_dot, none = work[b : b + 3], work[b + 3 : b + 6], work[b + 6 : b + 9], work[b:b]
     b += 9
     k1, k2, k3, k4, y = (
@@ -260,10 +267,10 @@ def _rk4_work(t, S, tau, h, substeps, xi, w, kind, FP, C, M_inv, rhs0, out, work
             if j == 0 and have0:  # f(t, s6) from the right-hand side already evaluated there
                 _derivative_one(s6, rhs0[i], ti, M_inv, k1, nu_dot)
             else:
-                _stage(t0, s6, s6, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k1)
-            _stage(t0 + 0.5 * h, s6, k1, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k2)
-            _stage(t0 + 0.5 * h, s6, k2, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k3)
-            _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, rhs, hyd, none, nu_dot, k4)
+                _stage(t0, s6, s6, 0.0, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, drag, rhs, hyd, none, nu_dot, k1)
+            _stage(t0 + 0.5 * h, s6, k1, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, drag, rhs, hyd, none, nu_dot, k2)
+            _stage(t0 + 0.5 * h, s6, k2, 0.5 * h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, drag, rhs, hyd, none, nu_dot, k3)
+            _stage(t0 + h, s6, k3, h, xi, w, kind, fp, ti, C, M_inv, y, uf, vf, du, dv, drag, rhs, hyd, none, nu_dot, k4)
             # fmt: on
             for q in range(6):
                 s6[q] = s6[q] + (h / 6.0) * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])

@@ -45,7 +45,7 @@ NS = 1_000_000_000
 @numba.njit(cache=True, inline="always")
 def sample_work_size(n_stations, n_extra):
     """The length of _sample_work's scratch array: n_stations stations, n_extra of them the ports'."""
-    return 4 * n_stations + 4 * n_extra + 6
+    return 5 * n_stations + 3 * n_extra + 6
 
 
 @numba.njit(cache=True)
@@ -64,8 +64,9 @@ def _sample_ports(
                  tau_hyd, diff, work)  # fmt: skip
 
 
-# Without the runtime's reference counts, as dynamics._rk4_work (docs/decisions.md).
-@numba.njit(cache=True, _nrt=False)
+# Without the runtime's reference counts and with numpy's error model, as dynamics._rk4_work
+# (docs/decisions.md).
+@numba.njit(cache=True, _nrt=False, error_model="numpy")
 def _sample_work(
     t, S, tau, xi, w, n, kind, FP, ext, C, M_inv, M_A, station, azimuth, static, H, rhs, hyd, nu_dot, tau_hyd, diff,
     work,
@@ -82,10 +83,11 @@ def _sample_work(
         work[b + 3 * ns : b + 4 * ns],
     )
     sdot = work[b + 4 * ns : b + 4 * ns + 6]
+    drag = work[b + 4 * ns + 6 : b + 4 * ns + 6 + n]
     last = azimuth.shape[0] - 1
     for i in range(S.shape[0]):
         _row_water(t, S, i, xi, kind, FP, ext, uf, vf, du, dv)
-        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx)
+        _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx, drag)
         _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot, nu_dot[i])
         _with_added_mass(hyd[i], nu_dot[i], M_A, tau_hyd[i])
         for j in range(ns):
