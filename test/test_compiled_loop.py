@@ -34,6 +34,34 @@ def test_a_short_run_of_each_controller_is_the_python_loop_bit_for_bit():
         assert_equal_runs(run_offline(controller, sc), run_offline(controller, sc, compiled=False))
 
 
+def test_a_batchs_error_sums_are_each_runs_metrics_from_its_record():
+    """run_batch's figures of a run (compiled_loop.error_sums over planar_error_norms) against the
+    run's own record through the report's numpy (metrics.position_metrics) and the definitions
+    written out: the sway force's RMS error, and the periods whose applied wrench misses the request
+    by more than 1e-6 (1 + |request|_inf). Starts and gyres drawn, and the reference off odom's x
+    axis (y_offset; at 0, eta_d's y is 0 and a norm of eta_d_y + eta_y would pass), so that x and y,
+    and the errors' signs, differ."""
+    from ll_experiment.loop import run_batch
+    from ll_experiment.metrics import position_metrics
+    from ll_study.monte_carlo import draw, scenario
+
+    bases = [Scenario(duration=1.0).with_(n_sections=8, trajectory_y_offset=y) for y in (0.3, -0.2, 0.0)]
+    scs = [scenario(draw(11, i), base) for i, base in enumerate(bases)]
+    scs[2] = scs[2].with_(sensor_overrides={"noise_std": 20.0})
+    res = run_batch("rise_ll", scs, compiled=True)
+    for i, sc in enumerate(scs):
+        rec = run_offline("rise_ll", sc)
+        m = position_metrics(rec)
+        for k in ("mean_error_m", "rms_error_m", "max_error_m"):
+            assert res[k][i] == pytest.approx(m[k], rel=1e-12, abs=0.0), (i, k)
+        ll = rec["true_wrench"][:, 1] - rec["ll_wrench"][:, 1]
+        assert res["ll_rms_error_N"][i] == pytest.approx(math.sqrt(np.mean(ll**2)), rel=1e-12, abs=0.0)
+        miss = np.abs(rec["tau_applied"] - rec["tau_request"]).max(axis=1)
+        sat = miss > 1e-6 * (1.0 + np.abs(rec["tau_request"]).max(axis=1))
+        assert res["saturated_fraction"][i] == np.mean(sat)
+    assert len(set(res["rms_error_m"])) == 3 and min(res["ll_rms_error_N"]) > 0.0
+
+
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 def test_the_compiled_loop_is_the_python_loop_bit_for_bit(controller):
     sc = Scenario(duration=4.0)
