@@ -11,9 +11,11 @@ import pytest
 from ll_control.core.controllers import CONTROLLERS
 from ll_description.core import frames
 from ll_experiment import compiled_loop
-from ll_experiment.loop import RECORD_FIELDS, _record_shapes, _stages, run_offline
+from ll_experiment.loop import RECORD_FIELDS, _record_shapes, _stages, run_batch, run_offline
+from ll_experiment.metrics import position_metrics
 from ll_experiment.scenario import Scenario
 from ll_sim.core.simulator import AttitudeMotion
+from ll_study.monte_carlo import draw, scenario
 
 pytestmark = pytest.mark.core
 
@@ -41,10 +43,6 @@ def test_a_batchs_error_sums_are_each_runs_metrics_from_its_record():
     by more than 1e-6 (1 + |request|_inf). Starts and gyres drawn, and the reference off odom's x
     axis (y_offset; at 0, eta_d's y is 0 and a norm of eta_d_y + eta_y would pass), so that x and y,
     and the errors' signs, differ."""
-    from ll_experiment.loop import run_batch
-    from ll_experiment.metrics import position_metrics
-    from ll_study.monte_carlo import draw, scenario
-
     bases = [Scenario(duration=1.0).with_(n_sections=8, trajectory_y_offset=y) for y in (0.3, -0.2, 0.0)]
     scs = [scenario(draw(11, i), base) for i, base in enumerate(bases)]
     scs[2] = scs[2].with_(sensor_overrides={"noise_std": 20.0})
