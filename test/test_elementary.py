@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import decimal
 import math
+import struct
 
 import numba
 import numpy as np
@@ -130,3 +131,61 @@ def test_cbrt_vectorised_is_one_call_at_a_time_bit_for_bit_special_values_includ
     scalar = np.empty_like(x)
     _cbrt_all(x, scalar)
     assert np.array_equal(scalar[~nan].view(np.uint64), got[~nan].view(np.uint64))
+
+
+def _bits(x: float) -> int:
+    return struct.unpack("<Q", struct.pack("<d", x))[0]
+
+
+def _double(bits: int) -> float:
+    return struct.unpack("<d", struct.pack("<Q", bits & (2**64 - 1)))[0]
+
+
+# musl's src/math/cbrt.c, transcribed independently of elementary.py: its constants from the hex
+# words in musl's comments, its integer steps on Python ints, its floating steps on Python floats.
+_MUSL_B1, _MUSL_B2 = 715094163, 696219795
+_MUSL_P = [_double(h) for h in (0x3FFE03E60F61E692, 0xBFFE28E092F02420, 0x3FF9F1604A49D6C2,
+                                0xBFE844CBBEE751D9, 0x3FC2B000D4E4EDD7)]  # fmt: skip
+
+
+def _musl_cbrt(x: float) -> float:
+    hx = (_bits(x) >> 32) & 0x7FFFFFFF
+    if hx >= 0x7FF00000:
+        return x + x
+    if hx < 0x00100000:
+        hx = (_bits(x * 2.0**54) >> 32) & 0x7FFFFFFF
+        if hx == 0:
+            return x
+        hx = hx // 3 + _MUSL_B2
+    else:
+        hx = hx // 3 + _MUSL_B1
+    t = _double((_bits(x) & (1 << 63)) | (hx << 32))
+    p0, p1, p2, p3, p4 = _MUSL_P
+    r = (t * t) * (t / x)
+    t = t * ((p0 + r * (p1 + r * p2)) + ((r * r) * r) * (p3 + r * p4))
+    t = _double((_bits(t) + 0x80000000) & 0xFFFFFFFFC0000000)
+    s = t * t
+    r = x / s
+    w = t + t
+    r = (r - t) / (w + r)
+    return t + t * r
+
+
+def test_cbrt_is_musls_bit_for_bit():
+    """The kernels' cbrt, vectorised, against musl's published algorithm written out above: every
+    bit of the result (the ulp tests above let a last-bit change through), on random bit patterns,
+    the drag law's range, subnormals and the special values."""
+    rng = np.random.default_rng(12)
+    x = np.concatenate([
+        rng.integers(0, 2**64 - 1, 6000, dtype=np.uint64, endpoint=True).view(np.float64),
+        rng.uniform(-2.0, 2.0, 6000),
+        rng.uniform(-1.0, 1.0, 2000) * 2.2250738585072014e-308,  # subnormals
+        2.2250738585072014e-308 * rng.uniform(0.999, 1.001, 2000),  # both sides of the smallest normal
+        np.array([0.0, -0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, math.inf, -math.inf]),
+    ])  # fmt: skip
+    x = x[~np.isnan(x)]
+    got = np.empty_like(x)
+    _cbrt_all_vectorised(x, got)
+    want = np.array([_musl_cbrt(float(v)) for v in x])
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    assert math.isnan(cbrt(math.nan)) and math.isnan(_musl_cbrt(math.nan))
