@@ -291,3 +291,69 @@ def test_a_recorder_stopped_while_it_waits_keeps_every_message_and_its_port(tmp_
     assert _ticks(bag) == list(range(1, 1121))
     assert not_received(log) == {}
     assert changed == [], f"{changed}: regenerated while the recorder was stopped ({stall:.2f} s)"
+
+
+def _status_stamps(arrays, node: str) -> list[int]:
+    """The header stamps (ns) of the DiagnosticArrays that carry a status of `node`."""
+    return [
+        a.header.stamp.sec * 1_000_000_000 + a.header.stamp.nanosec
+        for a in arrays
+        if any(s.name == node for s in a.status)
+    ]
+
+
+def test_a_nodes_statuses_from_before_the_recorder_started_are_in_the_bag(tmp_path):
+    """The fusion node runs for a while before a recorder starts (a node up before the recording,
+    a recorder restarted, or a recorder's reader that matches a node late: stop 31's CI lost two
+    start-up statuses that way): every status the node published meanwhile is in the bag, from its
+    writer's history (our /diagnostics writers are transient-local, KEEP_LAST 100), for a recorder
+    of every topic it discovers and for one given /diagnostics by type, and neither counts a
+    message as not received."""
+    from rosbags.highlevel import AnyReader
+
+    d = new_domain_id()
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_fusion", "fusion_node")
+        assert lis.wait_until(lambda: len(_status_stamps(lis.got("/diagnostics"), "fusion_node")) >= 3, 30)
+        before = _status_stamps(lis.got("/diagnostics"), "fusion_node")
+        g.start("ll_recording", "recorder", {"output": str(tmp_path / "all"), "discovery_period": 0.1})
+        g.start(
+            "ll_recording",
+            "recorder",
+            {"output": str(tmp_path / "typed"), "topics": ["/diagnostics:diagnostic_msgs/msg/DiagnosticArray"]},
+            name="recorder_typed",
+            extra=["-r", "__node:=recorder_typed"],
+        )
+        for rec in ("recorder", "recorder_typed"):
+            assert lis.wait_matched_by(rec, "/diagnostics", 3), rec  # the fusion's writer and the two recorders'
+        time.sleep(1.5)
+        logs = {}
+        for rec in ("recorder", "recorder_typed"):
+            assert g.stop(rec) == 0
+            logs[rec] = (g.log_dir / f"{rec}.log").read_text()
+    for rec, bag in (("recorder", tmp_path / "all"), ("recorder_typed", tmp_path / "typed")):
+        with AnyReader([bag]) as r:
+            conns = [c for c in r.connections if c.topic == "/diagnostics"]
+            arrays = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=conns)]
+        recorded = _status_stamps(arrays, "fusion_node")
+        assert set(before) <= set(recorded), (rec, before, recorded)
+        assert not_received(logs[rec]) == {}, logs[rec]
+
+
+def test_a_writer_the_recorders_reader_cannot_match_is_said_not_silent(tmp_path):
+    """A recorder of /diagnostics asks for transient-local (our writers offer it); a driver's
+    volatile /diagnostics writer that appears later is never matched by DDS, so nothing it sends
+    reaches the bag: the recorder says so, in its log and on /diagnostics (incompatible_writers)."""
+    from ll_common.qos import DIAG_QOS
+
+    d = new_domain_id()
+    with Graph(d, tmp_path / "logs") as g, Listener(d, {"/diagnostics": DiagnosticArray}) as lis:
+        g.start("ll_recording", "recorder", {"output": str(tmp_path / "bag"), "topics": RECORD_TICKS})
+        assert lis.wait_matched_by("recorder", "/diagnostics", 1)
+        lis.node.create_publisher(DiagnosticArray, "/diagnostics", DIAG_QOS)  # volatile: a vendor's driver
+        from rosutil import counter_of
+
+        assert lis.wait_until(lambda: counter_of(lis, "recorder", "incompatible_writers:/diagnostics") == "1", 20)
+        assert g.stop("recorder") == 0
+        log = (g.log_dir / "recorder.log").read_text()
+    assert "/diagnostics: 1 writer(s) offer a QoS this recorder's reader does not accept (policy DURABILITY" in log, log

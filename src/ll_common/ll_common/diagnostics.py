@@ -13,7 +13,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .interfaces import DIAGNOSTICS
-from .qos import DIAG_QOS
+from .qos import DIAG_PUB_QOS, DIAG_QOS
 
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE)
 
@@ -35,7 +35,7 @@ class Diagnostics:
 
     def __init__(self, node: Node, hardware_id: str = "cephalobot", period: float = 1.0) -> None:
         self.node = node
-        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAG_QOS)
+        self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS.name, DIAG_PUB_QOS)
         self.name = f"{node.get_name()}"
         self.hardware_id = hardware_id
         self.period = period

@@ -1,5 +1,5 @@
 """The QoS profiles of the graph: data and /clock (reliable, KEEP_ALL), our writers' liveliness,
-the liveliness probe, /diagnostics."""
+the liveliness probe, /diagnostics (transient-local on our writers)."""
 
 from __future__ import annotations
 
@@ -45,13 +45,28 @@ PROBE_QOS = QoSProfile(
     liveliness=LivelinessPolicy.AUTOMATIC,
     liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE),
 )
+# /diagnostics readers: reliable, volatile (they match any writer, ours and other drivers'), KEEP_ALL.
 DIAG_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
     depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+# Our /diagnostics writers: transient-local, the last DIAG_HISTORY statuses. A node's first statuses
+# go out while the recorder's reader may not have matched it yet (discovery takes seconds on a
+# loaded machine; stop 31's CI lost two of them), and a recorder started or restarted after a node
+# would never see what the node said before: a transient-local reader (the recorder's, when every
+# writer it discovers offers this) gets them from the writer's history. KEEP_LAST bounds that
+# history: a reader that falls DIAG_HISTORY statuses behind (minutes at a node's one a second and
+# its changes) loses the oldest. A volatile reader (any tool, DIAG_QOS) is still compatible.
+DIAG_HISTORY = 100
+DIAG_PUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=DIAG_HISTORY,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 # The profiles the topic table names (ll_common.interfaces.Topic.qos), for our writers and readers.
-PUBLISHER_QOS = {"data": PUB_QOS, "clock": CLOCK_QOS, "diagnostics": DIAG_QOS}
+PUBLISHER_QOS = {"data": PUB_QOS, "clock": CLOCK_QOS, "diagnostics": DIAG_PUB_QOS}
 SUBSCRIBER_QOS = {"data": DATA_QOS, "clock": DATA_QOS, "diagnostics": DIAG_QOS}

@@ -18,14 +18,17 @@ from functools import partial
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 
 from ll_common.diagnostics import NOT_RECEIVED_KEY, OK, RECORDS_KEY, WARN, WRITERS_KEY, Diagnostics
+from ll_common.interfaces import HARDWARE_TOPICS, TOPICS, VIEW_TOPICS
 from ll_common.messages import message_class
 from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
+from ll_common.qos import PUBLISHER_QOS
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
 
@@ -60,6 +63,25 @@ PARAMS = [
     Param("custom_data", [""], "'key=value' pairs stored in metadata.yaml (e.g. controller=rise_ll)"),
     Param("metadata_period", 2.0, "rewrite metadata.yaml this often while recording [s, wall]", lo=0.1, hi=3600.0),
 ]
+
+
+INCOMPATIBLE_KEY = "incompatible_writers:"  # + topic: writers its reader cannot match (their QoS)
+
+
+def qos_policy_name(kind) -> str:
+    try:
+        return qos_policy_name_from_kind(kind)
+    except Exception:  # an rmw kind rclpy does not name
+        return str(kind)
+
+
+def ours_latched(name: str) -> bool:
+    """Whether our writers of a topic of the topic table (its absolute name under any namespace)
+    offer transient-local durability: /diagnostics (ll_common.qos.DIAG_PUB_QOS)."""
+    for t in TOPICS + HARDWARE_TOPICS + VIEW_TOPICS:
+        if name == t.name or (not t.name.startswith("/") and name.endswith("/" + t.name)):
+            return PUBLISHER_QOS[t.qos].durability == DurabilityPolicy.TRANSIENT_LOCAL
+    return False
 
 
 def qos_dict(q) -> dict:
@@ -119,7 +141,7 @@ class Recorder(Node):
                     raise ParameterError(
                         f"parameter 'topics': cannot record {name}: type '{msgtype}' is not installed"
                     ) from None
-                self.subscribe(name, msgtype, None)
+                self.subscribe(name, msgtype, None, latched=ours_latched(name))
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p.discovery_period, self.discover, clock=wall)
         self.create_timer(p.metadata_period, self.flush_metadata, clock=wall)
@@ -137,7 +159,11 @@ class Recorder(Node):
                 continue
             self.subscribe(name, types[0], [i.qos_profile for i in infos])
 
-    def subscribe(self, name: str, msgtype: str, offered) -> None:
+    def subscribe(self, name: str, msgtype: str, offered, latched: bool | None = None) -> None:
+        """Record `name`. The reader's QoS follows the writers `offered` (rosbag2's rule: reliable
+        and transient-local only if every one offers it); a typed topic is subscribed before any
+        writer is seen (offered None): reliable, and transient-local where `latched` says our
+        writers of it offer that (the topic table's /diagnostics)."""
         try:
             cls = message_class(msgtype)
         except (ImportError, AttributeError, ValueError):
@@ -146,7 +172,8 @@ class Recorder(Node):
             self.subs[name] = None
             return
         reliable = not offered or all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-        latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        if latched is None:
+            latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_ALL if self.p.depth == 0 else HistoryPolicy.KEEP_LAST,
             depth=self.p.depth or 1000,
@@ -166,7 +193,26 @@ class Recorder(Node):
             if found:
                 self.report(name, *found)
 
-        self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+        def on_incompatible(event, name=name) -> None:
+            # A writer that offers less than the reader asks (a volatile /diagnostics writer that
+            # appears after the reader chose transient-local): DDS matches it never, so none of
+            # its messages reach the bag. Said, not silent.
+            self.diag.counters[INCOMPATIBLE_KEY + name] = event.total_count
+            self.get_logger().warning(
+                f"{name}: {event.total_count} writer(s) offer a QoS this recorder's reader does not accept "
+                f"(policy {qos_policy_name(event.last_policy_kind)}; it asked for {qos.durability.name.lower()}): "
+                "their messages are not recorded"
+            )
+            self.diag.set(WARN, self.status() + f"; writers not recorded (incompatible QoS) on {name}", force=True)
+
+        self.subs[name] = self.create_subscription(
+            cls,
+            name,
+            on_message,
+            qos,
+            raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible),
+        )
 
     def run(self, executor) -> int:
         """Take every message waiting on the recorded topics (drain), without a wait set per
