@@ -110,3 +110,21 @@ def test_a_number_received_again_skips_nothing_and_keeps_the_stream():
     assert feed(led, "/odom", [1, 2, 3, 2, 4, 5], {"a"}) == []
     assert feed(led, "/odom", [5, 6], {"a"}) == []  # the last one again
     assert led.total == 0 and led.streams["/odom"].last == 6
+
+
+def test_the_recorders_ledger_does_not_count_diagnostics_whose_writers_interleave():
+    """/diagnostics has a writer per node. The recorder's own status R1 starts the stream (only R
+    listed); A's first sample (A1) comes with A newly listed: a new stream, nothing lost; R2 follows
+    A1 in the numbering by chance; then B is listed and A2 breaks the numbering: the plain ledger
+    reads it as B's first sample and counts 1 lost, though every sample of R and A came. Stop 31's
+    and 32's HIL runs counted "/diagnostics 2" that way. The recorder's ledger (graph_ledger) does
+    not count /diagnostics at all; a data topic it counts as before."""
+    from ll_recording.core.sequence import graph_ledger
+
+    arrivals = [(1, {"R"}), (1, {"R", "A"}), (2, {"R", "A"}), (2, {"R", "A", "B"})]  # R1, A1, R2, A2
+    plain = SequenceLedger()
+    assert [plain.see("/diagnostics", s, lambda w=w: w) for s, w in arrivals][-1] == ("before_match", 1)
+    led = graph_ledger()
+    assert [led.see("/diagnostics", s, lambda w=w: w) for s, w in arrivals] == [None] * 4
+    assert led.not_received == {}
+    assert feed(led, "/odom", range(38, 60), {"a"}) == [("before_match", 37)]  # the data topics still counted

@@ -45,7 +45,8 @@ STACK = ("module_driver", "fusion_node", "controller_node", "thruster_driver")
 def stack_topics() -> list[Topic]:
     """Every topic the vehicle stack publishes, from the topic table (/diagnostics aside: every
     node writes it from its start, before the sim waits for anything; what a node said before the
-    recorder's reader matched it reaches the bag from its writer's transient-local history)."""
+    recorder's reader matched it reaches the bag from its writer's transient-local history; the
+    recorder does not count it)."""
     return [
         t
         for t in TOPICS + HARDWARE_TOPICS

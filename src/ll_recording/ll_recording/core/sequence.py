@@ -10,7 +10,8 @@ A number that skips within one writer's stream is a gap of the same kind.
 rclpy gives the number but not the writer's id, so a change of writer is told by the topic's
 publisher endpoints: a break in the numbering while a writer is listed that was not there when
 the current stream began is a new writer. A topic with several live writers at once (/diagnostics)
-interleaves their numbers and cannot be counted this way: it is marked as not counted. Pure Python
+interleaves their numbers and cannot be counted this way: it is not counted (SEVERAL_WRITERS, from
+its first sample; another topic found with several writers at a time, from then on). Pure Python
 (no rclpy): the recorder node passes the numbers and a function that lists the endpoints' ids.
 """
 
@@ -19,6 +20,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from typing import Callable, Hashable, Iterable
+
+from ll_common.interfaces import DIAGNOSTICS
 
 
 @dataclass
@@ -77,6 +80,20 @@ class SequenceLedger:
     @property
     def total(self) -> int:
         return sum(self.not_received.values())
+
+
+# Topics that have several live writers by design: every node writes /diagnostics. Their breaks
+# in the numbering cannot be told apart: a sample of an old writer that breaks the stream while a
+# new writer has just been listed reads as the new writer's first, and its number less one is
+# counted as lost (stop 31's and stop 32's HIL runs: "/diagnostics 2", nothing missing from the bag).
+# They are not counted from their first sample; our /diagnostics writers keep their last 100
+# statuses for a reader that matches them late (ll_common.qos.DIAG_PUB_QOS).
+SEVERAL_WRITERS = (DIAGNOSTICS.resolved(),)
+
+
+def graph_ledger() -> SequenceLedger:
+    """The recorder's ledger: the topics with several writers by design not counted."""
+    return SequenceLedger(uncounted=set(SEVERAL_WRITERS))
 
 
 # The recorder's closing line ends with this and the counts (format_counts); parse_counts reads a log.

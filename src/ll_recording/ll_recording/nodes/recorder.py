@@ -5,7 +5,8 @@ that starts with a stamp (Header or Clock) is that stamp, so a sim-time run is r
 timeline; other messages get the node's clock. Killed, the bag keeps every written chunk
 (`recover_bag` mends it); stopped with Ctrl-C it is closed properly. What it did not receive is
 said, not silent: the writers' sequence numbers show a writer's first samples sent before the
-recorder matched it and any gap (ll_recording.core.sequence); each is logged (WARN), counted on
+recorder matched it and any gap (ll_recording.core.sequence; /diagnostics, written by every node,
+is not counted: its writers' numbers interleave); each is logged (WARN), counted on
 /diagnostics (`not_received`, `not_received:<topic>`; recorded in the bag when /diagnostics is) and
 in the closing line.
 """
@@ -30,7 +31,7 @@ from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
 from ll_common.qos import PUBLISHER_QOS
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
-from ll_recording.core.sequence import CLOSING, SequenceLedger, format_counts
+from ll_recording.core.sequence import CLOSING, SEVERAL_WRITERS, format_counts, graph_ledger
 
 BUSY_SPIN = 0.02  # s of wall time between the executor's turns while messages keep coming
 
@@ -132,7 +133,7 @@ class Recorder(Node):
     def _start(self, p) -> None:
         self.subs = {}
         self.received: dict[str, int] = {}
-        self.ledger = SequenceLedger()
+        self.ledger = graph_ledger()
         for name, msgtype in self.wanted.items():
             if msgtype:
                 try:
@@ -205,6 +206,8 @@ class Recorder(Node):
             )
             self.diag.set(WARN, self.status() + f"; writers not recorded (incompatible QoS) on {name}", force=True)
 
+        if name in SEVERAL_WRITERS:
+            self.get_logger().info(f"{name}: written by every node; what it did not receive is not counted")
         self.subs[name] = self.create_subscription(
             cls,
             name,
