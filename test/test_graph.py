@@ -29,13 +29,30 @@ N = int(round(DURATION / 0.01)) + 1
 PER_STEP = [t for t in TOPICS if t != "/diagnostics"]
 
 
+WALLS: dict[str, float] = {}  # each run's wall time, run_graph's call (the runs fixture)
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     out = {}
     for c in ("rise_ll", "rise_baseline", "pd_ll", "pd"):
         d = tmp_path_factory.mktemp(c)
+        t0 = time.monotonic()
         out[c] = run_graph(c, Scenario(duration=DURATION), d, new_domain_id(), timeout=300)
+        WALLS[c] = time.monotonic() - t0
     return out
+
+
+def test_the_sim_says_how_long_its_lockstep_took(runs):
+    """The sim's last status carries its lockstep's own wall time (run_wall_s, first sample to
+    last: scripts/bench splits the graph row by it) and its sample count: more than nothing, less
+    than run_graph's whole call (the domain check alone is 5 s)."""
+    from ll_experiment.hil import last_counters
+
+    for c, bag in runs.items():
+        counters = last_counters(bag, "sim_node")
+        assert int(counters["steps"]) == N
+        assert 0.0 < float(counters["run_wall_s"]) < WALLS[c] - 5.0, (c, counters["run_wall_s"], WALLS[c])
 
 
 @pytest.mark.parametrize("controller", ["rise_ll", "rise_baseline", "pd_ll", "pd"])

@@ -182,6 +182,14 @@ def bench_cores() -> None:
     print(f"allocation    per call (scipy lsq_linear):  median {statistics.median(t) * 1e6:6.1f} us", flush=True)
 
 
+def _run_wall(bag: Path) -> float | None:
+    """The sim's `run_wall_s` in a recorded run (its last /diagnostics status); None if it has none."""
+    from ll_experiment.hil import last_counters
+
+    value = last_counters(bag, "sim_node").get("run_wall_s")
+    return float(value) if value is not None else None
+
+
 def bench_graph(duration: float, tmp: Path) -> None:
     """The 60 s scenario through the node graph in lockstep, against the offline loop in the same run."""
     from ll_experiment.graph_runner import run_graph
@@ -200,6 +208,14 @@ def bench_graph(duration: float, tmp: Path) -> None:
             f"{graph / offline:5.1f}x the offline loop's {offline:.2f} s",
             flush=True,
         )
+        run = _run_wall(tmp / f"graph_{composed}" / "bag")
+        if run is not None:
+            print(
+                f"graph           of which the lockstep itself (the sim's first sample to its last): {run:6.2f} s, "
+                f"{duration / run:5.1f} simulated s per wall s; the rest ({graph - run:5.2f} s) the domain check, "
+                "the processes' start, the graph's settling, the drain and the stop",
+                flush=True,
+            )
     # The cost of the no-loss lockstep: in a baseline run nothing else waits for the fusion.
     walls = {}
     for wait in (False, True):

@@ -224,6 +224,7 @@ class SimNode(Node):
         self._cmd: np.ndarray | None = None
         self.k = 0
         self.misses = 0
+        self._run_t0: float | None = None  # wall (monotonic) at the first sample: the run's own time
         self.recorder = RecorderWatch(self, p.wait_for_recorder) if p.wait_for_recorder else None
         self._probes: dict[str, tuple] = {}
         for t, np_, _ in self.wait_for:
@@ -481,6 +482,7 @@ class SimNode(Node):
 
     def run_lockstep(self, executor) -> int:
         timeout = self.p.command_timeout
+        self._run_t0 = time.monotonic()
         while not self._finished():
             t_ns = self.publish_sample()
             if self._cmd_ns == t_ns and self.k % DIRECT_SERVE_EVERY == 0:
@@ -622,6 +624,8 @@ class SimNode(Node):
     def finish(self) -> int:
         self.diag.counters["sim_time_s"] = round(self.sim.t, 3)
         self.diag.counters["steps"] = self.k
+        if self._run_t0 is not None:  # the lockstep's own wall time, first sample to last (no start-up, no drain)
+            self.diag.counters["run_wall_s"] = round(time.monotonic() - self._run_t0, 3)
         level = OK if self.misses == 0 and not self._outside else WARN
         if self.failed:
             level = ERROR
