@@ -304,11 +304,10 @@ def _status_stamps(arrays, node: str) -> list[int]:
 
 def test_a_nodes_statuses_from_before_the_recorder_started_are_in_the_bag(tmp_path):
     """The fusion node runs for a while before a recorder starts (a node up before the recording,
-    a recorder restarted, or a recorder's reader that matches a node late: stop 31's CI lost two
-    start-up statuses that way): every status the node published meanwhile is in the bag, from its
-    writer's history (our /diagnostics writers are transient-local, KEEP_LAST 100), for a recorder
-    of every topic it discovers and for one given /diagnostics by type, and neither counts a
-    message as not received."""
+    a recorder restarted, or a recorder's reader that matches a node late): every status the node
+    published meanwhile is in the bag, from its writer's history (our /diagnostics writers are
+    transient-local, KEEP_LAST 100), for a recorder of every topic it discovers and for one given
+    /diagnostics by type, and neither counts a message as not received."""
     from rosbags.highlevel import AnyReader
 
     d = new_domain_id()

@@ -54,7 +54,7 @@ DIAG_QOS = QoSProfile(
 )
 # Our /diagnostics writers: transient-local, the last DIAG_HISTORY statuses. A node's first statuses
 # go out while the recorder's reader may not have matched it yet (discovery takes seconds on a
-# loaded machine; stop 31's CI lost two of them), and a recorder started or restarted after a node
+# loaded machine), and a recorder started or restarted after a node
 # would never see what the node said before: a transient-local reader (the recorder's, when every
 # writer it discovers offers this) gets them from the writer's history. KEEP_LAST bounds that
 # history: a reader that falls DIAG_HISTORY statuses behind (minutes at a node's one a second and

@@ -107,8 +107,8 @@ class Stop:
     timer of its own: the run may end meanwhile, and a stopped recorder counts no samples. Notes the
     domain's shared-memory ports just before the stop, and compares them 1 s after the SIGCONT and
     again at every later call while the run goes on (`regenerated`: every port found replaced or
-    gone by then). A single look 1 s after the SIGCONT missed a regeneration under load: stop 31's
-    local CI run lost the fusion's later messages to the recorder with "0 ports regenerated"."""
+    gone by then). With a single look 1 s after the SIGCONT, a CI run here on a loaded machine
+    (2026-12-24) lost the fusion's later messages to the recorder with "0 ports regenerated"."""
 
     def __init__(self, node: str, at: int = 500, hold: float = 5.0) -> None:
         self.node, self.at, self.hold, self.done = node, at, hold, False

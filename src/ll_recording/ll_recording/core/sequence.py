@@ -85,7 +85,7 @@ class SequenceLedger:
 # Topics that have several live writers by design: every node writes /diagnostics. Their breaks
 # in the numbering cannot be told apart: a sample of an old writer that breaks the stream while a
 # new writer has just been listed reads as the new writer's first, and its number less one is
-# counted as lost (stop 31's and stop 32's HIL runs: "/diagnostics 2", nothing missing from the bag).
+# counted as lost (stop 31's CI, and a CI run here with the diagnostics' history: "/diagnostics 2").
 # They are not counted from their first sample; our /diagnostics writers keep their last 100
 # statuses for a reader that matches them late (ll_common.qos.DIAG_PUB_QOS).
 SEVERAL_WRITERS = (DIAGNOSTICS.resolved(),)
