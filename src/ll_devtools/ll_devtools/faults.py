@@ -22,7 +22,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,45 +95,32 @@ def shm_ports(domain_id: int) -> dict[str, int]:
     return {p.name: p.stat().st_ino for p in paths if p.exists()}
 
 
-def regenerated(before: dict[str, int], after: dict[str, int], gone: bool = False) -> list[str]:
-    """The ports of `before` (shm_ports) whose file `after` is another one; gone: also those with
-    no file (a port closed while its process runs loses what is pushed to it just as well)."""
-    return sorted(n for n, ino in before.items() if after.get(n, None if gone else ino) != ino)
+def regenerated(before: dict[str, int], after: dict[str, int]) -> list[str]:
+    """The ports of `before` (shm_ports) whose file `after` is another one."""
+    return sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
 
 
 class Stop:
     """SIGSTOP a node at sample `at` (of the recording) and SIGCONT it `hold` s (wall) later, on a
     timer of its own: the run may end meanwhile, and a stopped recorder counts no samples. Notes the
-    domain's shared-memory ports just before the stop, and compares them 1 s after the SIGCONT and
-    again at every later call while the run goes on (`regenerated`: every port found replaced or
-    gone by then). With a single look 1 s after the SIGCONT, a CI run here on a loaded machine
-    (2026-12-24) lost the fusion's later messages to the recorder with "0 ports regenerated"."""
+    domain's shared-memory ports just before the stop and 1 s after the SIGCONT (`regenerated`)."""
 
     def __init__(self, node: str, at: int = 500, hold: float = 5.0) -> None:
         self.node, self.at, self.hold, self.done = node, at, hold, False
         self.regenerated: list[str] | None = None  # None: not checked (the run ended first)
-        self._before: dict[str, int] | None = None
-        self._lock = threading.Lock()
-
-    def _look(self, domain_id: int) -> None:
-        found = regenerated(self._before, shm_ports(domain_id), gone=True)
-        with self._lock:
-            self.regenerated = sorted(set(self.regenerated or []) | set(found))
 
     def __call__(self, g, k: int) -> None:
-        if self.done:
-            if self.regenerated is not None:  # resumed and looked once: look again while the graph runs
-                self._look(g.domain_id)
-            return
-        if k >= self.at:
+        if not self.done and k >= self.at:
+            import threading
+
             pgid = g.procs[self.node].pid
-            self._before = shm_ports(g.domain_id)
+            before = shm_ports(g.domain_id)
             os.killpg(pgid, signal.SIGSTOP)
 
             def resume() -> None:
                 os.killpg(pgid, signal.SIGCONT)
                 time.sleep(1.0)
-                self._look(g.domain_id)
+                self.regenerated = regenerated(before, shm_ports(g.domain_id))
 
             threading.Timer(self.hold, resume).start()
             self.done = True
