@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 
 from ll_common.diagnostics import NOT_RECEIVED_KEY, OK, RECORDS_KEY, WARN, WRITERS_KEY, Diagnostics
-from ll_common.interfaces import HARDWARE_TOPICS, TOPICS, VIEW_TOPICS
+from ll_common.interfaces import by_name
 from ll_common.messages import message_class
 from ll_common.node_main import main_for
 from ll_common.parameters import Param, ParameterError, declare
@@ -77,12 +77,14 @@ def qos_policy_name(kind) -> str:
 
 
 def ours_latched(name: str) -> bool:
-    """Whether our writers of a topic of the topic table (its absolute name under any namespace)
-    offer transient-local durability: /diagnostics (ll_common.qos.DIAG_PUB_QOS)."""
-    for t in TOPICS + HARDWARE_TOPICS + VIEW_TOPICS:
-        if name == t.name or (not t.name.startswith("/") and name.endswith("/" + t.name)):
-            return PUBLISHER_QOS[t.qos].durability == DurabilityPolicy.TRANSIENT_LOCAL
-    return False
+    """Whether our writers of a topic of the topic table offer transient-local durability:
+    /diagnostics (ll_common.qos.DIAG_PUB_QOS), a global name. Other names (a namespaced data topic,
+    a topic not in the table) are volatile."""
+    try:
+        topic = by_name(name)
+    except KeyError:
+        return False
+    return PUBLISHER_QOS[topic.qos].durability == DurabilityPolicy.TRANSIENT_LOCAL
 
 
 def qos_dict(q) -> dict:
