@@ -15,6 +15,7 @@ the run is the same bit for bit (test_graph).
 
 from __future__ import annotations
 
+import os
 import sys
 
 from ll_common.endpoints import COMPOSITION, compose
@@ -22,6 +23,15 @@ from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE
 from ll_common.node_main import main_composed
 
 HANDED_OVER = [CLOCK.name, IMU.name, PRESSURE.name, ODOM.name, LL_WRENCH.name, COMMAND.name]
+# rmw_fastrtps's publication mode for this process's writers (the environment's, if it sets one).
+# Asynchronous: a publish puts the sample in the writer's history (KEEP_ALL: nothing is dropped)
+# and Fast DDS's own thread sends it, so the lockstep's Python goes on while the samples go out to
+# the recorder on the other core. Here every reader of a DDS write is in another process and none
+# of them clocks the lockstep (the hand-over is a direct call): the composed lockstep took 4.3-4.7
+# against 5.4-5.5 s for 60 s, and the whole run 13.1-13.5 against 16.7-16.8 s (docs/benchmarks.md).
+# Not for the separate processes (there every hop of the lockstep is a DDS write: 24.4 against
+# 18.4 s) nor the vehicle (its command's latency is the figure).
+PUBLICATION_MODE = ("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS")
 
 
 def composed(node):
@@ -38,6 +48,7 @@ def composed(node):
 
 
 def main(args: list[str] | None = None) -> int:
+    os.environ.setdefault(*PUBLICATION_MODE)  # read when rmw_fastrtps creates each writer
     compose(HANDED_OVER)
     from ll_control.nodes.controller_node import ControllerNode
     from ll_fusion.nodes.fusion_node import FusionNode
