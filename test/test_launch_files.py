@@ -226,14 +226,15 @@ def test_the_composed_vehicle_gets_each_node_the_settings_of_the_separate_ones()
         assert files == [p for p in composed.params if not isinstance(p, dict)] or not files, spec.name
     assert [p for p in composed.params if isinstance(p, dict)] == []  # inline params would reach all three
     # the real-time path spins on rclpy's EventsExecutor (<env>), with real-time scheduling off
-    # unless asked for (rt_priority, cpus); the recorder keeps the default
-    rt_off = {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "0", "LL_CPUS": ""}
+    # unless asked for (rt_priority, cpus, cpu_latency); the recorder keeps the default
+    rt_off = {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "0", "LL_CPUS": "", "LL_CPU_LATENCY_US": ""}
     assert composed.env == rt_off
     assert {s.name: s.env for s in separate} == {n: rt_off for n in pkgs}
-    rt_on = {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "50", "LL_CPUS": "1"}
+    rt_on = {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "50", "LL_CPUS": "1", "LL_CPU_LATENCY_US": "0"}
     for c in ("false", "true"):
         asked = load_launch(
-            LAUNCH_DIR / "vehicle.launch.xml", {**args, "composed": c, "rt_priority": "50", "cpus": "1"}
+            LAUNCH_DIR / "vehicle.launch.xml",
+            {**args, "composed": c, "rt_priority": "50", "cpus": "1", "cpu_latency": "0"},
         )
         assert [s.env for s in asked.nodes] == [rt_on] * (1 if c == "true" else 3)
     rec = [
@@ -254,7 +255,7 @@ def test_the_vehicle_launch_starts_the_thruster_driver_on_its_port_and_the_refer
         (drv,) = [s for s in nodes if s.name == "thruster_driver"]
         assert (drv.pkg, drv.exec) == ("ll_thrusters", "thruster_driver")
         assert {k: v for p in drv.params if isinstance(p, dict) for k, v in p.items()} == {"port": "/dev/ttyUSB1"}
-        assert drv.env == {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "0", "LL_CPUS": ""}
+        assert drv.env == {"LL_EXECUTOR": "events", "LL_RT_PRIORITY": "0", "LL_CPUS": "", "LL_CPU_LATENCY_US": ""}
     separate = load_launch(LAUNCH_DIR / "vehicle.launch.xml", args).nodes
     (ctl,) = [s for s in separate if s.name == "controller_node"]
     inline = {k: v for p in ctl.params if isinstance(p, dict) for k, v in p.items()}

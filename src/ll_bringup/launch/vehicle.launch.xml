@@ -19,6 +19,7 @@
   <arg name="composed" default="false" description="true: module driver, fusion and controller in one process (ll_bringup vehicle)"/>
   <arg name="rt_priority" default="0" description="SCHED_FIFO priority 1..99 of the real-time path's processes (driver, fusion, controller, thruster driver); 0: off (docs/benchmarks.md)"/>
   <arg name="cpus" default="" description="CPUs to pin the real-time path's processes to, e.g. 1; empty: any"/>
+  <arg name="cpu_latency" default="" description="CPU wake-up latency [us] the real-time path's processes ask the kernel for (/dev/cpu_dma_latency), e.g. 0: idle CPUs poll; empty: off"/>
 
   <group>
     <push-ros-namespace namespace="$(var namespace)"/>
@@ -33,6 +34,7 @@
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
+      <env name="LL_CPU_LATENCY_US" value="$(var cpu_latency)"/>
     </node>
     <!-- LL_EXECUTOR=events: rclpy's EventsExecutor on the real-time path (docs/benchmarks.md) -->
     <node pkg="ll_sensors" exec="module_driver" name="module_driver" unless="$(var composed)">
@@ -42,6 +44,7 @@
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
+      <env name="LL_CPU_LATENCY_US" value="$(var cpu_latency)"/>
     </node>
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
       <param from="$(var config)"/>
@@ -50,12 +53,14 @@
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
+      <env name="LL_CPU_LATENCY_US" value="$(var cpu_latency)"/>
     </node>
     <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
       <param from="$(var config)"/>
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
+      <env name="LL_CPU_LATENCY_US" value="$(var cpu_latency)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="input_sync" value="wrench"/>
       <param name="wrench_timeout" value="0.1"/>
@@ -66,6 +71,7 @@
       <env name="LL_EXECUTOR" value="events"/>
       <env name="LL_RT_PRIORITY" value="$(var rt_priority)"/>
       <env name="LL_CPUS" value="$(var cpus)"/>
+      <env name="LL_CPU_LATENCY_US" value="$(var cpu_latency)"/>
     </node>
   </group>
 </launch>

@@ -37,10 +37,13 @@ def make_executor():
 
 def apply_realtime(env=None) -> str:
     """Real-time scheduling for the process, off by default: LL_RT_PRIORITY=P (1..99) puts it on
-    SCHED_FIFO at priority P, LL_CPUS=LIST (e.g. "1" or "0,1") pins it to those CPUs. Applied
-    before rclpy starts its threads (Fast DDS's), which inherit both. Returns what was applied, or
-    why not (a machine that does not permit it keeps the default scheduling: a warning, not an
-    error, so the vehicle still runs)."""
+    SCHED_FIFO at priority P, LL_CPUS=LIST (e.g. "1" or "0,1") pins it to those CPUs,
+    LL_CPU_LATENCY_US=N (0..2000000000) asks the kernel's CPU latency QoS (/dev/cpu_dma_latency) for
+    idle states that wake within N us while the process lives (0: idle CPUs poll instead of halting;
+    the request is the machine's, held by an open descriptor, dropped by the kernel when the process
+    ends however it ends). Applied before rclpy starts its threads (Fast DDS's), which inherit the
+    first two. Returns what was applied, or why not (a machine that does not permit it keeps the
+    default: a warning, not an error, so the vehicle still runs)."""
     import os
 
     env = os.environ if env is None else env
@@ -69,7 +72,38 @@ def apply_realtime(env=None) -> str:
             done.append(f"CPUs {sorted(mask)}")
         except (OSError, ValueError) as exc:
             raise RunConfigError(f"LL_CPUS={cpus}: {exc}") from None
+    latency = env.get("LL_CPU_LATENCY_US", "").strip()
+    if latency:
+        done.append(_hold_cpu_latency(latency))
     return "; ".join(done)
+
+
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+CPU_LATENCY_MAX = 2_000_000_000  # us: the kernel's own default, "no constraint"
+_cpu_latency_fd: list[int] = []  # the open request (kept for the process's life)
+
+
+def _hold_cpu_latency(value: str, device: str = CPU_LATENCY_DEVICE) -> str:
+    """LL_CPU_LATENCY_US: write the request (a native-endian s32, in us) to the PM QoS device and
+    keep it open. Validated before anything is opened."""
+    import os
+    import struct
+
+    try:
+        us = int(value)
+        if not 0 <= us <= CPU_LATENCY_MAX:
+            raise ValueError
+    except ValueError:
+        raise RunConfigError(
+            f"LL_CPU_LATENCY_US must be an integer 0..{CPU_LATENCY_MAX} [us] (empty: off), got '{value}'"
+        ) from None
+    try:
+        fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+    except OSError as exc:
+        return f"CPU latency {us} us refused ({exc}): default idle states"
+    os.write(fd, struct.pack("=i", us))
+    _cpu_latency_fd.append(fd)
+    return f"CPU latency at most {us} us ({device})"
 
 
 REPORT_WAIT = 3.0  # s of wall time an invalid node waits for a /diagnostics reader before exiting

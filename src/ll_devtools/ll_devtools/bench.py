@@ -570,7 +570,9 @@ def bench_vehicle(
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
     late = int(np.sum(warm > 10.0))  # after the first second (frames never answered: _gaps below says when)
     what = "composed (one process)" if composed else "three processes"
-    what += "".join(f", {k}:={v}" for k, v in (launch_args or {}).items() if v not in ("", "0"))
+    what += "".join(
+        f", {k}:={v}" for k, v in (launch_args or {}).items() if v != "" and (v != "0" or k == "cpu_latency")
+    )
     what += f", LL_EXECUTOR={executor}" if executor else ""
     print(
         f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
@@ -728,6 +730,11 @@ def main(argv: list[str] | None = None) -> int:
         "--vehicle-rt-priority", type=int, default=0, help="the vehicle rows' rt_priority:= (SCHED_FIFO; 0: off)"
     )
     ap.add_argument("--vehicle-cpus", default="", help="the vehicle rows' cpus:= (e.g. 1; empty: any)")
+    ap.add_argument(
+        "--vehicle-cpu-latency",
+        default="",
+        help="the vehicle rows' cpu_latency:= [us] (/dev/cpu_dma_latency, e.g. 0: idle CPUs poll; empty: off)",
+    )
     ap.add_argument("--vehicle-composed-only", action="store_true", help="the composed vehicle row only")
     ap.add_argument(
         "--vehicle-executor",
@@ -770,7 +777,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.only in (None, "chain"):
             bench_chain()
         if args.only in (None, "vehicle"):
-            rt = {"rt_priority": str(args.vehicle_rt_priority), "cpus": args.vehicle_cpus}
+            rt = {
+                "rt_priority": str(args.vehicle_rt_priority),
+                "cpus": args.vehicle_cpus,
+                "cpu_latency": args.vehicle_cpu_latency,
+            }
             with study_beside(Path(tmp)) if args.vehicle_load == "study" else contextlib.nullcontext():
                 for composed in [True] if args.vehicle_composed_only else [False, True]:
                     bench_vehicle(
