@@ -1,6 +1,6 @@
 """scripts/mutation: mutation testing of the pure cores with cosmic-ray (docs/testing.md).
 
-    scripts/mutation [--paths FILE ...] [--jobs 2] [--timeout S] [--out DIR]
+    scripts/mutation [--paths FILE ...] [--jobs 2] [--timeout S] [--out DIR] [--sample K [--seed S]]
 
 Each core file is mutated in a copy of the repository (COPY: src, scripts, test, docs ...), never in
 the working tree, and its pure-core tests run against every mutant (TESTS below: the tests that
@@ -9,6 +9,9 @@ they all pass. Operators: cosmic-ray's, less those that only repeat another on t
 (EXCLUDED), so the score counts distinct faults; without --jit, the mutants of numba decorators
 are not counted (_DECORATOR). Prints per file the score and every survivor
 (line, operator, the mutated line), and as its last line `mutation score: K/N killed (P %)`.
+--sample K tests K of each file's mutants drawn uniformly (seeded: the same K for the same
+source), the rest marked skipped: the score is then an estimate, printed with its 95 % (Wilson)
+interval, for a file whose every mutant would take hours.
 Exit 0 when it ran (whatever the score), 2 on bad arguments, 1 when the unmutated tests fail.
 """
 
@@ -164,14 +167,57 @@ def _skip_decorators(db: Path, path: str) -> None:
                 w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output="numba decorator, without --jit"))
 
 
+def sampled(job_ids: list[str], k: int, seed: int) -> set[str]:
+    """k of job_ids drawn uniformly without replacement, the same for the same ids and seed (the
+    ids sorted first: cosmic-ray's order of its work items is not part of the draw)."""
+    import random
+
+    ids = sorted(job_ids)
+    return set(random.Random(seed).sample(ids, min(k, len(ids))))
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a proportion k of n (95 % for z = 1.96): a sample's score is
+    an estimate of the file's; (0, 1) for n = 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1.0 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * ((p * (1.0 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def _keep_sample(db: Path, k: int, seed: int) -> None:
+    """Mark every pending mutant outside a sample of k skipped (--sample)."""
+    from cosmic_ray.work_db import use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(db)) as w:
+        pending = list(w.pending_work_items)
+        keep = sampled([i.job_id for i in pending], k, seed)
+        for item in pending:
+            if item.job_id not in keep:
+                w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output=f"not in the sample of {k}"))
+
+
 def run_file(
-    path: str, timeout: float, out: Path, log, resume: bool = False, recheck: bool = False, jit: bool = False
+    path: str,
+    timeout: float,
+    out: Path,
+    log,
+    resume: bool = False,
+    recheck: bool = False,
+    jit: bool = False,
+    sample: int = 0,
+    seed: int = 0,
 ) -> dict:
     """Mutate one core file in a copy of the repo; returns its results. resume: test the mutants
     not yet tested; recheck: test the survivors again with today's tests (both only while the core
     file is the one the session was made from, in the same mode). jit False: the tests run with
     NUMBA_DISABLE_JIT=1, so the compiled kernels run as the Python they are written in (a mutant
-    of a kernel source would otherwise recompile every kernel, 10-30 s a mutant)."""
+    of a kernel source would otherwise recompile every kernel, 10-30 s a mutant). sample > 0: only
+    that many of the mutants, drawn with seed, are tested (the rest skipped)."""
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
@@ -183,7 +229,7 @@ def run_file(
         _copy_repo(root)
         cfg, db = root / "cosmic-ray.toml", out / f"{name}.sqlite"
         stamp = out / f"{name}.sha256"
-        digest = _digest(path) + (":jit" if jit else ":python")
+        digest = _digest(path) + (":jit" if jit else ":python") + (f":sample{sample}:{seed}" if sample else "")
         cfg.write_text(_config(path, tests, timeout))
         if (resume or recheck) and db.exists() and (not stamp.exists() or stamp.read_text() != digest):
             raise RuntimeError(
@@ -211,6 +257,8 @@ def run_file(
             stamp.write_text(digest)
             if not jit:
                 _skip_decorators(db, path)
+            if sample:
+                _keep_sample(db, sample, seed)
         if recheck:
             with use_db(str(db)) as w:
                 again = [
@@ -282,6 +330,7 @@ def run_file(
                     killed += 1
     return {
         "path": path,
+        "sample": sample,
         "killed": killed,
         "survived": sorted(survived),
         "incompetent": incompetent,
@@ -304,7 +353,13 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="run the tests with the kernels compiled (default: NUMBA_DISABLE_JIT=1, the kernels as Python)",
     )
+    ap.add_argument(
+        "--sample", type=int, default=0, metavar="K", help="test K of each file's mutants, drawn uniformly (0: all)"
+    )
+    ap.add_argument("--seed", type=int, default=0, help="the seed of --sample's draw")
     args = ap.parse_args(argv)
+    if args.sample < 0:
+        ap.error("--sample must be >= 0")
     paths = []
     for p in args.paths:
         rel = os.path.relpath(Path(p).resolve(), REPO) if Path(p).is_absolute() or Path(p).exists() else p
@@ -324,7 +379,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with ThreadPoolExecutor(1 if args.recheck else args.jobs) as pool:  # recheck changes directory: one at a time
             for r in pool.map(
-                lambda p: run_file(p, args.timeout, args.out, log, args.resume, args.recheck, args.jit), paths
+                lambda p: run_file(
+                    p, args.timeout, args.out, log, args.resume, args.recheck, args.jit, args.sample, args.seed
+                ),
+                paths,
             ):
                 results.append(r)
     except RuntimeError as exc:
@@ -334,8 +392,14 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         n = r["killed"] + len(r["survived"])
         K, N = K + r["killed"], N + n
+        lo, hi = wilson(r["killed"], n)
         print(
             f"{r['path']}: {r['killed']}/{n} killed ({100 * r['killed'] / max(n, 1):.1f} %)"
+            + (
+                f" of a sample of {r['sample']} (seed {args.seed}; 95 % interval {100 * lo:.1f}-{100 * hi:.1f} %)"
+                if r["sample"]
+                else ""
+            )
             + (f", {r['incompetent']} incompetent (not counted)" if r["incompetent"] else "")
             + (f", {r['decorators']} on numba decorators (not counted without --jit)" if r["decorators"] else "")
         )
