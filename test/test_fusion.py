@@ -83,6 +83,36 @@ def test_tilted_hydrostatic_head(vehicle):
     np.testing.assert_allclose(r.wrench, 0.0, atol=1e-9)
 
 
+def test_the_head_of_a_batch_of_attitudes_is_each_attitudes_head(vehicle):
+    """hydrostatic_head of (N,) roll and pitch: (N, n), row i the head of attitude i alone, the
+    level rows the level head bit for bit (a batch all level as well as a mixed one)."""
+    f = LateralLineFusion(vehicle)
+    level = f.hydrostatic_head(np.zeros(3), np.zeros(3))
+    assert level.shape == (3, vehicle.n_modules)
+    assert all(np.array_equal(row, f.hydrostatic) for row in level)
+    roll, pitch = np.array([0.0, 0.1, 0.0]), np.array([0.0, 0.0, -0.05])
+    mixed = f.hydrostatic_head(roll, pitch)
+    assert mixed.shape == (3, vehicle.n_modules)
+    for i in range(3):
+        np.testing.assert_allclose(mixed[i], f.hydrostatic_head(roll[i], pitch[i]), rtol=1e-12, atol=1e-9)
+
+
+def test_a_batch_without_variances_or_with_its_heads_given_is_each_sample_alone(vehicle):
+    """estimate() of two samples at once with the default variances, and with each sample's
+    hydrostatic head given: each row's wrench and covariance are its sample's alone."""
+    f_b, f_1 = LateralLineFusion(vehicle), LateralLineFusion(vehicle)
+    rng = np.random.default_rng(11)
+    heads = f_1.hydrostatic_head(np.array([0.05, 0.0]), np.array([-0.02, 0.08]))
+    p = heads + rng.normal(0, 40, (2, vehicle.n_modules))
+    for kw_b, kw_1 in (({}, lambda i: {}), ({"hydrostatic": heads}, lambda i: {"hydrostatic": heads[i]})):
+        rb = f_b.estimate(p, **kw_b)
+        assert rb.wrench.shape == (2, 6) and rb.covariance.shape == (2, 6, 6)
+        for i in range(2):
+            r1 = f_1.estimate(p[i], **kw_1(i))
+            np.testing.assert_allclose(rb.wrench[i], r1.wrench, rtol=1e-12, atol=1e-9)
+            np.testing.assert_allclose(rb.covariance[i], r1.covariance, rtol=1e-12, atol=1e-12)
+
+
 def letter_run(duration=20.0, **sensor):
     """Samples of the letter's scenario (rise_ll) with the given sensor settings."""
     from ll_experiment.loop import run_offline
