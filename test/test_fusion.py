@@ -113,6 +113,31 @@ def test_a_batch_without_variances_or_with_its_heads_given_is_each_sample_alone(
             np.testing.assert_allclose(rb.covariance[i], r1.covariance, rtol=1e-12, atol=1e-12)
 
 
+def test_the_head_of_an_attitude_is_the_head_that_attitude_gives(vehicle):
+    """estimate(attitude=(roll, pitch)) removes the head hydrostatic_head(roll, pitch) gives, for a
+    pure roll, a pure pitch of either sign and both, one sample and a batch (the kernel builds
+    the head from the attitude, skipping only the level one)."""
+    f = LateralLineFusion(vehicle)
+    rng = np.random.default_rng(12)
+    attitudes = [(0.0, 0.1), (0.0, -0.1), (0.1, 0.0), (-0.05, 0.08)]
+    p = f.hydrostatic + rng.normal(0, 40, (len(attitudes), vehicle.n_modules))
+    heads = np.array([f.hydrostatic_head(*a) for a in attitudes])
+    for i, a in enumerate(attitudes):
+        got = f.estimate(p[i], attitude=a).wrench
+        want = f.estimate(p[i], hydrostatic=heads[i]).wrench
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    batch = f.estimate(p, attitude=np.array(attitudes)).wrench
+    np.testing.assert_allclose(batch, f.estimate(p, hydrostatic=heads).wrench, rtol=1e-9, atol=1e-9)
+
+
+def test_a_non_finite_attitude_in_a_batch_is_refused(vehicle):
+    f = LateralLineFusion(vehicle)
+    p = np.tile(f.hydrostatic, (2, 1))
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="attitude"):
+            f.estimate(p, attitude=np.array([[0.0, 0.0], [bad, 0.0]]))
+
+
 def letter_run(duration=20.0, **sensor):
     """Samples of the letter's scenario (rise_ll) with the given sensor settings."""
     from ll_experiment.loop import run_offline
