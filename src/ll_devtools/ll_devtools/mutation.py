@@ -28,6 +28,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Callable
 
 from .source_tree import REPO
 
@@ -155,16 +156,21 @@ def _on_decorator(decorators: set[int], item) -> bool:
     return item.mutations[0].start_pos[0] in decorators
 
 
-def _skip_decorators(db: Path, path: str) -> None:
-    """Mark the mutants on numba decorator lines skipped (see _DECORATOR)."""
+def _skip(db: Path, skipped: Callable, why: str) -> None:
+    """Mark the pending mutants for which skipped(item) holds skipped, saying why."""
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
-    decorators = _decorator_lines(path)
     with use_db(str(db)) as w:
         for item in list(w.pending_work_items):
-            if _on_decorator(decorators, item):
-                w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output="numba decorator, without --jit"))
+            if skipped(item):
+                w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output=why))
+
+
+def _skip_decorators(db: Path, path: str) -> None:
+    """Mark the mutants on numba decorator lines skipped (see _DECORATOR)."""
+    decorators = _decorator_lines(path)
+    _skip(db, lambda item: _on_decorator(decorators, item), "numba decorator, without --jit")
 
 
 def sampled(job_ids: list[str], k: int, seed: int) -> set[str]:
@@ -191,14 +197,10 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def _keep_sample(db: Path, k: int, seed: int) -> None:
     """Mark every pending mutant outside a sample of k skipped (--sample)."""
     from cosmic_ray.work_db import use_db
-    from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
     with use_db(str(db)) as w:
-        pending = list(w.pending_work_items)
-        keep = sampled([i.job_id for i in pending], k, seed)
-        for item in pending:
-            if item.job_id not in keep:
-                w.set_result(item.job_id, WorkResult(WorkerOutcome.SKIPPED, output=f"not in the sample of {k}"))
+        keep = sampled([i.job_id for i in w.pending_work_items], k, seed)
+    _skip(db, lambda item: item.job_id not in keep, f"not in the sample of {k}")
 
 
 def run_file(
