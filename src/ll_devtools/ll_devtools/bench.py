@@ -570,9 +570,7 @@ def bench_vehicle(
     warm = lat[100:] if lat.size > 200 else lat  # the first second: DDS matching, first-call imports
     late = int(np.sum(warm > 10.0))  # after the first second (frames never answered: _gaps below says when)
     what = "composed (one process)" if composed else "three processes"
-    what += "".join(
-        f", {k}:={v}" for k, v in (launch_args or {}).items() if v != "" and (v != "0" or k == "cpu_latency")
-    )
+    what += "".join(f", {k}:={v}" for k, v in (launch_args or {}).items())
     what += f", LL_EXECUTOR={executor}" if executor else ""
     print(
         f"vehicle       {what}, {seconds:.0f} s at 100 Hz, {sent} frames written, {len(to_wrench)} wrenches, "
@@ -777,10 +775,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.only in (None, "chain"):
             bench_chain()
         if args.only in (None, "vehicle"):
+            # only the settings asked for (the others keep vehicle.launch.xml's defaults: off)
             rt = {
-                "rt_priority": str(args.vehicle_rt_priority),
-                "cpus": args.vehicle_cpus,
-                "cpu_latency": args.vehicle_cpu_latency,
+                k: v
+                for k, v in (
+                    ("rt_priority", str(args.vehicle_rt_priority) if args.vehicle_rt_priority else ""),
+                    ("cpus", args.vehicle_cpus),
+                    ("cpu_latency", args.vehicle_cpu_latency),
+                )
+                if v != ""
             }
             with study_beside(Path(tmp)) if args.vehicle_load == "study" else contextlib.nullcontext():
                 for composed in [True] if args.vehicle_composed_only else [False, True]:
