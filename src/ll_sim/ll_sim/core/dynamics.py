@@ -150,10 +150,14 @@ def _water(t, s6, xi, kind, fp, uf, vf, du, dv):
     x, y, psi, u, v, r = s6[0], s6[1], s6[2], s6[3], s6[4], s6[5]
     s, c = sincos(psi)
     xd, yd = c * u - s * v, s * u + c * v
-    tt = time_terms(kind, fp, t)
+    # The flow's parameters read once, into scalars: read from fp in the loop, they could alias
+    # the stores into uf .. dv (slices of the caller's one scratch array), which kept LLVM from
+    # vectorising the loop (the same bits; a third of _rk4_work's time, docs/decisions.md).
+    p = (fp[0], fp[1], fp[2], fp[3])  # N_KERNEL_PARAMS
+    tt = time_terms(kind, p, t)
     for j in range(xi.shape[0]):
         px, py, pxd, pyd = _station_point(x, y, c, s, xd, yd, r, xi[j])
-        uf[j], vf[j], du[j], dv[j] = along_kernel(kind, fp, tt, px, py, pxd, pyd)
+        uf[j], vf[j], du[j], dv[j] = along_kernel(kind, p, tt, px, py, pxd, pyd)
 
 
 @numba.njit(cache=True)

@@ -90,9 +90,11 @@ def _sample_work(
         _hull_one(S[i], xi, w, n, uf, vf, du, dv, C, rhs[i], hyd[i], Vx, dWx, drag)
         _derivative_one(S[i], rhs[i], tau[i], M_inv, sdot, nu_dot[i])
         _with_added_mass(hyd[i], nu_dot[i], M_A, tau_hyd[i])
+        # Scalars read once (as in dynamics._water: in the loop they could alias a1, a2).
+        v_dot, r_dot, rho, D, k_white, mu, cross = nu_dot[i, 1], nu_dot[i, 2], H[0], H[1], H[2], H[3], H[4]
         for j in range(ns):
-            dVdt = dWx[j] - nu_dot[i, 1] - nu_dot[i, 2] * xi[n + j]  # dV/dt = dWy - v_dot - r_dot xi
-            a1[j], a2[j] = modes(Vx[j], dVdt, H[0], H[1], H[2], H[3], H[4])
+            dVdt = dWx[j] - v_dot - r_dot * xi[n + j]  # dV/dt = dWy - v_dot - r_dot xi
+            a1[j], a2[j] = modes(Vx[j], dVdt, rho, D, k_white, mu, cross)
         st = static[i] if static.shape[0] > 1 else static[0]
         j = station[last]
         ref = st[last] + pressure_from_terms(azimuth[last, 0], azimuth[last, 1], a1[j], a2[j])
