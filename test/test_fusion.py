@@ -592,3 +592,105 @@ def test_the_one_call_path_refuses_what_the_general_path_refuses(vehicle):
     assert var.tobytes() not in b"".join(fusion._one)
     with pytest.raises(ValueError, match="readings: expected"):
         fusion.estimate(np.zeros(n - 1))
+
+
+def _spy_general(fusion, monkeypatch) -> list:
+    """Count the calls of estimate()'s general path (fusion._estimate) from here on."""
+    calls, real = [], fusion._estimate
+
+    def spy(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(fusion, "_estimate", spy)
+    return calls
+
+
+class _Sub(np.ndarray):
+    pass
+
+
+def test_the_one_call_path_is_taken_for_every_known_set_in_the_kernels_types(vehicle, monkeypatch):
+    """A sample in the kernels' types (float64 and bool arrays of n, C-contiguous) goes through the
+    general path once for its (valid set, variances, unobservable_ok) and then never again: the
+    node's per-frame path is the one kernel call (a check that sent it back would only cost speed,
+    which no other test sees)."""
+    fusion = LateralLineFusion(vehicle)
+    n = vehicle.n_modules
+    general = _spy_general(fusion, monkeypatch)
+    p = fusion.hydrostatic + np.linspace(-30.0, 30.0, n)
+    dead = np.arange(n) % 5 != 3
+    cases = [
+        {},
+        dict(attitude=None),
+        dict(attitude=(0.1, -0.05)),
+        dict(attitude=[0.02, 0.03]),
+        dict(attitude=np.array([0.02, 0.03])),
+        dict(covariance=False),
+        dict(valid=np.ones(n, bool)),
+        dict(valid=dead, readings=np.where(dead, p, np.nan)),
+        dict(variance=np.full(n, 3.0)),
+        dict(valid=dead, variance=np.full(n, 3.0), readings=np.where(dead, p, np.nan), unobservable_ok=True),
+        dict(unobservable_ok=True),
+    ]
+    for kw in cases:
+        kw = dict(kw)
+        readings = kw.pop("readings", p)
+        first = fusion.estimate(readings, **kw)
+        before = len(general)
+        for _ in range(3):
+            _same(fusion.estimate(readings, **kw), first)
+        assert len(general) == before, kw  # known: no call of the general path
+
+
+def test_other_types_and_layouts_take_the_general_path(vehicle, monkeypatch):
+    """Anything but the kernels' types goes to the general path at every call, with its results:
+    a list, float32, a strided view, an ndarray subclass, int flags, a 3-value attitude."""
+    fusion = LateralLineFusion(vehicle)
+    n = vehicle.n_modules
+    p = fusion.hydrostatic + np.linspace(-30.0, 30.0, n)
+    var = fusion.default_variance.copy()
+    fusion.estimate(p)  # every set below is the default one, known
+    fusion.estimate(p, valid=np.ones(n, bool), variance=var)
+    twice = np.repeat(p, 2)
+    cases = [
+        dict(readings=list(p)),
+        dict(readings=p.astype(np.float32)),
+        dict(readings=twice[::2]),
+        dict(readings=p.view(_Sub)),
+        dict(valid=np.ones(n, np.int8)),
+        dict(valid=[True] * n),
+        dict(valid=np.repeat(np.ones(n, bool), 2)[::2]),
+        dict(variance=var.astype(np.float32)),
+        dict(variance=np.repeat(var, 2)[::2]),
+        dict(variance=list(var)),
+    ]
+    general = _spy_general(fusion, monkeypatch)
+    for kw in cases:
+        kw = dict(kw)
+        readings = kw.pop("readings", p)
+        for k in range(2):
+            before = len(general)
+            got = fusion.estimate(readings, **kw)
+            assert len(general) == before + 1, (kw, k)
+            np.testing.assert_allclose(got.wrench, fusion.estimate(p).wrench, rtol=1e-6, atol=1e-6)
+    for attitude in ((0.1, 0.0, 0.0), 0.1):
+        before = len(general)
+        with pytest.raises((ValueError, TypeError)):
+            fusion.estimate(p, attitude=attitude)
+        assert len(general) == before + 1, attitude
+
+
+def test_the_one_call_cache_holds_64_sets_then_starts_again(vehicle):
+    """The one-call path remembers at most 64 (valid set, variances) entries: the 65th empties it."""
+    fusion = LateralLineFusion(vehicle)
+    n = vehicle.n_modules
+    p = fusion.hydrostatic.copy()
+    k0 = len(fusion._one)  # the sets the construction's loading calls remembered
+    for k in range(64 - k0):
+        fusion.estimate(p, variance=np.full(n, 1.0 + k))
+    assert len(fusion._one) == 64
+    fusion.estimate(p, variance=np.full(n, 100.0))
+    assert len(fusion._one) == 1
+    fusion.estimate(p, variance=np.full(n, 1.0))  # forgotten: remembered again
+    assert len(fusion._one) == 2
