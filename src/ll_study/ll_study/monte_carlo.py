@@ -121,7 +121,8 @@ class Unit:
     flow_file: str = ""  # a gridded flow's file instead of the drawn double gyre
 
     def scenarios(self) -> list[Scenario]:
-        return [job_scenario(j, base_scenario(self.duration, self.sections, self.flow_file)) for j in self.jobs]
+        base = base_scenario(self.duration, self.sections, self.flow_file)  # once: with_ copies, never changes it
+        return [job_scenario(j, base) for j in self.jobs]
 
 
 def base_scenario(duration: float, sections: int, flow_file: str = "") -> Scenario:
