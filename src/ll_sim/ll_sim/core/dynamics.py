@@ -152,8 +152,8 @@ def _water(t, s6, xi, kind, fp, uf, vf, du, dv):
     xd, yd = c * u - s * v, s * u + c * v
     # The flow's parameters read once, into scalars: read from fp in the loop, they could alias
     # the stores into uf .. dv (slices of the caller's one scratch array), which kept LLVM from
-    # vectorising the loop (the same bits; a third of _rk4_work's time, docs/decisions.md).
-    p = (fp[0], fp[1], fp[2], fp[3])  # N_KERNEL_PARAMS
+    # vectorising the loop (the same bits; a quarter of _rk4_work's time, docs/decisions.md).
+    p = (fp[0], fp[1], fp[2], fp[3])  # N_KERNEL_PARAMS (a kernel reading p[4] fails to compile)
     tt = time_terms(kind, p, t)
     for j in range(xi.shape[0]):
         px, py, pxd, pyd = _station_point(x, y, c, s, xd, yd, r, xi[j])
