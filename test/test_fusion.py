@@ -645,7 +645,7 @@ def test_the_one_call_path_is_taken_for_every_known_set_in_the_kernels_types(veh
 
 def test_other_types_and_layouts_take_the_general_path(vehicle, monkeypatch):
     """Anything but the kernels' types goes to the general path at every call, with its results:
-    a list, float32, a strided view, an ndarray subclass, int flags, a 3-value attitude."""
+    a list, float32, object arrays, a strided view, an ndarray subclass, int flags, a 3-value attitude."""
     fusion = LateralLineFusion(vehicle)
     n = vehicle.n_modules
     p = fusion.hydrostatic + np.linspace(-30.0, 30.0, n)
@@ -664,6 +664,9 @@ def test_other_types_and_layouts_take_the_general_path(vehicle, monkeypatch):
         dict(variance=var.astype(np.float32)),
         dict(variance=np.repeat(var, 2)[::2]),
         dict(variance=list(var)),
+        dict(variance=var.astype(object)),  # 8-byte items too, not float64 (nor castable to it safely)
+        dict(readings=p.astype(object)),
+        dict(valid=np.ones(n, bool).astype(object)),
     ]
     general = _spy_general(fusion, monkeypatch)
     for kw in cases:
