@@ -699,17 +699,15 @@ def test_the_one_call_cache_holds_64_sets_then_starts_again(vehicle):
     assert len(fusion._one) == 2
 
 
-@pytest.mark.parametrize("known", [False, True])
-def test_a_bad_variance_names_only_its_module(vehicle, known):
-    """Variances in [0, 1) are valid; the error names the bad module alone, on either path (a
-    first call, and a set the one-call path knows)."""
+def test_a_bad_variance_names_only_its_module(vehicle):
+    """Variances in [0, 1) are valid; the error names the bad module alone (a refused variance is
+    never a known set, so the one-call path sends it to the general path's check)."""
     fusion = LateralLineFusion(vehicle)
     n = vehicle.n_modules
     p = fusion.hydrostatic.copy()
     var = np.full(n, 0.5)
     var[3] = 0.0
-    if known:
-        fusion.estimate(p, variance=var.copy())
+    fusion.estimate(p, variance=var.copy())  # valid: accepted, and known from here on
     bad = var.copy()
     bad[7] = -1e-9
     with pytest.raises(ValueError, match=r"variance: not a finite value >= 0 at module index \[7\]$"):
