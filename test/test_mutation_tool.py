@@ -44,3 +44,41 @@ def test_the_interval_of_a_samples_score_is_wilsons(k, n, lo, hi):
 
 def test_no_sample_says_nothing():
     assert wilson(0, 0) == (0.0, 1.0)
+
+
+def _items(specs):
+    """cosmic-ray's work items for these (operator, occurrence, line) mutations, each with a fresh
+    job id, as `cosmic-ray init` makes them."""
+    import uuid
+
+    from cosmic_ray.work_item import MutationSpec, WorkItem
+
+    return [
+        WorkItem.single(job_id=uuid.uuid4().hex, mutation=MutationSpec("src/x.py", op, occ, (line, 4), (line, 9)))
+        for op, occ, line in specs
+    ]
+
+
+def test_a_sample_is_the_same_mutants_at_every_init_of_the_same_source():
+    """Two inits of one source give the same mutants under new job ids: --sample's draw (the same
+    seed) picks the same mutants from both, and another seed others."""
+    from ll_devtools.mutation import mutant_key, sample_items
+
+    specs = [(f"core/Op{i % 7}", i // 7, 10 + i) for i in range(150)]
+    a, b = _items(specs), _items(list(reversed(specs)))
+    assert {i.job_id for i in a}.isdisjoint(i.job_id for i in b)
+
+    def drawn(items, seed):
+        keep = sample_items(items, 30, seed)
+        return {mutant_key(i) for i in items if i.job_id in keep}
+
+    assert len(drawn(a, 17)) == 30
+    assert drawn(a, 17) == drawn(b, 17)
+    assert drawn(a, 17) != drawn(a, 18)
+
+
+def test_two_work_items_of_one_mutant_are_refused():
+    from ll_devtools.mutation import sample_items
+
+    with pytest.raises(RuntimeError, match="the same span"):
+        sample_items(_items([("core/Op", 0, 3), ("core/Op", 0, 3)]), 1, 0)

@@ -194,12 +194,29 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, c - h), min(1.0, c + h)
 
 
+def mutant_key(item) -> str:
+    """What a work item mutates (module, operator, occurrence, span), the same at every `cosmic-ray
+    init` of the same source; its job id is not (a fresh uuid4 at each init)."""
+    return ";".join(
+        f"{m.module_path.as_posix()}:{m.operator_name}:{m.occurrence}:{m.start_pos}:{m.end_pos}" for m in item.mutations
+    )
+
+
+def sample_items(items: list, k: int, seed: int) -> set[str]:
+    """The job ids of k of the work items, drawn by sampled() over their mutant_keys: the same
+    mutants for the same source and seed, whatever their job ids."""
+    by_key = {mutant_key(i): i.job_id for i in items}
+    if len(by_key) != len(items):
+        raise RuntimeError("two work items mutate the same span with the same operator and occurrence")
+    return {by_key[key] for key in sampled(list(by_key), k, seed)}
+
+
 def _keep_sample(db: Path, k: int, seed: int) -> None:
     """Mark every pending mutant outside a sample of k skipped (--sample)."""
     from cosmic_ray.work_db import use_db
 
     with use_db(str(db)) as w:
-        keep = sampled([i.job_id for i in w.pending_work_items], k, seed)
+        keep = sample_items(list(w.pending_work_items), k, seed)
     _skip(db, lambda item: item.job_id not in keep, f"not in the sample of {k}")
 
 
