@@ -100,7 +100,9 @@ def test_cbrt_is_the_true_cube_root_to_two_thirds_of_an_ulp(lo, hi):
     _cbrt_all(x, out)
     ulps = _exact_cbrt_ulps(out, x)
     assert ulps.max() < 0.667, (ulps.max(), x[np.argmax(ulps)])
-    assert np.mean(out == np.cbrt(x)) > 0.85  # numpy's (correctly rounded here) mostly
+    # correctly rounded mostly (not np.cbrt: numpy's own result depends on the CPU's SIMD, AVX-512
+    # correctly rounded, AVX2 not: 45 % equal on an AVX2 machine)
+    assert np.mean(ulps <= 0.5) > 0.9, np.mean(ulps <= 0.5)  # 91.7 and 91.3 % (deterministic: fixed draws)
     assert np.array_equal(np.array(_one_at_a_time(cbrt, x[:1000])), out[:1000])
 
 
