@@ -652,6 +652,7 @@ def test_other_types_and_layouts_take_the_general_path(vehicle, monkeypatch):
     var = fusion.default_variance.copy()
     fusion.estimate(p)  # every set below is the default one, known
     fusion.estimate(p, valid=np.ones(n, bool), variance=var)
+    want = fusion.estimate(p).wrench
     twice = np.repeat(p, 2)
     cases = [
         dict(readings=list(p)),
@@ -676,7 +677,7 @@ def test_other_types_and_layouts_take_the_general_path(vehicle, monkeypatch):
             before = len(general)
             got = fusion.estimate(readings, **kw)
             assert len(general) == before + 1, (kw, k)
-            np.testing.assert_allclose(got.wrench, fusion.estimate(p).wrench, rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(got.wrench, want, rtol=1e-6, atol=1e-6)
     for attitude in ((0.1, 0.0, 0.0), 0.1):
         before = len(general)
         with pytest.raises((ValueError, TypeError)):
