@@ -5,15 +5,22 @@ unless a node's parameter renames it.
 Composition (the composed vehicle, ll_bringup.vehicle_process): nodes built in one process after
 `compose(topics)` hand each message on those topics to the subscribing nodes of the process by a
 direct call, as rclcpp's intra-process delivery does, and still publish it for everyone else (the
-recorder, tools). A node of the process does not also take the same message back from DDS: its
-subscription to a handed-over topic is the direct call only."""
+recorder, tools): first the call, then the publication, so the command's path holds no DDS
+write of the cloud or the wrench (docs/decisions.md, "Composed vehicle"). A node of the process
+does not also take the same message back from DDS: its subscription to a handed-over topic is
+the direct call only.
+
+The types ll_common.cdr serialises are published as those bytes (the same on the wire as rclpy's
+typed publication, and 4-8x cheaper); `LL_RAW_PUBLISH=0` in the environment turns that off."""
 
 from __future__ import annotations
 
+import os
 from typing import Callable
 
 from rclpy.node import Node
 
+from .cdr import ENCODERS
 from .interfaces import Topic
 from .messages import message_class
 from .qos import PUBLISHER_QOS, SUBSCRIBER_QOS
@@ -51,9 +58,24 @@ def compose(topics: list[str]) -> None:
     COMPOSITION.nodes = set()
 
 
+class RawPublisher:
+    """A publisher that publishes each message as the bytes ll_common.cdr makes of it; everything
+    else is the rclpy publisher's."""
+
+    def __init__(self, pub, encode: Callable) -> None:
+        self._pub = pub
+        self._encode = encode
+
+    def publish(self, msg) -> None:
+        self._pub.publish(self._encode(msg))
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
+
+
 class DirectPublisher:
     """A publisher that calls the process's subscribers of its topic with each message, then
-    publishes it; everything else is the rclpy publisher's."""
+    publishes it; everything else is the (rclpy or raw) publisher's."""
 
     def __init__(self, pub, callbacks: list[Callable]) -> None:
         self._pub = pub
@@ -77,6 +99,8 @@ def reusable(pub) -> bool:
 
 def publisher(node: Node, topic: Topic, name: str | None = None):
     pub = node.create_publisher(message_class(topic.type), name or topic.name, PUBLISHER_QOS[topic.qos])
+    if topic.type in ENCODERS and os.environ.get("LL_RAW_PUBLISH", "1") != "0":
+        pub = RawPublisher(pub, ENCODERS[topic.type])
     if COMPOSITION.topics:
         resolved = COMPOSITION.handed_over(node, name or topic.name)
         if resolved is not None:

@@ -1,0 +1,167 @@
+"""ll_common.cdr: each hand-serialised message type gives the bytes rclpy's typed publication puts
+on the wire. The oracle is that publication itself, taken raw on a loopback (rclpy's
+serialize_message is not one: it leaves padding bytes uninitialised and, for some types, returns
+a longer buffer than it publishes). Random messages per type: frame ids and strings of every
+length modulo 8, sequences empty and not, clouds of varied fields, UTF-8."""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ll_common import cdr
+from ll_common.messages import message_class
+from rosutil import new_domain_id
+
+QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+N = 24  # random messages per type
+
+
+def _text(rng, k: int) -> str:
+    letters = "abcdefghijklmnopqrstuvwxyz_/0123456789"
+    s = "".join(rng.choice(list(letters), k)) if k else ""
+    return s + ("\u00e9" if rng.random() < 0.2 else "")  # a two-byte UTF-8 character now and then
+
+
+def _floats(rng, n: int) -> list[float]:
+    x = rng.normal(size=n) * 10.0 ** rng.integers(-3, 4, n)
+    return [float(v) for v in x]
+
+
+def _stamp(m, rng, i) -> None:
+    m.header.stamp.sec = int(rng.integers(-(2**31), 2**31))
+    m.header.stamp.nanosec = int(rng.integers(0, 10**9))
+    m.header.frame_id = _text(rng, i % 9)
+
+
+def _vec(v, rng) -> None:
+    v.x, v.y, v.z = _floats(rng, 3)
+
+
+def _random(msgtype: str, rng, i: int):
+    m = message_class(msgtype)()
+    if msgtype == "rosgraph_msgs/msg/Clock":
+        m.clock.sec, m.clock.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
+        return m
+    _stamp(m, rng, i)
+    if msgtype.endswith("WrenchStamped"):
+        _vec(m.wrench.force, rng), _vec(m.wrench.torque, rng)
+    elif msgtype.endswith("AccelWithCovarianceStamped"):
+        _vec(m.accel.accel.linear, rng), _vec(m.accel.accel.angular, rng)
+        m.accel.covariance = np.array(_floats(rng, 36))
+    elif msgtype.endswith("Odometry"):
+        m.child_frame_id = _text(rng, (i * 5) % 11)
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        _vec(p, rng)
+        q.x, q.y, q.z, q.w = _floats(rng, 4)
+        m.pose.covariance = np.array(_floats(rng, 36))
+        _vec(m.twist.twist.linear, rng), _vec(m.twist.twist.angular, rng)
+        m.twist.covariance = np.array(_floats(rng, 36))
+    elif msgtype.endswith("Imu"):
+        q = m.orientation
+        q.x, q.y, q.z, q.w = _floats(rng, 4)
+        _vec(m.angular_velocity, rng), _vec(m.linear_acceleration, rng)
+        m.orientation_covariance = np.array(_floats(rng, 9))
+        m.angular_velocity_covariance = np.array(_floats(rng, 9))
+        m.linear_acceleration_covariance = np.array(_floats(rng, 9))
+    elif msgtype.endswith("JointState"):
+        k = i % 6
+        m.name = [_text(rng, int(rng.integers(0, 10))) for _ in range(k)]
+        m.position = _floats(rng, int(rng.integers(0, 6)))
+        m.velocity = _floats(rng, int(rng.integers(0, 3)))
+        m.effort = _floats(rng, k)
+    elif msgtype.endswith("PointCloud2"):
+        PointField = message_class("sensor_msgs/msg/PointField")
+        m.fields = [
+            PointField(
+                name=_text(rng, int(rng.integers(0, 12))),
+                offset=int(rng.integers(0, 2**32)),
+                datatype=int(rng.integers(0, 256)),
+                count=int(rng.integers(0, 2**32)),
+            )
+            for _ in range(i % 8)
+        ]
+        m.height, m.width = int(rng.integers(0, 2**32)), int(rng.integers(0, 2**32))
+        m.is_bigendian = bool(rng.random() < 0.5)
+        m.point_step, m.row_step = int(rng.integers(0, 2**32)), int(rng.integers(0, 2**32))
+        m.data = rng.integers(0, 256, int(rng.integers(0, 60)), dtype=np.uint8).tobytes()
+        m.is_dense = bool(rng.random() < 0.5)
+    else:
+        raise AssertionError(msgtype)
+    return m
+
+
+@pytest.fixture(scope="module")
+def loopback():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=new_domain_id())
+    node = rclpy.create_node("cdr_loopback", context=ctx, start_parameter_services=False)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    yield node, ex
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _wire(node, ex, msgtype: str, messages: list) -> tuple[list[bytes], list[bytes]]:
+    """What a raw reader takes from the typed publication of each message, then from the encoder's."""
+    cls = message_class(msgtype)
+    topic = "/cdr_" + msgtype.replace("/", "_")
+    got: list[bytes] = []
+    node.create_subscription(cls, topic, got.append, QOS, raw=True)
+    pub = node.create_publisher(cls, topic, QOS)
+    end = time.monotonic() + 20.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        time.sleep(0.02)
+    for m in messages:
+        pub.publish(m)
+    for m in messages:
+        pub.publish(cdr.ENCODERS[msgtype](m))
+    end = time.monotonic() + 20.0
+    while len(got) < 2 * len(messages) and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert len(got) == 2 * len(messages), f"{msgtype}: {len(got)} of {2 * len(messages)} received"
+    return got[: len(messages)], got[len(messages) :]
+
+
+@pytest.mark.parametrize("msgtype", sorted(cdr.ENCODERS))
+def test_the_encoders_bytes_are_the_typed_publications(loopback, msgtype):
+    node, ex = loopback
+    rng = np.random.default_rng(sum(map(ord, msgtype)))
+    messages = [_random(msgtype, rng, i) for i in range(N)]
+    typed, ours = _wire(node, ex, msgtype, messages)
+    for i, (a, b) in enumerate(zip(typed, ours)):
+        assert b == a, f"{msgtype} message {i}: {len(b)} bytes\n ours  {b.hex()}\n typed {a.hex()}"
+
+
+def test_non_finite_values_and_the_largest_integers_go_through_unchanged(loopback):
+    node, ex = loopback
+    W = message_class("geometry_msgs/msg/WrenchStamped")
+    m = W()
+    m.header.stamp.sec, m.header.stamp.nanosec = 2**31 - 1, 999_999_999
+    m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = math.nan, math.inf, -math.inf
+    m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = -0.0, 5e-324, 1.7976931348623157e308
+    typed, ours = _wire(node, ex, "geometry_msgs/msg/WrenchStamped", [m])
+    assert ours == typed
+
+
+def test_an_encoder_refuses_a_field_of_the_wrong_type():
+    W = message_class("geometry_msgs/msg/WrenchStamped")
+
+    class Bad:
+        header = W().header
+        wrench = type(
+            "Wr", (), {"force": type("V", (), {"x": "1", "y": 0.0, "z": 0.0})(), "torque": W().wrench.torque}
+        )()
+
+    with pytest.raises(struct.error):
+        cdr.wrench_stamped(Bad())
