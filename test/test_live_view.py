@@ -244,9 +244,11 @@ def test_bad_input_is_counted_and_the_view_goes_on(tmp_path, vehicle):
         bad_flow.fields = bad_flow.fields[:3]
         flow.publish(bad_flow)
         odom.publish(od(1, 0.0))  # a zero quaternion: no pose
-        assert lis.wait_until(lambda: counter_of(lis, "live_view", "refused:/odom") == "1", 10)
-        assert counter_of(lis, "live_view", "refused:/lateral_line/pressure") == "1"
-        assert counter_of(lis, "live_view", "refused:/sim/flow") == "1"
+        # three topics: the node may take them in any order, so wait for each count
+        for topic in ("/odom", "/lateral_line/pressure", "/sim/flow"):
+            assert lis.wait_until(lambda t=topic: counter_of(lis, "live_view", f"refused:{t}") is not None, 10), topic
+        for topic in ("/odom", "/lateral_line/pressure", "/sim/flow"):
+            assert counter_of(lis, "live_view", f"refused:{topic}") == "1", topic
         assert lis.got("/scene/markers") == []
         odom.publish(od(2, 1.0))
         assert lis.wait_until(lambda: len(lis.got("/scene/markers")) == 1, 10)
