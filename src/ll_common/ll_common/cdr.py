@@ -94,7 +94,6 @@ def _strings(names: tuple) -> bytes:
     b += _U32.pack(len(names))
     for s in names:
         _string(b, s)
-    _pad(b, 4)  # a block ends 4-aligned, so what follows is placed as after the real parts
     return bytes(b[4:])
 
 
