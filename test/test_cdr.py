@@ -165,3 +165,37 @@ def test_an_encoder_refuses_a_field_of_the_wrong_type():
 
     with pytest.raises(struct.error):
         cdr.wrench_stamped(Bad())
+
+
+def test_the_nodes_publishers_send_the_bytes_unless_turned_off(loopback, monkeypatch):
+    """endpoints.publisher: a RawPublisher for an encoded type (a message and ready bytes both go
+    out as rclpy's typed publication would send the message), rclpy's own with LL_RAW_PUBLISH=0."""
+    from rclpy.publisher import Publisher
+
+    from ll_common.endpoints import RawPublisher, publisher
+    from ll_common.interfaces import LL_WRENCH, Topic
+
+    node, ex = loopback
+    W = message_class(LL_WRENCH.type)
+    m = W()
+    m.header.frame_id = "base_link"
+    m.wrench.force.y, m.wrench.torque.z = 1.5, -0.25
+    got: list[bytes] = []
+    topic = Topic("/cdr_endpoint", LL_WRENCH.type, LL_WRENCH.qos, (), (), "")
+    node.create_subscription(W, topic.name, got.append, QOS, raw=True)
+    pub = publisher(node, topic)
+    assert isinstance(pub, RawPublisher)
+    end = time.monotonic() + 20.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        time.sleep(0.02)
+    pub.publish(m)
+    pub.publish(cdr.wrench_stamped(m))
+    monkeypatch.setenv("LL_RAW_PUBLISH", "0")
+    typed = publisher(node, topic)
+    assert type(typed) is Publisher
+    while typed.get_subscription_count() < 1 and time.monotonic() < end:
+        time.sleep(0.02)
+    typed.publish(m)
+    while len(got) < 3 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert len(got) == 3 and got[0] == got[1] == got[2]

@@ -67,7 +67,7 @@ class RawPublisher:
         self._encode = encode
 
     def publish(self, msg) -> None:
-        self._pub.publish(self._encode(msg))
+        self._pub.publish(msg if type(msg) is bytes else self._encode(msg))  # bytes as rclpy takes them
 
     def __getattr__(self, name):
         return getattr(self._pub, name)
