@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import struct
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -199,3 +200,122 @@ def test_the_nodes_publishers_send_the_bytes_unless_turned_off(loopback, monkeyp
     while len(got) < 3 and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)
     assert len(got) == 3 and got[0] == got[1] == got[2]
+
+
+def _same(view, msg, path: str = "msg") -> None:
+    """Every field of the typed take `msg` in the decoded `view`, with the same value (floats to the
+    bit, NaN included), and no field more."""
+    fields = list(msg.get_fields_and_field_types())
+    if isinstance(view, SimpleNamespace):
+        assert sorted(vars(view)) == sorted(fields), path
+    else:  # the stamp: builtin_interfaces' Time itself
+        assert type(view) is type(msg), path
+    for name in fields:
+        a, b = getattr(view, name), getattr(msg, name)
+        where = f"{path}.{name}"
+        if hasattr(b, "get_fields_and_field_types"):
+            _same(a, b, where)
+        elif isinstance(b, list) and b and hasattr(b[0], "get_fields_and_field_types"):
+            assert len(a) == len(b), where
+            for k, (x, y) in enumerate(zip(a, b)):
+                _same(x, y, f"{where}[{k}]")
+        elif isinstance(b, list) and all(isinstance(x, str) for x in b):
+            assert list(a) == b and all(type(x) is str for x in a), where
+        elif isinstance(b, (bytes, bytearray)) or (hasattr(b, "typecode") and b.typecode == "B"):
+            assert bytes(a) == bytes(b), where
+        elif isinstance(b, (str, bool, int)):
+            assert type(a) is type(b) and a == b, where
+        elif isinstance(b, float):
+            assert type(a) is float and struct.pack("<d", a) == struct.pack("<d", b), where
+        else:  # float64 arrays and sequences
+            x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+            assert x.shape == y.shape and x.tobytes() == y.tobytes(), where
+
+
+@pytest.mark.parametrize("msgtype", sorted(cdr.DECODERS))
+def test_a_decoded_message_holds_every_field_of_the_typed_take(loopback, msgtype):
+    node, ex = loopback
+    cls = message_class(msgtype)
+    rng = np.random.default_rng(sum(map(ord, msgtype)) + 1)
+    messages = [_random(msgtype, rng, i) for i in range(N)]
+    topic = "/cdr_take_" + msgtype.replace("/", "_")
+    raw: list[bytes] = []
+    typed: list = []
+    node.create_subscription(cls, topic, raw.append, QOS, raw=True)
+    node.create_subscription(cls, topic, typed.append, QOS)
+    pub = node.create_publisher(cls, topic, QOS)
+    end = time.monotonic() + 20.0
+    while pub.get_subscription_count() < 2 and time.monotonic() < end:
+        time.sleep(0.02)
+    for m in messages:
+        pub.publish(m)
+    while (len(raw) < N or len(typed) < N) and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert len(raw) == len(typed) == N
+    for i, (b, m) in enumerate(zip(raw, typed)):
+        _same(cdr.DECODERS[msgtype](b), m, f"{msgtype} message {i}")
+
+
+def test_a_decoder_refuses_what_it_cannot_read():
+    W = message_class("sensor_msgs/msg/JointState")
+    m = W(name=["propeller", "vrt_1"], effort=[1.0, -2.0])
+    m.header.frame_id = "base_link"
+    b = cdr.joint_state(m)
+    assert cdr.joint_state_from(b).effort == (1.0, -2.0)
+    for cut in range(4, len(b)):  # every truncation: an error, never a view of garbage
+        with pytest.raises((ValueError, struct.error)):
+            cdr.joint_state_from(b[:cut])
+    with pytest.raises(cdr.NotLittleEndian):
+        cdr.joint_state_from(b"\x00\x00" + b[2:])
+    bad = bytearray(b)
+    bad[12:16] = struct.pack("<I", 10**6)  # the frame id's length beyond the message
+    with pytest.raises(ValueError):
+        cdr.joint_state_from(bytes(bad))
+    bad = bytearray(b)
+    bad[16 + 9] = ord("x")  # the frame id's NUL overwritten
+    with pytest.raises(ValueError):
+        cdr.joint_state_from(bytes(bad))
+    pc = cdr.point_cloud2(_random("sensor_msgs/msg/PointCloud2", np.random.default_rng(3), 5))
+    for cut in range(4, len(pc)):
+        with pytest.raises((ValueError, struct.error)):
+            cdr.point_cloud2_from(pc[:cut])
+
+
+def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch):
+    """endpoints.subscription for a decoded type: the node's callback gets the view; a big-endian
+    writer's message rclpy's deserialisation; bytes neither reads are dropped (the executor goes
+    on); LL_RAW_TAKE=0 gives rclpy's typed take."""
+    from ll_common.endpoints import subscription
+    from ll_common.interfaces import LL_WRENCH, Topic
+
+    node, ex = loopback
+    W = message_class(LL_WRENCH.type)
+    topic = Topic("/cdr_take_endpoint", LL_WRENCH.type, LL_WRENCH.qos, (), (), "")
+    got: list = []
+    subscription(node, topic, got.append)
+    monkeypatch.setenv("LL_RAW_TAKE", "0")
+    typed: list = []
+    subscription(node, topic, typed.append)
+    pub = node.create_publisher(W, topic.name, QOS)
+    end = time.monotonic() + 20.0
+    while pub.get_subscription_count() < 2 and time.monotonic() < end:
+        time.sleep(0.02)
+    m = W()
+    m.header.stamp.sec, m.header.frame_id = 5, "base_link"
+    m.wrench.force.x, m.wrench.torque.z = 0.5, -1.25
+    big = (
+        b"\x00\x00\x00\x00"
+        + struct.pack(">iII", 5, 0, 10)
+        + b"base_link\x00"
+        + bytes(2)
+        + struct.pack(">6d", 0.5, 0.0, 0.0, 0.0, 0.0, -1.25)
+    )
+    for data in (cdr.wrench_stamped(m), big, b"\x00\x01\x00\x00\x07", cdr.wrench_stamped(m)):
+        pub.publish(data)
+    while (len(got) < 3 or len(typed) < 3) and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert [type(x).__name__ for x in got] == ["SimpleNamespace", "WrenchStamped", "SimpleNamespace"]
+    assert [type(x).__name__ for x in typed[:1]] == ["WrenchStamped"]
+    for x in got:
+        assert (x.header.stamp.sec, x.header.frame_id) == (5, "base_link")
+        assert (x.wrench.force.x, x.wrench.torque.z) == (0.5, -1.25)

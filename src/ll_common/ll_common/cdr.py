@@ -1,20 +1,30 @@
-"""The graph's fixed-layout messages serialised by hand (CDR, little endian, as Fast DDS writes a
-typed publication), so a node can publish the bytes (rclpy's `publish(bytes)`): rclpy's own
-conversion of a message object costs 15-35 us a publication here against 2-4 us for these
-encoders (docs/decisions.md, "Hand-serialised publications"). The bytes equal what rclpy's typed
-publication puts on the wire, padding included (test_cdr checks each type, on a loopback, for
-random messages); the recorder stores them as received, so a bag is the same either way.
+"""The graph's fixed-layout messages serialised and read by hand (CDR, little endian, as Fast DDS
+writes a typed publication), so a node can publish bytes (rclpy's `publish(bytes)`) and take them
+(`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 35-125
+us a take here, against 2-7 us for these encoders and decoders (docs/decisions.md,
+"Hand-serialised messages"). The bytes equal what rclpy's typed publication puts on the wire,
+padding included, and a decoded message holds every field the typed take gives, with the same
+values (test_cdr checks each type, on a loopback, for random messages); the recorder stores what it
+receives, so a bag is the same either way.
 
-No rclpy import: an encoder reads a message object's fields by name (any object with them), so
-this module is a core. The encapsulation is XCDR1 little endian (00 01 00 00); alignment counts
-from the byte after it; a string is its length with the NUL, the UTF-8 bytes and a NUL; a sequence
-its length, then its elements, each aligned to its own size; padding bytes are zero."""
+A decoder returns a view: nested `SimpleNamespace`s with the message's field names (the stamp a
+builtin_interfaces Time, fixed float64 arrays read-only numpy arrays, sequences tuples), which the
+nodes read as they read a message; it raises ValueError (or struct.error) on bytes it cannot read
+as the type, and NotLittleEndian on another encapsulation than XCDR1 little endian (ll_common.
+endpoints then takes rclpy's deserialisation). No rclpy import: an encoder reads a message object's
+fields by name (any object with them). The encapsulation is XCDR1 little endian (00 01 00 00);
+alignment counts from the byte after it; a string is its length with the NUL, the UTF-8 bytes and a
+NUL; a sequence its length, then its elements, each aligned to its own size; padding bytes are zero."""
 
 from __future__ import annotations
 
 import struct
 import sys
+from types import SimpleNamespace as _V
 from typing import Callable
+
+import numpy as np
+from builtin_interfaces.msg import Time
 
 _ENC = b"\x00\x01\x00\x00"
 _U32 = struct.Struct("<I")
@@ -203,4 +213,164 @@ ENCODERS: dict[str, Callable] = {
     "sensor_msgs/msg/Imu": imu,
     "sensor_msgs/msg/JointState": joint_state,
     "sensor_msgs/msg/PointCloud2": point_cloud2,
+}
+
+
+# --- decoders ---------------------------------------------------------------------------------
+
+
+class NotLittleEndian(ValueError):
+    """Another encapsulation than XCDR1 little endian (a big-endian or XCDR2 writer)."""
+
+
+_D85 = struct.Struct("<85d")  # Odometry: position 3, orientation 4, covariance 36, twist 6, covariance 36
+_D37 = struct.Struct("<4d9d3d9d3d9d")  # Imu
+_U32X3 = struct.Struct("<III")
+_U32B = struct.Struct("<IB")
+
+
+def _at(i: int, n: int) -> int:
+    """Offset i moved up to a multiple of n (counted from after the encapsulation)."""
+    return i + (-(i - 4) % n)
+
+
+def _read_string(b: bytes, i: int) -> tuple[str, int]:
+    i = _at(i, 4)
+    (n,) = _U32.unpack_from(b, i)
+    i += 4
+    if n == 0:  # a writer that leaves out the NUL of an empty string
+        return "", i
+    if i + n > len(b) or b[i + n - 1] != 0:
+        raise ValueError(f"a string of {n} bytes at {i} overruns the {len(b)}-byte message or lacks its NUL")
+    return b[i : i + n - 1].decode(), i + n
+
+
+def _read_header(b: bytes) -> tuple[_V, int]:
+    if b[:2] != b"\x00\x01":
+        raise NotLittleEndian(f"encapsulation {bytes(b[:4]).hex()}")
+    sec, nanosec = _TIME.unpack_from(b, 4)
+    frame_id, i = _read_string(b, 12)
+    return _V(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id), i
+
+
+def _array(b: bytes, i: int, n: int) -> np.ndarray:
+    """A fixed float64[n] at i (aligned), read-only."""
+    return np.frombuffer(b, "<f8", n, i)
+
+
+def _read_f64s(b: bytes, i: int) -> tuple[tuple, int]:
+    i = _at(i, 4)
+    (n,) = _U32.unpack_from(b, i)
+    i += 4
+    if not n:
+        return (), i
+    i = _at(i, 8)
+    if i + 8 * n > len(b):
+        raise ValueError(f"a float64 sequence of {n} at {i} overruns the {len(b)}-byte message")
+    return struct.unpack_from(f"<{n}d", b, i), i + 8 * n
+
+
+def _end(b: bytes, i: int, what: str) -> None:
+    if i > len(b):
+        raise ValueError(f"{what}: {len(b)} bytes, {i} needed")
+
+
+def wrench_stamped_from(b: bytes) -> _V:
+    """geometry_msgs/WrenchStamped."""
+    h, i = _read_header(b)
+    fx, fy, fz, mx, my, mz = _D6.unpack_from(b, _at(i, 8))
+    return _V(header=h, wrench=_V(force=_V(x=fx, y=fy, z=fz), torque=_V(x=mx, y=my, z=mz)))
+
+
+def odometry_from(b: bytes) -> _V:
+    """nav_msgs/Odometry."""
+    h, i = _read_header(b)
+    child, i = _read_string(b, i)
+    i = _at(i, 8)
+    v = _D85.unpack_from(b, i)
+    pose = _V(
+        pose=_V(position=_V(x=v[0], y=v[1], z=v[2]), orientation=_V(x=v[3], y=v[4], z=v[5], w=v[6])),
+        covariance=_array(b, i + 56, 36),
+    )
+    twist = _V(
+        twist=_V(linear=_V(x=v[43], y=v[44], z=v[45]), angular=_V(x=v[46], y=v[47], z=v[48])),
+        covariance=_array(b, i + 392, 36),
+    )
+    return _V(header=h, child_frame_id=child, pose=pose, twist=twist)
+
+
+def imu_from(b: bytes) -> _V:
+    """sensor_msgs/Imu."""
+    h, i = _read_header(b)
+    i = _at(i, 8)
+    v = _D37.unpack_from(b, i)
+    return _V(
+        header=h,
+        orientation=_V(x=v[0], y=v[1], z=v[2], w=v[3]),
+        orientation_covariance=_array(b, i + 32, 9),
+        angular_velocity=_V(x=v[13], y=v[14], z=v[15]),
+        angular_velocity_covariance=_array(b, i + 128, 9),
+        linear_acceleration=_V(x=v[25], y=v[26], z=v[27]),
+        linear_acceleration_covariance=_array(b, i + 224, 9),
+    )
+
+
+def joint_state_from(b: bytes) -> _V:
+    """sensor_msgs/JointState."""
+    h, i = _read_header(b)
+    i = _at(i, 4)
+    (n,) = _U32.unpack_from(b, i)
+    i += 4
+    _end(b, i + 4 * n, "JointState names")  # each name takes at least its length
+    names = []
+    for _ in range(n):
+        s, i = _read_string(b, i)
+        names.append(s)
+    position, i = _read_f64s(b, i)
+    velocity, i = _read_f64s(b, i)
+    effort, i = _read_f64s(b, i)
+    return _V(header=h, name=tuple(names), position=position, velocity=velocity, effort=effort)
+
+
+def point_cloud2_from(b: bytes) -> _V:
+    """sensor_msgs/PointCloud2."""
+    h, i = _read_header(b)
+    i = _at(i, 4)
+    height, width, n = _U32X3.unpack_from(b, i)
+    i += 12
+    _end(b, i + 12 * n, "PointCloud2 fields")  # each field takes at least 12 bytes
+    fields = []
+    for _ in range(n):
+        name, i = _read_string(b, i)
+        i = _at(i, 4)
+        offset, datatype = _U32B.unpack_from(b, i)
+        i = _at(i + 5, 4)
+        (count,) = _U32.unpack_from(b, i)
+        i += 4
+        fields.append(_V(name=name, offset=offset, datatype=datatype, count=count))
+    _end(b, i + 1, "PointCloud2 is_bigendian")
+    is_bigendian = b[i] != 0
+    i = _at(i + 1, 4)
+    point_step, row_step, n = _U32X3.unpack_from(b, i)
+    i += 12
+    _end(b, i + n + 1, "PointCloud2 data")
+    return _V(
+        header=h,
+        height=height,
+        width=width,
+        fields=fields,
+        is_bigendian=is_bigendian,
+        point_step=point_step,
+        row_step=row_step,
+        data=b[i : i + n],
+        is_dense=b[i + n] != 0,
+    )
+
+
+DECODERS: dict[str, Callable] = {
+    "geometry_msgs/msg/WrenchStamped": wrench_stamped_from,
+    "nav_msgs/msg/Odometry": odometry_from,
+    "sensor_msgs/msg/Imu": imu_from,
+    "sensor_msgs/msg/JointState": joint_state_from,
+    "sensor_msgs/msg/PointCloud2": point_cloud2_from,
 }
