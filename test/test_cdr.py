@@ -292,6 +292,9 @@ def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch
     W = message_class(LL_WRENCH.type)
     topic = Topic("/cdr_take_endpoint", LL_WRENCH.type, LL_WRENCH.qos, (), (), "")
     got: list = []
+    node.diag = SimpleNamespace(
+        counters={}, count=lambda k: node.diag.counters.__setitem__(k, node.diag.counters.get(k, 0) + 1)
+    )
     subscription(node, topic, got.append)
     monkeypatch.setenv("LL_RAW_TAKE", "0")
     typed: list = []
@@ -316,6 +319,7 @@ def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch
         ex.spin_once(timeout_sec=0.05)
     assert [type(x).__name__ for x in got] == ["SimpleNamespace", "WrenchStamped", "SimpleNamespace"]
     assert [type(x).__name__ for x in typed[:1]] == ["WrenchStamped"]
+    assert node.diag.counters == {"undecodable:/cdr_take_endpoint": 1}
     for x in got:
         assert (x.header.stamp.sec, x.header.frame_id) == (5, "base_link")
         assert (x.wrench.force.x, x.wrench.torque.z) == (0.5, -1.25)

@@ -139,6 +139,9 @@ def _decoding(node: Node, topic: str, cls, decode: Callable, callback: Callable)
             try:
                 msg = deserialize_message(data, cls)
             except Exception as exc:
+                diag = getattr(node, "diag", None)  # the node's /diagnostics counters, where it has them
+                if diag is not None:
+                    diag.count(f"undecodable:{topic}")
                 node.get_logger().warning(
                     f"{topic}: a message of {len(data)} bytes that is no {cls.__name__} ({exc}): dropped",
                     throttle_duration_sec=5.0,
