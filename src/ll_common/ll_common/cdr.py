@@ -1,7 +1,7 @@
 """The graph's fixed-layout messages serialised and read by hand (CDR, little endian, as Fast DDS
 writes a typed publication), so a node can publish bytes (rclpy's `publish(bytes)`) and take them
-(`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 35-125
-us a take here, against 2-7 us for these encoders and decoders (docs/decisions.md,
+(`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 16-59
+us a take here, against 2-14 us for these encoders and decoders (docs/decisions.md,
 "Hand-serialised messages"). The bytes equal what rclpy's typed publication puts on the wire,
 padding included, and a decoded message holds every field the typed take gives, with the same
 values (test_cdr checks each type, on a loopback, for random messages); the recorder stores what it

@@ -12,7 +12,7 @@ the direct call only.
 
 The types ll_common.cdr serialises are published as those bytes (the same on the wire as rclpy's
 typed publication, and 4-8x cheaper), and the types it reads are taken as bytes and decoded by it
-(a view with every field, 5-20x cheaper than rclpy's take); `LL_RAW_PUBLISH=0` and `LL_RAW_TAKE=0`
+(a view with every field, 2-7x cheaper than rclpy's take); `LL_RAW_PUBLISH=0` and `LL_RAW_TAKE=0`
 in the environment turn each off. Bytes it cannot read go to rclpy's deserialisation; bytes
 neither can read are dropped with a warning (throttled), never raised into the executor."""
 
