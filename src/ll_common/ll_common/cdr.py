@@ -56,10 +56,7 @@ def _header(h) -> bytearray:
     st = h.stamp
     b = bytearray(_ENC)
     b += _TIME.pack(st.sec, st.nanosec)
-    raw = h.frame_id.encode()
-    b += _U32.pack(len(raw) + 1)
-    b += raw
-    b += b"\x00"
+    _string(b, h.frame_id)
     return b
 
 
