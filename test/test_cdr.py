@@ -113,6 +113,20 @@ def loopback():
     rclpy.shutdown(context=ctx)
 
 
+def _matched(pub, n: int) -> None:
+    """Until `pub` has matched n readers (20 s at most)."""
+    end = time.monotonic() + 20.0
+    while pub.get_subscription_count() < n and time.monotonic() < end:
+        time.sleep(0.02)
+
+
+def _spin_until(ex, done) -> None:
+    """Spin the loopback's executor until done() (20 s at most)."""
+    end = time.monotonic() + 20.0
+    while not done() and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+
+
 def _wire(node, ex, msgtype: str, messages: list) -> tuple[list[bytes], list[bytes]]:
     """What a raw reader takes from the typed publication of each message, then from the encoder's."""
     cls = message_class(msgtype)
@@ -120,16 +134,12 @@ def _wire(node, ex, msgtype: str, messages: list) -> tuple[list[bytes], list[byt
     got: list[bytes] = []
     node.create_subscription(cls, topic, got.append, QOS, raw=True)
     pub = node.create_publisher(cls, topic, QOS)
-    end = time.monotonic() + 20.0
-    while pub.get_subscription_count() < 1 and time.monotonic() < end:
-        time.sleep(0.02)
+    _matched(pub, 1)
     for m in messages:
         pub.publish(m)
     for m in messages:
         pub.publish(cdr.ENCODERS[msgtype](m))
-    end = time.monotonic() + 20.0
-    while len(got) < 2 * len(messages) and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+    _spin_until(ex, lambda: len(got) >= 2 * len(messages))
     assert len(got) == 2 * len(messages), f"{msgtype}: {len(got)} of {2 * len(messages)} received"
     return got[: len(messages)], got[len(messages) :]
 
@@ -186,19 +196,15 @@ def test_the_nodes_publishers_send_the_bytes_unless_turned_off(loopback, monkeyp
     node.create_subscription(W, topic.name, got.append, QOS, raw=True)
     pub = publisher(node, topic)
     assert isinstance(pub, RawPublisher)
-    end = time.monotonic() + 20.0
-    while pub.get_subscription_count() < 1 and time.monotonic() < end:
-        time.sleep(0.02)
+    _matched(pub, 1)
     pub.publish(m)
     pub.publish(cdr.wrench_stamped(m))
     monkeypatch.setenv("LL_RAW_PUBLISH", "0")
     typed = publisher(node, topic)
     assert type(typed) is Publisher
-    while typed.get_subscription_count() < 1 and time.monotonic() < end:
-        time.sleep(0.02)
+    _matched(typed, 1)
     typed.publish(m)
-    while len(got) < 3 and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+    _spin_until(ex, lambda: len(got) >= 3)
     assert len(got) == 3 and got[0] == got[1] == got[2]
 
 
@@ -244,13 +250,10 @@ def test_a_decoded_message_holds_every_field_of_the_typed_take(loopback, msgtype
     node.create_subscription(cls, topic, raw.append, QOS, raw=True)
     node.create_subscription(cls, topic, typed.append, QOS)
     pub = node.create_publisher(cls, topic, QOS)
-    end = time.monotonic() + 20.0
-    while pub.get_subscription_count() < 2 and time.monotonic() < end:
-        time.sleep(0.02)
+    _matched(pub, 2)
     for m in messages:
         pub.publish(m)
-    while (len(raw) < N or len(typed) < N) and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+    _spin_until(ex, lambda: len(raw) >= N and len(typed) >= N)
     assert len(raw) == len(typed) == N
     for i, (b, m) in enumerate(zip(raw, typed)):
         _same(cdr.DECODERS[msgtype](b), m, f"{msgtype} message {i}")
@@ -300,9 +303,7 @@ def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch
     typed: list = []
     subscription(node, topic, typed.append)
     pub = node.create_publisher(W, topic.name, QOS)
-    end = time.monotonic() + 20.0
-    while pub.get_subscription_count() < 2 and time.monotonic() < end:
-        time.sleep(0.02)
+    _matched(pub, 2)
     m = W()
     m.header.stamp.sec, m.header.frame_id = 5, "base_link"
     m.wrench.force.x, m.wrench.torque.z = 0.5, -1.25
@@ -315,8 +316,7 @@ def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch
     )
     for data in (cdr.wrench_stamped(m), big, b"\x00\x01\x00\x00\x07", cdr.wrench_stamped(m)):
         pub.publish(data)
-    while (len(got) < 3 or len(typed) < 3) and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+    _spin_until(ex, lambda: len(got) >= 3 and len(typed) >= 3)
     assert [type(x).__name__ for x in got] == ["SimpleNamespace", "WrenchStamped", "SimpleNamespace"]
     assert [type(x).__name__ for x in typed[:1]] == ["WrenchStamped"]
     assert node.diag.counters == {"undecodable:/cdr_take_endpoint": 1}
