@@ -243,14 +243,20 @@ def test_bad_input_is_counted_and_the_view_goes_on(tmp_path, vehicle):
         bad_flow = flow_cloud_msg(ns_stamp(0), "odom", [0.0], [0.0], 0.0, [0.1], [0.2])
         bad_flow.fields = bad_flow.fields[:3]
         flow.publish(bad_flow)
-        odom.publish(od(1, 0.0))  # a zero quaternion: no pose
-        # three topics: the node may take them in any order, so wait for each count
-        for topic in ("/odom", "/lateral_line/pressure", "/sim/flow"):
-            assert lis.wait_until(lambda t=topic: counter_of(lis, "live_view", f"refused:{t}") is not None, 10), topic
-        for topic in ("/odom", "/lateral_line/pressure", "/sim/flow"):
+        # The cloud and the flow are kept until an odom makes a scene, and decoded then: the node
+        # takes the three topics in any order (CI: the odom before the cloud, whose refusal never
+        # came), so zero-quaternion odoms go on until both kept inputs are refused, each odom
+        # counted before the next is sent.
+        kept = ("/lateral_line/pressure", "/sim/flow")
+        sent = 0
+        while sent < 10 and any(counter_of(lis, "live_view", f"refused:{t}") is None for t in kept):
+            sent += 1
+            odom.publish(od(sent, 0.0))  # a zero quaternion: no pose
+            assert lis.wait_until(lambda k=sent: counter_of(lis, "live_view", "refused:/odom") == str(k), 10), sent
+        for topic in kept:  # each decoded once, however many odoms it took
             assert counter_of(lis, "live_view", f"refused:{topic}") == "1", topic
         assert lis.got("/scene/markers") == []
-        odom.publish(od(2, 1.0))
+        odom.publish(od(sent + 1, 1.0))
         assert lis.wait_until(lambda: len(lis.got("/scene/markers")) == 1, 10)
         assert g.alive("live_view")
     log = (tmp_path / "live_view.log").read_text()

@@ -144,6 +144,38 @@ def test_a_take_that_fails_during_shutdown_is_a_clean_exit_not_a_traceback():
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
 
 
+HALF_BUILT = """
+import sys
+from rclpy.executors import SingleThreadedExecutor
+from ll_common.node_main import _quiet_rclpy_teardown
+
+sys.unraisablehook = _quiet_rclpy_teardown
+half_built = object.__new__(SingleThreadedExecutor)  # its __init__ never ran (a signal stopped it)
+del half_built
+
+
+class Other:
+    def __del__(self):
+        raise AttributeError("not rclpy's: printed")
+
+
+other = Other()
+del other
+print("done", flush=True)
+"""
+
+
+def test_an_executor_whose_constructor_a_signal_stopped_is_collected_without_a_traceback():
+    """CI: a SIGTERM while controller_node built its executor left one without _sigint_gc, whose
+    __del__ printed a traceback at exit. rclpy's half-built objects are quiet; others still print."""
+    from conftest import source_env
+
+    r = subprocess.run([sys.executable, "-c", HALF_BUILT], env=source_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout == "done\n", r.stderr
+    assert "_sigint_gc" not in r.stderr, r.stderr
+    assert "not rclpy's: printed" in r.stderr, r.stderr
+
+
 CHATTY = """
 import signal
 import sys

@@ -221,11 +221,13 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
         # The process's first rclpy log call walks every loaded module's file for its call site (55 ms
         # here, 0.5 ms after): made now, not by the first frame's warning (the three-process vehicle's
         # first frame came 20-67 ms late for it; docs/decisions.md, "Logging on the per-frame path").
-        for node in nodes:
-            node.get_logger().info("ready")
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
+        # "ready" once the executor is built: a signal sent on it (test_signals) cannot interrupt
+        # the executor's constructor (it still may under a user's Ctrl-C: _quiet_rclpy_teardown)
+        for node in nodes:
+            node.get_logger().info("ready")
         run = getattr(nodes[0], "run", None)  # the first node's loop drives the executor of all
         if run is not None:
             rc = int(run(executor) or 0)
@@ -247,12 +249,13 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
 
 def _quiet_rclpy_teardown(unraisable) -> None:
     """After shutdown: an object whose constructor a signal interrupted raises AttributeError in
-    its __del__ when it is collected: rclpy's Task/Future ('no attribute _exception'), or llvmlite's
-    (numba's compiler) OutputString ('no attribute _ptr') when Ctrl-C lands while a node loads its
-    compiled kernels. That is the libraries' teardown, not the node's, and is not printed.
-    Anything else is."""
+    its __del__ when it is collected: rclpy's Task/Future ('no attribute _exception'), its executor
+    ('no attribute _sigint_gc': CI, a SIGTERM while the controller built its executor), or
+    llvmlite's (numba's compiler) OutputString ('no attribute _ptr') when Ctrl-C lands while a node
+    loads its compiled kernels. That is the libraries' teardown, not the node's, and is not
+    printed. Anything else is."""
     obj = getattr(unraisable, "object", None)
     module = getattr(obj, "__module__", "") or ""
-    if isinstance(unraisable.exc_value, AttributeError) and (module == "rclpy.task" or module.startswith("llvmlite.")):
+    if isinstance(unraisable.exc_value, AttributeError) and module.startswith(("rclpy.", "llvmlite.")):
         return
     sys.__unraisablehook__(unraisable)
