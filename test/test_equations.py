@@ -106,6 +106,22 @@ def test_the_reference_is_the_letters_sine_with_its_two_derivatives(t):
     np.testing.assert_allclose((hi.eta_dot - lo.eta_dot) / (2 * h), r.eta_ddot, atol=1e-8)
 
 
+def test_one_vehicles_reference_is_a_batch_of_ones_row_bit_for_bit():
+    """SineSway of scalar settings (the vehicle's path, without the batch's stacking) gives every
+    bit of a batch of one's row, the sign of zero included, and plain float64 arrays of shape (3,)."""
+    rng = np.random.default_rng(3)
+    for k in range(200):
+        A, T, psi, y0 = rng.uniform(0, 3), rng.uniform(0.5, 20), rng.uniform(-3, 3), rng.uniform(-2, 2)
+        if k % 4 == 0:
+            y0, psi = -0.0, -0.0  # 0 + -0: the batch path's +0
+        t = float(rng.uniform(-5, 80))
+        one = SineSway(amplitude=A, half_period=T, heading=psi, y_offset=y0)(t)
+        batch = SineSway(amplitude=np.array([A]), half_period=T, heading=np.array([psi]), y_offset=np.array([y0]))(t)
+        for a, b in zip(one, batch):
+            assert a.shape == (3,) and a.dtype == np.float64 and a.flags.writeable
+            assert a.tobytes() == b[0].tobytes(), (k, a, b[0])
+
+
 def test_a_reference_started_at_a_stamp_is_the_sine_after_it_and_the_start_pose_held_before():
     """StartedAt(ref, s): eta_d(t - s) from the stamp s on (bit for bit), and before s the start
     pose eta_d(0) with zero derivatives (the vehicle held at the start waits with zero error)."""

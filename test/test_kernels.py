@@ -273,3 +273,21 @@ print(json.dumps([steps, sum(1 for n in before.values() if n), {k: n for k, n in
     steps, n_loaded, loaded_late = json.loads(out.stdout.splitlines()[-1])
     assert steps >= 4 and n_loaded >= 5  # the path ran (a command for 4 of its 5 samples); kernels loaded
     assert loaded_late == {}  # none at the samples
+
+
+def test_all_finite_is_numpys_all_isfinite_for_every_layout():
+    """The per-frame finite checks (supervision, fusion_node, the cloud's is_dense): the same answer
+    as np.all(np.isfinite(a)) for each special at each place, none, 2-d, strided and list inputs."""
+    from ll_description.core.kernels import all_finite
+
+    rng = np.random.default_rng(5)
+    cases = [np.zeros(0), np.zeros((0, 3)), [], [1.0, 2.0], np.arange(6.0).reshape(2, 3), np.arange(12.0)[::3]]
+    for n in (1, 3, 6, 18):
+        for bad in (math.nan, math.inf, -math.inf, 1e308):
+            for i in range(n):
+                a = rng.normal(size=n)
+                a[i] = bad
+                cases += [a, a.reshape(1, n), a.tolist(), a[::-1]]
+    for a in cases:
+        assert all_finite(a) is bool(np.all(np.isfinite(a))), a
+    assert sum(not all_finite(a) for a in cases) == 3 * 4 * (1 + 3 + 6 + 18)  # nan, inf and -inf; 1e308 is finite

@@ -3,10 +3,10 @@ the sim node, the module driver and the tools. Not a core: imports ROS messages.
 
 from __future__ import annotations
 
-import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointCloud2, PointField
 
+from ll_description.core.kernels import all_finite
 from ll_sensors.core import cloud
 
 _CLOUD_FIELDS = [PointField(name=name, offset=o, datatype=d, count=1) for name, o, d in cloud.FIELDS]
@@ -26,5 +26,5 @@ def pressure_cloud_msg(stamp: Time, frame_id: str, positions, readings, variance
         pc.data = cloud.pack(positions, readings, variance, module_ids, status)
     else:
         pc.data = packer(readings, status)
-    pc.is_dense = bool(np.all(np.isfinite(readings)))
+    pc.is_dense = all_finite(readings)
     return pc

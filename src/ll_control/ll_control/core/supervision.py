@@ -34,6 +34,7 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
+from ll_description.core.kernels import all_finite
 from ll_description.core.vehicle import InputLimits
 
 from .controllers import ControlOutput
@@ -112,7 +113,7 @@ class Supervisor:
     def on_wrench(self, t_ns: int, w: np.ndarray) -> list[Step]:
         """A lateral-line wrench [Fx, Fy, Mz]-planar (X, Y, N) stamped t_ns."""
         w = np.asarray(w, dtype=float)
-        if w.shape != (3,) or not np.all(np.isfinite(w)):
+        if w.shape != (3,) or not all_finite(w):
             self.counters["invalid_wrenches"] += 1
             return []
         L = self.limits
@@ -206,7 +207,7 @@ class Supervisor:
 
     def _implausible(self, t_ns: int, eta: np.ndarray, nu: np.ndarray) -> tuple[str, str]:
         """The counter and the reason of an odom sample that cannot be the vehicle's ('' when it can)."""
-        if not (eta.shape == (3,) and nu.shape == (3,) and np.all(np.isfinite(eta)) and np.all(np.isfinite(nu))):
+        if not (eta.shape == (3,) and nu.shape == (3,) and all_finite(eta) and all_finite(nu)):
             return "invalid_odom", "not 3 + 3 finite values"
         L = self.limits
         speed = math.hypot(nu[0], nu[1])
@@ -262,7 +263,7 @@ class Supervisor:
         self.commandless = False
         ref = self.trajectory(t_ns * 1e-9)
         out = law.update(ref, eta, nu, tau_ll)
-        if not np.all(np.isfinite(out.tau)):
+        if not all_finite(out.tau):
             self._restore(saved)
             self.counters["non_finite_control"] += 1
             self.log.append(("error", "non-finite control output: no command, the law's state kept as it was"))

@@ -39,8 +39,18 @@ class SineSway:
             raise ValueError("trajectory amplitude and heading must be finite")
         if not (np.ndim(self.half_period) == 0 and self.half_period > 0):
             raise ValueError(f"trajectory half_period must be > 0 s, got {self.half_period}")
+        # one vehicle: its amplitude as a float, the same products as the 0-d arrays' below
+        one = all(np.ndim(v) == 0 for v in (self.amplitude, self.y_offset, self.heading))
+        object.__setattr__(self, "_one", float(self.amplitude) if one else None)
 
     def __call__(self, t: float) -> Reference:
+        if self._one is not None:  # one vehicle, without the batch's stacking (12 us a period on the vehicle)
+            (x, y, psi), (x_dot, _, _), (x_ddot, _, _) = sine_sway(
+                self._one, math.pi / self.half_period, self.y_offset, self.heading, t
+            )
+            return Reference(
+                np.array((x, 0.0 + y, 0.0 + psi)), np.array((x_dot, 0.0, 0.0)), np.array((x_ddot, 0.0, 0.0))
+            )
         a = np.asarray(self.amplitude, dtype=float)
         z = np.zeros_like(a)
         (x, y, psi), (x_dot, _, _), (x_ddot, _, _) = sine_sway(

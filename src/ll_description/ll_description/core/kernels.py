@@ -91,6 +91,15 @@ def ufunc(f):
     return numba.vectorize(cache=True)(f)
 
 
+def all_finite(a) -> bool:
+    """Whether every value of a float array (or a sequence of floats) is finite (np.all(np.isfinite(a)),
+    True for no values): math.isfinite over the values, 0.3 us for three of them against 3.3 us for
+    numpy's two dispatches (the vehicle's per-frame path checks six small arrays; docs/benchmarks.md)."""
+    if isinstance(a, np.ndarray):
+        a = (a if a.ndim == 1 else a.ravel()).tolist()
+    return all(map(math.isfinite, a))
+
+
 def kernel_array(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """a as a writable C-contiguous float64 array (broadcast to `shape` first): numba compiles one
     specialisation per array type, and a read-only view (np.broadcast_to's) is another type, which

@@ -33,6 +33,7 @@ from ll_common.node_main import main_for
 from ll_common.parameters import VEHICLE_CONFIG, Param, declare, params_of, vehicle_from_param
 from ll_common.time_checks import TIME_PARAMS, stamp_check, stamp_ns, watch_clock
 from ll_description.core.frames import quaternion_to_roll_pitch
+from ll_description.core.kernels import all_finite
 from ll_fusion.core.attitude import AttitudeBuffer
 from ll_fusion.core.fusion import DEFAULT_TILT_STD, FusionSettings, InsufficientModules, LateralLineFusion
 from ll_sensors.core.cloud import FAULTS, CloudError, ModuleMatcher, unpack_msg
@@ -81,6 +82,9 @@ PARAMS = [
         hi=1e300,
     ),
 ]
+
+
+_DIAG6 = np.diag_indices(6)  # the covariance's diagonal (made once: 2 us a call)
 
 
 class FusionNode(Node):
@@ -204,7 +208,7 @@ class FusionNode(Node):
             readings, variance, valid, fault = self.match(unpack_msg(msg))
         except CloudError as exc:
             return self.refuse(str(exc), "invalid_clouds")
-        n_bad = int((~valid).sum())
+        n_bad = valid.size - int(np.count_nonzero(valid))
         try:
             res = self.fusion.estimate(
                 readings,
@@ -214,7 +218,7 @@ class FusionNode(Node):
             )
         except InsufficientModules as exc:
             return self.refuse(str(exc), "insufficient_modules", ERROR)
-        if not np.all(np.isfinite(res.wrench)):  # cannot happen with finite valid readings; never publish NaN
+        if not all_finite(res.wrench):  # cannot happen with finite valid readings; never publish NaN
             return self.refuse("non-finite estimate", "non_finite", ERROR)
         self.last_ns = t_ns
         if not self._matched:
@@ -233,10 +237,10 @@ class FusionNode(Node):
             w.wrench.torque.y,
             w.wrench.torque.z,
         )
-        cov = np.where(np.isfinite(res.covariance), res.covariance, 0.0)
-        cov[np.diag_indices(6)] = np.where(
-            np.isfinite(np.diag(res.covariance)), np.diag(res.covariance), self.p.unobserved_variance
-        )
+        C = res.covariance
+        cov = np.where(np.isfinite(C), C, 0.0)
+        d = C.diagonal()
+        cov[_DIAG6] = np.where(np.isfinite(d), d, self.p.unobserved_variance)
         c.accel.covariance = cov.ravel()  # float64[36]: the array itself, not 36 checked floats
         self.pub_cov.publish(c)
         self.diag.count("samples")
