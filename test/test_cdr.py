@@ -323,3 +323,31 @@ def test_the_nodes_subscriptions_decode_fall_back_and_drop(loopback, monkeypatch
     for x in got:
         assert (x.header.stamp.sec, x.header.frame_id) == (5, "base_link")
         assert (x.wrench.force.x, x.wrench.torque.z) == (0.5, -1.25)
+
+
+def test_a_subscription_callback_with_the_message_info_gets_it(loopback):
+    """As rclpy does for a callback of two arguments (the HIL sim's command tap): the decoded view
+    and the message info; CI: the wrapper called it with the view alone (a TypeError that stopped
+    the HIL sim's executor thread at the first command). A callback of neither form is refused
+    when the subscription is made."""
+    from ll_common.endpoints import subscription
+    from ll_common.interfaces import COMMAND, Topic
+
+    node, ex = loopback
+    J = message_class(COMMAND.type)
+    topic = Topic("/cdr_take_with_info", COMMAND.type, COMMAND.qos, (), (), "")
+    got: list = []
+    subscription(node, topic, lambda msg, info: got.append((msg, info)))
+    with pytest.raises(RuntimeError, match="neither"):
+        subscription(node, topic, lambda a, b, c: None)
+    pub = node.create_publisher(J, topic.name, QOS)
+    _matched(pub, 1)
+    m = J()
+    m.header.stamp.sec, m.name, m.effort = 7, ["t0", "t1"], [1.5, -2.0]
+    pub.publish(m)
+    _spin_until(ex, lambda: len(got) >= 1)
+    assert len(got) == 1, got
+    view, info = got[0]
+    assert type(view).__name__ == "SimpleNamespace" and view.header.stamp.sec == 7
+    assert tuple(view.name) == ("t0", "t1") and tuple(view.effort) == (1.5, -2.0)
+    assert info["source_timestamp"] > 0 and info["received_timestamp"] >= info["source_timestamp"] - 10**9

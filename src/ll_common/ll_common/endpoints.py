@@ -132,12 +132,12 @@ def _decoding(node: Node, topic: str, cls, decode: Callable, callback: Callable)
     every 5 s."""
     from rclpy.serialization import deserialize_message
 
-    def on_bytes(data: bytes) -> None:
+    def read(data: bytes):
         try:
-            msg = decode(data)
+            return decode(data)
         except Exception:
             try:
-                msg = deserialize_message(data, cls)
+                return deserialize_message(data, cls)
             except Exception as exc:
                 diag = getattr(node, "diag", None)  # the node's /diagnostics counters, where it has them
                 if diag is not None:
@@ -146,7 +146,36 @@ def _decoding(node: Node, topic: str, cls, decode: Callable, callback: Callable)
                     f"{topic}: a message of {len(data)} bytes that is no {cls.__name__} ({exc}): dropped",
                     throttle_duration_sec=5.0,
                 )
-                return
-        callback(msg)
+                return None
+
+    if _takes_info(callback):  # rclpy gives the message info to a callback of two arguments: so does this
+
+        def on_bytes_with_info(data: bytes, info) -> None:
+            msg = read(data)
+            if msg is not None:
+                callback(msg, info)
+
+        return on_bytes_with_info
+
+    def on_bytes(data: bytes) -> None:
+        msg = read(data)
+        if msg is not None:
+            callback(msg)
 
     return on_bytes
+
+
+def _takes_info(callback: Callable) -> bool:
+    """rclpy's rule (Subscription's callback type): a callback that cannot be called with the
+    message alone but can with the message and its info (a dict) gets both; one that can be
+    called with neither is refused when the subscription is made, as rclpy refuses it."""
+    import inspect
+
+    sig = inspect.signature(callback)
+    for args in ((None,), (None, None)):
+        try:
+            sig.bind(*args)
+            return len(args) == 2
+        except TypeError:
+            continue
+    raise RuntimeError(f"subscription callback {callback!r} takes neither (msg) nor (msg, info)")
