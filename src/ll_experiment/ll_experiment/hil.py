@@ -166,22 +166,30 @@ def run_hil(
         g.start("ll_sim", "sim_node", sim)  # first: it creates the two ports the drivers open
         for node in desc.nodes:
             g.start_node(node, overrides.get(node.name))
-        arm = subprocess.run(
-            [
-                str(executable("ll_thrusters", "thruster_arm")),
-                "--timeout",
-                f"{max(1.0, start - time.time() - 1.0):.2f}",
-            ],
-            env=ros_env(domain_id),
-            capture_output=True,
-            text=True,
-        )
-        (out_dir / "logs" / "thruster_arm.log").write_text(arm.stdout + arm.stderr)
-        if arm.returncode != 0:
-            raise RuntimeError(
-                f"HIL {controller}: the thruster driver was not armed before the start ({arm.stderr.strip()}); "
-                f"see {out_dir / 'logs'}"
+
+        def arm(before_start: float) -> None:
+            r = subprocess.run(
+                [str(executable("ll_thrusters", "thruster_arm")), "--timeout", f"{max(0.5, before_start):.2f}"],
+                env=ros_env(domain_id),
+                capture_output=True,
+                text=True,
             )
+            with open(out_dir / "logs" / "thruster_arm.log", "a") as f:
+                f.write(r.stdout + r.stderr)
+            if r.returncode != 0:
+                raise RuntimeError(
+                    f"HIL {controller}: the thruster driver was not armed before the start ({r.stderr.strip()}); "
+                    f"see {out_dir / 'logs'}"
+                )
+
+        arm(start - time.time() - 1.0)
+        # An operator arms again when the stack is steady: a stream gone stale during the warm-up (a
+        # loaded machine's first seconds: commands 0.1 s old) disarms the driver, as its fail-safe must
+        # (CI: "disarmed: 5 commands refused in a row" 70 ms after the arming, then "not armed at
+        # start_stamp"); so the bench arms again 6 s before the start (a no-op when still armed; a new
+        # thruster_arm process takes 1-2 s to discover the service here).
+        time.sleep(max(0.0, start - time.time() - 6.0))
+        arm(start - time.time() - 0.5)
         proc = g.procs["sim_node"]
         t0 = last = time.monotonic()
         while proc.poll() is None:
