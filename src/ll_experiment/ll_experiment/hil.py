@@ -188,8 +188,9 @@ def run_hil(
         # (CI: "disarmed: 5 commands refused in a row" 70 ms after the arming, then "not armed at
         # start_stamp"); so the bench arms again 6 s before the start (a no-op when still armed; a new
         # thruster_arm process takes 1-2 s to discover the service here).
-        time.sleep(max(0.0, start - time.time() - 6.0))
-        arm(start - time.time() - 0.5)
+        if start - time.time() > 6.0:  # else the first arming was itself within the last 6 s
+            time.sleep(max(0.0, start - time.time() - 6.0))
+            arm(start - time.time() - 0.5)
         proc = g.procs["sim_node"]
         t0 = last = time.monotonic()
         while proc.poll() is None:
