@@ -182,7 +182,7 @@ def run_hil(
                     f"see {out_dir / 'logs'}"
                 )
 
-        arm(start - time.time() - 1.0)
+        arm(max(1.0, start - time.time() - 1.0))  # the first: at least 1 s to ask, as before
         # An operator arms again when the stack is steady: a stream gone stale during the warm-up (a
         # loaded machine's first seconds: commands 0.1 s old) disarms the driver, as its fail-safe must
         # (CI: "disarmed: 5 commands refused in a row" 70 ms after the arming, then "not armed at
