@@ -342,3 +342,100 @@ def test_the_compiled_module_checks_are_the_numpy_ones_on_random_faulty_clouds(v
                     np.testing.assert_array_equal(a, b)
             kinds["ok"] += 1
     assert kinds["ok"] > 3000 and kinds["raised"] > 800, kinds  # both paths ran, often
+
+
+class _Msg:
+    """A sensor_msgs/PointCloud2 as any library's object: the parts unpack_msg reads."""
+
+    def __init__(self, data, width, fields, point_step=cloud.POINT_STEP, is_bigendian=False, height=1):
+        self.data, self.width, self.height, self.point_step, self.is_bigendian = (
+            data,
+            width,
+            height,
+            point_step,
+            is_bigendian,
+        )
+        self.fields = [type("PointField", (), dict(name=n, offset=o, datatype=d, count=c))() for n, o, d, c in fields]
+
+
+def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle, monkeypatch):
+    """ModuleMatcher.read against ModuleMatcher(unpack_msg(...)) on 2000 random faulty clouds as
+    messages: the documented layout in the vehicle's order (read in place, counted by a spy on the
+    general path), and what must take the general path (the points permuted or short, an id
+    repeated or unknown, a position beyond the tolerance, float32 fields, another point step, extra
+    bytes, big endian, the fields in another order, a field renamed). The same arrays, dtypes
+    included, or the same CloudError message."""
+    rng = np.random.default_rng(11)
+    ports, ids, fs, tol = vehicle.port_positions(), vehicle.module_ids, vehicle.sensor.full_scale, 2e-3
+    matcher = cloud.ModuleMatcher(ids, ports, tol, fs)
+    general = []
+    unpack_msg = cloud.unpack_msg
+    monkeypatch.setattr(cloud, "unpack_msg", lambda m: general.append(1) or unpack_msg(m))
+    doc = fields()
+    kinds = {"in place": 0, "general": 0, "raised": 0}
+    for trial in range(2000):
+        n = len(ids)
+        r, var = rng.normal(0.0, 0.3 * fs, n), rng.uniform(0.5, 5.0, n)
+        status, pos = np.zeros(n, np.uint8), ports + rng.uniform(-0.9, 0.9, (n, 3)) * tol
+        for _ in range(int(rng.integers(0, 6))):
+            k, what = int(rng.integers(n)), int(rng.integers(5))
+            if what == 0:
+                r[k] = rng.choice([np.nan, np.inf, -np.inf, fs, -fs, np.nextafter(fs, 0)])
+            elif what == 1:
+                status[k] = rng.integers(1, 6)
+            elif what == 2:
+                var[k] = rng.choice([np.nan, 0.0, -1.0, np.inf])
+            elif what == 3:
+                pos[k, rng.integers(3)] = np.nan
+            elif trial % 5 == 0:  # beyond the tolerance: the general path raises
+                pos[k, rng.integers(3)] = ports[k, rng.integers(3)] + rng.choice([-1, 1]) * tol * 1.001
+        order, pid, layout = np.arange(n), ids.astype(np.uint16), doc
+        case = trial % 12
+        if case == 1:
+            order = rng.permutation(n)
+            pid = pid[order]
+        elif case == 2:
+            pid[int(rng.integers(n))] = pid[int(rng.integers(n))]
+        elif case == 3:
+            pid[int(rng.integers(n))] = 9999
+        data = cloud.pack(pos[order], r[order], var[order], pid, status[order])
+        width, step, big = n, cloud.POINT_STEP, False
+        if case == 4:  # a point short
+            width, data = n - 1, data[: (n - 1) * step]
+        elif case == 5:  # float32 readings
+            arr = np.frombuffer(data, cloud.DTYPE).copy()
+            layout = [f if f[0] != "differential_pressure" else (f[0], 44, cloud.FLOAT32, 1) for f in doc]
+            buf = np.frombuffer(arr.tobytes(), np.uint8).reshape(n, step).copy()
+            buf[:, 44:48] = np.frombuffer(arr["differential_pressure"].astype("<f4").tobytes(), np.uint8).reshape(n, 4)
+            data = buf.tobytes()
+        elif case == 6:  # another point step
+            step = 56
+            data = np.hstack([np.frombuffer(data, np.uint8).reshape(n, 48), np.zeros((n, 8), np.uint8)]).tobytes()
+        elif case == 7:  # extra bytes
+            data = data + b"\0" * 48
+        elif case == 8:  # big endian (the flag alone: the general path reads the bytes so)
+            big = True
+        elif case == 9:  # the fields listed in another order
+            layout = doc[::-1]
+        elif case == 10:  # a field renamed: the general path reads no variance
+            layout = [f if f[0] != "variance" else ("var", *f[1:]) for f in doc]
+        msg = _Msg(data, width, layout, step, big)
+        before = len(general)
+        try:
+            want = cloud.ModuleMatcher.__call__(matcher, unpack_msg(msg))
+        except cloud.CloudError as exc:
+            with pytest.raises(cloud.CloudError) as got:
+                matcher.read(msg)
+            assert str(got.value) == str(exc)
+            assert len(general) == before + 1
+            kinds["raised"] += 1
+            continue
+        got = matcher.read(msg)
+        assert len(got) == len(want) == 4
+        for a, b in zip(got, want):
+            assert a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+        in_place = case in (0, 11) or (case == 2 and len(set(pid.tolist())) == n)
+        assert len(general) == before + (0 if in_place else 1), case
+        kinds["in place" if in_place else "general"] += 1
+    assert min(kinds.values()) > 150, kinds  # each path ran, often

@@ -391,3 +391,29 @@ def test_robust_laws_track_the_sine_without_flow(name):
     rec = run_offline(name, Scenario(duration=40.0, flow="none", sensor_overrides=QUIET))
     e = np.hypot(*(rec["eta_d"][-1000:, :2] - rec["eta"][-1000:, :2]).T)
     assert e.max() < 5e-3
+
+
+def test_the_laws_state_rows_are_new_arrays_as_broadcasting_makes_them():
+    """_state_rows (one vehicle's state as a row without numpy's broadcasting) against
+    np.array(np.broadcast_to(...)), the expression it stands for: the same values, dtype, shape and
+    layout, and always a new array, since the law advances it in place (a view would advance the
+    controller's state at construction and in the period the supervisor only looks ahead)."""
+    from ll_control.core.controllers import _state_rows
+
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=k) for k in (2, 3, 7)]
+    cases += [np.arange(3), np.arange(4.0)[::2], rng.normal(size=(1, 3)), rng.normal(size=(4, 3))]
+    cases += [rng.normal(size=(1, 5))[0], np.array([-0.0, np.nan, np.inf])]
+    for x in cases:
+        for N in (1, 4):
+            if np.ndim(x) == 2 and x.shape[0] not in (1, N):
+                continue
+            want = np.array(np.broadcast_to(x, (N, np.shape(x)[-1])))
+            got = _state_rows(x, N)
+            assert got.shape == want.shape and got.dtype == want.dtype
+            assert (
+                got.flags.c_contiguous == want.flags.c_contiguous and got.flags.f_contiguous == want.flags.f_contiguous
+            )
+            assert not np.shares_memory(got, x)
+            np.testing.assert_array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))

@@ -226,7 +226,7 @@ def test_the_vehicle_stages_load_their_kernels_at_construction_not_at_the_first_
     import sys
 
     code = r"""
-import json, sys
+import array, json, sys, types
 import numpy as np
 from numba.core.registry import CPUDispatcher
 from ll_description.core.vehicle import load_vehicle
@@ -253,7 +253,11 @@ before, rng, steps = loaded(), np.random.default_rng(1), 0
 for k in range(1, 6):  # as the nodes call them: a cloud's readings and variances, odom, the wrench
     data = cloud.pack(v.port_positions(), fusion.hydrostatic + rng.normal(0, 40, fusion.n), np.full(fusion.n, 3.0),
                       v.module_ids)
-    p, var, valid, _ = matcher(cloud.unpack(fields, cloud.POINT_STEP, fusion.n, 1, False, data))
+    for buf in (data, array.array("B", data)):  # a decoded take's bytes; a composed driver's rclpy message's array
+        msg = types.SimpleNamespace(data=buf, width=fusion.n, height=1, point_step=cloud.POINT_STEP,
+                                    is_bigendian=False, fields=[types.SimpleNamespace(name=f[0], offset=f[1],
+                                    datatype=f[2], count=1) for f in fields])
+        p, var, valid, _ = matcher.read(msg)
     res = fusion.estimate(p, variance=var, attitude=(0.01, -0.02))
     sup.on_odom(k * 10**7, np.array([0.01, 0.02, 1.5]), np.zeros(3), 0.0)
     for st in sup.on_wrench(k * 10**7, np.array([res.wrench[0], res.wrench[1], res.wrench[5]])):

@@ -218,12 +218,20 @@ def _load_law(rise: bool, kind: int, K: np.ndarray, theta: np.ndarray, integral:
     tracking_error(ref, z, z)
 
 
+def _state_rows(x, N: int) -> np.ndarray:
+    """The law's state x (theta or the integral) as N rows, a new array: one vehicle's (k,) as one
+    row without numpy's broadcasting machinery (about 3 us a call on the vehicle's path), a
+    batch's as given or repeated (np.broadcast_to)."""
+    if N == 1 and np.ndim(x) == 1:
+        return np.array(x, ndmin=2)
+    return np.array(np.broadcast_to(x, (N, np.shape(x)[-1])))
+
+
 def _run_law(rise: bool, kind: int, K: np.ndarray, theta, integral, ref: Reference, eta, nu, tau_ll):
     """One period of the compiled law: (tau, e, s, theta, integral), the state as (N, .) rows."""
     eta2 = _rows(eta)
     N = eta2.shape[0]
-    th = np.array(np.broadcast_to(theta, (N, np.shape(theta)[-1])))  # new arrays: the state is advanced in place
-    it = np.array(np.broadcast_to(integral, (N, np.shape(integral)[-1])))
+    th, it = _state_rows(theta, N), _state_rows(integral, N)  # new arrays: the state is advanced in place
     tl = np.zeros((N, 3)) if tau_ll is None else kernel_array(tau_ll, (N, 3))
     tau, e, s = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3))
     _law_rows(

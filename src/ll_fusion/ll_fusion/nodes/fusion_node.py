@@ -36,7 +36,7 @@ from ll_description.core.frames import quaternion_to_roll_pitch
 from ll_description.core.kernels import all_finite
 from ll_fusion.core.attitude import AttitudeBuffer
 from ll_fusion.core.fusion import DEFAULT_TILT_STD, FusionSettings, InsufficientModules, LateralLineFusion
-from ll_sensors.core.cloud import FAULTS, CloudError, ModuleMatcher, unpack_msg
+from ll_sensors.core.cloud import FAULTS, CloudError, ModuleMatcher
 
 PARAMS = [
     VEHICLE_CONFIG,
@@ -205,7 +205,7 @@ class FusionNode(Node):
             return self.refuse("overtaken while it waited for its attitude", "out_of_order")
         attitude = self.attitudes.lookup(t_ns, self._tolerance_ns()).attitude
         try:
-            readings, variance, valid, fault = self.match(unpack_msg(msg))
+            readings, variance, valid, fault = self.match.read(msg)
         except CloudError as exc:
             return self.refuse(str(exc), "invalid_clouds")
         n_bad = valid.size - int(np.count_nonzero(valid))

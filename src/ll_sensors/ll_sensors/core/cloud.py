@@ -5,12 +5,14 @@ variance (Pa^2), module_id (uint16), plus status (uint8: 0 ok, 1 saturated, 2 in
 hardware driver can flag a module it knows is bad. No ROS: the nodes copy these bytes into and out
 of the message, and a cloud from any producer is read by field name, offset and type. The
 per-module checks of match_modules are one compiled kernel (_match_rows, numba), which the fusion
-runs on every sample (ModuleMatcher loads it when built).
+runs on every sample (ModuleMatcher loads it when built); ModuleMatcher.read runs it on a cloud of
+the documented layout where its bytes lie.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from functools import lru_cache
 from typing import NamedTuple, Sequence
 
@@ -219,24 +221,89 @@ def _match_rows(positions, dp, var, status, order, ports, tolerance, full_scale,
     return -1
 
 
+_DOCUMENTED = tuple((name, offset, datatype, 1) for name, offset, datatype in FIELDS)  # a message's field list
+
+
+@numba.njit(cache=True)
+def _read_rows(f, ids, status, vehicle_ids, order, ports, tolerance, full_scale, readings, variance, fault):
+    """_match_rows on a cloud of the documented layout read in place: f (n, 6) the points' float64
+    words (x, y, z, differential_pressure, variance, then module_id's and status's word), ids and
+    status the points' module_id and status. Returns -2 when the ids are not the vehicle's in its
+    order (the caller then takes match_modules' general path), else _match_rows' result."""
+    for k in range(ids.shape[0]):
+        if ids[k] != vehicle_ids[k]:
+            return -2
+    return _match_rows(
+        f[:, 0:3], f[:, 3], f[:, 4], status, order, ports, tolerance, full_scale, readings, variance, fault
+    )
+
+
 class ModuleMatcher:
-    """match_modules(..., with_faults=True) for one vehicle's modules, with its kernel loaded when
+    """match_modules(..., with_faults=True) for one vehicle's modules, with its kernels loaded when
     built (a node's per-frame path never waits for numba's first call)."""
 
     def __init__(self, module_ids: np.ndarray, port_positions: np.ndarray, tolerance: float, full_scale: float) -> None:
         self.module_ids = np.asarray(module_ids)
         self.ports = np.ascontiguousarray(port_positions, dtype=float)
         self.tolerance, self.full_scale = float(tolerance), float(full_scale)
-        n = len(self.module_ids)
-        self(
-            PressureCloud(
-                self.ports.copy(), np.zeros(n), np.ones(n), self.module_ids.astype(np.uint16), np.zeros(n, np.uint8)
-            )
-        )
+        n = self.n = len(self.module_ids)
+        self._ids = self.module_ids.astype(np.uint16)
+        self._order = np.arange(n, dtype=np.int64)
+        self._fast = sys.byteorder == "little" and bool(np.all((self.module_ids >= 0) & (self.module_ids <= 65535)))
+        warm = _Cloud(pack(self.ports, np.zeros(n), np.ones(n), self._ids), n)
+        # Both paths' kernels loaded; read's for a read-only buffer (a decoded take's bytes) and a
+        # writable one (an rclpy message's array, handed over in a composed vehicle): two signatures.
+        self.read(warm), self.read(warm._replace(data=bytearray(warm.data))), self(unpack_msg(warm))
 
     def __call__(self, cloud: PressureCloud):
         """(readings, variances, valid, FAULTS codes) in the vehicle's order; CloudError as match_modules."""
         return match_modules(cloud, self.module_ids, self.ports, self.tolerance, self.full_scale, with_faults=True)
+
+    def read(self, msg):
+        """self(unpack_msg(msg)), the same arrays or the same CloudError, for a sensor_msgs/PointCloud2
+        object of any library; a cloud of the documented layout (FIELDS, POINT_STEP, little endian)
+        whose points are the vehicle's modules in its order (what the sim and the driver publish) is
+        read in place by one kernel, without unpack's copies (docs/decisions.md, "The cloud read in
+        place"); any other cloud, or one that kernel finds a fault of, takes the general path."""
+        n, data = self.n, msg.data
+        if (
+            self._fast
+            and msg.point_step == POINT_STEP
+            and not msg.is_bigendian
+            and msg.width * msg.height == n
+            and len(data) == n * POINT_STEP
+            and tuple((f.name, f.offset, f.datatype, f.count) for f in msg.fields) == _DOCUMENTED
+        ):
+            f = np.frombuffer(data, np.float64).reshape(n, 6)
+            if f.flags.aligned:
+                readings, variance, fault = np.empty(n), np.empty(n), np.empty(n, np.uint8)
+                ids = np.frombuffer(data, np.uint16).reshape(n, POINT_STEP // 2)[:, 20]  # module_id at byte 40
+                status = np.frombuffer(data, np.uint8).reshape(n, POINT_STEP)[:, 42]
+                j = _read_rows(
+                    f, ids, status, self._ids, self._order, self.ports, self.tolerance, self.full_scale,
+                    readings, variance, fault,
+                )  # fmt: skip
+                if j == -1:
+                    return readings, variance, fault == 0, fault
+        return self(unpack_msg(msg))
+
+
+class _Field(NamedTuple):
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+class _Cloud(NamedTuple):
+    """A PointCloud2's parts that unpack_msg reads, for a cloud of the documented layout."""
+
+    data: bytes
+    width: int
+    height: int = 1
+    point_step: int = POINT_STEP
+    is_bigendian: bool = False
+    fields: tuple = tuple(_Field(*f) for f in _DOCUMENTED)
 
 
 def match_modules(
