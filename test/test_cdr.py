@@ -351,3 +351,40 @@ def test_a_subscription_callback_with_the_message_info_gets_it(loopback):
     assert type(view).__name__ == "SimpleNamespace" and view.header.stamp.sec == 7
     assert tuple(view.name) == ("t0", "t1") and tuple(view.effort) == (1.5, -2.0)
     assert info["source_timestamp"] > 0 and info["received_timestamp"] >= info["source_timestamp"] - 10**9
+
+
+def test_a_handed_over_callback_with_the_message_info_gets_it(loopback):
+    """In a composed process (the direct hand-over, as rclcpp's intra-process delivery) the same
+    rule as a DDS take's: a callback of two arguments gets the message and an info dict of rclpy's
+    keys (its times the call's, its sequence numbers counting from 1), one of the message alone the
+    message, one of neither is refused; before, every handed-over callback was called with the
+    message alone (a TypeError for an info taker, as the decoded take had in CI)."""
+    from ll_common.endpoints import COMPOSITION, compose, publisher, subscription
+    from ll_common.interfaces import COMMAND, Topic
+
+    node, _ = loopback
+    topic = Topic("/cdr_handed_over", COMMAND.type, COMMAND.qos, (), (), "")
+    compose([topic.name])
+    try:
+        COMPOSITION.nodes.add(node.get_fully_qualified_name())
+        with_info, alone = [], []
+        assert subscription(node, topic, lambda msg, info: with_info.append((msg, info))) is None
+        assert subscription(node, topic, alone.append) is None
+        with pytest.raises(RuntimeError, match="neither"):
+            subscription(node, topic, lambda a, b, c: None)
+        pub = publisher(node, topic)
+        m = message_class(COMMAND.type)()
+        m.header.stamp.sec, m.name, m.effort = 7, ["t0"], [1.5]
+        t0 = time.time_ns()
+        pub.publish(m)
+        pub.publish(m)
+        t1 = time.time_ns()
+    finally:
+        compose([])
+    assert alone == [m, m] and alone[0] is m
+    assert [msg for msg, _ in with_info] == [m, m] and with_info[0][0] is m
+    infos = [info for _, info in with_info]
+    assert set(infos[0]) == {"source_timestamp", "received_timestamp", "publication_sequence_number",
+                             "reception_sequence_number"}  # fmt: skip
+    assert all(t0 <= i["source_timestamp"] == i["received_timestamp"] <= t1 for i in infos)
+    assert [(i["publication_sequence_number"], i["reception_sequence_number"]) for i in infos] == [(1, 1), (2, 2)]

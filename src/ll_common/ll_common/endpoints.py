@@ -18,7 +18,9 @@ neither can read are dropped with a warning (throttled), never raised into the e
 
 from __future__ import annotations
 
+import itertools
 import os
+import time
 from typing import Callable
 
 from rclpy.node import Node
@@ -115,7 +117,7 @@ def subscription(node: Node, topic: Topic, callback, name: str | None = None, **
     if COMPOSITION.topics:
         resolved = COMPOSITION.handed_over(node, name or topic.name)
         if resolved is not None:
-            COMPOSITION.local.setdefault(resolved, []).append(callback)
+            COMPOSITION.local.setdefault(resolved, []).append(_handed_over(callback))
             return None
     cls = message_class(topic.type)
     decode = DECODERS.get(topic.type) if os.environ.get("LL_RAW_TAKE", "1") != "0" else None
@@ -163,6 +165,26 @@ def _decoding(node: Node, topic: str, cls, decode: Callable, callback: Callable)
             callback(msg)
 
     return on_bytes
+
+
+def _handed_over(callback: Callable) -> Callable:
+    """A handed-over subscriber's callback as DirectPublisher calls it (with the message): one that
+    takes the message info (rclpy's rule, _takes_info) gets a dict of rclpy's keys as a DDS take
+    would give it, its source and reception times the call's (the system clock, which the
+    middleware stamps by) and its sequence numbers the count of messages handed over to it."""
+    if not _takes_info(callback):
+        return callback
+    count = itertools.count(1)
+
+    def with_info(msg) -> None:
+        t, n = time.time_ns(), next(count)
+        callback(
+            msg,
+            {"source_timestamp": t, "received_timestamp": t, "publication_sequence_number": n,
+             "reception_sequence_number": n},
+        )  # fmt: skip
+
+    return with_info
 
 
 def _takes_info(callback: Callable) -> bool:
