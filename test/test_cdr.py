@@ -388,3 +388,46 @@ def test_a_handed_over_callback_with_the_message_info_gets_it(loopback):
                              "reception_sequence_number"}  # fmt: skip
     assert all(t0 <= i["source_timestamp"] == i["received_timestamp"] <= t1 for i in infos)
     assert [(i["publication_sequence_number"], i["reception_sequence_number"]) for i in infos] == [(1, 1), (2, 2)]
+
+
+def test_a_cloud_view_is_the_cloud_message_field_by_field_and_byte_for_byte(vehicle):
+    """pressure_cloud_msg(..., view=True), what the driver and the sim publish through a
+    publisher that encodes its messages itself: every field of the rclpy PointCloud2 with the same
+    value (as a decoder's view holds it), the same CDR bytes as the message's (whose encoder
+    test_the_encoders_bytes_are_the_typed_publications pins), and the same arrays read by the fusion's matcher; on 200 random clouds with NaN,
+    saturated and invalid modules. publishes_bytes says which publishers take views."""
+    from rclpy.serialization import serialize_message
+
+    from ll_common.endpoints import DirectPublisher, RawPublisher, publishes_bytes
+    from ll_common.time_checks import ns_stamp
+    from ll_sensors.cloud_msg import pressure_cloud_msg
+    from ll_sensors.core.cloud import ModuleMatcher, Packer
+
+    rng = np.random.default_rng(2)
+    ports, ids, n = vehicle.port_positions(), vehicle.module_ids, vehicle.n_modules
+    var = rng.uniform(1.0, 9.0, n)
+    pack, matcher = Packer(ports, var, ids), ModuleMatcher(ids, ports, 1e-3, vehicle.sensor.full_scale)
+    for trial in range(200):
+        r = rng.normal(0.0, 300.0, n)
+        status = rng.choice([0, 0, 0, 1, 2], n).astype(np.uint8)
+        r[rng.random(n) < 0.1] = np.nan
+        args = (
+            ns_stamp(int(rng.integers(0, 2**31 - 1)) * 10**9 + int(rng.integers(0, 10**9))),
+            ("base_link", "cb/base_link", "")[trial % 3],
+            ports,
+            r,
+            var,
+            ids,
+            status,
+        )
+        for packer in (None, pack):
+            msg, view = pressure_cloud_msg(*args, packer), pressure_cloud_msg(*args, packer, view=True)
+            _same(view, msg)
+            assert cdr.point_cloud2(view) == cdr.point_cloud2(msg)
+            _same(cdr.point_cloud2_from(serialize_message(msg)), msg)  # rclpy's bytes (their padding unset)
+            for a, b in zip(matcher.read(view), matcher.read(msg)):
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b)
+    raw = RawPublisher(object(), cdr.point_cloud2)
+    assert publishes_bytes(raw) and publishes_bytes(DirectPublisher(raw, []))
+    assert not publishes_bytes(object()) and not publishes_bytes(DirectPublisher(object(), []))

@@ -95,6 +95,12 @@ class DirectPublisher:
         return getattr(self._pub, name)
 
 
+def publishes_bytes(pub) -> bool:
+    """Whether `pub` publishes the CDR bytes ll_common.cdr makes of each message (a RawPublisher,
+    handed over or not), so that a view of the message's fields (a decoder's form) is enough."""
+    return isinstance(pub._pub if isinstance(pub, DirectPublisher) else pub, RawPublisher)
+
+
 def reusable(pub) -> bool:
     """Whether a node may fill one message object for every publication on `pub` (rclpy copies it
     into the DDS sample within publish()): not where a subscriber of this process is handed the

@@ -30,7 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics
-from ll_common.endpoints import publisher
+from ll_common.endpoints import publisher, publishes_bytes
 from ll_common.interfaces import PRESSURE
 from ll_common.node_main import main_for
 from ll_common.parameters import VEHICLE_CONFIG, Param, ParameterError, declare, vehicle_from_param
@@ -101,6 +101,7 @@ class ModuleDriver(Node):
         self.variance = sensor_variance(v.sensor, q)
         self.pub = publisher(self, PRESSURE)
         self.pack = Packer(self.ports, self.variance, v.module_ids)
+        self._views = publishes_bytes(self.pub)  # the cloud as a view, not an rclpy message (cloud_msg)
         self.serial = None
         self.bus_clock = BusClock()
         self.last_open_try = 0.0
@@ -236,8 +237,16 @@ class ModuleDriver(Node):
             readings[invalid] = np.nan
         self.pub.publish(
             pressure_cloud_msg(
-                ns_stamp(t_ns), self.p.base_frame, self.ports, readings, self.variance, v.module_ids, status, self.pack
-            )
+                ns_stamp(t_ns),
+                self.p.base_frame,
+                self.ports,
+                readings,
+                self.variance,
+                v.module_ids,
+                status,
+                self.pack,
+                self._views,
+            )  # fmt: skip
         )
         if flagged:
             self.diag.count("frames_with_invalid_modules")

@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 
 from ll_common.delivery import drain
 from ll_common.diagnostics import ERROR, OK, WARN, Diagnostics, LogThrottle, RecorderWatch
-from ll_common.endpoints import COMPOSITION, publisher, subscription
+from ll_common.endpoints import COMPOSITION, publisher, publishes_bytes, subscription
 from ll_common.interfaces import CLOCK, COMMAND, IMU, LL_WRENCH, ODOM, PRESSURE, SIM_FLOW, TOPICS, TRUE_WRENCH
 from ll_common.messages import flow_cloud_msg, imu_msg, message_class, odometry_msg, wrench_msg
 from ll_common.node_main import main_for
@@ -202,6 +202,7 @@ class SimNode(Node):
         self.pub_clock = None if self.hil else publisher(self, CLOCK)
         self.pub_imu = publisher(self, IMU)
         self.pub_cloud = None if self.hil else publisher(self, PRESSURE)
+        self._cloud_views = self.pub_cloud is not None and publishes_bytes(self.pub_cloud)  # (cloud_msg)
         self.pub_odom = publisher(self, ODOM)
         self.pub_true = publisher(self, TRUE_WRENCH)
         self.pub_flow = publisher(self, SIM_FLOW) if p.flow_view_period > 0 else None
@@ -332,8 +333,15 @@ class SimNode(Node):
         if self.pub_cloud is not None:
             self.pub_cloud.publish(
                 pressure_cloud_msg(
-                    stamp, p.base_frame, self.ports, m.readings, m.variance, self.vehicle.module_ids, m.status
-                )
+                    stamp,
+                    p.base_frame,
+                    self.ports,
+                    m.readings,
+                    m.variance,
+                    self.vehicle.module_ids,
+                    m.status,
+                    view=self._cloud_views,
+                )  # fmt: skip
             )
         self.pub_odom.publish(
             odometry_msg(
