@@ -26,6 +26,18 @@ def test_cloud_round_trip_and_matching(vehicle):
     r, var, valid = cloud.match_modules(c, vehicle.module_ids, pos)
     np.testing.assert_array_equal(r, dp)
     assert valid.all()
+    # the default tolerance is 1 mm: a port 0.9 mm off is the module's, one 1.1 mm off is refused
+    for off, ok in ((0.9e-3, True), (1.1e-3, False)):
+        moved = pos.copy()
+        moved[3, 2] += off
+        c2 = cloud.unpack(
+            fields(), cloud.POINT_STEP, 18, 1, False, cloud.pack(moved, dp, np.ones(18), vehicle.module_ids)
+        )
+        if ok:
+            assert cloud.match_modules(c2, vehicle.module_ids, pos)[2].all()
+        else:
+            with pytest.raises(cloud.CloudError, match="the vehicle YAML has it at"):
+                cloud.match_modules(c2, vehicle.module_ids, pos)
     # another producer's order and float32 layout are read by name
     order = np.arange(18)[::-1]
     dt = np.dtype(
@@ -57,6 +69,11 @@ def test_cloud_round_trip_and_matching(vehicle):
         (lambda f, d: (f[:3], d), "missing field"),
         (lambda f, d: (f, d[:-5]), "data bytes"),
         (lambda f, d: ([(n, o, 99, c) for n, o, _, c in f], d), "unknown datatype"),
+        (lambda f, d: (f, d + bytes(cloud.POINT_STEP)), "912 data bytes for 18 points"),
+        (
+            lambda f, d: ([(n, 44 if n == "variance" else o, t, c) for n, o, t, c in f], d),
+            "'variance' at offset 44 does not fit",
+        ),
     ],
 )
 def test_malformed_clouds_are_refused(vehicle, mutate, message):
@@ -92,7 +109,7 @@ def _cloud_with(vehicle, ids_dtype="<u2", status_dtype="u1", ids=None, status=No
 @pytest.mark.parametrize(
     "case, message",
     [
-        ("pressure at the variance's offset", "overlap"),
+        ("pressure at the variance's offset", r"overlap \(bytes 32\.\.40\)"),
         ("pressure declared twice", "declared twice"),
         ("module_id uint32 holding 65536 + k", "module_id 65536 is out of range"),
         ("status uint16 holding 256", "status 256 is out of range"),
@@ -121,6 +138,24 @@ def test_wider_integer_fields_holding_valid_values_are_read(vehicle):
     f, step, data = _cloud_with(vehicle, ids_dtype="<u4")
     c = cloud.unpack(f, step, 18, 1, False, data)
     assert list(c.module_id) == list(vehicle.module_ids)
+    # the largest value of each documented type is read, not refused
+    ids, status = vehicle.module_ids.astype(np.uint32), np.zeros(18, np.uint16)
+    ids[0], status[4] = 65535, 255
+    f, step, data = _cloud_with(vehicle, ids_dtype="<u4", status_dtype="<u2", ids=ids, status=status)
+    f[-1] = ("status", 48, cloud.UINT16, 1)
+    c = cloud.unpack(f, step, 18, 1, False, data)
+    assert c.module_id[0] == 65535 and c.status[4] == 255 and c.status.dtype == np.uint8
+
+
+def test_a_packer_writes_pack_s_bytes(vehicle):
+    """The driver's Packer: the bytes pack() makes of the same cloud, a status of 0 where none is given."""
+    rng = np.random.default_rng(4)
+    pos, ids, var = vehicle.port_positions(), vehicle.module_ids, rng.uniform(1.0, 4.0, 18)
+    packer = cloud.Packer(pos, var, ids)
+    for _ in range(20):
+        r, status = rng.normal(0.0, 100.0, 18), rng.integers(0, 3, 18).astype(np.uint8)
+        assert packer(r, status) == cloud.pack(pos, r, var, ids, status)
+        assert packer(r) == cloud.pack(pos, r, var, ids) == cloud.pack(pos, r, var, ids, np.zeros(18, np.uint8))
 
 
 def test_invalid_modules_are_flagged_not_fatal(vehicle):
@@ -206,7 +241,7 @@ def test_match_modules_names_each_reading_beyond_the_sensors_limits(vehicle):
     var = np.ones(18)
     status = np.zeros(18, np.uint8)
     r[0], r[1] = 1e300, np.nan
-    status[2], status[3] = 1, 7
+    status[2], status[3], status[7] = 1, 7, 2
     var[4], var[5] = -1.0, np.nan  # NaN: not given (valid), negative: refused
     p = pos.copy()
     p[6, 1] = np.nan
@@ -222,8 +257,9 @@ def test_match_modules_names_each_reading_beyond_the_sensors_limits(vehicle):
         3: "unknown_status",
         4: "bad_variance",
         6: "bad_position",
+        7: "invalid",
     }
-    assert valid.sum() == 12 and valid[5]
+    assert valid.sum() == 11 and valid[5]
 
 
 def _numpy_match_modules(c, module_ids, port_positions, tolerance, full_scale):
@@ -419,6 +455,8 @@ def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle,
             layout = doc[::-1]
         elif case == 10:  # a field renamed: the general path reads no variance
             layout = [f if f[0] != "variance" else ("var", *f[1:]) for f in doc]
+        elif case == 11 and trial % 24 == 11:  # a width beyond the points the data holds: refused
+            width = n + 1
         msg = _Msg(data, width, layout, step, big)
         before = len(general)
         try:
@@ -435,7 +473,7 @@ def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle,
         for a, b in zip(got, want):
             assert a.dtype == b.dtype
             np.testing.assert_array_equal(a, b)
-        in_place = case in (0, 11) or (case == 2 and len(set(pid.tolist())) == n)
+        in_place = case == 0 or (case == 11 and width == n) or (case == 2 and len(set(pid.tolist())) == n)
         assert len(general) == before + (0 if in_place else 1), case
         kinds["in place" if in_place else "general"] += 1
     assert min(kinds.values()) > 150, kinds  # each path ran, often
