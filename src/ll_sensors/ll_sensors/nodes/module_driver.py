@@ -246,7 +246,7 @@ class ModuleDriver(Node):
                 status,
                 self.pack,
                 self._views,
-            )  # fmt: skip
+            )
         )
         if flagged:
             self.diag.count("frames_with_invalid_modules")

@@ -341,7 +341,7 @@ class SimNode(Node):
                     self.vehicle.module_ids,
                     m.status,
                     view=self._cloud_views,
-                )  # fmt: skip
+                )
             )
         self.pub_odom.publish(
             odometry_msg(
