@@ -253,7 +253,7 @@ before, rng, steps = loaded(), np.random.default_rng(1), 0
 for k in range(1, 6):  # as the nodes call them: a cloud's readings and variances, odom, the wrench
     data = cloud.pack(v.port_positions(), fusion.hydrostatic + rng.normal(0, 40, fusion.n), np.full(fusion.n, 3.0),
                       v.module_ids)
-    for buf in (data, array.array("B", data)):  # a decoded take's bytes; a composed driver's rclpy message's array
+    for buf in (data, array.array("B", data)):  # bytes (a take's, a view's); an rclpy message's array (LL_RAW_PUBLISH=0)
         msg = types.SimpleNamespace(data=buf, width=fusion.n, height=1, point_step=cloud.POINT_STEP,
                                     is_bigendian=False, fields=[types.SimpleNamespace(name=f[0], offset=f[1],
                                     datatype=f[2], count=1) for f in fields])

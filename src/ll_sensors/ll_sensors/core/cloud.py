@@ -251,8 +251,9 @@ class ModuleMatcher:
         self._order = np.arange(n, dtype=np.int64)
         self._fast = sys.byteorder == "little" and bool(np.all((self.module_ids >= 0) & (self.module_ids <= 65535)))
         warm = _Cloud(pack(self.ports, np.zeros(n), np.ones(n), self._ids), n)
-        # Both paths' kernels loaded; read's for a read-only buffer (a decoded take's bytes) and a
-        # writable one (an rclpy message's array, handed over in a composed vehicle): two signatures.
+        # Both paths' kernels loaded; read's for a read-only buffer (the bytes of a decoded take or of
+        # a handed-over view) and a writable one (an rclpy message's array, as a typed publisher's
+        # cloud is handed over with LL_RAW_PUBLISH=0): two signatures.
         self.read(warm), self.read(warm._replace(data=bytearray(warm.data))), self(unpack_msg(warm))
 
     def __call__(self, cloud: PressureCloud):
