@@ -394,8 +394,9 @@ def test_a_cloud_view_is_the_cloud_message_field_by_field_and_byte_for_byte(vehi
     """pressure_cloud_msg(..., view=True), what the driver and the sim publish through a
     publisher that encodes its messages itself: every field of the rclpy PointCloud2 with the same
     value (as a decoder's view holds it), the same CDR bytes as the message's (whose encoder
-    test_the_encoders_bytes_are_the_typed_publications pins), and the same arrays read by the fusion's matcher; on 200 random clouds with NaN,
-    saturated and invalid modules. publishes_bytes says which publishers take views."""
+    test_the_encoders_bytes_are_the_typed_publications pins), and the same arrays read by the
+    fusion's matcher; on 200 random clouds with NaN, saturated and invalid modules.
+    publishes_bytes says which publishers take views."""
     from rclpy.serialization import serialize_message
 
     from ll_common.endpoints import DirectPublisher, RawPublisher, publishes_bytes
