@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import sys
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import NamedTuple, Sequence
 
 import numba
@@ -222,6 +223,23 @@ def _match_rows(positions, dp, var, status, order, ports, tolerance, full_scale,
 
 
 _DOCUMENTED = tuple((name, offset, datatype, 1) for name, offset, datatype in FIELDS)  # a message's field list
+VIEW_FIELDS = [SimpleNamespace(name=name, offset=o, datatype=d, count=1) for name, o, d in FIELDS]  # shared by views
+
+
+def view(data, n: int, stamp=None, frame_id: str = "", is_dense: bool = True) -> SimpleNamespace:
+    """A sensor_msgs/PointCloud2 of this layout as a view of its fields (nested SimpleNamespaces, the
+    form ll_common.cdr's decoders give a subscriber): n points, data their bytes (pack's)."""
+    return SimpleNamespace(
+        header=SimpleNamespace(stamp=stamp, frame_id=frame_id),
+        height=1,
+        width=n,
+        fields=VIEW_FIELDS,
+        is_bigendian=False,
+        point_step=POINT_STEP,
+        row_step=POINT_STEP * n,
+        data=data,
+        is_dense=is_dense,
+    )
 
 
 @numba.njit(cache=True)
@@ -250,11 +268,11 @@ class ModuleMatcher:
         self._ids = self.module_ids.astype(np.uint16)
         self._order = np.arange(n, dtype=np.int64)
         self._fast = sys.byteorder == "little" and bool(np.all((self.module_ids >= 0) & (self.module_ids <= 65535)))
-        warm = _Cloud(pack(self.ports, np.zeros(n), np.ones(n), self._ids), n)
+        warm = view(pack(self.ports, np.zeros(n), np.ones(n), self._ids), n)
         # Both paths' kernels loaded; read's for a read-only buffer (the bytes of a decoded take or of
         # a handed-over view) and a writable one (an rclpy message's array, as a typed publisher's
         # cloud is handed over with LL_RAW_PUBLISH=0): two signatures.
-        self.read(warm), self.read(warm._replace(data=bytearray(warm.data))), self(unpack_msg(warm))
+        self.read(warm), self.read(view(bytearray(warm.data), n)), self(unpack_msg(warm))
 
     def __call__(self, cloud: PressureCloud):
         """(readings, variances, valid, FAULTS codes) in the vehicle's order; CloudError as match_modules."""
@@ -287,24 +305,6 @@ class ModuleMatcher:
                 if j == -1:
                     return readings, variance, fault == 0, fault
         return self(unpack_msg(msg))
-
-
-class _Field(NamedTuple):
-    name: str
-    offset: int
-    datatype: int
-    count: int
-
-
-class _Cloud(NamedTuple):
-    """A PointCloud2's parts that unpack_msg reads, for a cloud of the documented layout."""
-
-    data: bytes
-    width: int
-    height: int = 1
-    point_step: int = POINT_STEP
-    is_bigendian: bool = False
-    fields: tuple = tuple(_Field(*f) for f in _DOCUMENTED)
 
 
 def match_modules(
