@@ -214,6 +214,8 @@ def _same(view, msg, path: str = "msg") -> None:
     fields = list(msg.get_fields_and_field_types())
     if isinstance(view, SimpleNamespace):
         assert sorted(vars(view)) == sorted(fields), path
+    elif isinstance(view, tuple) and hasattr(view, "_fields"):  # a NamedTuple: a cloud's immutable PointField
+        assert sorted(view._fields) == sorted(fields), path
     else:  # the stamp: builtin_interfaces' Time itself
         assert type(view) is type(msg), path
     for name in fields:
@@ -432,3 +434,63 @@ def test_a_cloud_view_is_the_cloud_message_field_by_field_and_byte_for_byte(vehi
     raw = RawPublisher(object(), cdr.point_cloud2)
     assert publishes_bytes(raw) and publishes_bytes(DirectPublisher(raw, []))
     assert not publishes_bytes(object()) and not publishes_bytes(DirectPublisher(object(), []))
+
+
+def test_a_clouds_field_list_is_encoded_and_decoded_by_its_content():
+    """The field-list caches (cdr._field_block, cdr._point_fields_from): 600 clouds with one of six
+    field lists that share long prefixes, frame ids of every length modulo 4, the lists given as an
+    immutable tuple (a decoder's, a view's) or as a list of mutable fields changed in place between
+    messages. rclpy's deserialisation of the encoded bytes and our decoder both give each message's
+    own list; the decoded tuples of one list are one object while it is among the recent ones."""
+    from rclpy.serialization import deserialize_message
+
+    PointCloud2 = message_class("sensor_msgs/msg/PointCloud2")
+    rng = np.random.default_rng(5)
+    base = [("x", 0, 8, 1), ("y", 8, 8, 1), ("differential_pressure", 16, 8, 1)]
+    layouts = [
+        base,
+        base[:2],
+        [*base[:2], ("differential_pressure", 16, 8, 2)],
+        [*base[:2], ("differential_pressure", 17, 8, 1)],
+        [*base[:2], ("differential_pressurf", 16, 8, 1)],
+        [*base, ("status", 24, 2, 1)],
+    ]
+    mutable = [SimpleNamespace(name=n, offset=o, datatype=d, count=c) for n, o, d, c in layouts[0]]
+    last: dict[int, tuple] = {}
+    for k in range(600):
+        j = int(rng.integers(len(layouts)))
+        want = layouts[j]
+        if k % 2:
+            fields = (
+                tuple(cdr.PointField(*f) for f in want)
+                if k % 4 == 1
+                else last.get(j) or tuple(cdr.PointField(*f) for f in want)
+            )
+        else:  # the same list object, its fields rewritten where they lie
+            del mutable[len(want) :]
+            while len(mutable) < len(want):
+                mutable.append(SimpleNamespace(name="", offset=0, datatype=0, count=0))
+            for f, (n, o, d, c) in zip(mutable, want):
+                f.name, f.offset, f.datatype, f.count = n, o, d, c
+            fields = mutable
+        m = SimpleNamespace(
+            header=SimpleNamespace(stamp=SimpleNamespace(sec=k, nanosec=0), frame_id="f" * (k % 8)),
+            height=1,
+            width=1,
+            fields=fields,
+            is_bigendian=bool(k % 3 == 1),
+            point_step=int(rng.integers(1, 2**32)),
+            row_step=int(rng.integers(1, 2**32)),
+            data=rng.integers(0, 256, int(rng.integers(0, 9)), dtype=np.uint8).tobytes(),
+            is_dense=bool(k % 5 < 3),
+        )
+        b = cdr.point_cloud2(m)
+        typed = deserialize_message(b, PointCloud2)
+        assert [(f.name, f.offset, f.datatype, f.count) for f in typed.fields] == want, k
+        decoded = cdr.point_cloud2_from(b)
+        _same(decoded, typed, f"cloud {k}")  # the fields, and what follows them read where they end
+        got = decoded.fields
+        assert got == tuple(want) and type(got) is tuple and all(type(f) is cdr.PointField for f in got), k
+        if j in last and cdr._FIELD_LISTS and any(f is last[j] for _, f in cdr._FIELD_LISTS):
+            assert got is last[j], k
+        last[j] = got

@@ -9,6 +9,7 @@ import struct
 import numpy as np
 import pytest
 
+from ll_common import cdr
 from ll_recording.bag import BagWriter, iter_raw, leading_stamp_ns, recover
 from ll_sensors.core import cloud
 
@@ -408,7 +409,7 @@ def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle,
     unpack_msg = cloud.unpack_msg
     monkeypatch.setattr(cloud, "unpack_msg", lambda m: general.append(1) or unpack_msg(m))
     doc = fields()
-    kinds = {"in place": 0, "general": 0, "raised": 0}
+    kinds = {"in place": 0, "general": 0, "raised": 0, "changed": 0}
     for trial in range(2000):
         n = len(ids)
         r, var = rng.normal(0.0, 0.3 * fs, n), rng.uniform(0.5, 5.0, n)
@@ -458,6 +459,11 @@ def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle,
         elif case == 11 and trial % 24 == 11:  # a width beyond the points the data holds: refused
             width = n + 1
         msg = _Msg(data, width, layout, step, big)
+        form = trial % 3  # the field list as rclpy's (a list of mutable objects), a decoder's tuple, a view's
+        if form == 1:
+            msg.fields = tuple(cdr.PointField(*f) for f in layout)
+        elif form == 2:
+            msg.fields = cloud.VIEW_FIELDS if layout is doc else tuple(cloud.PointField(*f) for f in layout)
         before = len(general)
         try:
             want = cloud.ModuleMatcher.__call__(matcher, unpack_msg(msg))
@@ -476,4 +482,40 @@ def test_a_cloud_read_in_place_is_the_general_paths_arrays_or_its_error(vehicle,
         in_place = case == 0 or (case == 11 and width == n) or (case == 2 and len(set(pid.tolist())) == n)
         assert len(general) == before + (0 if in_place else 1), case
         kinds["in place" if in_place else "general"] += 1
-    assert min(kinds.values()) > 150, kinds  # each path ran, often
+        if in_place and form == 0:  # a list read in place, then changed where it lies: read by the change
+            msg.fields[4].name = "var"
+            for a, b in zip(matcher.read(msg), cloud.ModuleMatcher.__call__(matcher, unpack_msg(msg))):
+                assert a.dtype == b.dtype
+                np.testing.assert_array_equal(a, b)
+            kinds["changed"] += 1
+    assert min(kinds.values()) > 60, kinds  # each path ran, often
+
+
+def test_the_in_place_reads_offsets_come_from_the_documented_fields(monkeypatch):
+    """ModuleMatcher.read's word and byte offsets are FIELDS' (x's word and the next two,
+    differential_pressure's, variance's, module_id's uint16 word, status's byte); a layout that a
+    read as float64 words cannot serve gives None (every cloud then takes the general path)."""
+    assert cloud._in_place_layout() == (0, 3, 4, 20, 42)
+    doc = list(cloud.FIELDS)
+
+    def with_(name, offset, datatype):
+        return [(n, offset, datatype) if n == name else (n, o, d) for n, o, d in doc]
+
+    moved = [("variance", 24, cloud.FLOAT64), ("differential_pressure", 32, cloud.FLOAT64)]
+    monkeypatch.setattr(
+        cloud, "FIELDS", tuple(f for f in doc if f[0] not in ("variance", "differential_pressure")) + tuple(moved)
+    )
+    assert cloud._in_place_layout() == (0, 4, 3, 20, 42)
+    for bad in (
+        with_("variance", 36, cloud.FLOAT64),  # not on a word
+        with_("variance", 32, cloud.FLOAT32),
+        with_("y", 16, cloud.FLOAT64),  # x, y, z not consecutive words
+        with_("module_id", 41, cloud.UINT16),  # not on a uint16 word
+        with_("module_id", 40, cloud.UINT32),
+        with_("status", 42, cloud.UINT16),
+    ):
+        monkeypatch.setattr(cloud, "FIELDS", tuple(bad))
+        assert cloud._in_place_layout() is None, bad
+    monkeypatch.setattr(cloud, "FIELDS", tuple(doc))
+    monkeypatch.setattr(cloud, "POINT_STEP", 44)
+    assert cloud._in_place_layout() is None

@@ -8,7 +8,9 @@ values (test_cdr checks each type, on a loopback, for random messages); the reco
 receives, so a bag is the same either way.
 
 A decoder returns a view: nested `SimpleNamespace`s with the message's field names (the stamp a
-builtin_interfaces Time, fixed float64 arrays read-only numpy arrays, sequences tuples), which the
+builtin_interfaces Time, fixed float64 arrays read-only numpy arrays, sequences tuples, a
+PointCloud2's fields a tuple of immutable PointField NamedTuples, shared by the messages whose field
+lists have the same bytes), which the
 nodes read as they read a message; it raises ValueError (or struct.error) on bytes it cannot read
 as the type, and NotLittleEndian on another encapsulation than XCDR1 little endian (ll_common.
 endpoints then takes rclpy's deserialisation). No rclpy import: an encoder reads a message object's
@@ -21,7 +23,7 @@ from __future__ import annotations
 import struct
 import sys
 from types import SimpleNamespace as _V
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -102,6 +104,33 @@ def _strings(names: tuple) -> bytes:
     for s in names:
         _string(b, s)
     return bytes(b[4:])
+
+
+_KNOWN_FIELDS: dict = {}  # id -> (field list, its block): immutable lists encoded before, kept alive here
+
+
+def _field_block(fields) -> bytes:
+    """A PointCloud2's encoded field list. A tuple of immutable fields (a decoded PointField tuple,
+    cloud.VIEW_FIELDS) encoded before is known by identity (the dict holds it, so its id is not
+    reused); any other list is read field by field."""
+    hit = _KNOWN_FIELDS.get(id(fields))
+    if hit is not None and hit[0] is fields:
+        return hit[1]
+    key = tuple((f.name, f.offset, f.datatype, f.count) for f in fields)
+    block = _block(("fields", key), lambda: _fields(key))
+    if type(fields) is tuple and all(isinstance(f, tuple) for f in fields) and _plain(key):
+        if len(_KNOWN_FIELDS) >= 64:
+            _KNOWN_FIELDS.clear()
+        _KNOWN_FIELDS[id(fields)] = (fields, block)
+    return block
+
+
+def _plain(key: tuple) -> bool:
+    """Whether a field list's values are plain str and int (immutable: no object that equals one)."""
+    return all(
+        type(name) is str and type(offset) is int and type(datatype) is int and type(count) is int
+        for name, offset, datatype, count in key
+    )
 
 
 def _fields(fields: tuple) -> bytes:
@@ -190,8 +219,7 @@ def point_cloud2(m) -> bytes:
     b = _header(m.header)
     _pad(b, 4)
     b += _U32X2.pack(m.height, m.width)
-    fields = tuple((f.name, f.offset, f.datatype, f.count) for f in m.fields)
-    b += _block(("fields", fields), lambda: _fields(fields))
+    b += _field_block(m.fields)
     b += b"\x01" if m.is_bigendian else b"\x00"
     _pad(b, 4)
     b += _U32X2.pack(m.point_step, m.row_step)
@@ -329,14 +357,34 @@ def joint_state_from(b: bytes) -> _V:
     return _V(header=h, name=tuple(names), position=position, velocity=velocity, effort=effort)
 
 
-def point_cloud2_from(b: bytes) -> _V:
-    """sensor_msgs/PointCloud2."""
-    h, i = _read_header(b)
-    i = _at(i, 4)
-    height, width, n = _U32X3.unpack_from(b, i)
-    i += 12
+class PointField(NamedTuple):
+    """A decoded sensor_msgs/PointField. Immutable, so the messages whose field lists have the same
+    bytes share one decoded tuple of them (_point_fields_from), and an encoder or a reader that has
+    seen that tuple knows it by identity (point_cloud2, cloud.ModuleMatcher.read)."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+_FIELD_LISTS: list = []  # (bytes, decoded tuple) of the field lists decoded last, newest last
+_MAX_FIELD_LISTS = 4  # a process reads a few layouts (the pressure cloud, the flow samples)
+
+
+def _point_fields_from(b: bytes, i: int) -> tuple[tuple[PointField, ...], int]:
+    """A PointCloud2's field list (its count, then the fields) from the 4-aligned offset i, and the
+    offset after it. A list whose bytes equal one decoded lately is that one's tuple: a 4-aligned
+    part of nothing wider than 4 bytes reads the same wherever it lies (_block)."""
+    for block, fields in _FIELD_LISTS:
+        end = i + len(block)
+        if b[i:end] == block:
+            return fields, end
+    start = i
+    (n,) = _U32.unpack_from(b, i)
+    i += 4
     _end(b, i + 12 * n, "PointCloud2 fields")  # each field takes at least 12 bytes
-    fields = []
+    out = []
     for _ in range(n):
         name, i = _read_string(b, i)
         i = _at(i, 4)
@@ -344,7 +392,20 @@ def point_cloud2_from(b: bytes) -> _V:
         i = _at(i + 5, 4)
         (count,) = _U32.unpack_from(b, i)
         i += 4
-        fields.append(_V(name=name, offset=offset, datatype=datatype, count=count))
+        out.append(PointField(name, offset, datatype, count))
+    fields = tuple(out)
+    if len(_FIELD_LISTS) >= _MAX_FIELD_LISTS:
+        del _FIELD_LISTS[0]
+    _FIELD_LISTS.append((bytes(b[start:i]), fields))
+    return fields, i
+
+
+def point_cloud2_from(b: bytes) -> _V:
+    """sensor_msgs/PointCloud2."""
+    h, i = _read_header(b)
+    i = _at(i, 4)
+    height, width = _U32X2.unpack_from(b, i)
+    fields, i = _point_fields_from(b, i + 8)
     _end(b, i + 1, "PointCloud2 is_bigendian")
     is_bigendian = b[i] != 0
     i = _at(i + 1, 4)

@@ -223,7 +223,41 @@ def _match_rows(positions, dp, var, status, order, ports, tolerance, full_scale,
 
 
 _DOCUMENTED = tuple((name, offset, datatype, 1) for name, offset, datatype in FIELDS)  # a message's field list
-VIEW_FIELDS = [SimpleNamespace(name=name, offset=o, datatype=d, count=1) for name, o, d in FIELDS]  # shared by views
+
+
+class PointField(NamedTuple):
+    """A sensor_msgs/PointField of a view (immutable: one tuple of them, VIEW_FIELDS, is every view's)."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+VIEW_FIELDS = tuple(PointField(*f) for f in _DOCUMENTED)  # shared by views
+
+
+def _in_place_layout() -> tuple[int, int, int, int, int] | None:
+    """Where ModuleMatcher.read finds each field in a point read as float64 words (FIELDS): the
+    words of x (y and z the next two), differential_pressure and variance, module_id's uint16 word
+    and status's byte; None if FIELDS does not allow that read (then every cloud takes the general path)."""
+    at = {name: (offset, datatype) for name, offset, datatype in FIELDS}
+    words = [at[k] for k in ("x", "y", "z", "differential_pressure", "variance")]
+    if (
+        POINT_STEP % 8
+        or any(d != FLOAT64 or o % 8 for o, d in words)
+        or [o for o, _ in words[:3]] != [words[0][0] + 8 * k for k in range(3)]
+        or at["module_id"][1] != UINT16
+        or at["module_id"][0] % 2
+        or at["status"][1] != UINT8
+    ):
+        return None
+    x, dp, var = words[0][0] // 8, words[3][0] // 8, words[4][0] // 8
+    return x, dp, var, at["module_id"][0] // 2, at["status"][0]
+
+
+_IN_PLACE = _in_place_layout()
+_X, _DP, _VAR, _ID_WORD, _STATUS_BYTE = _IN_PLACE or (0, 0, 0, 0, 0)
 
 
 def view(data, n: int, stamp=None, frame_id: str = "", is_dense: bool = True) -> SimpleNamespace:
@@ -244,15 +278,15 @@ def view(data, n: int, stamp=None, frame_id: str = "", is_dense: bool = True) ->
 
 @numba.njit(cache=True)
 def _read_rows(f, ids, status, vehicle_ids, order, ports, tolerance, full_scale, readings, variance, fault):
-    """_match_rows on a cloud of the documented layout read in place: f (n, 6) the points' float64
-    words (x, y, z, differential_pressure, variance, then module_id's and status's word), ids and
-    status the points' module_id and status. Returns -2 when the ids are not the vehicle's in its
-    order (the caller then takes match_modules' general path), else _match_rows' result."""
+    """_match_rows on a cloud of the documented layout read in place: f (n, POINT_STEP / 8) the
+    points' float64 words (x, y, z at _X, differential_pressure at _DP, variance at _VAR: from
+    FIELDS), ids and status the points' module_id and status. Returns -2 when the ids are not the
+    vehicle's in its order (the caller then takes match_modules' general path), else _match_rows' result."""
     for k in range(ids.shape[0]):
         if ids[k] != vehicle_ids[k]:
             return -2
     return _match_rows(
-        f[:, 0:3], f[:, 3], f[:, 4], status, order, ports, tolerance, full_scale, readings, variance, fault
+        f[:, _X : _X + 3], f[:, _DP], f[:, _VAR], status, order, ports, tolerance, full_scale, readings, variance, fault
     )
 
 
@@ -267,7 +301,12 @@ class ModuleMatcher:
         n = self.n = len(self.module_ids)
         self._ids = self.module_ids.astype(np.uint16)
         self._order = np.arange(n, dtype=np.int64)
-        self._fast = sys.byteorder == "little" and bool(np.all((self.module_ids >= 0) & (self.module_ids <= 65535)))
+        self._fast = (
+            _IN_PLACE is not None
+            and sys.byteorder == "little"
+            and bool(np.all((self.module_ids >= 0) & (self.module_ids <= 65535)))
+        )
+        self._known: tuple | None = None  # the field list _documented knows by identity
         warm = view(pack(self.ports, np.zeros(n), np.ones(n), self._ids), n)
         # Both paths' kernels loaded; read's for a read-only buffer (the bytes of a decoded take or of
         # a handed-over view) and a writable one (an rclpy message's array, as a typed publisher's
@@ -291,13 +330,13 @@ class ModuleMatcher:
             and not msg.is_bigendian
             and msg.width * msg.height == n
             and len(data) == n * POINT_STEP
-            and tuple((f.name, f.offset, f.datatype, f.count) for f in msg.fields) == _DOCUMENTED
+            and self._documented(msg.fields)
         ):
-            f = np.frombuffer(data, np.float64).reshape(n, 6)
+            f = np.frombuffer(data, np.float64).reshape(n, POINT_STEP // 8)
             if f.flags.aligned:
                 readings, variance, fault = np.empty(n), np.empty(n), np.empty(n, np.uint8)
-                ids = np.frombuffer(data, np.uint16).reshape(n, POINT_STEP // 2)[:, 20]  # module_id at byte 40
-                status = np.frombuffer(data, np.uint8).reshape(n, POINT_STEP)[:, 42]
+                ids = np.frombuffer(data, np.uint16).reshape(n, POINT_STEP // 2)[:, _ID_WORD]
+                status = np.frombuffer(data, np.uint8).reshape(n, POINT_STEP)[:, _STATUS_BYTE]
                 j = _read_rows(
                     f, ids, status, self._ids, self._order, self.ports, self.tolerance, self.full_scale,
                     readings, variance, fault,
@@ -305,6 +344,24 @@ class ModuleMatcher:
                 if j == -1:
                     return readings, variance, fault == 0, fault
         return self(unpack_msg(msg))
+
+    def _documented(self, fields) -> bool:
+        """Whether a message's field list is FIELDS (_DOCUMENTED). The last immutable list found so
+        (a tuple of tuples, as VIEW_FIELDS and ll_common.cdr's decoded fields) is known by identity."""
+        if fields is self._known:
+            return True
+        if tuple((f.name, f.offset, f.datatype, f.count) for f in fields) != _DOCUMENTED:
+            return False
+        if (
+            type(fields) is tuple
+            and all(isinstance(f, tuple) for f in fields)
+            and all(
+                type(f.name) is str and type(f.offset) is int and type(f.datatype) is int and type(f.count) is int
+                for f in fields
+            )
+        ):
+            self._known = fields
+        return True
 
 
 def match_modules(
