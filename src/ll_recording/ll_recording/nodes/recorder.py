@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import ExitStack
 from functools import partial
 
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 
@@ -33,7 +35,7 @@ from ll_common.qos import PUBLISHER_QOS
 from ll_recording.bag import STAMPED_FIRST, BagWriter, leading_stamp_ns
 from ll_recording.core.sequence import CLOSING, SEVERAL_WRITERS, format_counts, graph_ledger
 
-BUSY_SPIN = 0.02  # s of wall time between the executor's turns while messages keep coming
+EXECUTOR_TURN = 0.02  # s of wall time between the executor's turns (timers, discovery, QoS events, services)
 
 PARAMS = [
     Param("output", "", "bag directory to create (must not exist or be empty)"),
@@ -220,24 +222,30 @@ class Recorder(Node):
         )
 
     def run(self, executor) -> int:
-        """Take every message waiting on the recorded topics (drain), without a wait set per
-        message: the executor builds one for each message it takes (0.2-0.3 ms here, more than
-        writing the message), which made the recorder the lockstep graph's slowest stage. While
-        messages keep coming, the executor (timers, services, discovery) gets one turn every
-        BUSY_SPIN; once nothing is waiting, it waits in the executor (up to 0.2 s) for the next."""
-        idle, next_spin = True, 0.0
+        """Wait on the recorded topics alone (one wait set of the subscriptions, kept while they
+        do not change) and take every message that came (drain), without the executor's wait set
+        per message: it holds every timer, service and QoS event handler of the node and was built
+        for each burst of messages (0.3-0.5 ms, three bursts a sample in the lockstep graph: 58 %
+        of the recorder's time, the graph's busiest process). The executor (timers, discovery,
+        QoS events, parameter services) gets a turn every EXECUTOR_TURN."""
+        waiter = _SubscriptionWaiter(self.context)
+        next_turn = 0.0
         while rclpy.ok():
-            if idle or time.monotonic() >= next_spin:
-                executor.spin_once(timeout_sec=0.2 if idle else 0.0)
-                next_spin = time.monotonic() + BUSY_SPIN
-            idle = self.drain() == 0
+            if time.monotonic() >= next_turn:
+                executor.spin_once(timeout_sec=0.0)
+                next_turn = time.monotonic() + EXECUTOR_TURN
+            subs = [sub for sub in self.subs.values() if sub is not None]
+            ready = waiter.wait(subs, max(0.0, next_turn - time.monotonic()))
+            if ready:
+                self.drain(ready)
         return 0
 
-    def drain(self, limit: int = 1000) -> int:
-        """Take and record what is waiting on each subscription (at most `limit` per topic a turn,
-        so that timers and services still get their turn under a flood). Returns the count."""
+    def drain(self, subs=None, limit: int = 1000) -> int:
+        """Take and record what is waiting on each subscription (all, or those given; at most
+        `limit` per topic a turn, so that timers and services still get their turn under a flood).
+        Returns the count."""
         n = 0
-        for sub in list(self.subs.values()):
+        for sub in list(self.subs.values()) if subs is None else subs:
             if sub is None:
                 continue
             for _ in range(limit):
@@ -306,6 +314,39 @@ class Recorder(Node):
             file=sys.stderr,
             flush=True,
         )
+
+
+class _SubscriptionWaiter:
+    """A wait set of subscriptions only (rclpy's own WaitSet, as its executors build one), made
+    again only when their number changes: wait(subs, timeout) returns those with a message."""
+
+    def __init__(self, context) -> None:
+        self.context = context
+        self.wait_set, self.size = None, -1
+
+    def wait(self, subs: list, timeout: float) -> list:
+        with ExitStack() as handles:  # each handle valid while it is waited on, as the executors hold them
+            handles.enter_context(self.context.handle)
+            live = []
+            for sub in subs:
+                try:
+                    handles.enter_context(sub.handle)
+                    live.append(sub)
+                except InvalidHandle:  # destroyed meanwhile (shutdown)
+                    continue
+            if not live:
+                time.sleep(timeout)
+                return []
+            if len(live) != self.size:
+                self.wait_set = _rclpy.WaitSet(len(live), 0, 0, 0, 0, 0, self.context.handle)
+                self.size = len(live)
+            ws = self.wait_set
+            ws.clear_entities()
+            for sub in live:
+                ws.add_subscription(sub.handle)
+            ws.wait(int(timeout * 1e9))
+            ready = ws.get_ready_entities("subscription")
+            return [sub for sub in live if sub.handle.pointer in ready]
 
 
 def main(args: list[str] | None = None) -> int:
