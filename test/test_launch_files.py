@@ -262,3 +262,13 @@ def test_the_vehicle_launch_starts_the_thruster_driver_on_its_port_and_the_refer
     assert inline["reference_start"] == 1797000000.5
     (veh,) = load_launch(LAUNCH_DIR / "vehicle.launch.xml", {**args, "composed": "true"}).nodes
     assert "controller_node:reference_start:=1797000000.5" in veh.extra_ros_args
+
+
+def test_the_lockstep_graphs_hops_spin_on_the_events_executor():
+    """sim.launch.xml: the sim, fusion and controller processes (separate) get LL_EXECUTOR=events
+    (the lockstep's three hops, docs/decisions.md "Executor"); the recorder keeps its own loop on
+    the single-threaded executor (it fails under the EventsExecutor); live_view picks its own."""
+    nodes = {n.name: n for n in load_launch(LAUNCH_DIR / "sim.launch.xml", {"record": "r"}).nodes}
+    for name in ("sim_node", "fusion_node", "controller_node"):
+        assert nodes[name].env == {"LL_EXECUTOR": "events"}, name
+    assert nodes["recorder"].env == {} and nodes["live_view"].env == {}

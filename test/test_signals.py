@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+import rclpy
 import yaml
 
 from ll_experiment.graph_runner import executable, ros_env
@@ -231,3 +232,112 @@ def test_a_node_started_with_sigint_ignored_still_stops_on_ctrl_c_in_its_main_th
         assert "SIGINT raises in the main thread: True" in text, text[-2000:]
         assert rc == 0, text[-2000:]
         assert "context is invalid" not in text and "Traceback" not in text, text[-2000:]
+
+
+BUSY_IN_A_CALLBACK = """
+import sys
+import time
+
+from rclpy.node import Node
+
+from ll_common.node_main import main_for
+
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("busy_node")
+        self.n = 0
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        self.n += 1
+        if self.n == 3:
+            print("in a callback", flush=True)
+        if self.n >= 3:
+            time.sleep(0.5)  # the signals come here
+            self.get_logger().info("callback done")
+
+
+sys.exit(main_for("busy_node", Busy, []))
+"""
+
+
+@pytest.mark.parametrize("executor", ["events", "single"])
+@pytest.mark.parametrize("case", CASES)
+def test_a_signal_during_a_callback_stops_the_node_without_a_fatal_log(executor, case, tmp_path):
+    """A node stopped while its executor runs one of its callbacks (the controller's supervisor
+    tick, live_view's scene): exit 0 and nothing logged as a failure. rclpy's EventsExecutor logs a
+    KeyboardInterrupt raised in a callback as the callback's FATAL error (with its traceback) before
+    it passes it on, so under it the interrupt waits for the callback to end, on a live context
+    (node_main.EventsSpin); the single-threaded executor's interrupt ends the callback silently."""
+    from conftest import source_env
+
+    log = tmp_path / "out.log"
+    env = {**ros_env(new_domain_id()), "LL_EXECUTOR": executor}
+    env = source_env(**{k: v for k, v in env.items() if k != "PYTHONPATH"})
+    with open(log, "wb") as f:
+        proc = subprocess.Popen([sys.executable, "-c", BUSY_IN_A_CALLBACK], stdout=f, stderr=subprocess.STDOUT, env=env)
+    try:
+        end = time.monotonic() + 30.0
+        while "in a callback" not in log.read_text() and time.monotonic() < end and proc.poll() is None:
+            time.sleep(0.01)
+        assert "in a callback" in log.read_text(), log.read_text()
+        time.sleep(0.1)
+        for i, sig in enumerate(CASES[case]):
+            if i:
+                time.sleep(0.005)
+            os.kill(proc.pid, sig)
+        rc = proc.wait(20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    text = log.read_text()
+    assert rc == 0, text
+    for bad in ("FATAL", "Exception in", "Traceback", "KeyboardInterrupt", "context is invalid"):
+        assert bad not in text, text
+
+
+def test_the_recorders_wait_set_returns_the_subscriptions_with_a_message():
+    """recorder._SubscriptionWaiter: of three subscriptions, the ones a message came for, each
+    only until it is taken; none after a full timeout when nothing came (not before it); a new wait
+    set when the number of subscriptions changes."""
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    from ll_recording.nodes.recorder import _SubscriptionWaiter
+
+    ctx = Context()
+    rclpy_init(ctx)
+    node = rclpy.create_node("waiter_test", context=ctx, start_parameter_services=False)
+    try:
+        qos = QoSProfile(depth=10)
+        subs = [node.create_subscription(String, f"/waiter_{k}", lambda m: None, qos, raw=True) for k in range(3)]
+        pubs = [node.create_publisher(String, f"/waiter_{k}", qos) for k in range(3)]
+        end = time.monotonic() + 20.0
+        while any(p.get_subscription_count() < 1 for p in pubs) and time.monotonic() < end:
+            time.sleep(0.02)
+        waiter = _SubscriptionWaiter(ctx)
+        t0 = time.monotonic()
+        assert waiter.wait(subs, 0.3) == []
+        assert 0.29 <= time.monotonic() - t0 < 2.0
+        first = waiter.wait_set
+        pubs[0].publish(String(data="a")), pubs[2].publish(String(data="b"))
+        end = time.monotonic() + 10.0
+        ready = []
+        while len(ready) < 2 and time.monotonic() < end:
+            ready = waiter.wait(subs, 0.5)
+        assert ready == [subs[0], subs[2]]
+        assert waiter.wait_set is first  # the same number of subscriptions: the same wait set
+        with subs[0].handle:
+            assert subs[0].handle.take_message(subs[0].msg_type, True) is not None
+        assert waiter.wait(subs, 0.5) == [subs[2]]  # taken: no longer ready; the other still is
+        assert waiter.wait(subs[1:], 0.5) == [subs[2]] and waiter.wait_set is not first
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def rclpy_init(ctx) -> None:
+    rclpy.init(context=ctx, domain_id=new_domain_id())

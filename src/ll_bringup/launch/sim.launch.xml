@@ -34,11 +34,15 @@
           ros_args="-p controller_node:controller:=$(var controller) -p controller_node:use_sim_time:=true -p fusion_node:use_sim_time:=true -p sim_node:duration:=$(var duration) -p sim_node:flow:=$(var flow) -p &quot;sim_node:gridded.file:='$(var flow_file)'&quot; -p &quot;sim_node:wait_for_recorder:='$(eval '&quot;recorder&quot; if &quot;$(var record)&quot; != &quot;&quot; else &quot;&quot;')'&quot; -p sim_node:flow_view_period:=0.0 -p &quot;sim_node:wait_for:=['thrusters/command:1:0']&quot;">
       <param from="$(var config)"/>
     </node>
+    <!-- LL_EXECUTOR=events: rclpy's EventsExecutor for the lockstep's three hops (the lockstep in
+         half the time of the single-threaded executor's, docs/benchmarks.md); the recorder has its own loop -->
     <node pkg="ll_fusion" exec="fusion_node" name="fusion_node" unless="$(var composed)">
+      <env name="LL_EXECUTOR" value="events"/>
       <param from="$(var config)"/>
       <param name="use_sim_time" value="true"/>
     </node>
     <node pkg="ll_control" exec="controller_node" name="controller_node" unless="$(var composed)">
+      <env name="LL_EXECUTOR" value="events"/>
       <param from="$(var config)"/>
       <param name="controller" value="$(var controller)"/>
       <param name="use_sim_time" value="true"/>
@@ -49,6 +53,7 @@
       <param name="use_sim_time" value="true"/>
     </node>
     <node pkg="ll_sim" exec="sim_node" name="sim_node" on_exit="shutdown" unless="$(var composed)">
+      <env name="LL_EXECUTOR" value="events"/>
       <param from="$(var config)"/>
       <param name="duration" value="$(var duration)"/>
       <param name="flow" value="$(var flow)"/>

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 import time
 from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .diagnostics import ERROR, Diagnostics
 from .parameters import ParameterError
@@ -23,16 +25,54 @@ def make_executor():
     composed vehicle): there it cut the three processes' p99 from 117 to 12 ms. Not the default
     everywhere: the recorder fails under it (SystemError from spin_once), it has no guard
     conditions, and its spin() delivers nothing with these wheels (the nodes use spin_once)."""
-    import os
 
-    if os.environ.get("LL_EXECUTOR", "single") == "events":
+    if events_executor():
         try:
             from rclpy.experimental import EventsExecutor
 
-            return EventsExecutor()
+            return EventsSpin(EventsExecutor())
         except Exception:  # pragma: no cover - older rclpy
             pass
     return SingleThreadedExecutor()
+
+
+def events_executor() -> bool:
+    import os
+
+    return os.environ.get("LL_EXECUTOR", "single") == "events"
+
+
+class _Interrupt:
+    in_events_spin = False  # the main thread is in EventsSpin.spin_once (in a callback it calls, if in Python)
+    pending: int | None = None  # a signal that came meanwhile
+
+
+class EventsSpin:
+    """rclpy's EventsExecutor (its other methods its own) whose spin_once raises a SIGINT or
+    SIGTERM that came during it once it has returned: a KeyboardInterrupt raised in a callback the
+    EventsExecutor called is logged by it as that callback's FATAL failure, with its traceback,
+    before it passes it on (the single-threaded executor passes it on silently). The callback
+    ends first, on a live context: under the EventsExecutor rclpy's own signal handlers, which
+    shut the context down at once, are not installed (main_composed; docs/decisions.md, "Shutdown")."""
+
+    def __init__(self, executor) -> None:
+        self._executor = executor
+
+    def __getattr__(self, name: str):
+        return getattr(self._executor, name)
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        if threading.current_thread() is not threading.main_thread():  # signals come to the main thread only
+            self._executor.spin_once(timeout_sec=timeout_sec)  # (the HIL sim's executor thread)
+            return
+        _Interrupt.in_events_spin = True
+        try:
+            self._executor.spin_once(timeout_sec=timeout_sec)
+        finally:
+            _Interrupt.in_events_spin = False
+        signum, _Interrupt.pending = _Interrupt.pending, None
+        if signum is not None:
+            raise KeyboardInterrupt(f"signal {signum}")
 
 
 def apply_realtime(env=None) -> str:
@@ -135,6 +175,9 @@ def report_parameter_error(node: Node | None, name: str, exc: ParameterError) ->
 
 
 def _raise_interrupt(signum, frame):
+    if _Interrupt.in_events_spin:  # in a callback of the EventsExecutor: raised once it returns (EventsSpin)
+        _Interrupt.pending = signum
+        return
     raise KeyboardInterrupt(f"signal {signum}")
 
 
@@ -186,8 +229,10 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
     # job; the nodes of the full test suite) otherwise got no KeyboardInterrupt at all, its
     # callbacks kept running on a context already shut down, and one that logged printed "Failed
     # to publish log message to rosout: publisher's context is invalid" (CI). rclpy's handlers stay
-    # on: with them off (SignalHandlerOptions.NO) the composed vehicle's median latency was 0.2-0.4
-    # ms longer in four paired runs (docs/decisions.md, "Shutdown").
+    # on under the single-threaded executor: with them off (SignalHandlerOptions.NO) the composed
+    # vehicle's median latency was 0.2-0.4 ms longer in four paired runs (docs/decisions.md,
+    # "Shutdown"). Under the EventsExecutor they are off: they shut the context down at the signal,
+    # under a callback EventsSpin lets finish (its next log line or publication would fail).
     signal.signal(signal.SIGINT, _raise_interrupt)
     signal.signal(signal.SIGTERM, _raise_interrupt)
     argv = list(sys.argv[1:] if args is None else args)
@@ -206,7 +251,10 @@ def main_composed(parts: list[tuple[str, Callable[[], Node]]], args: list[str] |
     rc = 0
     try:
         try:
-            rclpy.init(args=args)
+            rclpy.init(
+                args=args,
+                signal_handler_options=SignalHandlerOptions.NO if events_executor() else SignalHandlerOptions.ALL,
+            )
         except Exception as exc:  # e.g. an unreadable --params-file: rcl refuses to start
             print(f"[ERROR] {name}: cannot start: {exc}", file=sys.stderr, flush=True)
             return 2
