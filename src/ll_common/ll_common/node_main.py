@@ -22,10 +22,11 @@ from .run_config import RunConfigError, check_params_file, node_name, params_fil
 def make_executor():
     """The single-threaded executor; LL_EXECUTOR=events: rclpy's experimental EventsExecutor, which
     vehicle.launch.xml gives the real-time path (module_driver, fusion_node, controller_node, the
-    composed vehicle): there it cut the three processes' p99 from 117 to 12 ms. Not the default
-    everywhere: the recorder fails under it (SystemError from spin_once), it has no guard
-    conditions, and its spin() delivers nothing with these wheels (the nodes use spin_once)."""
-
+    composed vehicle): there it cut the three processes' p99 from 117 to 12 ms; sim.launch.xml the
+    lockstep's sim_node, fusion_node and controller_node (the lockstep in half the time). Wrapped
+    in EventsSpin (signals). Not the default everywhere: the recorder fails under it (SystemError
+    from spin_once), it has no guard conditions, and its spin() delivers nothing with these wheels
+    (the nodes use spin_once)."""
     if events_executor():
         try:
             from rclpy.experimental import EventsExecutor
