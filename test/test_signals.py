@@ -43,11 +43,12 @@ def _wait_started(log, proc, timeout=20.0) -> None:
         time.sleep(0.05)
 
 
-def _started_then_signalled(log, proc, signals, timeout=20.0) -> int:
-    """Wait until the process is up (_wait_started), send it the signals 5 ms apart and return its
-    exit code; a process still alive after `timeout` is killed (never left behind)."""
+def _started_then_signalled(log, proc, signals, timeout=20.0, started=_wait_started) -> int:
+    """Wait until the process is up (`started(log, proc)`: _wait_started unless given), send it the
+    signals 5 ms apart and return its exit code; a process still alive after `timeout` is killed
+    (never left behind)."""
     try:
-        _wait_started(log, proc)
+        started(log, proc)
         assert proc.poll() is None, log.read_text()
         for i, sig in enumerate(signals):
             if i:
@@ -262,6 +263,15 @@ sys.exit(main_for("busy_node", Busy, []))
 """
 
 
+def _in_a_callback(log, proc) -> None:
+    """Up and 0.1 s into one of BUSY_IN_A_CALLBACK's 0.5-s callbacks."""
+    end = time.monotonic() + 30.0
+    while "in a callback" not in log.read_text() and time.monotonic() < end and proc.poll() is None:
+        time.sleep(0.01)
+    assert "in a callback" in log.read_text(), log.read_text()
+    time.sleep(0.1)
+
+
 @pytest.mark.parametrize("executor", ["events", "single"])
 @pytest.mark.parametrize("case", CASES)
 def test_a_signal_during_a_callback_stops_the_node_without_a_fatal_log(executor, case, tmp_path):
@@ -277,21 +287,7 @@ def test_a_signal_during_a_callback_stops_the_node_without_a_fatal_log(executor,
     env = source_env(**{k: v for k, v in env.items() if k != "PYTHONPATH"})
     with open(log, "wb") as f:
         proc = subprocess.Popen([sys.executable, "-c", BUSY_IN_A_CALLBACK], stdout=f, stderr=subprocess.STDOUT, env=env)
-    try:
-        end = time.monotonic() + 30.0
-        while "in a callback" not in log.read_text() and time.monotonic() < end and proc.poll() is None:
-            time.sleep(0.01)
-        assert "in a callback" in log.read_text(), log.read_text()
-        time.sleep(0.1)
-        for i, sig in enumerate(CASES[case]):
-            if i:
-                time.sleep(0.005)
-            os.kill(proc.pid, sig)
-        rc = proc.wait(20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(5)
+    rc = _started_then_signalled(log, proc, CASES[case], started=_in_a_callback)
     text = log.read_text()
     assert rc == 0, text
     for bad in ("FATAL", "Exception in", "Traceback", "KeyboardInterrupt", "context is invalid"):
@@ -309,7 +305,7 @@ def test_the_recorders_wait_set_returns_the_subscriptions_with_a_message():
     from ll_recording.nodes.recorder import _SubscriptionWaiter
 
     ctx = Context()
-    rclpy_init(ctx)
+    rclpy.init(context=ctx, domain_id=new_domain_id())
     node = rclpy.create_node("waiter_test", context=ctx, start_parameter_services=False)
     try:
         qos = QoSProfile(depth=10)
@@ -337,7 +333,3 @@ def test_the_recorders_wait_set_returns_the_subscriptions_with_a_message():
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-
-
-def rclpy_init(ctx) -> None:
-    rclpy.init(context=ctx, domain_id=new_domain_id())
