@@ -8,9 +8,37 @@ import pytest
 
 from conftest import REPO
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+def test_the_port_watch_sees_a_regeneration_that_a_single_look_misses():
+    """A port mid-regeneration is no file: the single look at it (`regenerated(before, after)`)
+    calls it unchanged; the watch, which polls, names it from any other file it saw, counts each
+    new file once, and does not call a port gone for good (its participant ended) regenerated."""
+    from ll_devtools.faults import PortWatch, regenerated
+
+    looks = iter(
+        [
+            {"p1": 10, "p2": 20, "p3": 30},  # the watch's first look (before the stop)
+            {"p1": 10, "p2": 20, "p3": 30},
+            {"p2": 20, "p3": 30},  # p1 removed ...
+            {"p1": 11, "p2": 20},  # ... and made again; p3 ended
+            {"p1": 12, "p2": 20},  # again (a storm)
+            {"p1": 12, "p2": 20},
+            {"p2": 20},  # p1 mid-regeneration at the last look
+        ]
+    )
+    w = PortWatch(0, ports=lambda: next(looks))
+    for _ in range(6):
+        w.poll()
+    assert regenerated(w.before, {"p2": 20}) == []  # the single look at the end saw nothing
+    assert w.regenerated() == ["p1"]
+    assert w.new_files() == 2
+    quiet = PortWatch(0, ports=lambda: {"p1": 10})
+    quiet.watch(0.05, every=0.01)
+    assert quiet.regenerated() == [] and quiet.new_files() == 0
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_scripts_faults_keeps_every_promise():
     r = subprocess.run(
         [sys.executable, "-m", "ll_devtools.faults"], cwd=REPO, capture_output=True, text=True, timeout=1500

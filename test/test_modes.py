@@ -191,17 +191,17 @@ def test_recorder_says_how_many_messages_a_writer_sent_before_it_matched(tmp_pat
 
 def _stopped_during_burst(g, pub, ticks, stall: float) -> tuple[list[str], float]:
     """SIGSTOP the recorder, publish the ticks at once, SIGCONT it when `stall` s have passed (or
-    when the burst is done, if later), and compare the domain's shared-memory ports before the stop
-    and 1.5 s after (past the next health checks). Returns the regenerated ports (none where Fast
+    when the burst is done, if later), and watch the domain's shared-memory ports from the SIGCONT
+    for 1.5 s (past the next health checks; `PortWatch`: a port mid-regeneration is no file). Returns the regenerated ports (none where Fast
     DDS's shared memory is not in use) and how long the recorder was stopped."""
     import os
     import signal as sg
 
     from std_msgs.msg import Header
 
-    from ll_devtools.faults import regenerated, shm_ports
+    from ll_devtools.faults import PortWatch
 
-    before = shm_ports(g.domain_id)
+    ports = PortWatch(g.domain_id)
     pid = g.procs["recorder"].pid
     t0 = time.monotonic()
     os.killpg(pid, sg.SIGSTOP)
@@ -212,8 +212,8 @@ def _stopped_during_burst(g, pub, ticks, stall: float) -> tuple[list[str], float
     finally:
         os.killpg(pid, sg.SIGCONT)
         stopped = time.monotonic() - t0
-    time.sleep(1.5)
-    return regenerated(before, shm_ports(g.domain_id)), stopped
+    ports.watch(1.5)
+    return ports.regenerated(), stopped
 
 
 SHALLOW_STALL = 0.15  # s: the shallow reader's stop (below)

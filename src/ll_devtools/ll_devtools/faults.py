@@ -100,29 +100,70 @@ def regenerated(before: dict[str, int], after: dict[str, int]) -> list[str]:
     return sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
 
 
+class PortWatch:
+    """The domain's shared-memory ports watched over a window, not looked at once: a port being
+    regenerated is for a moment no file at all (removed, not yet made again), and a single look then
+    took it for unchanged; a storm of regenerations (seen after a 5 s stall: 103 new files in 30 s)
+    can leave it missing at any one look. `poll` notes every file of each port seen; `regenerated`
+    names the ports of the first look of which another file was seen at any poll (a port gone for
+    good, its participant ended, is not regenerated), and `new_files` counts the other files."""
+
+    def __init__(self, domain_id: int, ports=None) -> None:
+        self._ports = ports or (lambda: shm_ports(domain_id))
+        self.before = self._ports()
+        self._seen: dict[str, set[int]] = {n: set() for n in self.before}
+
+    def poll(self) -> None:
+        now = self._ports()
+        for n, ino in self.before.items():
+            if n in now and now[n] != ino:
+                self._seen[n].add(now[n])
+
+    def watch(self, seconds: float, every: float = 0.02) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            self.poll()
+            if time.monotonic() >= end:
+                return
+            time.sleep(every)
+
+    def regenerated(self) -> list[str]:
+        return sorted(n for n, files in self._seen.items() if files)
+
+    def new_files(self) -> int:
+        return sum(len(files) for files in self._seen.values())
+
+
 class Stop:
     """SIGSTOP a node at sample `at` (of the recording) and SIGCONT it `hold` s (wall) later, on a
     timer of its own: the run may end meanwhile, and a stopped recorder counts no samples. Notes the
-    domain's shared-memory ports just before the stop and 1 s after the SIGCONT (`regenerated`)."""
+    domain's shared-memory ports just before the stop and watches them from the SIGCONT for
+    `WATCH` s (`PortWatch`: every file each port had)."""
+
+    WATCH = 1.5  # s after the SIGCONT: past the next health check of every writer
 
     def __init__(self, node: str, at: int = 500, hold: float = 5.0) -> None:
         self.node, self.at, self.hold, self.done = node, at, hold, False
         self.regenerated: list[str] | None = None  # None: not checked (the run ended first)
+        self.new_files = 0
+        self._resume = None  # the timer that continues the node and watches the ports
 
     def __call__(self, g, k: int) -> None:
         if not self.done and k >= self.at:
             import threading
 
             pgid = g.procs[self.node].pid
-            before = shm_ports(g.domain_id)
+            ports = PortWatch(g.domain_id)
             os.killpg(pgid, signal.SIGSTOP)
 
             def resume() -> None:
                 os.killpg(pgid, signal.SIGCONT)
-                time.sleep(1.0)
-                self.regenerated = regenerated(before, shm_ports(g.domain_id))
+                ports.watch(self.WATCH)
+                self.new_files = ports.new_files()
+                self.regenerated = ports.regenerated()
 
-            threading.Timer(self.hold, resume).start()
+            self._resume = threading.Timer(self.hold, resume)
+            self._resume.start()
             self.done = True
 
     def row(self, name: str, bag: Path, n: int) -> Row:
@@ -131,6 +172,8 @@ class Stop:
         every data topic is whole or short by a count the row names, as the run's completeness check
         does (Fast DDS's race after the regeneration, docs/faults.md); if not (a listener stopped
         mid-message is not found frozen), every data topic whole."""
+        if self._resume is not None:  # the run can end within the watch: the row waits for it
+            self._resume.join(self.hold + self.WATCH + 10.0)
         short = self.hold < SHM_HEALTH_CHECK * 2 / 3  # a waiting listener's 1/3 s wait, less
         expected = (
             "every data topic: one message per sample; no port regenerated"
@@ -142,7 +185,9 @@ class Stop:
             row.observed += "; ports not checked"
             row.ok = False
         elif self.regenerated:
-            row.observed += f"; ports regenerated: {', '.join(self.regenerated)}"
+            row.observed += (
+                f"; ports regenerated: {', '.join(self.regenerated)} ({self.new_files} new files in {self.WATCH:g} s)"
+            )
             if short:
                 row.ok = False
             else:  # a loss here is the race's, named per topic above: counted, not promised
