@@ -207,6 +207,7 @@ def test_bad_input_is_counted_and_the_view_goes_on(tmp_path, vehicle):
     from ll_common.time_checks import ns_stamp
     from ll_experiment.graph_runner import Graph
     from ll_sensors.cloud_msg import pressure_cloud_msg
+    from ll_viz.nodes.live_view import SCENE_INPUTS
     from rosutil import Listener, counter_of, new_domain_id
 
     d = new_domain_id()
@@ -221,6 +222,14 @@ def test_bad_input_is_counted_and_the_view_goes_on(tmp_path, vehicle):
         for pub in (odom, pc, flow):
             assert lis.wait_for_subscriber(pub, "live_view")
         assert lis.wait_reading("/scene/markers")
+        # without the server it reads the scene's inputs and nothing else (discovered with them)
+        reads = {
+            name
+            for name, _ in lis.node.get_topic_names_and_types()
+            if any(i.node_name == "live_view" for i in lis.node.get_subscriptions_info_by_topic(name))
+        }
+        scene_inputs = {t.resolved() for t in SCENE_INPUTS} | {"/clock"}  # (sim time's own reader)
+        assert {"/odom", "/lateral_line/pressure", "/sim/flow"} <= reads <= scene_inputs, reads
 
         def od(k, w):
             o = Odometry()

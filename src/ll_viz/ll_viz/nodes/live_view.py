@@ -108,7 +108,9 @@ class LiveView(Node):
         if p.bag:
             self.run = self._serve_bag  # main_for runs it instead of spinning
             return
-        wanted = {t.resolved(self.get_namespace()) for t in forwarded}
+        # serve:=false: the scene's inputs only (every other topic would be delivered to no use,
+        # a DDS delivery per message to this process and to its writers, on a CPU-bound lockstep)
+        wanted = {t.resolved(self.get_namespace()) for t in forwarded} if self.server is not None else set()
         if p.scene or p.serve:
             wanted |= {t.resolved(self.get_namespace()) for t in SCENE_INPUTS}
         wanted.discard(SCENE.resolved(self.get_namespace()))
