@@ -192,8 +192,9 @@ def test_recorder_says_how_many_messages_a_writer_sent_before_it_matched(tmp_pat
 def _stopped_during_burst(g, pub, ticks, stall: float) -> tuple[list[str], float]:
     """SIGSTOP the recorder, publish the ticks at once, SIGCONT it when `stall` s have passed (or
     when the burst is done, if later), and watch the domain's shared-memory ports from the SIGCONT
-    for 1.5 s (past the next health checks; `PortWatch`: a port mid-regeneration is no file). Returns the regenerated ports (none where Fast
-    DDS's shared memory is not in use) and how long the recorder was stopped."""
+    for 1.5 s (past the next health checks; `PortWatch`: a port mid-regeneration is no file).
+    Returns the regenerated ports (none where Fast DDS's shared memory is not in use) and how long
+    the recorder was stopped."""
     import os
     import signal as sg
 
