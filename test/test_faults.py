@@ -10,10 +10,10 @@ from conftest import REPO
 
 
 def test_the_port_watch_sees_a_regeneration_that_a_single_look_misses():
-    """A port mid-regeneration is no file: the single look at it (`regenerated(before, after)`)
-    calls it unchanged; the watch, which polls, names it from any other file it saw, counts each
-    new file once, and does not call a port gone for good (its participant ended) regenerated."""
-    from ll_devtools.faults import PortWatch, regenerated
+    """A port mid-regeneration is no file: a single look at it calls it unchanged; the watch, which
+    polls, names it from any other file it saw, counts each new file once, and does not call a port
+    gone for good (its participant ended) regenerated."""
+    from ll_devtools.faults import PortWatch
 
     looks = iter(
         [
@@ -29,7 +29,9 @@ def test_the_port_watch_sees_a_regeneration_that_a_single_look_misses():
     w = PortWatch(0, ports=lambda: next(looks))
     for _ in range(6):
         w.poll()
-    assert regenerated(w.before, {"p2": 20}) == []  # the single look at the end saw nothing
+    once = PortWatch(0, ports=iter([{"p1": 10, "p2": 20, "p3": 30}, {"p2": 20}]).__next__)
+    once.poll()
+    assert once.regenerated() == []  # the single look at the end saw nothing
     assert w.regenerated() == ["p1"]
     assert w.new_files() == 2
     quiet = PortWatch(0, ports=lambda: {"p1": 10})

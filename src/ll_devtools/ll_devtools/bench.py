@@ -547,9 +547,9 @@ def bench_vehicle(
                 node.destroy_node()
                 return
         node.create_timer(0.01, navigation)
-        from .faults import regenerated, shm_ports
+        from .faults import PortWatch
 
-        ports = shm_ports(dom)  # a port regenerated during the run loses a writer's messages (docs/faults.md)
+        ports = PortWatch(dom)  # a port regenerated during the run loses a writer's messages (docs/faults.md)
         g.start(
             "ll_sim",
             "module_emulator",
@@ -563,7 +563,8 @@ def bench_vehicle(
         while time.monotonic() < stop:
             ex.spin_once(timeout_sec=0.05)
         sent = int((g.log_dir / "module_emulator.log").read_text().split("sent ")[-1].split(" ")[0])
-        n_regenerated = len(regenerated(ports, shm_ports(dom)))
+        ports.poll()  # one look at the end: not a watch's 20 ms polls, which would load the vehicle's cores
+        n_regenerated = len(ports.regenerated())
     stamps = sorted(fused & set(got))  # commands for a frame (not the fallback's, on odom alone)
     lat = np.array([got[f] - f * 1e-9 for f in stamps]) * 1e3
     misses = sent - int(np.sum(lat <= 10.0))  # late, or never answered

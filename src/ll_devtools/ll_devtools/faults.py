@@ -95,11 +95,6 @@ def shm_ports(domain_id: int) -> dict[str, int]:
     return {p.name: p.stat().st_ino for p in paths if p.exists()}
 
 
-def regenerated(before: dict[str, int], after: dict[str, int]) -> list[str]:
-    """The ports of `before` (shm_ports) whose file `after` is another one."""
-    return sorted(n for n, ino in before.items() if after.get(n, ino) != ino)
-
-
 class PortWatch:
     """The domain's shared-memory ports watched over a window, not looked at once: a port being
     regenerated is for a moment no file at all (removed, not yet made again), and a single look then
