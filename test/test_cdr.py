@@ -52,6 +52,9 @@ def _random(msgtype: str, rng, i: int):
     if msgtype == "rosgraph_msgs/msg/Clock":
         m.clock.sec, m.clock.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
         return m
+    if msgtype.endswith("MarkerArray"):
+        m.markers = [_random_marker(rng, i + k) for k in range(i % 4)]
+        return m
     _stamp(m, rng, i)
     if msgtype.endswith("WrenchStamped"):
         _vec(m.wrench.force, rng), _vec(m.wrench.torque, rng)
@@ -98,6 +101,38 @@ def _random(msgtype: str, rng, i: int):
     else:
         raise AssertionError(msgtype)
     return m
+
+
+def _random_marker(rng, i: int):
+    """A Marker with every field set: strings of every length modulo 8, sequences empty and not."""
+    Mk, P, C = (
+        message_class(t) for t in ("visualization_msgs/msg/Marker", "geometry_msgs/msg/Point", "std_msgs/msg/ColorRGBA")
+    )
+    UV = message_class("visualization_msgs/msg/UVCoordinate")
+    mk = Mk()
+    _stamp(mk, rng, i)
+    mk.ns = _text(rng, (i * 3) % 10)
+    mk.id, mk.type, mk.action = (int(v) for v in rng.integers(-(2**31), 2**31, 3))
+    _vec(mk.pose.position, rng)
+    o = mk.pose.orientation
+    o.x, o.y, o.z, o.w = _floats(rng, 4)
+    _vec(mk.scale, rng)
+    mk.color = C(**dict(zip("rgba", (float(v) for v in rng.random(4)))))
+    mk.lifetime.sec, mk.lifetime.nanosec = int(rng.integers(-(2**31), 2**31)), int(rng.integers(0, 10**9))
+    mk.frame_locked = bool(rng.random() < 0.5)
+    mk.points = [P(x=x, y=y, z=z) for x, y, z in np.reshape(_floats(rng, 3 * (i % 5)), (-1, 3))]
+    mk.colors = [C(**dict(zip("rgba", (float(v) for v in rng.normal(size=4))))) for _ in range((i * 7) % 4)]
+    mk.texture_resource = _text(rng, (i * 5) % 7)
+    _stamp(mk.texture, rng, i + 1)
+    mk.texture.format = _text(rng, i % 5)
+    mk.texture.data = rng.integers(0, 256, (i * 3) % 7, dtype=np.uint8).tobytes()
+    mk.uv_coordinates = [UV(u=float(a), v=float(b)) for a, b in rng.normal(size=((i * 2) % 3, 2))]
+    mk.text = _text(rng, (i * 7) % 9)
+    mk.mesh_resource = _text(rng, (i + 3) % 6)
+    mk.mesh_file.filename = _text(rng, (i + 1) % 8)
+    mk.mesh_file.data = rng.integers(0, 256, i % 6, dtype=np.uint8).tobytes()
+    mk.mesh_use_embedded_materials = bool(rng.random() < 0.5)
+    return mk
 
 
 @pytest.fixture(scope="module")

@@ -137,13 +137,8 @@ def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_noth
             held = recorded[topic]
             if topic == "/scene/markers":
                 held = {scene_stamp(d): d for d in scene_msgs}
-            for t, data in got:
-                if topic == "/scene/markers":  # made by live_view: equal once decoded (CDR padding bytes are not set)
-                    assert t in held, f"{topic} at {t} ns is not in the bag"
-                    decoded = [repr(store.deserialize_cdr(x, types[topic])) for x in (data, held[t])]
-                    assert decoded[0] == decoded[1], f"{topic} at {t} ns differs from the bag's"
-                else:  # forwarded as they came: the bag's bytes
-                    assert held.get(t) == data, f"{topic} at {t} ns differs from the bag's"
+            for t, data in got:  # forwarded as they came, and the scene encoded once for both: the bag's bytes
+                assert held.get(t) == data, f"{topic} at {t} ns differs from the bag's"
             t, data = got[-1]
             mine, theirs = store.deserialize_cdr(data, types[topic]), store.deserialize_cdr(held[t], types[topic])
             assert repr(mine) == repr(theirs)

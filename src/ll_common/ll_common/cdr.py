@@ -1,5 +1,5 @@
-"""The graph's fixed-layout messages serialised and read by hand (CDR, little endian, as Fast DDS
-writes a typed publication), so a node can publish bytes (rclpy's `publish(bytes)`) and take them
+"""The graph's fixed-layout messages, and live_view's scene (a MarkerArray, encoded only), serialised
+and read by hand (CDR, little endian, as Fast DDS writes a typed publication), so a node can publish bytes (rclpy's `publish(bytes)`) and take them
 (`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 16-59
 us a take here, against 2-14 us for these encoders and decoders (docs/decisions.md,
 "Hand-serialised messages"). The bytes equal what rclpy's typed publication puts on the wire,
@@ -230,6 +230,82 @@ def point_cloud2(m) -> bytes:
     return bytes(b)
 
 
+_I32X3 = struct.Struct("<iii")
+_D10 = struct.Struct("<10d")
+_F4 = struct.Struct("<4f")
+_F2 = struct.Struct("<2f")  # visualization_msgs/UVCoordinate
+
+
+def _u8s(b: bytearray, data) -> None:
+    """A uint8 sequence: its length, then its bytes (bytes, array.array('B') or a list of ints)."""
+    _pad(b, 4)
+    raw = bytes(data)
+    b += _U32.pack(len(raw))
+    b += raw
+
+
+def _items(b: bytearray, items, align: int, fmt: struct.Struct, fields: str, dtype) -> None:
+    """A sequence of fixed-size structs: (k, len(fields)) numpy array of `dtype` (a view's) as its
+    bytes, or objects with those fields (a message's) packed one by one."""
+    _pad(b, 4)
+    b += _U32.pack(len(items))
+    if not len(items):
+        return
+    _pad(b, align)
+    if isinstance(items, np.ndarray):
+        a = np.ascontiguousarray(items, dtype=dtype)
+        if a.ndim != 2 or a.shape[1] != len(fields):
+            raise ValueError(f"a sequence of ({len(fields)},) structs, got an array of shape {items.shape}")
+        b += a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
+    else:
+        for it in items:
+            b += fmt.pack(*(getattr(it, f) for f in fields))
+
+
+def marker(b: bytearray, m) -> None:
+    """One visualization_msgs/Marker into b (Jazzy's fields, in order). points and colors may be
+    (k, 3) float64 and (k, 4) float32 arrays (ll_viz.markers' view) or sequences of messages."""
+    h = m.header
+    _pad(b, 4)
+    b += _TIME.pack(h.stamp.sec, h.stamp.nanosec)
+    _string(b, h.frame_id)
+    _string(b, m.ns)
+    _pad(b, 4)
+    b += _I32X3.pack(m.id, m.type, m.action)
+    _pad(b, 8)
+    p, q, s = m.pose.position, m.pose.orientation, m.scale
+    b += _D10.pack(p.x, p.y, p.z, q.x, q.y, q.z, q.w, s.x, s.y, s.z)
+    c = m.color
+    b += _F4.pack(c.r, c.g, c.b, c.a)
+    b += _TIME.pack(m.lifetime.sec, m.lifetime.nanosec)
+    b += b"\x01" if m.frame_locked else b"\x00"
+    _items(b, m.points, 8, _D3, "xyz", np.float64)
+    _items(b, m.colors, 4, _F4, "rgba", np.float32)
+    _string(b, m.texture_resource)
+    t = m.texture
+    _pad(b, 4)
+    b += _TIME.pack(t.header.stamp.sec, t.header.stamp.nanosec)
+    _string(b, t.header.frame_id)
+    _string(b, t.format)
+    _u8s(b, t.data)
+    _items(b, m.uv_coordinates, 4, _F2, "uv", np.float32)
+    _string(b, m.text)
+    _string(b, m.mesh_resource)
+    _string(b, m.mesh_file.filename)
+    _u8s(b, m.mesh_file.data)
+    b += b"\x01" if m.mesh_use_embedded_materials else b"\x00"
+
+
+def marker_array(m) -> bytes:
+    """visualization_msgs/MarkerArray (live_view's scene: a few markers of hundreds of points,
+    which rclpy's conversion of Point objects made the viewer's largest cost)."""
+    b = bytearray(_ENC)
+    b += _U32.pack(len(m.markers))
+    for mk in m.markers:
+        marker(b, mk)
+    return bytes(b)
+
+
 ENCODERS: dict[str, Callable] = {
     "rosgraph_msgs/msg/Clock": clock,
     "geometry_msgs/msg/WrenchStamped": wrench_stamped,
@@ -238,6 +314,7 @@ ENCODERS: dict[str, Callable] = {
     "sensor_msgs/msg/Imu": imu,
     "sensor_msgs/msg/JointState": joint_state,
     "sensor_msgs/msg/PointCloud2": point_cloud2,
+    "visualization_msgs/msg/MarkerArray": marker_array,
 }
 
 

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 
+from ll_common import cdr
 from ll_common.diagnostics import OK, WARN, Diagnostics, LogThrottle
 from ll_common.endpoints import publisher
 from ll_common.interfaces import (
@@ -41,7 +42,7 @@ from ll_common.qos import SUBSCRIBER_QOS
 from ll_recording.bag import leading_stamp_ns, message_definition
 from ll_sensors.core import cloud
 from ll_viz.core.scene import SceneBuilder, SceneConfig
-from ll_viz.markers import FRAME_TRANSFORMS_SCHEMA, frame_transforms_json, marker_array
+from ll_viz.markers import FRAME_TRANSFORMS_SCHEMA, frame_transforms_json, scene_markers
 
 PARAMS = [
     Param("serve", True, "run the Foxglove WebSocket server (foxglove-sdk)"),
@@ -278,11 +279,13 @@ class LiveView(Node):
         if frame is None:
             return
         if (self.scene_pub is not None or self.server is not None) and not getattr(self, "bag_has_scene", False):
-            msg = marker_array(frame, self.p.odom_frame, self.scene.config.module_diameter)
+            # encoded from the frame's arrays (ll_common.cdr): rclpy's conversion of a message of
+            # hundreds of Point objects was the viewer's largest cost (docs/benchmarks.md)
+            data = cdr.marker_array(scene_markers(frame, self.p.odom_frame, self.scene.config.module_diameter))
             if self.scene_pub is not None:
-                self.scene_pub.publish(msg)
+                self.scene_pub.publish(data)
             if self.server is not None:
-                self._log(SCENE.resolved(self.get_namespace()), serialize_message(msg), t_ns)
+                self._log(SCENE.resolved(self.get_namespace()), data, t_ns)
         if self.tf_channel is not None:
             self.tf_channel.log(frame_transforms_json(frame.transforms, t_ns), log_time=t_ns)
         self.diag.count("scenes")
