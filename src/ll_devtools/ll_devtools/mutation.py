@@ -86,6 +86,7 @@ CORE_SUITE = [
     "test/test_fusion.py",
     "test/test_hydro.py",
     "test/test_scene.py",
+    "test/test_markers.py",
     "test/test_sequence.py",
     "test/test_supervision.py",
     "test/test_vehicle_and_sensors.py",
