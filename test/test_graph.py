@@ -472,6 +472,61 @@ def test_a_graph_refuses_a_domain_another_graph_is_on(tmp_path):
         assert not (tmp_path / "run" / "logs").exists()  # nothing was started
 
 
+def _probe(d: int, wait: float = 3.0) -> subprocess.CompletedProcess:
+    """Another runner's look at domain d (its own process, as check_domain's)."""
+    from ll_experiment.graph_runner import ros_env
+
+    cmd = [sys.executable, "-m", "ll_experiment.domain", "--domain-id", str(d), "--wait", str(wait)]
+    return subprocess.run(cmd, env=ros_env(d), capture_output=True, text=True, timeout=60)
+
+
+def test_a_held_domain_is_refused_to_another_runner_and_free_once_released(tmp_path):
+    """scripts/reproduce holds its domain for all its graph runs (hold_domain): another runner's
+    look finds it in use between the runs; this process's own look is skipped (its runs pay one 5 s
+    look, not one each); once the block ends the holder has left and the domain is free again."""
+    from ll_experiment.graph_runner import check_domain, hold_domain
+
+    d = new_domain_id()
+    with hold_domain(d):
+        r = _probe(d)
+        assert r.returncode == 1 and "other runner(s) holding it (ll_domain_holder)" in r.stdout, (r.stdout, r.stderr)
+        t0 = time.monotonic()
+        check_domain(d)  # held by this process: no look
+        assert time.monotonic() - t0 < 0.5
+    r = _probe(d)
+    assert r.returncode == 0, (r.stdout, r.stderr)
+
+
+def test_a_runner_killed_while_holding_its_domain_leaves_it_free(tmp_path):
+    """The holder leaves with its runner however it ends: a runner process SIGKILLed inside
+    hold_domain (its pipe to the holder closes; PR_SET_PDEATHSIG) leaves no holder on the domain."""
+    import os
+    import signal
+
+    from ll_experiment.graph_runner import ros_env
+
+    d = new_domain_id()
+    code = (
+        "import sys, time\n"
+        "from ll_experiment.graph_runner import hold_domain\n"
+        f"with hold_domain({d}):\n"
+        "    print('held', flush=True)\n"
+        "    time.sleep(600)\n"
+    )
+    runner = subprocess.Popen([sys.executable, "-c", code], env=ros_env(d), stdout=subprocess.PIPE, text=True)
+    try:
+        assert runner.stdout.readline().strip() == "held"
+        assert _probe(d).returncode == 1  # held
+        os.kill(runner.pid, signal.SIGKILL)
+        runner.wait(10)
+        r = _probe(d, wait=1.0)  # gone at once, not after a dead participant's lease (20 s)
+        assert r.returncode == 0, (r.stdout, r.stderr)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+            runner.wait()
+
+
 def test_the_completeness_check_wants_exactly_one_message_per_sample():
     from ll_experiment.graph_runner import count_mismatches
 

@@ -1,25 +1,40 @@
 """Whether another graph is on a ROS domain: `python -m ll_experiment.domain --domain-id N` looks
-(localhost discovery) for a /clock publisher or a node of the graph's names, and prints what it
-found. Exit 0: the domain is free; 1: in use, with one line per user. A user seen at first may be
-a participant of a process that died without saying goodbye: it is watched until `--wait` seconds,
-and the domain is free when it has gone."""
+(localhost discovery) for a /clock publisher, a node of the graph's names or another runner's
+hold, and prints what it found. Exit 0: the domain is free; 1: in use, with one line per user. A
+user seen at first may be a participant of a process that died without saying goodbye: it is
+watched until `--wait` seconds, and the domain is free when it has gone. Exit 3: stopped by a
+SIGTERM before it could say.
+
+`--hold`: once the domain is free, print `free` and stay on it as a user (a node named HOLDER)
+until standard input closes (the runner's end of the pipe: its exit, whatever the cause) or a
+SIGTERM, so that another runner's look finds the domain in use between this runner's graph runs
+(graph_runner.hold_domain)."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 
+HOLDER = "ll_domain_holder"  # a runner's hold on the domain (--hold)
 
-def users(node) -> list[str]:
+
+def users(node, own: str = "") -> list[str]:
+    """Who is on the domain as `node` sees it: the graph's nodes, /clock publishers and holders
+    (`own`: this node's name, not counted once)."""
     from ll_common.interfaces import CLOCK, NODE_NAMES
 
-    found = sorted(
-        f"node {ns.rstrip('/')}/{name}" for name, ns in node.get_node_names_and_namespaces() if name in NODE_NAMES
-    )
+    names = node.get_node_names_and_namespaces()
+    found = sorted(f"node {ns.rstrip('/')}/{name}" for name, ns in names if name in NODE_NAMES)
+    holders = sum(name == HOLDER for name, _ in names) - (own == HOLDER)
     clocks = node.count_publishers(CLOCK.name)
-    return found + ([f"{clocks} {CLOCK.name} publisher(s)"] if clocks else [])
+    return (
+        found
+        + ([f"{holders} other runner(s) holding it ({HOLDER})"] if holders > 0 else [])
+        + ([f"{clocks} {CLOCK.name} publisher(s)"] if clocks else [])
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,27 +44,37 @@ def main(argv: list[str] | None = None) -> int:
         "--discover",
         type=float,
         default=5.0,
-        help="seconds to look before calling it free (discovery on a busy machine)",
+        help="seconds to look before calling it free (discovery: a running graph was seen after "
+        "0.01-0.15 s or 2.0-2.9 s here, docs/decisions.md)",
     )
     ap.add_argument(
         "--wait", type=float, default=20.0, help="seconds to wait for users seen to leave (a dead participant's lease)"
     )
+    ap.add_argument("--hold", action="store_true", help="once free, stay on the domain until stdin closes")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
 
     rclpy.init(domain_id=args.domain_id)
-    node = rclpy.create_node("ll_domain_probe", start_parameter_services=False)
+    # SIGTERM (the runner's death, PR_SET_PDEATHSIG) ends it, not rclpy's handler (which shuts the
+    # context down and leaves the process); 3: stopped, neither free nor in use
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(3))
+    name = HOLDER if args.hold else "ll_domain_probe"
+    node = rclpy.create_node(name, start_parameter_services=False, enable_rosout=False)
     t0 = time.monotonic()
     try:
         while True:
-            seen, dt = users(node), time.monotonic() - t0
+            seen, dt = users(node, name), time.monotonic() - t0
             if not seen and dt >= args.discover:
-                return 0
+                break
             if seen and dt >= args.wait:
                 print("\n".join(seen))
                 return 1
             time.sleep(0.1)
+        if args.hold:
+            print("free", flush=True)
+            sys.stdin.read()  # until the runner's end closes
+        return 0
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

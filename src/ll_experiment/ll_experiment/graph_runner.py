@@ -4,9 +4,12 @@ executables of ros2_ws/install), record it, and stop every process again, also o
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
+import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,23 +50,77 @@ class DomainBusy(RuntimeError):
     """Another graph is on the domain: one line naming it and what was seen there."""
 
 
-def check_domain(domain_id: int, wait: float = 20.0) -> None:
-    """Refuse (DomainBusy) a domain on which another graph runs: its /clock or one of the graph's
-    node names (a second graph would mix its messages into this one's, silently)."""
-    import sys
+_HELD: set[int] = set()  # the domains this process holds (hold_domain): its runs there need no look of their own
 
+
+def _probe(domain_id: int, wait: float, hold: bool = False) -> list[str]:
+    return [sys.executable, "-m", "ll_experiment.domain", "--domain-id", str(domain_id), "--wait", str(wait)] + (
+        ["--hold"] if hold else []
+    )
+
+
+def _busy(domain_id: int, out: str) -> DomainBusy:
+    seen = "; ".join(out.split("\n")).strip("; ")
+    return DomainBusy(f"ROS_DOMAIN_ID {domain_id} is in use by another graph ({seen}): choose another --domain-id")
+
+
+def check_domain(domain_id: int, wait: float = 20.0) -> None:
+    """Refuse (DomainBusy) a domain on which another graph runs: its /clock, one of the graph's
+    node names or another runner's hold (a second graph would mix its messages into this one's,
+    silently). A domain this process holds (hold_domain) is not looked at again."""
+    if domain_id in _HELD:
+        return
     r = subprocess.run(
-        [sys.executable, "-m", "ll_experiment.domain", "--domain-id", str(domain_id), "--wait", str(wait)],
-        env=ros_env(domain_id),
-        capture_output=True,
-        text=True,
-        timeout=wait + 30,
+        _probe(domain_id, wait), env=ros_env(domain_id), capture_output=True, text=True, timeout=wait + 30
     )
     if r.returncode == 1:
-        seen = "; ".join(r.stdout.split("\n")).strip("; ")
-        raise DomainBusy(f"ROS_DOMAIN_ID {domain_id} is in use by another graph ({seen}): choose another --domain-id")
+        raise _busy(domain_id, r.stdout)
     if r.returncode != 0:
         raise RuntimeError(f"the domain probe failed (code {r.returncode}): {r.stderr.strip()[-300:]}")
+
+
+@contextmanager
+def hold_domain(domain_id: int, wait: float = 20.0):
+    """check_domain once, then hold the domain until the block ends: the probe stays on it as a
+    user (domain.HOLDER), so another runner's check refuses it between this runner's graph runs,
+    and this process's runs there skip their own look (5-6 s each: scripts/reproduce's graph runs
+    share one). The probe leaves when the block ends, or when this process dies (its stdin closes;
+    and PR_SET_PDEATHSIG)."""
+    if domain_id in _HELD:
+        yield
+        return
+    proc = subprocess.Popen(
+        _probe(domain_id, wait, hold=True),
+        env=ros_env(domain_id),
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=die_with_parent,
+    )
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], wait + 30)
+        line = proc.stdout.readline() if ready else ""
+        if line.strip() != "free":  # the users seen, then its exit (1), or a failure
+            try:
+                out, err = proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                out, err = proc.communicate()
+            if proc.returncode == 1:
+                raise _busy(domain_id, line + out)
+            raise RuntimeError(f"the domain probe failed (code {proc.returncode}): {err.strip()[-300:]}")
+        _HELD.add(domain_id)
+        yield
+    finally:
+        _HELD.discard(domain_id)
+        if proc.poll() is None:
+            proc.stdin.close()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def count_mismatches(counts: dict[str, int], want: dict[str, int]) -> list[str]:

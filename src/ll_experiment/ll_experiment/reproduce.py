@@ -27,7 +27,7 @@ from ll_sim.core.flow import FLOWS, flow_parameters, make_flow
 from .assumptions import run_variant, study_table, variants
 from .bag_series import records_from_bag
 from .figures import plots
-from .graph_runner import run_graph
+from .graph_runner import hold_domain, run_graph
 from .loop import run_offline
 from .scenario import Scenario
 from .summary import summarize, table, within_factor, write_summary
@@ -182,23 +182,24 @@ def _main(argv: list[str] | None = None) -> int:
     else:
         # SIGTERM (e.g. a CI timeout) unwinds like Ctrl-C, so every process started is stopped.
         signal.signal(signal.SIGTERM, _interrupt)
-        for name in names:
-            t0 = time.perf_counter()
-            bag = run_graph(
-                name,
-                scenario,
-                out / name,
-                args.domain_id,
-                progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
-                view=not args.no_view,
-                composed=args.composed,
-            )
-            wall[name] = time.perf_counter() - t0
-            records[name] = records_from_bag(bag)
-            print(
-                f"  {name}: recorded {bag} in {wall[name]:.1f} s ({args.duration / wall[name]:.1f}x real time)",
-                flush=True,
-            )
+        with hold_domain(args.domain_id):  # one look at the domain for every run, held between them
+            for name in names:
+                t0 = time.perf_counter()
+                bag = run_graph(
+                    name,
+                    scenario,
+                    out / name,
+                    args.domain_id,
+                    progress=lambda dt, name=name: print(f"  {name}: {dt:.0f} s ...", flush=True),
+                    view=not args.no_view,
+                    composed=args.composed,
+                )
+                wall[name] = time.perf_counter() - t0
+                records[name] = records_from_bag(bag)
+                print(
+                    f"  {name}: recorded {bag} in {wall[name]:.1f} s ({args.duration / wall[name]:.1f}x real time)",
+                    flush=True,
+                )
     summary = summarize(
         {n: records[n] for n in names},
         meta={"mode": "offline" if args.offline else "graph", "duration_s": args.duration, "wall_s": wall},
