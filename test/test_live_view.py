@@ -138,6 +138,9 @@ def test_a_foxglove_client_during_a_run_sees_what_the_bag_holds_and_changes_noth
             if topic == "/scene/markers":
                 held = {scene_stamp(d): d for d in scene_msgs}
             for t, data in got:  # forwarded as they came, and the scene encoded once for both: the bag's bytes
+                if topic == "/scene/markers":  # live_view's own bytes; the recorder's came through DDS, which
+                    # may end a payload with zeros to a multiple of 4 bytes (seen: 2373 -> 2376)
+                    data = data if held.get(t) == data else data + bytes(-len(data) % 4)
                 assert held.get(t) == data, f"{topic} at {t} ns differs from the bag's"
             t, data = got[-1]
             mine, theirs = store.deserialize_cdr(data, types[topic]), store.deserialize_cdr(held[t], types[topic])

@@ -5,6 +5,9 @@ and scene.gif beside the letter's figures when the bag holds a scene."""
 
 from __future__ import annotations
 
+import struct
+from functools import lru_cache
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -17,23 +20,56 @@ from ll_viz.core.scene import FLOW, FLOW_RGBA, HULL, HULL_RGBA, MODULES, PATH, W
 CYLINDER, SPHERE_LIST, ARROW, LINE_STRIP, LINE_LIST, DELETE = 3, 7, 0, 4, 5, 2
 
 
-def scene_messages(bag: Path, namespace: str = "") -> list[tuple[int, object]]:
-    """(stamp ns, decoded MarkerArray) of every recorded scene, in stamp order."""
-    from rosbags.typesys import Stores, get_typestore
-
+def scene_messages(bag: Path, namespace: str = "", decode: bool = True) -> list[tuple[int, object]]:
+    """(stamp ns, decoded MarkerArray) of every recorded scene, in stamp order; decode=False: its
+    CDR bytes instead (decode_scene decodes one; a 60-s bag holds 600 scenes, a drawing 1 to 61)."""
     from ll_recording.bag import iter_raw
 
-    store = get_typestore(Stores.ROS2_JAZZY)
     name = SCENE.resolved(namespace)
     out = []
-    for topic, msgtype, _, data in iter_raw(bag):
+    for topic, _, _, data in iter_raw(bag):
         if topic == name:
-            arr = store.deserialize_cdr(bytes(data), msgtype)
-            if arr.markers:
-                st = arr.markers[0].header.stamp
-                out.append((st.sec * 1_000_000_000 + st.nanosec, arr))
+            data = bytes(data)
+            st = _first_stamp(data)
+            if st is None:  # not little-endian CDR: read whole
+                arr = decode_scene(data)
+                if not arr.markers:
+                    continue
+                stamp = arr.markers[0].header.stamp
+                st = stamp.sec * 1_000_000_000 + stamp.nanosec
+            elif st < 0:  # an empty MarkerArray
+                continue
+            out.append((st, decode_scene(data) if decode else data))
     out.sort(key=lambda x: x[0])
     return out
+
+
+def decode_scene(data: bytes):
+    """A recorded scene, decoded by rosbags (no ROS needed)."""
+    return _store().deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
+
+
+@lru_cache(maxsize=1)
+def _store():
+    """rosbags' type store (made once: it generates its readers per store)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _first_stamp(data: bytes) -> int | None:
+    """The first marker's header stamp [ns] of a little-endian CDR MarkerArray (the markers' count,
+    then the first marker, which begins with its header: sec int32, nanosec uint32), -1 for no
+    marker; None for another encapsulation."""
+    if len(data) < 8 or data[:4] != b"\x00\x01\x00\x00":
+        return None
+    (n,) = struct.unpack_from("<I", data, 4)
+    if n == 0:
+        return -1
+    if len(data) < 16:
+        return None
+    sec, nsec = struct.unpack_from("<iI", data, 8)
+    return sec * 1_000_000_000 + nsec
 
 
 def _xyz(points) -> np.ndarray:
@@ -94,16 +130,16 @@ def render(bag: Path, out_dir: Path, namespace: str = "", gif: bool = True, gif_
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
-    scenes = scene_messages(bag, namespace)
+    scenes = scene_messages(bag, namespace, decode=False)
     if not scenes:
         return []
     out_dir.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
-    t, arr = scenes[len(scenes) // 2]
-    draw(ax, arr)
+    t, data = scenes[len(scenes) // 2]
+    draw(ax, decode_scene(data))
     ax.legend(loc="upper left", fontsize=7)
     ax.set_title(f"CephaloBot at t = {t * 1e-9:.1f} s: modules by dynamic pressure (blue -, red +)", fontsize=9)
     png = out_dir / "scene.png"
@@ -112,17 +148,25 @@ def render(bag: Path, out_dir: Path, namespace: str = "", gif: bool = True, gif_
         plt.close(fig)
         return [png]
     picked, next_t = [], None
-    for t, arr in scenes:
+    for t, data in scenes:
         if next_t is None or t >= next_t:
-            picked.append((t, arr))
+            picked.append((t, data))
             next_t = t + int(gif_period * 1e9)
-
-    def frame(k):
-        t, arr = picked[k]
-        draw(ax, arr)
+    # Each frame drawn once, by the frame's own savefig, as matplotlib's PillowWriter grabs it (its
+    # FuncAnimation.save drew each frame twice: once after the update, once in the grab); the same
+    # GIF, byte for byte, in half the time.
+    frames = []
+    dpi = 70
+    w, h = fig.get_size_inches()
+    size = int(w * dpi + 1e-8), int(h * dpi + 1e-8)
+    for t, data in picked:
+        draw(ax, decode_scene(data))
         ax.set_title(f"t = {t * 1e-9:.1f} s", fontsize=9)
-
+        buf = BytesIO()
+        fig.savefig(buf, format="rgba", dpi=dpi)
+        im = Image.frombuffer("RGBA", size, buf.getbuffer(), "raw", "RGBA", 0, 1)
+        frames.append(im if im.getextrema()[3][0] < 255 else im.convert("RGB"))
     path = out_dir / "scene.gif"
-    FuncAnimation(fig, frame, frames=len(picked)).save(path, writer=PillowWriter(fps=5), dpi=70)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / 5), loop=0)
     plt.close(fig)
     return [png, path]
