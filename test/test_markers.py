@@ -90,3 +90,22 @@ def test_an_array_of_the_wrong_shape_is_refused():
     mk.points = np.zeros((4, 2))
     with pytest.raises(ValueError, match=r"\(3,\) structs"):
         cdr.marker_array(SimpleNamespace(markers=[mk]))
+
+
+def test_the_renderer_reads_a_scenes_stamp_from_its_bytes(vehicle):
+    """render picks the scenes to draw by the first marker's stamp, read from the CDR bytes without
+    decoding the scene: that of rosbags' decoding, -1 for a scene of no marker, None for bytes of
+    another encapsulation (then decoded whole)."""
+    from types import SimpleNamespace
+
+    from ll_viz.markers import scene_markers
+    from ll_viz.render import _first_stamp, decode_scene
+
+    for k in (1, 7):
+        f = _frame(vehicle, k)
+        data = cdr.marker_array(scene_markers(f, "odom", 0.02))
+        st = decode_scene(data).markers[0].header.stamp
+        assert _first_stamp(data) == st.sec * 10**9 + st.nanosec == f.stamp_ns
+    assert _first_stamp(cdr.marker_array(SimpleNamespace(markers=[]))) == -1
+    assert _first_stamp(b"\x00\x00\x00\x00" + bytes(12)) is None  # big-endian CDR
+    assert _first_stamp(b"\x00\x01\x00\x00\x01\x00") is None  # cut short
