@@ -3,7 +3,7 @@
 hold, and prints what it found. Exit 0: the domain is free; 1: in use, with one line per user. A
 user seen at first may be a participant of a process that died without saying goodbye: it is
 watched until `--wait` seconds, and the domain is free when it has gone. Exit 3: stopped by a
-SIGTERM before it could say.
+SIGTERM or SIGINT before it could say.
 
 `--hold`: once the domain is free, print `free` and stay on it as a user (a node named HOLDER)
 until standard input closes (the runner's end of the pipe: its exit, whatever the cause) or a
@@ -56,9 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
 
     rclpy.init(domain_id=args.domain_id)
-    # SIGTERM (the runner's death, PR_SET_PDEATHSIG) ends it, not rclpy's handler (which shuts the
-    # context down and leaves the process); 3: stopped, neither free nor in use
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(3))
+    # SIGTERM (the runner's death, PR_SET_PDEATHSIG) or a Ctrl-C at the runner's terminal ends it,
+    # not rclpy's handlers (which shut the context down and leave the process); 3: stopped, neither
+    # free nor in use
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: sys.exit(3))
     name = HOLDER if args.hold else "ll_domain_probe"
     node = rclpy.create_node(name, start_parameter_services=False, enable_rosout=False)
     t0 = time.monotonic()
