@@ -26,6 +26,7 @@ THIRD_PARTY = {
     "mcap": "python3-mcap-pip",
     "rosbags": "python3-rosbags-pip",
     "matplotlib": "python3-matplotlib",
+    "PIL": "python3-pil",
     "dask": "python3-dask",
     "distributed": "python3-distributed",
     "cosmic_ray": "python3-cosmic-ray-pip",

@@ -218,18 +218,30 @@ class Graph:
 
     def stop(self, name: str, timeout: float = 10.0) -> int | None:
         p = self.procs.get(name)
-        if p is None or p.poll() is not None:
-            return None if p is None else p.returncode
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            try:
-                os.killpg(p.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                return p.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
+        if p is None:
+            return None
+        self.stop_together([name], timeout)
         return p.poll()
+
+    def stop_together(self, names: list[str], timeout: float = 10.0) -> None:
+        """Stop these processes at once: SIGINT to each, then SIGTERM and SIGKILL to those still
+        running after timeout, 3 s and 3 s (one stop takes 0.3-0.5 s, mostly the process's own exit)."""
+        live = [p for p in (self.procs.get(n) for n in names) if p is not None and p.poll() is None]
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            for p in list(live):
+                try:
+                    os.killpg(p.pid, sig)
+                except ProcessLookupError:
+                    live.remove(p)
+            end = time.monotonic() + wait
+            for p in list(live):
+                try:
+                    p.wait(max(0.0, end - time.monotonic()))
+                    live.remove(p)
+                except subprocess.TimeoutExpired:
+                    pass
+            if not live:
+                return
 
     def stop_all(self, order: list[str] | None = None) -> None:
         for name in (order or []) + [n for n in self.procs if n not in (order or [])]:
@@ -401,7 +413,8 @@ def run_graph(
                     else f" (fewer: see {out_dir / 'logs' / 'recorder.log'}, which counts what it did not receive)"
                 )
             )
-        g.stop_all(["controller_node", "fusion_node", "live_view", "recorder"])
+        g.stop_together(["controller_node", "fusion_node", "live_view"])  # then the recorder, which hears them out
+        g.stop("recorder")
     return bag
 
 
