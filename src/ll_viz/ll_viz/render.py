@@ -20,9 +20,9 @@ from ll_viz.core.scene import FLOW, FLOW_RGBA, HULL, HULL_RGBA, MODULES, PATH, W
 CYLINDER, SPHERE_LIST, ARROW, LINE_STRIP, LINE_LIST, DELETE = 3, 7, 0, 4, 5, 2
 
 
-def scene_messages(bag: Path, namespace: str = "", decode: bool = True) -> list[tuple[int, object]]:
-    """(stamp ns, decoded MarkerArray) of every recorded scene, in stamp order; decode=False: its
-    CDR bytes instead (decode_scene decodes one; a 60-s bag holds 600 scenes, a drawing 1 to 61)."""
+def scene_messages(bag: Path, namespace: str = "") -> list[tuple[int, bytes]]:
+    """(stamp ns, CDR bytes) of every recorded scene of at least one marker, in stamp order
+    (decode_scene decodes one: a 60-s bag holds 600 scenes, a drawing 1 to 61)."""
     from ll_recording.bag import iter_raw
 
     name = SCENE.resolved(namespace)
@@ -39,7 +39,7 @@ def scene_messages(bag: Path, namespace: str = "", decode: bool = True) -> list[
                 st = stamp.sec * 1_000_000_000 + stamp.nanosec
             elif st < 0:  # an empty MarkerArray
                 continue
-            out.append((st, decode_scene(data) if decode else data))
+            out.append((st, data))
     out.sort(key=lambda x: x[0])
     return out
 
@@ -132,7 +132,7 @@ def render(bag: Path, out_dir: Path, namespace: str = "", gif: bool = True, gif_
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    scenes = scene_messages(bag, namespace, decode=False)
+    scenes = scene_messages(bag, namespace)
     if not scenes:
         return []
     out_dir.mkdir(parents=True, exist_ok=True)
