@@ -473,11 +473,11 @@ def test_a_graph_refuses_a_domain_another_graph_is_on(tmp_path):
 
 
 def _probe(d: int, wait: float = 3.0) -> subprocess.CompletedProcess:
-    """Another runner's look at domain d (its own process, as check_domain's)."""
+    """Another runner's look at domain d (its own process: check_domain's command)."""
+    from ll_experiment.graph_runner import _probe as probe_command
     from ll_experiment.graph_runner import ros_env
 
-    cmd = [sys.executable, "-m", "ll_experiment.domain", "--domain-id", str(d), "--wait", str(wait)]
-    return subprocess.run(cmd, env=ros_env(d), capture_output=True, text=True, timeout=60)
+    return subprocess.run(probe_command(d, wait), env=ros_env(d), capture_output=True, text=True, timeout=60)
 
 
 def test_a_held_domain_is_refused_to_another_runner_and_free_once_released(tmp_path):

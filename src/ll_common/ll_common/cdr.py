@@ -1,6 +1,6 @@
-"""The graph's fixed-layout messages, and live_view's scene (a MarkerArray, encoded only), serialised
-and read by hand (CDR, little endian, as Fast DDS writes a typed publication), so a node can publish bytes (rclpy's `publish(bytes)`) and take them
-(`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 16-59
+"""The graph's fixed-layout messages, and live_view's scene (a MarkerArray, encoded only),
+serialised and read by hand (CDR, little endian, as Fast DDS writes a typed publication), so a
+node can publish bytes (rclpy's `publish(bytes)`) and take them (`raw=True`): rclpy's own conversion of a message object costs 15-35 us a publication and 16-59
 us a take here, against 2-14 us for these encoders and decoders (docs/decisions.md,
 "Hand-serialised messages"). The bytes equal what rclpy's typed publication puts on the wire,
 padding included, and a decoded message holds every field the typed take gives, with the same

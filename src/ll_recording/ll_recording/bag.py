@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Iterator
 
@@ -39,30 +40,32 @@ STAMPED_FIRST = {
 }
 
 
-def leading_stamp_ns(data: bytes | memoryview) -> int | None:
-    """The Time at the start of a CDR payload (after the 4-byte encapsulation header)."""
-    if len(data) < 12 or data[1] not in (0, 1):
+def leading_stamp_ns(data: bytes | memoryview, at: int = 4) -> int | None:
+    """The Time at the start of a CDR payload (after the 4-byte encapsulation header), or at byte
+    `at` of it (a MarkerArray's first marker's, after the markers' count: 8)."""
+    if len(data) < at + 8 or data[1] not in (0, 1):
         return None
     order = "little" if data[1] == 1 else "big"
-    sec = int.from_bytes(bytes(data[4:8]), order, signed=True)
-    nsec = int.from_bytes(bytes(data[8:12]), order, signed=False)
+    sec = int.from_bytes(bytes(data[at : at + 4]), order, signed=True)
+    nsec = int.from_bytes(bytes(data[at + 4 : at + 8]), order, signed=False)
     if sec < 0 or nsec >= 1_000_000_000:
         return None
     return sec * 1_000_000_000 + nsec
 
 
-_TYPESTORE = None
+@lru_cache(maxsize=1)
+def typestore():
+    """rosbags' Jazzy type store, made once a process (it generates its readers per store)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def message_definition(msgtype: str) -> tuple[str, str]:
     """(concatenated .msg definition, RIHS01 type hash) from rosbags' Jazzy type store."""
-    global _TYPESTORE
-    if _TYPESTORE is None:
-        from rosbags.typesys import Stores, get_typestore
-
-        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    store = typestore()
     try:
-        return _TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0], _TYPESTORE.hash_rihs01(msgtype)
+        return store.generate_msgdef(msgtype, ros_version=2)[0], store.hash_rihs01(msgtype)
     except Exception:  # a type rosbags does not know: recorded without a schema text
         return "", ""
 

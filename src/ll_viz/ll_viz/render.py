@@ -6,7 +6,6 @@ and scene.gif beside the letter's figures when the bag holds a scene."""
 from __future__ import annotations
 
 import struct
-from functools import lru_cache
 from io import BytesIO
 from pathlib import Path
 
@@ -46,30 +45,22 @@ def scene_messages(bag: Path, namespace: str = "") -> list[tuple[int, bytes]]:
 
 def decode_scene(data: bytes):
     """A recorded scene, decoded by rosbags (no ROS needed)."""
-    return _store().deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
+    from ll_recording.bag import typestore
 
-
-@lru_cache(maxsize=1)
-def _store():
-    """rosbags' type store (made once: it generates its readers per store)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
+    return typestore().deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
 
 
 def _first_stamp(data: bytes) -> int | None:
     """The first marker's header stamp [ns] of a little-endian CDR MarkerArray (the markers' count,
-    then the first marker, which begins with its header: sec int32, nanosec uint32), -1 for no
-    marker; None for another encapsulation."""
+    then the first marker, which begins with its header), -1 for no marker; None for another
+    encapsulation."""
+    from ll_recording.bag import leading_stamp_ns
+
     if len(data) < 8 or data[:4] != b"\x00\x01\x00\x00":
         return None
-    (n,) = struct.unpack_from("<I", data, 4)
-    if n == 0:
+    if struct.unpack_from("<I", data, 4)[0] == 0:
         return -1
-    if len(data) < 16:
-        return None
-    sec, nsec = struct.unpack_from("<iI", data, 8)
-    return sec * 1_000_000_000 + nsec
+    return leading_stamp_ns(data, at=8)
 
 
 def _xyz(points) -> np.ndarray:
